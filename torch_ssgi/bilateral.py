@@ -1,0 +1,438 @@
+"""Edge-aware (cross) bilateral blur guided by G-buffer depth and normals: the seed's ``BilateralBlur``.
+
+For pixel ``p`` and every ``q`` in the ``k x k`` window centred on ``p`` (coordinates clamped to the image, as
+``textureLoad`` with clamped coordinates does):
+
+    w(p, q) = exp(-|q - p|^2 / (2 sigma_spatial^2))
+            * exp(-|d(q) - d(p)| / sigma_depth)
+            * max(dot(n(p), n(q)), 0) ^ sigma_normal
+    out(p)  = sum_q w(p, q) x(q) / sum_q w(p, q)
+
+Hard-case policy (the WGSL twin ``shaders/bilateral_blur.wgsl`` implements the same rules):
+
+* **Normals** are normalised first, ``n / max(|n|, 1e-6)``, so un-normalised normals give the same result as
+  unit ones. A zero-length normal (sky, background) stays zero: its dot product with anything is 0, so with
+  ``sigma_normal > 0`` it takes no weight from, and gives none to, any neighbour. ``sigma_normal == 0`` means
+  the normal term is exactly 1 (``max(c, 0)^0 = 1``, normals ignored).
+* **Non-finite depth or normal** (NaN, +-inf: misses, sky at infinity) marks a pixel *without geometry*: it
+  contributes to no neighbour, and its own output is its own radiance (fallback below). Depth 0 is an
+  ordinary finite depth.
+* **Non-finite radiance** (NaN or +-inf in any channel) marks the *sample* invalid: it contributes to no
+  neighbour, so it never spreads. Its own output is filtered from its valid neighbours, which heals it.
+* **Fallback**: when the weight sum of a pixel is below the smallest normal number of the accumulation dtype
+  (every weight underflowed, or no valid neighbour, or the pixel has no geometry) the output is the centre
+  value, with a non-finite centre replaced by 0. The output is never ``0/0``.
+* **Precision**: float16 and bfloat16 inputs are accumulated in float32 and returned in their own dtype;
+  float32 in float32, float64 in float64. Weighted means cannot exceed the inputs' range, so float16 HDR
+  values up to 65504 stay finite. Radiance above ~1e37 (float32) may overflow the weighted sum.
+* **Gradients** (radiance, depth, normal) are finite everywhere, including at the hard cases above: every
+  non-finite value is replaced before arithmetic, and ``max(c, 0)^sigma`` is guarded at ``c = 0``.
+
+Strategies (selectable with ``strategy=``; all agree within float32 rounding, cross-checked in tests):
+
+* ``"fused"`` (default): shifted accumulation, one window offset at a time over row tiles, no
+  neighbourhood tensor. Peak extra memory ~ ``(C + 8) x 4 B`` per pixel of the frame plus a few row tiles.
+  The fastest that needs no compilation.
+* ``"compiled"``: the same shifted accumulation over the whole frame through ``torch.compile``, fused into
+  one loop; fastest at steady state, pays a one-off compile per input shape (seconds).
+* ``"unfold"``: neighbourhoods from ``F.unfold``, in row tiles so that the unfolded neighbourhoods of one
+  tile stay within ``tile_bytes`` (64 MiB default). Peak extra memory <= ``tile_bytes`` plus the prepared
+  full-frame guides, ``(C + 6) x 4 B`` per padded pixel (float32 accumulation).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from typing import Literal
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+from ._checks import (
+    check_choice,
+    check_image,
+    check_non_negative,
+    check_odd_size,
+    check_positive,
+    check_same_layout,
+)
+
+__all__ = ["BilateralBlur", "bilateral_blur", "gaussian_weights", "STRATEGIES"]
+
+Strategy = Literal["fused", "unfold", "compiled"]
+STRATEGIES: tuple[str, ...] = ("fused", "unfold", "compiled")
+
+#: Normals shorter than this are treated as zero-length (no geometry), see the module docstring.
+NORMAL_EPS = 1e-6
+#: Default budget for one tile's unfolded neighbourhoods (``strategy="unfold"``).
+DEFAULT_TILE_BYTES = 64 * 2**20
+#: Rows per tile of the eager fused path: keeps per-offset temporaries small enough to stay in cache.
+FUSED_TILE_PIXELS = 1 << 16
+
+
+def gaussian_weights(kernel_size: int, sigma_spatial: float) -> list[float]:
+    """Spatial weights ``exp(-|q - p|^2 / (2 sigma^2))`` of a ``k x k`` window, row-major, centre = 1.
+
+    Args:
+        kernel_size: odd window size ``k``.
+        sigma_spatial: standard deviation in pixels, > 0.
+
+    Returns:
+        ``k * k`` Python floats (computed in float64), indexed ``dy * k + dx``.
+
+    Example:
+        >>> w = gaussian_weights(3, 2.0)
+        >>> round(w[4], 6), round(w[0], 6)
+        (1.0, 0.778801)
+    """
+    r = kernel_size // 2
+    two_s2 = 2.0 * sigma_spatial * sigma_spatial
+    return [math.exp(-(dy * dy + dx * dx) / two_s2) for dy in range(-r, r + 1) for dx in range(-r, r + 1)]
+
+
+def accumulation_dtype(dtype: torch.dtype) -> torch.dtype:
+    """float64 stays float64; every other float dtype is accumulated in float32."""
+    return torch.float64 if dtype == torch.float64 else torch.float32
+
+
+def _check_inputs(radiance: Tensor, depth: Tensor, normal: Tensor) -> None:
+    check_image("radiance", radiance)
+    check_image("depth", depth, channels=1)
+    check_image("normal", normal, channels=3)
+    check_same_layout("depth", depth, "radiance", radiance, channels=1)
+    check_same_layout("normal", normal, "radiance", radiance, channels=3)
+
+
+def _check_params(kernel_size: int, sigma_spatial: float, sigma_depth: float, sigma_normal: float) -> None:
+    check_odd_size("kernel_size", kernel_size)
+    check_positive("sigma_spatial", sigma_spatial)
+    check_positive("sigma_depth", sigma_depth)
+    check_non_negative("sigma_normal", sigma_normal)
+
+
+def _prepare(radiance: Tensor, depth: Tensor, normal: Tensor, sigma_depth: float):
+    """Sanitised guides in the accumulation dtype.
+
+    Returns ``(xa, x0, d, n, geom)``: ``xa`` is ``(B, C + 1, H, W)``, the radiance times the sample gate
+    followed by the gate itself (so one multiply-add accumulates numerator and denominator); ``x0`` is the
+    radiance with non-finite pixels set to 0 (the fallback); ``d`` is depth / sigma_depth with non-finite
+    set to 0; ``n`` the normalised normals; ``geom`` the ``(B, 1, H, W)`` bool "pixel has geometry".
+    """
+    x, d, n = radiance, depth, normal
+    acc = x.dtype
+    x_ok = torch.isfinite(x).all(dim=1, keepdim=True)
+    n_ok = torch.isfinite(n).all(dim=1, keepdim=True)
+    d_ok = torch.isfinite(d)
+    geom = d_ok & n_ok
+    gate = (geom & x_ok).to(acc)
+    x0 = torch.where(x_ok, x, 0.0)
+    d = torch.where(d_ok, d, 0.0) * (1.0 / sigma_depth)
+    n = torch.where(n_ok, n, 0.0)
+    n = n * torch.rsqrt((n * n).sum(dim=1, keepdim=True).clamp_min(NORMAL_EPS * NORMAL_EPS))
+    xa = torch.cat([x0 * gate, gate], dim=1)
+    return xa, x0, d, n, geom
+
+
+def _int_power(c: Tensor, e: int) -> Tensor:
+    """``c ** e`` by repeated squaring (a few multiplies instead of ``exp(e * log c)``)."""
+    result = None
+    base = c
+    while e:
+        if e & 1:
+            result = base if result is None else result * base
+        e >>= 1
+        if e:
+            base = base * base
+    return result
+
+
+def _normal_term(cos: Tensor, sigma_normal: float) -> Tensor:
+    """``max(cos, 0) ^ sigma_normal`` for ``sigma_normal > 0``, with finite gradients at ``cos = 0``."""
+    if sigma_normal >= 1.0:
+        # pow's derivative sigma * c^(sigma - 1) is finite at c = 0 for sigma >= 1.
+        c = cos.clamp_min(0.0)
+        if sigma_normal.is_integer() and sigma_normal <= 1024:
+            return _int_power(c, int(sigma_normal))
+        return c.pow(sigma_normal)
+    # 0 < sigma < 1: c^(sigma - 1) is infinite at 0, so keep the base away from 0 and select.
+    tiny = torch.finfo(cos.dtype).tiny
+    return torch.where(cos > 0, cos.clamp_min(tiny).pow(sigma_normal), 0.0)
+
+
+def _pair_weight(d_a: Tensor, n_a: Tensor, d_b: Tensor, n_b: Tensor, sigma_normal: float) -> Tensor:
+    """Range weight between pixels a and b (depth already divided by sigma_depth): symmetric in a, b."""
+    w = torch.exp(-(d_b - d_a).abs())
+    if sigma_normal > 0:
+        w = w * _normal_term((n_a * n_b).sum(dim=1, keepdim=True), sigma_normal)
+    return w
+
+
+def _finish(acc: Tensor, x0: Tensor, geom: Tensor, out_dtype: torch.dtype) -> Tensor:
+    num, den = acc[:, :-1], acc[:, -1:]
+    ok = geom & (den >= torch.finfo(den.dtype).tiny)
+    out = torch.where(ok, num / torch.where(ok, den, 1.0), x0)
+    return out.to(out_dtype)
+
+
+def _padded_rows(t: Tensor, y0: int, y1: int, r: int, dtype: torch.dtype) -> Tensor:
+    """Rows ``[y0 - r, y1 + r)`` and columns ``[-r, W + r)`` of ``t`` with coordinates clamped to the image."""
+    H = t.shape[2]
+    a, b = max(0, y0 - r), min(H, y1 + r)
+    tile = t[:, :, a:b].to(dtype)
+    pads = (r, r, r - (y0 - a), r - (b - y1))
+    return F.pad(tile, pads, mode="replicate") if any(pads) else tile
+
+
+def _prepared_tile(radiance: Tensor, depth: Tensor, normal: Tensor, y0: int, y1: int, r: int, sigma_depth: float):
+    acc = accumulation_dtype(radiance.dtype)
+    return _prepare(*(_padded_rows(t, y0, y1, r, acc) for t in (radiance, depth, normal)), sigma_depth)
+
+
+def _run_tiled(radiance, depth, normal, kernel_size, sigma_depth, rows_per_tile, accumulate) -> Tensor:
+    """Prepares, accumulates and finishes the frame one row tile at a time, writing into one output tensor.
+
+    Only the output is full-frame; every temporary is the size of a tile (plus its ``r``-pixel halo).
+    """
+    B, C, H, W = radiance.shape
+    r = kernel_size // 2
+    out = None
+    for y0 in range(0, H, rows_per_tile):
+        y1 = min(H, y0 + rows_per_tile)
+        xa, x0, d, n, geom = _prepared_tile(radiance, depth, normal, y0, y1, r, sigma_depth)
+        inner = (slice(None), slice(None), slice(r, r + y1 - y0), slice(r, r + W))
+        tile = _finish(accumulate(xa, d, n, y1 - y0), x0[inner], geom[inner], radiance.dtype)
+        if rows_per_tile >= H:
+            return tile
+        if out is None:
+            out = radiance.new_empty((B, C, H, W))
+        out[:, :, y0:y1] = tile
+    return out
+
+
+def _shifted_accumulate(
+    xa: Tensor, d: Tensor, n: Tensor, spatial: list[float], kernel_size: int, sigma_normal: float,
+    rows: tuple[int, int] | None = None,
+) -> Tensor:
+    """Sum over window offsets of ``w * xa(q)`` for output rows ``rows`` (all when None), one offset at a time.
+
+    ``xa``, ``d``, ``n`` are replicate-padded by ``r``; the centre values are the inner slice. This is the
+    plain form that ``torch.compile`` fuses into one loop.
+    """
+    k, r = kernel_size, kernel_size // 2
+    H, W = d.shape[2] - 2 * r, d.shape[3] - 2 * r
+    y0, y1 = rows if rows is not None else (0, H)
+    h = y1 - y0
+    dc, nc = d[:, :, y0 + r : y1 + r, r : r + W], n[:, :, y0 + r : y1 + r, r : r + W]
+    acc = None
+    for dy in range(k):
+        ys = slice(y0 + dy, y0 + dy + h)
+        for dx in range(k):
+            xs = slice(dx, dx + W)
+            w = _pair_weight(dc, nc, d[:, :, ys, xs], n[:, :, ys, xs], sigma_normal)
+            term = xa[:, :, ys, xs] * (w * spatial[dy * k + dx])
+            acc = term if acc is None else acc + term
+    return acc
+
+
+def _symmetric_accumulate(
+    xa: Tensor, d: Tensor, n: Tensor, spatial: list[float], kernel_size: int, sigma_normal: float,
+    rows: tuple[int, int],
+) -> Tensor:
+    """Same sum as :func:`_shifted_accumulate`, computing each range weight once for offsets +o and -o.
+
+    ``w(p, p + o)`` and ``w(p, p - o)`` are the same symmetric pair weight ``g_o(u) = w(u, u + o)`` on the
+    padded grid, read at ``u = p`` and ``u = p - o``; replicate padding makes the padded grid an ordinary
+    image, so this is exact (bit for bit the same weights), and it halves the exp/dot/pow work.
+    """
+    k, r = kernel_size, kernel_size // 2
+    W = d.shape[3] - 2 * r
+    y0, y1 = rows
+    h = y1 - y0
+    centre = (slice(None), slice(None), slice(y0 + r, y1 + r), slice(r, r + W))
+    acc = xa[centre] * _pair_weight(d[centre], n[centre], d[centre], n[centre], sigma_normal)
+    for oy in range(0, r + 1):
+        for ox in range(-r, r + 1):
+            if oy == 0 and ox <= 0:
+                continue
+            s = spatial[(oy + r) * k + (ox + r)]  # same for +o and -o
+            r0, r1 = y0 + r - oy, y1 + r
+            c0, c1 = r - max(ox, 0), r + W + max(-ox, 0)
+            g = _pair_weight(
+                d[:, :, r0:r1, c0:c1], n[:, :, r0:r1, c0:c1],
+                d[:, :, r0 + oy : r1 + oy, c0 + ox : c1 + ox], n[:, :, r0 + oy : r1 + oy, c0 + ox : c1 + ox],
+                sigma_normal,
+            )
+            fwd = g[:, :, oy : oy + h, max(ox, 0) : max(ox, 0) + W]
+            bwd = g[:, :, 0:h, max(-ox, 0) : max(-ox, 0) + W]
+            acc = acc.addcmul(xa[:, :, y0 + r + oy : y1 + r + oy, r + ox : r + ox + W], fwd, value=s)
+            acc = acc.addcmul(xa[:, :, y0 + r - oy : y1 + r - oy, r - ox : r - ox + W], bwd, value=s)
+    return acc
+
+
+def _core_fused(radiance, depth, normal, kernel_size, sigma_spatial, sigma_depth, sigma_normal):
+    spatial = gaussian_weights(kernel_size, sigma_spatial)
+    B, W = radiance.shape[0], radiance.shape[3]
+    rows_per_tile = max(1, FUSED_TILE_PIXELS // (W * B))
+
+    def accumulate(xa, d, n, h):
+        return _symmetric_accumulate(xa, d, n, spatial, kernel_size, sigma_normal, (0, h))
+
+    return _run_tiled(radiance, depth, normal, kernel_size, sigma_depth, rows_per_tile, accumulate)
+
+
+def _core_whole_frame(radiance, depth, normal, kernel_size, sigma_spatial, sigma_depth, sigma_normal):
+    """Untiled shifted accumulation: the form ``torch.compile`` fuses into one loop."""
+    H = radiance.shape[2]
+    r = kernel_size // 2
+    xa, x0, d, n, geom = _prepared_tile(radiance, depth, normal, 0, H, r, sigma_depth)
+    spatial = gaussian_weights(kernel_size, sigma_spatial)
+    acc = _shifted_accumulate(xa, d, n, spatial, kernel_size, sigma_normal)
+    inner = (slice(None), slice(None), slice(r, r + H), slice(r, r + radiance.shape[3]))
+    return _finish(acc, x0[inner], geom[inner], radiance.dtype)
+
+
+def _core_unfold(radiance, depth, normal, kernel_size, sigma_spatial, sigma_depth, sigma_normal, tile_bytes):
+    B, C, H, W = radiance.shape
+    k, kk = kernel_size, kernel_size * kernel_size
+    acc_dtype = accumulation_dtype(radiance.dtype)
+    spatial = torch.tensor(gaussian_weights(k, sigma_spatial), dtype=acc_dtype, device=radiance.device)
+    G = C + 5  # gated radiance, gate, depth, 3 normal channels
+    # Per output pixel: unfolded guides (G * kk) plus ~4 weight-sized temporaries (kk each).
+    bytes_per_row = (G + 4) * kk * torch.finfo(acc_dtype).bits // 8 * B * W
+    rows_per_tile = max(1, min(H, tile_bytes // bytes_per_row))
+    centre = kk // 2
+
+    def accumulate(xa, d, n, h):
+        L = h * W
+        patch = F.unfold(torch.cat([xa, d, n], dim=1), kernel_size=k).view(B, G, kk, L)
+        xu, du, nu = patch[:, : C + 1], patch[:, C + 1], patch[:, C + 2 :]
+        w = torch.exp(-(du - du[:, centre : centre + 1]).abs()) * spatial[:, None]
+        if sigma_normal > 0:
+            w = w * _normal_term((nu * nu[:, :, centre : centre + 1]).sum(dim=1), sigma_normal)
+        return torch.einsum("bkl,bckl->bcl", w, xu).view(B, C + 1, h, W)
+
+    return _run_tiled(radiance, depth, normal, kernel_size, sigma_depth, rows_per_tile, accumulate)
+
+
+_compiled_core: Callable | None = None
+
+
+def _get_compiled_core() -> Callable:
+    global _compiled_core
+    if _compiled_core is None:
+
+        _compiled_core = torch.compile(_core_whole_frame, dynamic=False)
+    return _compiled_core
+
+
+def bilateral_blur(
+    radiance: Tensor,
+    depth: Tensor,
+    normal: Tensor,
+    *,
+    kernel_size: int = 5,
+    sigma_spatial: float = 2.0,
+    sigma_depth: float = 0.1,
+    sigma_normal: float = 16.0,
+    strategy: Strategy = "fused",
+    tile_bytes: int = DEFAULT_TILE_BYTES,
+) -> Tensor:
+    """Edge-aware bilateral blur of ``radiance`` guided by ``depth`` and ``normal`` (the seed's formula).
+
+    See the module docstring for the formula, the hard-case policy and the strategies.
+
+    Args:
+        radiance: noisy SSGI signal ``(B, C, H, W)``, any ``C >= 1``, float16/bfloat16/float32/float64.
+        depth: linear view depth ``(B, 1, H, W)``, same dtype and device.
+        normal: normals ``(B, 3, H, W)`` (normalised internally), same dtype and device.
+        kernel_size: odd window size ``k >= 1``.
+        sigma_spatial: spatial standard deviation in pixels, > 0.
+        sigma_depth: depth scale of ``exp(-|dd| / sigma_depth)``, > 0.
+        sigma_normal: exponent of the normal term, >= 0 (0 ignores normals).
+        strategy: ``"fused"``, ``"compiled"`` or ``"unfold"``.
+        tile_bytes: memory budget of one tile's unfolded neighbourhoods (``"unfold"`` only), >= 1.
+
+    Returns:
+        The filtered radiance ``(B, C, H, W)`` in the dtype of ``radiance``.
+
+    Example:
+        >>> import torch
+        >>> radiance = torch.rand(1, 3, 32, 48)
+        >>> depth = torch.ones(1, 1, 32, 48)
+        >>> normal = torch.zeros(1, 3, 32, 48); normal[:, 2] = 1
+        >>> bilateral_blur(radiance, depth, normal).shape
+        torch.Size([1, 3, 32, 48])
+    """
+    _check_inputs(radiance, depth, normal)
+    _check_params(kernel_size, sigma_spatial, sigma_depth, sigma_normal)
+    check_choice("strategy", strategy, STRATEGIES)
+    args = (radiance, depth, normal, kernel_size, float(sigma_spatial), float(sigma_depth), float(sigma_normal))
+    if strategy == "unfold":
+        if isinstance(tile_bytes, bool) or not isinstance(tile_bytes, int) or tile_bytes < 1:
+            raise ValueError(f"tile_bytes: expected an int >= 1, got {tile_bytes!r}")
+        return _core_unfold(*args, tile_bytes)
+    if strategy == "compiled":
+        return _get_compiled_core()(*args)
+    return _core_fused(*args)
+
+
+class BilateralBlur(nn.Module):
+    """Module form of :func:`bilateral_blur`: holds the window size, the three sigmas and the strategy.
+
+    Args:
+        kernel_size: odd window size ``k >= 1`` (the seed: 5).
+        sigma_spatial: spatial standard deviation in pixels (the seed: 2.0).
+        sigma_depth: depth scale (the seed: 0.1).
+        sigma_normal: normal exponent (the seed: 16.0).
+        strategy: ``"fused"`` (default), ``"compiled"`` or ``"unfold"``.
+
+    Shape:
+        - radiance: ``(B, C, H, W)``; depth: ``(B, 1, H, W)``; normal: ``(B, 3, H, W)``
+        - output: ``(B, C, H, W)``, dtype of radiance
+
+    Example:
+        >>> import torch
+        >>> blur = BilateralBlur()
+        >>> x, d = torch.rand(2, 3, 17, 33), torch.rand(2, 1, 17, 33)
+        >>> n = torch.nn.functional.normalize(torch.randn(2, 3, 17, 33), dim=1)
+        >>> blur(x, d, n).shape
+        torch.Size([2, 3, 17, 33])
+    """
+
+    def __init__(
+        self,
+        kernel_size: int = 5,
+        sigma_spatial: float = 2.0,
+        sigma_depth: float = 0.1,
+        sigma_normal: float = 16.0,
+        *,
+        strategy: Strategy = "fused",
+    ) -> None:
+        super().__init__()
+        _check_params(kernel_size, sigma_spatial, sigma_depth, sigma_normal)
+        check_choice("strategy", strategy, STRATEGIES)
+        self.kernel_size = kernel_size
+        self.sigma_spatial = float(sigma_spatial)
+        self.sigma_depth = float(sigma_depth)
+        self.sigma_normal = float(sigma_normal)
+        self.strategy = strategy
+
+    def forward(self, radiance: Tensor, depth: Tensor, normal: Tensor) -> Tensor:
+        return bilateral_blur(
+            radiance,
+            depth,
+            normal,
+            kernel_size=self.kernel_size,
+            sigma_spatial=self.sigma_spatial,
+            sigma_depth=self.sigma_depth,
+            sigma_normal=self.sigma_normal,
+            strategy=self.strategy,
+        )
+
+    def extra_repr(self) -> str:
+        return (
+            f"kernel_size={self.kernel_size}, sigma_spatial={self.sigma_spatial}, "
+            f"sigma_depth={self.sigma_depth}, sigma_normal={self.sigma_normal}, strategy={self.strategy!r}"
+        )
