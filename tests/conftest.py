@@ -1,0 +1,39 @@
+"""Shared fixtures: devices, dtypes and random G-buffers with depth and normal edges."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+DEVICES = ["cpu", pytest.param("cuda", marks=pytest.mark.skipif(not torch.cuda.is_available(), reason="no CUDA"))]
+
+
+@pytest.fixture(params=DEVICES)
+def device(request) -> torch.device:
+    return torch.device(request.param)
+
+
+def make_gbuffer(
+    B: int = 2, C: int = 3, H: int = 17, W: int = 33, *, dtype=torch.float32, device="cpu", seed: int = 0
+):
+    """Random radiance with a depth step and a normal crease, so every weight term matters.
+
+    Depth: a plane with a step of 0.5 at x = W // 2 plus jitter of ~0.02 (so sigma_depth = 0.1 matters).
+    Normals: two halves facing different ways (cos ~ 0.8) with per-pixel jitter, not normalised.
+    """
+    g = torch.Generator().manual_seed(seed)
+    radiance = torch.rand(B, C, H, W, generator=g) * 2.0
+    xs = torch.arange(W).view(1, 1, 1, W).expand(B, 1, H, W)
+    depth = 1.0 + 0.5 * (xs >= W // 2).float() + 0.02 * torch.rand(B, 1, H, W, generator=g)
+    ys = torch.arange(H).view(1, 1, H, 1).expand(B, 1, H, W)
+    normal = torch.zeros(B, 3, H, W)
+    normal[:, 2] = 1.0
+    normal[:, 0] = torch.where(ys >= H // 2, 0.75, 0.0)[:, 0]
+    normal = normal + 0.1 * torch.randn(B, 3, H, W, generator=g)
+    normal = normal * (0.5 + torch.rand(B, 1, H, W, generator=g))  # un-normalised lengths
+    return tuple(t.to(dtype=dtype, device=device) for t in (radiance, depth, normal))
+
+
+@pytest.fixture
+def gbuffer():
+    return make_gbuffer()

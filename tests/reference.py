@@ -1,0 +1,71 @@
+"""Float64 oracle for the bilateral blur: a plain loop over pixels, written independently of the fast paths.
+
+It follows the formula and the hard-case policy as stated in ``torch_ssgi.bilateral``'s docstring, with
+``math`` on Python floats, so it shares no code (and no vectorisation trick) with the package.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import torch
+
+
+def _finite(values) -> bool:
+    return all(math.isfinite(v) for v in values)
+
+
+def reference_bilateral_blur(
+    radiance: torch.Tensor,
+    depth: torch.Tensor,
+    normal: torch.Tensor,
+    kernel_size: int = 5,
+    sigma_spatial: float = 2.0,
+    sigma_depth: float = 0.1,
+    sigma_normal: float = 16.0,
+    tiny: float = float(np.finfo(np.float32).tiny),
+) -> torch.Tensor:
+    """``(B, C, H, W)`` float64 result; ``tiny`` is the fallback threshold of the dtype being checked."""
+    x = radiance.detach().double().cpu().numpy()
+    d = depth.detach().double().cpu().numpy()
+    n = normal.detach().double().cpu().numpy()
+    B, C, H, W = x.shape
+    r = kernel_size // 2
+    out = np.zeros_like(x)
+
+    def unit(b, y, xx):
+        v = n[b, :, y, xx]
+        length = math.sqrt(sum(c * c for c in v))
+        return [c / max(length, 1e-6) for c in v]
+
+    for b in range(B):
+        for y in range(H):
+            for xx in range(W):
+                centre = x[b, :, y, xx]
+                fallback = centre if _finite(centre) else np.zeros(C)
+                if not (math.isfinite(d[b, 0, y, xx]) and _finite(n[b, :, y, xx])):
+                    out[b, :, y, xx] = fallback
+                    continue
+                np_ = unit(b, y, xx)
+                num = np.zeros(C)
+                den = 0.0
+                for dy in range(-r, r + 1):
+                    for dx in range(-r, r + 1):
+                        qy = min(max(y + dy, 0), H - 1)
+                        qx = min(max(xx + dx, 0), W - 1)
+                        xq = x[b, :, qy, qx]
+                        if not (_finite(xq) and math.isfinite(d[b, 0, qy, qx]) and _finite(n[b, :, qy, qx])):
+                            continue
+                        spatial = math.exp(-(dy * dy + dx * dx) / (2 * sigma_spatial**2))
+                        depth_term = math.exp(-abs(d[b, 0, qy, qx] - d[b, 0, y, xx]) / sigma_depth)
+                        if sigma_normal == 0:
+                            normal_term = 1.0
+                        else:
+                            cos = sum(a * c for a, c in zip(np_, unit(b, qy, qx)))
+                            normal_term = max(cos, 0.0) ** sigma_normal
+                        w = spatial * depth_term * normal_term
+                        num += w * xq
+                        den += w
+                out[b, :, y, xx] = num / den if den >= tiny else fallback
+    return torch.from_numpy(out)
