@@ -1,0 +1,35 @@
+"""Tests for torch_ssgi.pipeline.SSGIDenoiser: the seed's pass order as one module."""
+
+from __future__ import annotations
+
+import torch
+from conftest import make_gbuffer
+
+from torch_ssgi import SSGIDenoiser, TemporalAccumulation, bilateral_blur
+
+
+def test_denoiser_is_blur_then_temporal():
+    frames = [make_gbuffer(1, 3, 12, 16, seed=s) for s in range(4)]
+    denoiser = SSGIDenoiser(kernel_size=3, sigma_depth=0.2, blend_factor=0.25)
+    manual = TemporalAccumulation(0.25)
+    for x, d, n in frames:
+        want = manual(bilateral_blur(x, d, n, kernel_size=3, sigma_depth=0.2))
+        torch.testing.assert_close(denoiser(x, d, n), want, rtol=0, atol=0)
+    assert denoiser.blur.kernel_size == 3 and denoiser.temporal.blend_factor == 0.25
+
+
+def test_reset_restarts_accumulation():
+    x, d, n = make_gbuffer(1, 3, 8, 8)
+    denoiser = SSGIDenoiser()
+    first = denoiser(x, d, n)
+    denoiser(x * 0, d, n)
+    denoiser.reset()
+    torch.testing.assert_close(denoiser(x, d, n), first, rtol=0, atol=0)
+
+
+def test_gradients_flow_to_the_current_frame():
+    x, d, n = (t.double().requires_grad_() for t in make_gbuffer(1, 2, 6, 7))
+    denoiser = SSGIDenoiser(kernel_size=3)
+    denoiser(x.detach(), d.detach(), n.detach())
+    denoiser(x, d, n).sum().backward()
+    assert all(torch.isfinite(t.grad).all() and t.grad.abs().sum() > 0 for t in (x, d, n))
