@@ -37,3 +37,24 @@ def make_gbuffer(
 @pytest.fixture
 def gbuffer():
     return make_gbuffer()
+
+
+# ---- wgpu fixtures (namespaced wgpu_*; wgpu is imported only when one is used) ----
+
+WGPU_SKIP_HELP = "no wgpu adapter: install a software Vulkan adapter with `apt-get install mesa-vulkan-drivers`"
+
+
+@pytest.fixture(scope="session")
+def wgpu_device():
+    """The shared wgpu device. Skips when no adapter exists, except under CI=true, where it fails."""
+    import os
+
+    pytest.importorskip("wgpu", reason="needs the wgpu extra: pip install 'torch-ssgi[wgpu]'")
+    os.environ.setdefault("XDG_RUNTIME_DIR", "/tmp")
+    from torch_ssgi.wgpu import get_device, has_adapter
+
+    if not has_adapter():
+        if os.environ.get("CI") == "true":
+            pytest.fail(f"CI=true but {WGPU_SKIP_HELP}")
+        pytest.skip(WGPU_SKIP_HELP)
+    return get_device()

@@ -1,0 +1,148 @@
+"""Binding tables and uniform layouts of the WGSL passes, declared once.
+
+The host builds every bind group layout and bind group from these tables, and
+``tests/test_wgpu_bindings.py`` parses each ``.wgsl`` file and checks its ``@group/@binding`` declarations
+(index, name, address space, type) and its params struct against them. The layout of each binding is
+derived from its WGSL type, never guessed from its name.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = [
+    "BILATERAL_BINDINGS",
+    "BLUR_PARAMS",
+    "GROUP",
+    "TEMPORAL_BINDINGS",
+    "TEMPORAL_PARAMS",
+    "Binding",
+    "ParamsLayout",
+    "layout_entries",
+]
+
+#: Every pass uses one bind group.
+GROUP = 0
+
+_STORAGE = re.compile(r"texture_storage_2d<(\w+),\s*(write|read|read_write)>")
+_ACCESS = {"write": "write-only", "read": "read-only", "read_write": "read-write"}
+
+
+@dataclass(frozen=True)
+class Binding:
+    """One ``@group(0) @binding(index) var<address_space> name: wgsl_type;`` declaration.
+
+    Attributes:
+        index: the binding index.
+        name: the variable name in the shader.
+        wgsl_type: the declared type, e.g. ``"texture_2d<f32>"``,
+            ``"texture_storage_2d<rgba16float, write>"`` or a struct name for a uniform.
+        address_space: ``"uniform"`` for a uniform buffer, ``""`` for a texture (handle).
+    """
+
+    index: int
+    name: str
+    wgsl_type: str
+    address_space: str = ""
+
+    def layout_entry(self) -> dict:
+        """The ``create_bind_group_layout`` entry for this binding (compute stage only)."""
+        import wgpu
+
+        entry: dict = {"binding": self.index, "visibility": wgpu.ShaderStage.COMPUTE}
+        storage = _STORAGE.fullmatch(self.wgsl_type)
+        if self.address_space == "uniform":
+            entry["buffer"] = {"type": wgpu.BufferBindingType.uniform}
+        elif self.wgsl_type == "texture_2d<f32>":
+            # r32float / rgba32float are not filterable without a feature: an explicit layout must say
+            # "unfilterable-float" (filterable formats such as rgba16float bind to it too). We only textureLoad.
+            entry["texture"] = {
+                "sample_type": wgpu.TextureSampleType.unfilterable_float,
+                "view_dimension": wgpu.TextureViewDimension.d2,
+            }
+        elif storage is not None:
+            entry["storage_texture"] = {
+                "access": _ACCESS[storage.group(2)],
+                "format": storage.group(1),
+                "view_dimension": wgpu.TextureViewDimension.d2,
+            }
+        else:
+            raise ValueError(f"binding {self.name!r}: unsupported WGSL type {self.wgsl_type!r}")
+        return entry
+
+
+def layout_entries(bindings: tuple[Binding, ...]) -> list[dict]:
+    """Bind group layout entries of a pass, in binding order."""
+    return [b.layout_entry() for b in bindings]
+
+
+@dataclass(frozen=True)
+class ParamsLayout:
+    """A uniform struct: its WGSL name and its members ``(name, wgsl_type)`` in declaration order.
+
+    Every member is a 4-byte scalar (``u32``, ``f32``) or a ``vec2<u32>`` at an 8-aligned offset, and the
+    struct is padded to a multiple of 16 bytes by explicit ``_pad`` members, so the numpy packing below is
+    byte-for-byte the WGSL layout.
+    """
+
+    struct: str
+    fields: tuple[tuple[str, str], ...]
+
+    @property
+    def dtype(self) -> np.dtype:
+        kinds = {"u32": ("<u4", ()), "f32": ("<f4", ()), "vec2<u32>": ("<u4", (2,))}
+        return np.dtype([(name, *kinds[t]) for name, t in self.fields])
+
+    def pack(self, **values) -> bytes:
+        """The struct's bytes; every member not starting with ``_`` must be given."""
+        want = {name for name, _ in self.fields if not name.startswith("_")}
+        if set(values) != want:
+            raise ValueError(f"{self.struct}: expected members {sorted(want)}, got {sorted(values)}")
+        record = np.zeros((), dtype=self.dtype)
+        for name, value in values.items():
+            record[name] = value
+        data = record.tobytes()
+        assert len(data) % 16 == 0, f"{self.struct}: {len(data)} bytes is not a multiple of 16"
+        return data
+
+
+BILATERAL_BINDINGS: tuple[Binding, ...] = (
+    Binding(0, "input_tex", "texture_2d<f32>"),
+    Binding(1, "depth_tex", "texture_2d<f32>"),
+    Binding(2, "normal_tex", "texture_2d<f32>"),
+    Binding(3, "output_tex", "texture_storage_2d<rgba16float, write>"),
+    Binding(4, "params", "BlurParams", "uniform"),
+)
+
+BLUR_PARAMS = ParamsLayout(
+    "BlurParams",
+    (
+        ("size", "vec2<u32>"),
+        ("radius", "u32"),
+        ("normal_power", "u32"),
+        ("sigma_spatial", "f32"),
+        ("inv_sigma_depth", "f32"),
+        ("sigma_normal", "f32"),
+        ("_pad", "u32"),
+    ),
+)
+
+TEMPORAL_BINDINGS: tuple[Binding, ...] = (
+    Binding(0, "current_tex", "texture_2d<f32>"),
+    Binding(1, "history_tex", "texture_2d<f32>"),
+    Binding(2, "output_tex", "texture_storage_2d<rgba16float, write>"),
+    Binding(3, "params", "TemporalParams", "uniform"),
+    Binding(4, "new_history_tex", "texture_storage_2d<rgba32float, write>"),
+)
+
+TEMPORAL_PARAMS = ParamsLayout(
+    "TemporalParams",
+    (
+        ("size", "vec2<u32>"),
+        ("blend_factor", "f32"),
+        ("history_empty", "u32"),
+    ),
+)

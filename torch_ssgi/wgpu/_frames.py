@@ -1,0 +1,70 @@
+"""GPU-side frame sets that the tensor-level runners keep between calls of the same size."""
+
+from __future__ import annotations
+
+import math
+
+import torch
+import wgpu
+from torch import Tensor
+
+from ._transfer import Readback, create_texture, mark_invalid_pixels, pack_rgba, to_host_float32, upload
+
+__all__ = ["RGBAFrames", "check_texture_size", "radiance_format"]
+
+_SAMPLED = wgpu.TextureUsage.TEXTURE_BINDING | wgpu.TextureUsage.COPY_DST
+_OUTPUT = wgpu.TextureUsage.STORAGE_BINDING | wgpu.TextureUsage.COPY_SRC | wgpu.TextureUsage.TEXTURE_BINDING
+
+
+def radiance_format(dtype: torch.dtype) -> str:
+    """float16 uploads as rgba16float (exact, half the bytes); every other dtype as rgba32float."""
+    return "rgba16float" if dtype == torch.float16 else "rgba32float"
+
+
+def check_texture_size(device: wgpu.GPUDevice, name: str, x: Tensor) -> None:
+    limit = device.limits["max-texture-dimension-2d"]
+    H, W = x.shape[-2:]
+    if H > limit or W > limit:
+        raise ValueError(f"{name}: expected H, W <= {limit} (the device's texture limit), got {H}x{W}")
+
+
+class RGBAFrames:
+    """``B * G`` input textures and ``B * G`` rgba16float output textures of one size, plus a readback.
+
+    Args:
+        device: the wgpu device.
+        shape: ``(B, C, H, W)`` of the tensors this set serves.
+        input_format: texture format of the inputs (``"rgba16float"`` or ``"rgba32float"``).
+        label: a name for the textures.
+    """
+
+    def __init__(self, device: wgpu.GPUDevice, shape: tuple[int, ...], input_format: str, label: str) -> None:
+        B, C, H, W = shape
+        self.device, self.shape, self.input_format = device, tuple(shape), input_format
+        self.groups = math.ceil(C / 4)
+        n = B * self.groups
+        self.inputs = [create_texture(device, W, H, input_format, _SAMPLED, f"{label} in") for _ in range(n)]
+        self.outputs = [create_texture(device, W, H, "rgba16float", _OUTPUT, f"{label} out") for _ in range(n)]
+        self.readback = Readback(device, W, H, n)
+        dtype = torch.float16 if input_format == "rgba16float" else torch.float32
+        self._staging = torch.zeros((B, self.groups, H, W, 4), dtype=dtype)
+
+    def matches(self, shape: tuple[int, ...], input_format: str) -> bool:
+        return self.shape == tuple(shape) and self.input_format == input_format
+
+    def upload(self, x: Tensor) -> None:
+        """Packs ``x`` ``(B, C, H, W)`` (non-finite pixels marked in every group) and writes the inputs."""
+        packed = pack_rgba(mark_invalid_pixels(to_host_float32(x)), out=self._staging)
+        queue = self.device.queue
+        for i, (texture, _) in enumerate(self.inputs):
+            upload(queue, texture, packed.view(-1, *packed.shape[2:])[i].numpy())
+
+    def read_outputs(self, encoder: wgpu.GPUCommandEncoder) -> None:
+        """Records the output copies into the readback buffer."""
+        self.readback.copy(encoder, [t for t, _ in self.outputs])
+
+    def result(self, channels: int) -> Tensor:
+        """Waits for the work and returns the outputs as float16 ``(B, C, H, W)``."""
+        B, _, H, W = self.shape
+        texels = self.readback.read().view(B, self.groups, H, W, 4)
+        return texels.permute(0, 1, 4, 2, 3).reshape(B, self.groups * 4, H, W)[:, :channels]

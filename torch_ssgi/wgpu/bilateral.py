@@ -1,0 +1,137 @@
+"""The seed's ``BilateralBlur`` host struct: pipeline + bind group layout, ``dispatch`` into an encoder.
+
+Runs ``shaders/bilateral_blur.wgsl``, the twin of :func:`torch_ssgi.bilateral_blur` (same formula, same
+hard-case policy: see :mod:`torch_ssgi.bilateral`). The output is ``rgba16float``; values beyond the
+float16 range are clamped to +-65504 before the store, never written as inf.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import wgpu
+
+from .._checks import check_non_negative, check_odd_size, check_positive
+from ._bindings import BILATERAL_BINDINGS, BLUR_PARAMS
+from ._dispatch import UniformCache, bind, check_size, check_view, workgroups
+from ._shaders import get_pipeline
+
+__all__ = ["BilateralBlur", "MAX_INT_POWER"]
+
+#: sigma_normal values that are integers in [1, MAX_INT_POWER] use repeated squaring, as the torch core.
+MAX_INT_POWER = 1024
+_NO_INT_POWER = 0xFFFFFFFF
+
+
+class BilateralBlur:
+    """Edge-aware bilateral blur compute pass (the seed's struct).
+
+    Textures: ``ssgi`` (``input_tex``) and ``normal`` any float format (RGB used), ``depth`` any float
+    format (R used), bound as unfilterable float; ``output`` an ``rgba16float`` storage texture. The
+    parameters are public attributes, read at each :meth:`dispatch`.
+
+    Args:
+        device: the ``wgpu.GPUDevice``.
+        kernel_size: odd window size ``k >= 1`` (the seed: 5).
+        sigma_spatial: spatial standard deviation in pixels, > 0 (the seed: 2.0).
+        sigma_depth: depth scale of ``exp(-|dd| / sigma_depth)``, > 0 (the seed: 0.1).
+        sigma_normal: exponent of the normal term, >= 0 (the seed: 16.0).
+
+    Example:
+        >>> from torch_ssgi.wgpu import get_device  # doctest: +SKIP
+        >>> device = get_device()  # doctest: +SKIP
+        >>> blur = BilateralBlur(device)  # doctest: +SKIP
+        >>> encoder = device.create_command_encoder()  # doctest: +SKIP
+        >>> blur.dispatch(encoder, ssgi_view, depth_view, normal_view, output_view, 640, 360)  # doctest: +SKIP
+        >>> device.queue.submit([encoder.finish()])  # doctest: +SKIP
+    """
+
+    def __init__(
+        self,
+        device: wgpu.GPUDevice,
+        kernel_size: int = 5,
+        sigma_spatial: float = 2.0,
+        sigma_depth: float = 0.1,
+        sigma_normal: float = 16.0,
+    ) -> None:
+        if not isinstance(device, wgpu.GPUDevice):
+            raise TypeError(f"device: expected a wgpu.GPUDevice, got {type(device).__name__}")
+        self.device = device
+        self.kernel_size = kernel_size
+        self.sigma_spatial = sigma_spatial
+        self.sigma_depth = sigma_depth
+        self.sigma_normal = sigma_normal
+        self._params_bytes(1, 1)  # validates the parameters now
+        self._pipeline = get_pipeline(device, "bilateral_blur", BILATERAL_BINDINGS)
+        self._uniforms = UniformCache(device, "bilateral_blur params")
+
+    @property
+    def bind_group_layout(self) -> wgpu.GPUBindGroupLayout:
+        return self._pipeline.bind_group_layout
+
+    @property
+    def pipeline(self) -> wgpu.GPUComputePipeline:
+        return self._pipeline.pipeline
+
+    def _params_bytes(self, width: int, height: int) -> bytes:
+        k = check_odd_size("kernel_size", self.kernel_size)
+        ss = check_positive("sigma_spatial", self.sigma_spatial)
+        sd = check_positive("sigma_depth", self.sigma_depth)
+        sn = check_non_negative("sigma_normal", self.sigma_normal)
+        integral = sn >= 1.0 and sn.is_integer() and sn <= MAX_INT_POWER
+        return BLUR_PARAMS.pack(
+            size=(width, height),
+            radius=k // 2,
+            normal_power=int(sn) if integral else _NO_INT_POWER,
+            sigma_spatial=ss,
+            # float32(1 / sigma_depth), the factor the torch core multiplies depth by.
+            inv_sigma_depth=np.float32(1.0 / sd),
+            sigma_normal=sn,
+        )
+
+    def dispatch(
+        self,
+        encoder: wgpu.GPUCommandEncoder,
+        ssgi_view: wgpu.GPUTextureView,
+        depth_view: wgpu.GPUTextureView,
+        normal_view: wgpu.GPUTextureView,
+        output_view: wgpu.GPUTextureView,
+        width: int,
+        height: int,
+        *,
+        timestamp_writes: dict | None = None,
+    ) -> None:
+        """Records one blur of the ``width x height`` image into ``encoder`` (one compute pass).
+
+        Args:
+            encoder: a command encoder; the caller submits it.
+            ssgi_view, depth_view, normal_view: inputs, each at least ``width x height``.
+            output_view: an ``rgba16float`` storage view, at least ``width x height``.
+            width, height: the image size; reads are clamped to it, pixels outside it are not written.
+            timestamp_writes: optional ``ComputePassTimestampWrites`` for the pass (needs the
+                ``timestamp-query`` feature).
+        """
+        width, height = check_size(width, height)
+        for name, view in (
+            ("ssgi_view", ssgi_view), ("depth_view", depth_view),
+            ("normal_view", normal_view), ("output_view", output_view),
+        ):
+            check_view(name, view, width, height)
+        params = self._uniforms.get(self._params_bytes(width, height))
+        group = bind(
+            self.device,
+            self._pipeline,
+            {"input_tex": ssgi_view, "depth_tex": depth_view, "normal_tex": normal_view,
+             "output_tex": output_view, "params": params},
+        )
+        kwargs = {"timestamp_writes": timestamp_writes} if timestamp_writes else {}
+        compute = encoder.begin_compute_pass(label="bilateral_blur", **kwargs)
+        compute.set_pipeline(self._pipeline.pipeline)
+        compute.set_bind_group(0, group)
+        compute.dispatch_workgroups(*workgroups(width, height))
+        compute.end()
+
+    def __repr__(self) -> str:
+        return (
+            f"BilateralBlur(kernel_size={self.kernel_size}, sigma_spatial={self.sigma_spatial}, "
+            f"sigma_depth={self.sigma_depth}, sigma_normal={self.sigma_normal})"
+        )
