@@ -1,0 +1,97 @@
+"""CPU benchmark of the bilateral blur strategies against kornia's joint bilateral blur, same inputs, same run.
+
+Run: ``.venv/bin/python benchmarks/bench_blur.py`` (``--quick`` for 512x512 only). Prints a table and writes
+``benchmarks/results/blur_cpu.md``. Targets (issue 2, 1920x1080 fp32, 2 cores): fused <= 150 ms eager,
+compiled <= 60 ms and >= 5x faster than kornia, unfold peak extra memory <= 256 MiB.
+"""
+
+from __future__ import annotations
+
+import time
+
+import kornia
+import torch
+import typer
+from _common import RESULTS, machine_header, median_ms, peak_extra_bytes
+from rich.console import Console
+from rich.table import Table
+
+from torch_ssgi import bilateral_blur
+
+app = typer.Typer(add_completion=False)
+
+
+def gbuffer(H: int, W: int):
+    g = torch.Generator().manual_seed(0)
+    x = torch.rand(1, 3, H, W, generator=g)
+    xs = torch.arange(W).view(1, 1, 1, W).float()
+    d = 1.0 + 0.5 * (xs > W / 2) + 0.02 * torch.rand(1, 1, H, W, generator=g)
+    n = torch.nn.functional.normalize(torch.randn(1, 3, H, W, generator=g) * 0.1 + torch.tensor([0, 0, 1.0]).view(1, 3, 1, 1), dim=1)
+    return x, d, n
+
+
+@app.command()
+def main(quick: bool = typer.Option(False, help="512x512 only, fewer repeats"), repeats: int = 7) -> None:
+    console = Console()
+    sizes = [(512, 512)] if quick else [(512, 512), (1080, 1920)]
+    rows = []
+    for H, W in sizes:
+        x, d, n = gbuffer(H, W)
+        guide = torch.cat([d, n], dim=1)
+        t0 = time.perf_counter()
+        with torch.no_grad():
+            bilateral_blur(x, d, n, strategy="compiled")
+        compile_s = time.perf_counter() - t0
+        cases = {
+            "fused (eager)": lambda: bilateral_blur(x, d, n, strategy="fused"),
+            "compiled": lambda: bilateral_blur(x, d, n, strategy="compiled"),
+            "unfold (tiled)": lambda: bilateral_blur(x, d, n, strategy="unfold"),
+            "kornia joint_bilateral_blur": lambda: kornia.filters.joint_bilateral_blur(
+                x, guide, 5, 0.1, (2.0, 2.0), border_type="replicate"
+            ),
+        }
+        results = {}
+        with torch.no_grad():
+            for name, fn in cases.items():
+                reps = repeats if name != "kornia joint_bilateral_blur" else max(3, repeats // 2)
+                med, lo, hi = median_ms(fn, repeats=reps, warmup=1)
+                mem = peak_extra_bytes(fn) if name != "compiled" else float("nan")
+                results[name] = (med, lo, hi, mem)
+        kornia_ms = results["kornia joint_bilateral_blur"][0]
+        for name, (med, lo, hi, mem) in results.items():
+            rows.append((f"{W}x{H}", name, med, lo, hi, mem, kornia_ms / med))
+        rows.append((f"{W}x{H}", "compile time of 'compiled' (one-off)", compile_s * 1e3, None, None, None, None))
+
+    table = Table(title="bilateral blur, fp32, 5x5, B=1, C=3 (median of runs)")
+    for col in ("size", "path", "median ms", "min-max ms", "peak extra MiB", "speed-up vs kornia"):
+        table.add_column(col)
+    md = ["| size | path | median ms | min-max ms | peak extra MiB | speed-up vs kornia |", "|---|---|---|---|---|---|"]
+    for size, name, med, lo, hi, mem, ratio in rows:
+        cells = [
+            size,
+            name,
+            f"{med:.1f}",
+            f"{lo:.1f}-{hi:.1f}" if lo is not None else "",
+            "" if mem is None or mem != mem else f"{mem / 2**20:.0f}",
+            f"{ratio:.1f}x" if ratio is not None else "",
+        ]
+        table.add_row(*cells)
+        md.append("| " + " | ".join(cells) + " |")
+    console.print(table)
+    if not quick:
+        RESULTS.mkdir(exist_ok=True)
+        text = (
+            "# Bilateral blur on the CPU\n\n"
+            + machine_header({"kornia peer": "joint_bilateral_blur(x, cat(depth, normal), 5, 0.1, (2, 2), replicate)"})
+            + "\n\nCommand: `.venv/bin/python benchmarks/bench_blur.py`. Peak extra memory: torch CPU allocations "
+            "during one call (output included), from the profiler; not measured for the compiled path, whose "
+            "buffers inductor allocates outside the profiler's view.\n\n"
+            + "\n".join(md)
+            + "\n"
+        )
+        (RESULTS / "blur_cpu.md").write_text(text)
+        console.print(f"wrote {RESULTS / 'blur_cpu.md'}")
+
+
+if __name__ == "__main__":
+    app()
