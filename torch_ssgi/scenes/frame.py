@@ -1,0 +1,40 @@
+"""What the simulator yields per frame."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from torch import Tensor
+
+__all__ = ["SceneFrame"]
+
+
+@dataclass
+class SceneFrame:
+    """One simulated frame (batch of 1), everything a denoiser needs plus the ground truth.
+
+    Attributes:
+        index: frame number, from 0.
+        depth: linear view depth ``(1, 1, H, W)``; sky pixels hold ``+inf`` or ``0`` (see the sky effect).
+        normal: unit world-space normals ``(1, 3, H, W)``; zero on sky.
+        albedo: diffuse albedo ``(1, 3, H, W)``; zero on sky.
+        noisy: the SSGI signal to denoise ``(1, 3, H, W)``; the same tensor as ``clean`` without ``noise``.
+        clean: the ground truth ``(1, 3, H, W)``.
+        geometry: ``(1, 1, H, W)`` bool, True where a pixel has geometry (False on sky).
+        motion: backward motion vectors ``(1, 2, H, W)`` (``prev_pixel = pixel + motion``, pixels, x then y),
+            only with the ``motion`` effect, else None.
+        valid: ``(1, 1, H, W)`` bool, False where disoccluded, only with ``motion``, else None.
+        timings_ms: wall-clock milliseconds this frame spent per stage (``geometry``, ``shading``) and per
+            effect present (``noise``, ``motion``, ``sky``, ``hdr``, ``thin``); absent effects have no entry.
+    """
+
+    index: int
+    depth: Tensor
+    normal: Tensor
+    albedo: Tensor
+    noisy: Tensor
+    clean: Tensor
+    geometry: Tensor
+    motion: Tensor | None = None
+    valid: Tensor | None = None
+    timings_ms: dict[str, float] = field(default_factory=dict)
