@@ -1,13 +1,47 @@
-"""The seed's pass order as one module: SSGI -> bilateral blur -> temporal accumulation -> (lighting)."""
+"""The seed's pass order as one module: SSGI -> bilateral blur -> temporal accumulation -> (lighting).
+
+Either pass can be switched off (``enable_blur`` / ``enable_temporal``); with both off the denoiser is the
+identity. :meth:`SSGIDenoiser.for_scene` switches on only what a simulated scene needs:
+
+==========================  ==========================  ====================================================
+scene                       passes                      why
+==========================  ==========================  ====================================================
+no ``noise`` effect         none (identity)             nothing to denoise: the signal is the ground truth
+static camera, noisy        blur + temporal             accumulation without reprojection is exact here
+moving camera, noisy        blur only                   accumulating without reprojection smears under
+                                                        motion (history pixels belong to other surfaces);
+                                                        a reprojecting temporal pass is future work
+==========================  ==========================  ====================================================
+
+Per-pass cost: with ``time_passes=True`` every call records ``timings`` (milliseconds of the last call per
+enabled pass; CUDA is synchronised around each pass so the numbers are real, which costs a little).
+"""
 
 from __future__ import annotations
 
+import time
+from typing import TYPE_CHECKING
+
+import torch
 from torch import Tensor, nn
 
+from ._checks import check_image, check_same_layout
 from .bilateral import BilateralBlur, Strategy
 from .temporal import TemporalAccumulation
 
-__all__ = ["SSGIDenoiser"]
+if TYPE_CHECKING:
+    from .scenes import Scene
+
+__all__ = ["SSGIDenoiser", "PASS_NAMES"]
+
+#: Names of the passes, in the order they run.
+PASS_NAMES: tuple[str, ...] = ("blur", "temporal")
+
+
+def _check_flag(name: str, value: object) -> bool:
+    if not isinstance(value, bool):
+        raise TypeError(f"{name}: expected a bool, got {value!r} ({type(value).__name__})")
+    return value
 
 
 class SSGIDenoiser(nn.Module):
@@ -16,14 +50,19 @@ class SSGIDenoiser(nn.Module):
     Args:
         kernel_size, sigma_spatial, sigma_depth, sigma_normal, strategy: see :class:`BilateralBlur`.
         blend_factor: see :class:`TemporalAccumulation`.
+        enable_blur: run the bilateral blur (default True).
+        enable_temporal: run the temporal accumulation (default True).
+        time_passes: record :attr:`timings` on every call (default False: no synchronisation overhead).
 
     Attributes:
-        blur: the :class:`BilateralBlur` stage.
+        blur: the :class:`BilateralBlur` stage (kept even when disabled, so its settings stay visible).
         temporal: the :class:`TemporalAccumulation` stage (holds the history).
+        enable_blur, enable_temporal, time_passes: as above; may be changed between calls.
+        timings: ``{pass name: milliseconds}`` of the last call, enabled passes only (with ``time_passes``).
 
     Shape:
         - radiance: ``(B, C, H, W)``; depth: ``(B, 1, H, W)``; normal: ``(B, 3, H, W)``
-        - output: ``(B, C, H, W)``, dtype of radiance
+        - output: ``(B, C, H, W)``, dtype of radiance (with every pass disabled, ``radiance`` itself)
 
     Example:
         >>> import torch
@@ -34,6 +73,10 @@ class SSGIDenoiser(nn.Module):
         ...     out = denoiser(x, d, n)
         >>> out.shape, denoiser.temporal.frames_accumulated
         (torch.Size([1, 3, 24, 40]), 3)
+        >>> blur_only = SSGIDenoiser(enable_temporal=False, time_passes=True)
+        >>> _ = blur_only(x, d, n)
+        >>> blur_only.passes, sorted(blur_only.timings)
+        (('blur',), ['blur'])
     """
 
     def __init__(
@@ -45,14 +88,80 @@ class SSGIDenoiser(nn.Module):
         blend_factor: float = 0.1,
         *,
         strategy: Strategy = "fused",
+        enable_blur: bool = True,
+        enable_temporal: bool = True,
+        time_passes: bool = False,
     ) -> None:
         super().__init__()
         self.blur = BilateralBlur(kernel_size, sigma_spatial, sigma_depth, sigma_normal, strategy=strategy)
         self.temporal = TemporalAccumulation(blend_factor)
+        self.enable_blur = _check_flag("enable_blur", enable_blur)
+        self.enable_temporal = _check_flag("enable_temporal", enable_temporal)
+        self.time_passes = _check_flag("time_passes", time_passes)
+        self.timings: dict[str, float] = {}
+
+    @classmethod
+    def for_scene(cls, scene: Scene, **kwargs) -> SSGIDenoiser:
+        """A denoiser with only the passes ``scene`` needs (see the module docstring's table).
+
+        Args:
+            scene: a :class:`torch_ssgi.scenes.Scene`.
+            **kwargs: any other constructor argument (sigmas, ``blend_factor``, ``strategy``,
+                ``time_passes``); ``enable_blur`` / ``enable_temporal`` are decided by the scene.
+
+        Example:
+            >>> from torch_ssgi.scenes import builtin_scene
+            >>> SSGIDenoiser.for_scene(builtin_scene("cornell")).passes
+            ('blur', 'temporal')
+            >>> SSGIDenoiser.for_scene(builtin_scene("moving-camera")).passes
+            ('blur',)
+        """
+        for key in ("enable_blur", "enable_temporal"):
+            if key in kwargs:
+                raise TypeError(f"for_scene: {key} is decided by the scene; construct SSGIDenoiser directly")
+        effects = getattr(scene, "effects", None)
+        if effects is None or not hasattr(scene, "is_moving"):
+            raise TypeError(f"scene: expected a torch_ssgi.scenes.Scene, got {type(scene).__name__}")
+        noisy = effects.noise is not None
+        return cls(**kwargs, enable_blur=noisy, enable_temporal=noisy and not scene.is_moving)
+
+    @property
+    def passes(self) -> tuple[str, ...]:
+        """Names of the enabled passes, in order (empty: the identity)."""
+        enabled = {"blur": self.enable_blur, "temporal": self.enable_temporal}
+        return tuple(name for name in PASS_NAMES if enabled[name])
+
+    def _timed(self, name: str, fn, *args) -> Tensor:
+        if not self.time_passes:
+            return fn(*args)
+        sync = args[0].device.type == "cuda"
+        if sync:
+            torch.cuda.synchronize(args[0].device)
+        start = time.perf_counter()
+        out = fn(*args)
+        if sync:
+            torch.cuda.synchronize(args[0].device)
+        self.timings[name] = (time.perf_counter() - start) * 1e3
+        return out
 
     def forward(self, radiance: Tensor, depth: Tensor, normal: Tensor) -> Tensor:
-        return self.temporal(self.blur(radiance, depth, normal))
+        self.timings = {}
+        if not self.enable_blur:  # the blur checks its own inputs; keep the same contract without it
+            check_image("radiance", radiance)
+            check_image("depth", depth, channels=1)
+            check_image("normal", normal, channels=3)
+            check_same_layout("depth", depth, "radiance", radiance, channels=1)
+            check_same_layout("normal", normal, "radiance", radiance, channels=3)
+        out = radiance
+        if self.enable_blur:
+            out = self._timed("blur", self.blur, out, depth, normal)
+        if self.enable_temporal:
+            out = self._timed("temporal", self.temporal, out)
+        return out
 
     def reset(self) -> None:
         """Forgets the temporal history (the next frame is a first frame)."""
         self.temporal.reset()
+
+    def extra_repr(self) -> str:
+        return f"passes={self.passes}, time_passes={self.time_passes}"
