@@ -1,0 +1,378 @@
+"""The ``torch-ssgi`` console script: ``demo``, ``denoise``, ``simulate``, ``scenes``.
+
+``torch-ssgi demo`` simulates a scene with known ground truth, denoises it with the passes the scene needs
+(:meth:`SSGIDenoiser.for_scene`), and writes a PNG grid and a metrics table. ``torch-ssgi denoise`` runs the
+denoiser on your own frames in the ``.npz`` layout of :mod:`torch_ssgi.scenes.frames_npz`.
+
+User errors (missing files or keys, mismatched shapes, unknown scenes, bad options) print one line
+``torch-ssgi: error: ...`` on stderr and exit with status 2; no traceback.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import io
+import json
+import math
+import re
+import sys
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Annotated, Optional
+
+import torch
+import typer
+from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.table import Table
+
+from .bilateral import STRATEGIES
+from .pipeline import SSGIDenoiser
+from .scenes import BUILTIN_SCENES, DEFAULT_SCENE, Scene, SceneError, SceneSimulator, builtin_scene, load_scene
+from .scenes.frames_npz import FramesError, read_frames, write_frames
+from .scenes.metrics import SequenceMetrics, exposure_for
+from .scenes.preview import depth_panel, mask_panel, normal_panel, radiance_panel, save_grid
+
+__all__ = ["app", "main"]
+
+EXIT_USER_ERROR = 2
+
+app = typer.Typer(
+    name="torch-ssgi",
+    help="Denoise screen-space GI: edge-aware bilateral blur + temporal accumulation, on simulated scenes "
+    "with known ground truth (demo) or on your own G-buffer frames (denoise).",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+    context_settings={"help_option_names": ["-h", "--help"]},
+)
+
+stdout = Console()
+stderr = Console(stderr=True)
+
+
+class UsageError(ValueError):
+    """A bad option value, reported as one line."""
+
+
+@contextmanager
+def _user_errors() -> Iterator[None]:
+    """Turns the errors a user can cause into one line on stderr and exit status 2."""
+    try:
+        yield
+    except (SceneError, FramesError, UsageError) as err:
+        _fail(str(err))
+    except OSError as err:  # e.g. an output folder that cannot be created
+        _fail(f"{getattr(err, 'filename', None) or ''}: {err.strerror or err}".lstrip(": "))
+
+
+def _fail(message: str) -> None:
+    # One physical line: a rich Console would wrap long messages, so write plainly.
+    sys.stderr.write(f"torch-ssgi: error: {' '.join(message.split())}\n")
+    raise typer.Exit(EXIT_USER_ERROR)
+
+
+def _device(name: str) -> torch.device:
+    try:
+        device = torch.device(name)
+    except (RuntimeError, ValueError):
+        raise UsageError(f"--device: expected a torch device such as cpu or cuda, got {name!r}") from None
+    if device.type == "cuda" and not torch.cuda.is_available():
+        raise UsageError("--device: CUDA was asked for but is not available; use --device cpu")
+    return device
+
+
+def _strategy(name: str) -> str:
+    if name not in STRATEGIES:
+        raise UsageError(f"--strategy: expected one of {', '.join(STRATEGIES)}, got {name!r}")
+    return name
+
+
+def _size(text: str | None) -> tuple[int, int] | None:
+    if text is None:
+        return None
+    match = re.fullmatch(r"\s*(\d+)\s*[xX]\s*(\d+)\s*", text)
+    if not match:
+        raise UsageError(f"--size: expected WIDTHxHEIGHT such as 256x192, got {text!r}")
+    return int(match.group(1)), int(match.group(2))
+
+
+def _scene(spec: str, frames: int | None, size: str | None) -> Scene:
+    scene = load_scene(spec)
+    changes: dict = {}
+    if frames is not None:
+        changes["frames"] = frames
+    wh = _size(size)
+    if wh is not None:
+        changes["width"], changes["height"] = wh
+    if changes:
+        try:
+            scene = dataclasses.replace(scene, **changes)
+        except SceneError as err:
+            option = "--frames" if str(err).startswith("frames") else "--size"
+            raise UsageError(f"{option}: {err}") from None
+    return scene
+
+
+def _progress() -> Progress:
+    return Progress(
+        TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+        console=stderr, transient=False,
+    )
+
+
+def _fmt(value: float | None, digits: int = 2, unit: str = "") -> str:
+    if value is None:
+        return "-"
+    if math.isinf(value):
+        return "inf" + unit
+    return f"{value:.{digits}f}{unit}"
+
+
+def _json_safe(obj):
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return "inf" if obj > 0 else ("-inf" if obj < 0 else "nan")
+    if isinstance(obj, dict):
+        return {k: _json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_json_safe(v) for v in obj]
+    return obj
+
+
+def _mean_ms(samples: dict[str, list[float]]) -> dict[str, float]:
+    """Mean per pass; the first frame (warm-up: allocation, lazy init) is left out when there are more."""
+    return {k: sum(v[1:] if len(v) > 1 else v) / len(v[1:] if len(v) > 1 else v) for k, v in samples.items() if v}
+
+
+def _metrics_tables(scene: Scene, summary: dict, pass_ms: dict[str, float], sim_ms: dict[str, float],
+                    passes: tuple[str, ...]) -> list[Table]:
+    quality = Table(title=f"{scene.name}: {summary['frames']} frames, {scene.width}x{scene.height}, "
+                          f"passes: {', '.join(passes) or 'none (identity)'}")
+    quality.add_column("metric")
+    quality.add_column("noisy", justify="right")
+    quality.add_column("denoised", justify="right")
+    noisy, den = summary["noisy"], summary["denoised"]
+    quality.add_row("PSNR (dB, mean)", _fmt(noisy["psnr"]), _fmt(den["psnr"]))
+    quality.add_row("PSNR (dB, last frame)", _fmt(noisy["psnr_last"]), _fmt(den["psnr_last"]))
+    quality.add_row("SSIM (mean)", _fmt(noisy["ssim"], 4), _fmt(den["ssim"], 4))
+    quality.add_row("temporal flicker (mean |d/dt| vs truth)", _fmt(noisy["flicker"], 4), _fmt(den["flicker"], 4))
+
+    cost = Table(title="cost (ms per frame)", caption="mean over frames; denoiser passes leave out the warm-up frame")
+    cost.add_column("stage")
+    cost.add_column("ms", justify="right")
+    for name, ms in pass_ms.items():
+        cost.add_row(f"denoise: {name}", _fmt(ms, 3))
+    if not pass_ms:
+        cost.add_row("denoise: (no pass)", "0")
+    for name, ms in sim_ms.items():
+        cost.add_row(f"simulate: {name}", _fmt(ms, 3))
+    return [quality, cost]
+
+
+def _render_text(tables: list[Table]) -> str:
+    console = Console(record=True, width=100, file=io.StringIO())
+    for t in tables:
+        console.print(t)
+    return console.export_text()
+
+
+SceneOption = Annotated[str, typer.Option("--scene", "-s", help=(
+    f"A built-in scene ({', '.join(BUILTIN_SCENES)}) or a .toml/.json scene file."))]
+FramesOption = Annotated[Optional[int], typer.Option("--frames", "-n", help="Frames to simulate "
+                                                     "(default: the scene's own).", show_default=False)]
+SizeOption = Annotated[Optional[str], typer.Option("--size", help="Override the image size, WIDTHxHEIGHT "
+                                                   "(e.g. 640x480).", show_default=False)]
+DeviceOption = Annotated[str, typer.Option("--device", help="torch device: cpu, cuda, cuda:1, ...")]
+StrategyOption = Annotated[str, typer.Option("--strategy", help=f"Blur strategy: {', '.join(STRATEGIES)}.")]
+
+
+@app.command()
+def demo(
+    scene: SceneOption = DEFAULT_SCENE,
+    frames: FramesOption = None,
+    out: Annotated[Path, typer.Option("--out", "-o", help="Folder for grid.png, metrics.json, metrics.txt.")]
+    = Path("demo_out"),
+    size: SizeOption = None,
+    device: DeviceOption = "cpu",
+    strategy: StrategyOption = "fused",
+) -> None:
+    """Simulate a scene, denoise it with only the passes it needs, write a PNG grid and a metrics table.
+
+    The grid (OUT/grid.png) shows the last frame: noisy / denoised / ground truth / depth / normals (and the
+    disocclusion mask when the camera moves). Metrics (PSNR, SSIM via kornia.metrics, temporal flicker, ms
+    per pass and per simulated effect) go to the terminal, OUT/metrics.txt and OUT/metrics.json.
+    """
+    with _user_errors():
+        dev, strat = _device(device), _strategy(strategy)
+        the_scene = _scene(scene, frames, size)
+        simulator = SceneSimulator(the_scene, device=dev)
+        denoiser = SSGIDenoiser.for_scene(the_scene, strategy=strat, time_passes=True)
+        metrics = SequenceMetrics(("noisy", "denoised"))
+        pass_samples: dict[str, list[float]] = {name: [] for name in denoiser.passes}
+        last = None
+        start = time.perf_counter()
+        with _progress() as progress:
+            task = progress.add_task(f"{the_scene.name}", total=the_scene.frames)
+            with torch.inference_mode():
+                for frame in simulator:
+                    denoised = denoiser(frame.noisy, frame.depth, frame.normal)
+                    for name, ms in denoiser.timings.items():
+                        pass_samples[name].append(ms)
+                    metrics.add(frame.clean, {"noisy": frame.noisy, "denoised": denoised}, frame.geometry)
+                    last = (frame, denoised)
+                    progress.advance(task)
+        elapsed = time.perf_counter() - start
+        frame, denoised = last
+        summary = metrics.summary()
+        pass_ms = _mean_ms(pass_samples)
+        sim_ms = {k: v / the_scene.frames for k, v in simulator.timings_ms.items()}
+
+        panels = [
+            ("noisy", radiance_panel(frame.noisy, summary["exposure"])),
+            ("denoised", radiance_panel(denoised, summary["exposure"])),
+            ("ground truth", radiance_panel(frame.clean, summary["exposure"])),
+            ("depth", depth_panel(frame.depth)),
+            ("normals", normal_panel(frame.normal)),
+        ]
+        if frame.valid is not None:
+            panels.append(("valid (not disoccluded)", mask_panel(frame.valid)))
+        out.mkdir(parents=True, exist_ok=True)
+        grid_path = save_grid(panels, out / "grid.png")
+        tables = _metrics_tables(the_scene, summary, pass_ms, sim_ms, denoiser.passes)
+        for table in tables:
+            stdout.print(table)
+        (out / "metrics.txt").write_text(_render_text(tables), encoding="utf-8")
+        report = {
+            "scene": the_scene.name, "width": the_scene.width, "height": the_scene.height,
+            "frames": the_scene.frames, "effects": list(the_scene.effects.names),
+            "passes": list(denoiser.passes), "device": str(dev), "strategy": strat,
+            "metrics": summary, "ms_per_pass": pass_ms, "ms_per_simulated_stage": sim_ms,
+            "wall_seconds": elapsed,
+        }
+        (out / "metrics.json").write_text(json.dumps(_json_safe(report), indent=2) + "\n", encoding="utf-8")
+        stdout.print(f"wrote {grid_path}, {out / 'metrics.txt'}, {out / 'metrics.json'} ({elapsed:.1f} s)")
+
+
+@app.command()
+def denoise(
+    input: Annotated[Path, typer.Argument(help="A .npz file: radiance, depth, normal, optional motion "
+                                          "(one frame (C, H, W) or a sequence (T, C, H, W), channels first).",
+                                          show_default=False)],
+    out: Annotated[Path, typer.Option("--out", "-o", help="Folder for denoised.npz and preview.png.",
+                                      show_default=False)],
+    blur: Annotated[bool, typer.Option("--blur/--no-blur", help="Run the bilateral blur.")] = True,
+    temporal: Annotated[Optional[bool], typer.Option(
+        "--temporal/--no-temporal",
+        help="Run temporal accumulation. Default: on, except when the file has non-zero motion vectors "
+        "(accumulating without reprojection smears under motion).", show_default=False)] = None,
+    kernel_size: Annotated[int, typer.Option(help="Odd blur window size.")] = 5,
+    sigma_spatial: Annotated[float, typer.Option(help="Spatial sigma in pixels.")] = 2.0,
+    sigma_depth: Annotated[float, typer.Option(help="Depth sigma (scene units).")] = 0.1,
+    sigma_normal: Annotated[float, typer.Option(help="Normal exponent.")] = 16.0,
+    blend_factor: Annotated[float, typer.Option(help="Weight of the current frame in temporal blending.")]
+    = 0.1,
+    device: DeviceOption = "cpu",
+    strategy: StrategyOption = "fused",
+) -> None:
+    """Denoise your own frames from a .npz file; writes OUT/denoised.npz (key 'denoised', same layout as
+    'radiance', float32) and OUT/preview.png (last frame: input / denoised / depth / normals).
+
+    Layout: radiance (C,H,W) or (T,C,H,W); depth (H,W), (1,H,W), (T,H,W) or (T,1,H,W); normal (3,H,W) or
+    (T,3,H,W); motion (2,H,W) or (T,2,H,W), optional. Frames are denoised in order, as a sequence.
+    """
+    with _user_errors():
+        dev, strat = _device(device), _strategy(strategy)
+        frames = read_frames(input)
+        use_temporal = temporal
+        if use_temporal is None:
+            use_temporal = not frames.has_motion
+            if frames.has_motion and frames.frames > 1:
+                stderr.print("note: motion vectors found: temporal accumulation is off (no reprojection yet; "
+                             "it would smear). Pass --temporal to force it.", highlight=False)
+        try:
+            denoiser = SSGIDenoiser(kernel_size, sigma_spatial, sigma_depth, sigma_normal, blend_factor,
+                                    strategy=strat, enable_blur=blur, enable_temporal=use_temporal,
+                                    time_passes=True)
+        except (ValueError, TypeError) as err:
+            raise UsageError(f"--{str(err).split(':')[0].replace('_', '-')}: "
+                             f"{str(err).split(':', 1)[-1].strip()}") from None
+        outputs = []
+        samples: dict[str, list[float]] = {name: [] for name in denoiser.passes}
+        with _progress() as progress, torch.inference_mode():
+            task = progress.add_task(f"denoise {input.name}", total=frames.frames)
+            for t in range(frames.frames):
+                x, d, n = (a[t : t + 1].to(dev) for a in (frames.radiance, frames.depth, frames.normal))
+                outputs.append(denoiser(x, d, n).cpu())
+                for name, ms in denoiser.timings.items():
+                    samples[name].append(ms)
+                progress.advance(task)
+        result = torch.cat(outputs)
+        out.mkdir(parents=True, exist_ok=True)
+        npz = write_frames(out / "denoised.npz", denoised=result if frames.sequence else result[0])
+        last = frames.frames - 1
+        exposure = exposure_for(frames.radiance[last : last + 1])
+        rgb = (lambda x: x[:, :3] if x.shape[1] >= 3 else x[:, :1].expand(-1, 3, -1, -1))
+        panels = [
+            ("input", radiance_panel(rgb(frames.radiance[last : last + 1]), exposure)),
+            ("denoised", radiance_panel(rgb(result[last : last + 1]), exposure)),
+            ("depth", depth_panel(frames.depth[last : last + 1])),
+            ("normals", normal_panel(frames.normal[last : last + 1])),
+        ]
+        preview = save_grid(panels, out / "preview.png")
+        ms = _mean_ms(samples)
+        timing = ", ".join(f"{k} {v:.2f} ms" for k, v in ms.items()) or "no pass (identity)"
+        stdout.print(f"denoised {frames.frames} frame(s) {tuple(frames.radiance.shape[1:])}: {timing} per frame; "
+                     f"wrote {npz}, {preview}", highlight=False)
+
+
+@app.command()
+def simulate(
+    out: Annotated[Path, typer.Option("--out", "-o", help="The .npz file to write.", show_default=False)],
+    scene: SceneOption = DEFAULT_SCENE,
+    frames: FramesOption = None,
+    size: SizeOption = None,
+) -> None:
+    """Simulate a scene and write its frames in the layout `torch-ssgi denoise` reads (always with a leading
+    frame axis): radiance (the noisy signal), depth, normal, motion (if the camera moves), plus clean,
+    albedo and valid (if the camera moves)."""
+    with _user_errors():
+        the_scene = _scene(scene, frames, size)
+        keys: dict[str, list[torch.Tensor]] = {}
+        with _progress() as progress:
+            task = progress.add_task(f"simulate {the_scene.name}", total=the_scene.frames)
+            for frame in SceneSimulator(the_scene):
+                parts = {"radiance": frame.noisy, "depth": frame.depth, "normal": frame.normal,
+                         "clean": frame.clean, "albedo": frame.albedo}
+                if frame.motion is not None:
+                    parts["motion"], parts["valid"] = frame.motion, frame.valid
+                for key, value in parts.items():
+                    keys.setdefault(key, []).append(value)
+                progress.advance(task)
+        path = out if out.suffix == ".npz" else out.with_suffix(".npz")
+        write_frames(path, **{k: torch.cat(v) for k, v in keys.items()})
+        stdout.print(f"wrote {path}: {the_scene.frames} frames {the_scene.width}x{the_scene.height}, "
+                     f"keys {', '.join(keys)}", highlight=False)
+
+
+@app.command("scenes")
+def list_scenes() -> None:
+    """List the built-in scenes and the effects each simulates."""
+    with _user_errors():
+        table = Table(title="built-in scenes (use with --scene NAME)")
+        for column in ("name", "size", "frames", "effects", "description"):
+            table.add_column(column)
+        for name in BUILTIN_SCENES:
+            s = builtin_scene(name)
+            table.add_row(name + (" (default)" if name == DEFAULT_SCENE else ""), f"{s.width}x{s.height}",
+                          str(s.frames), ", ".join(s.effects.names) or "none", s.description)
+        stdout.print(table)
+
+
+def main() -> None:  # pragma: no cover - console entry point alias
+    app()
+
+
+if __name__ == "__main__":  # pragma: no cover
+    app()
