@@ -22,15 +22,22 @@
 struct BlurParams {
     size: vec2<u32>,        // offset  0: image width, height (the bounds test and the clamp box)
     radius: u32,            // offset  8: kernel_size / 2
-    normal_power: u32,      // offset 12: sigma_normal as an integer exponent (1..1024) or NO_INT_POWER
+    _pad0: u32,             // offset 12: keeps sigma_spatial at 16 (unused)
     sigma_spatial: f32,     // offset 16
     inv_sigma_depth: f32,   // offset 20: 1 / sigma_depth, rounded to float32 once on the host as torch does
     sigma_normal: f32,      // offset 24
-    _pad: u32,              // offset 28: pads the struct to 32 bytes (two 16-byte rows)
+    _pad1: u32,             // offset 28: pads the struct to 32 bytes (two 16-byte rows)
 }
 
-// normal_power when sigma_normal is not an integer in [1, 1024]: the term goes through pow().
-const NO_INT_POWER: u32 = 0xffffffffu;
+// How the normal term max(c, 0)^sigma_normal is evaluated, fixed when the pipeline is created (a
+// pipeline-overridable constant; the host compiles one pipeline per mode and caches it):
+//   0                : sigma_normal == 0, the term is exactly 1 (normals ignored);
+//   1 ..= 1024       : sigma_normal is this integer: repeated squaring, resolved at pipeline creation
+//                      into the same multiplies as torch_ssgi.bilateral._int_power (a runtime loop over
+//                      the exponent's bits cost ~40% of the pass on lavapipe);
+//   NORMAL_POW_FLOAT : any other sigma_normal: pow() with params.sigma_normal.
+override NORMAL_POWER: u32 = 16u;
+const NORMAL_POW_FLOAT: u32 = 0xffffffffu;
 // |n| is clamped below at 1e-6 (torch_ssgi.bilateral.NORMAL_EPS), i.e. |n|^2 at 1e-12.
 const NORMAL_EPS_SQ: f32 = 1e-12;
 
@@ -40,51 +47,65 @@ const NORMAL_EPS_SQ: f32 = 1e-12;
 @group(0) @binding(3) var output_tex: texture_storage_2d<rgba16float, write>;
 @group(0) @binding(4) var<uniform> params: BlurParams;
 
-struct Guide {
-    depth: f32,        // depth / sigma_depth, 0 where the depth is not finite
-    normal: vec3<f32>, // normalised normal, 0 where any component is not finite
-    geometry: bool,    // finite depth and finite normal
+// A prepared sample: what the torch core's _prepare makes of one pixel.
+struct Sample {
+    radiance: vec4<f32>, // the radiance, 0 where any channel is not finite (the fallback value x0)
+    guide: vec4<f32>,    // (depth / sigma_depth, normalised normal); 0 where depth / normal is not finite
+    geometry: bool,      // finite depth and finite normal
+    gate: f32,           // 1 when the sample gives weight (geometry and finite radiance), else 0
 }
 
-fn load_guide(p: vec2<i32>) -> Guide {
+fn load_sample(p: vec2<i32>) -> Sample {
+    let x = textureLoad(input_tex, p, 0);
     let d_raw = textureLoad(depth_tex, p, 0).x;
     let n_raw = textureLoad(normal_tex, p, 0).xyz;
+    let x_ok = all_finite4(x);
     let d_ok = is_finite(d_raw);
     let n_ok = all_finite3(n_raw);
     let n = select(vec3<f32>(0.0), n_raw, n_ok);
-    var g: Guide;
-    g.depth = select(0.0, d_raw, d_ok) * params.inv_sigma_depth;
-    g.normal = n * inverseSqrt(max(dot(n, n), NORMAL_EPS_SQ));
-    g.geometry = d_ok && n_ok;
-    return g;
+    var s: Sample;
+    s.radiance = select(vec4<f32>(0.0), x, x_ok);
+    s.guide = vec4<f32>(
+        select(0.0, d_raw, d_ok) * params.inv_sigma_depth,
+        n * inverseSqrt(max(dot(n, n), NORMAL_EPS_SQ)),
+    );
+    s.geometry = d_ok && n_ok;
+    s.gate = select(0.0, 1.0, s.geometry && x_ok);
+    return s;
 }
 
-// max(c, 0)^sigma_normal with the torch core's special cases and its evaluation order.
+// max(c, 0)^sigma_normal with the torch core's special cases (see NORMAL_POWER). No branch depends on
+// the pixel: WGSL pow(0, y) is undefined, so c <= 0 is selected to 0 rather than passed to pow().
 fn normal_term(c: f32) -> f32 {
-    if (params.sigma_normal == 0.0) {
+    if (NORMAL_POWER == 0u) {
         return 1.0;
     }
-    if (c <= 0.0) {
-        return 0.0;
+    if (NORMAL_POWER == NORMAL_POW_FLOAT) {
+        return select(0.0, pow(max(c, F32_MIN_NORMAL), params.sigma_normal), c > 0.0);
     }
-    if (params.normal_power == NO_INT_POWER) {
-        return pow(c, params.sigma_normal);
-    }
-    // Repeated squaring, the same multiplies in the same order as torch_ssgi.bilateral._int_power.
-    var e = params.normal_power;
-    var base = c;
+    // Repeated squaring over the bits of NORMAL_POWER, written out: every condition is a constant, so
+    // only the multiplies the exponent needs are compiled (the shader compiler did not unroll a loop).
+    // 0^e = 0 for e >= 1, so max(c, 0) needs no special case here.
+    var base = max(c, 0.0);
     var result = 1.0;
-    loop {
-        if ((e & 1u) != 0u) {
-            result = result * base;
-        }
-        e = e >> 1u;
-        if (e == 0u) {
-            break;
-        }
-        base = base * base;
-    }
+    if ((NORMAL_POWER & 1u) != 0u) { result = result * base; }
+    if (NORMAL_POWER >= 2u) { base = base * base; if ((NORMAL_POWER & 2u) != 0u) { result = result * base; } }
+    if (NORMAL_POWER >= 4u) { base = base * base; if ((NORMAL_POWER & 4u) != 0u) { result = result * base; } }
+    if (NORMAL_POWER >= 8u) { base = base * base; if ((NORMAL_POWER & 8u) != 0u) { result = result * base; } }
+    if (NORMAL_POWER >= 16u) { base = base * base; if ((NORMAL_POWER & 16u) != 0u) { result = result * base; } }
+    if (NORMAL_POWER >= 32u) { base = base * base; if ((NORMAL_POWER & 32u) != 0u) { result = result * base; } }
+    if (NORMAL_POWER >= 64u) { base = base * base; if ((NORMAL_POWER & 64u) != 0u) { result = result * base; } }
+    if (NORMAL_POWER >= 128u) { base = base * base; if ((NORMAL_POWER & 128u) != 0u) { result = result * base; } }
+    if (NORMAL_POWER >= 256u) { base = base * base; if ((NORMAL_POWER & 256u) != 0u) { result = result * base; } }
+    if (NORMAL_POWER >= 512u) { base = base * base; if ((NORMAL_POWER & 512u) != 0u) { result = result * base; } }
+    if (NORMAL_POWER >= 1024u) { base = base * base; if ((NORMAL_POWER & 1024u) != 0u) { result = result * base; } }
     return result;
+}
+
+// w(p, q) of two prepared guides at squared pixel distance r2. The spatial and depth factors share one
+// exp: exp(-a) * exp(-b) = exp(-(a + b)), equal to the torch product within float32 rounding.
+fn pair_weight(centre: vec4<f32>, q: vec4<f32>, r2: f32, inv_two_s2: f32) -> f32 {
+    return exp(-(r2 * inv_two_s2) - abs(q.x - centre.x)) * normal_term(dot(centre.yzw, q.yzw));
 }
 
 @compute @workgroup_size(16, 16)
@@ -94,10 +115,8 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
         return;
     }
     let p = vec2<i32>(gid.xy);
-    let x_p = textureLoad(input_tex, p, 0);
-    // The fallback value: the centre radiance, 0 where any channel is not finite.
-    var result = select(vec4<f32>(0.0), x_p, all_finite4(x_p));
-    let centre = load_guide(p);
+    let centre = load_sample(p);
+    var result = centre.radiance; // the fallback: the centre value, 0 where it is not finite
     if (centre.geometry) {
         let r = i32(params.radius);
         let inv_two_s2 = 1.0 / (2.0 * params.sigma_spatial * params.sigma_spatial);
@@ -105,18 +124,14 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
         var den = 0.0;
         for (var dy = -r; dy <= r; dy = dy + 1) {
             for (var dx = -r; dx <= r; dx = dx + 1) {
-                let q = clamp_coord(p + vec2<i32>(dx, dy), size);
-                let x_q = textureLoad(input_tex, q, 0);
-                let g = load_guide(q);
-                if (!(g.geometry && all_finite4(x_q))) {
-                    continue;
-                }
-                let spatial = exp(-f32(dx * dx + dy * dy) * inv_two_s2);
-                let w = spatial * exp(-abs(g.depth - centre.depth)) * normal_term(dot(centre.normal, g.normal));
-                num = num + x_q * w;
+                let s = load_sample(clamp_coord(p + vec2<i32>(dx, dy), size));
+                // A gated-out sample has finite, sanitised values, so w * 0 adds exactly 0 (no branch).
+                let w = pair_weight(centre.guide, s.guide, f32(dx * dx + dy * dy), inv_two_s2) * s.gate;
+                num = num + s.radiance * w;
                 den = den + w;
             }
         }
+        // Fallback to the centre value when the weight sum underflowed or no sample gave weight.
         if (den >= F32_MIN_NORMAL) {
             result = num / den;
         }

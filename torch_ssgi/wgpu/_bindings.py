@@ -58,7 +58,7 @@ class Binding:
             entry["buffer"] = {"type": wgpu.BufferBindingType.uniform}
         elif self.wgsl_type == "texture_2d<f32>":
             # r32float / rgba32float are not filterable without a feature: an explicit layout must say
-            # "unfilterable-float" (filterable formats such as rgba16float bind to it too). We only textureLoad.
+            # "unfilterable-float" (filterable formats such as rgba16float bind to it too).
             entry["texture"] = {
                 "sample_type": wgpu.TextureSampleType.unfilterable_float,
                 "view_dimension": wgpu.TextureViewDimension.d2,
@@ -122,11 +122,11 @@ BLUR_PARAMS = ParamsLayout(
     (
         ("size", "vec2<u32>"),
         ("radius", "u32"),
-        ("normal_power", "u32"),
+        ("_pad0", "u32"),
         ("sigma_spatial", "f32"),
         ("inv_sigma_depth", "f32"),
         ("sigma_normal", "f32"),
-        ("_pad", "u32"),
+        ("_pad1", "u32"),
     ),
 )
 

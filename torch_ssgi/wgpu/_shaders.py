@@ -56,23 +56,50 @@ class Pipeline:
     bindings: tuple[Binding, ...]
 
 
-# Keyed by (id(device), name); the device is kept in the value so that its id cannot be reused.
-_pipelines: dict[tuple[int, str], tuple[wgpu.GPUDevice, Pipeline]] = {}
+# Keyed by (id(device), name[, constants]); the device is kept in the value so that its id cannot be reused.
+_layouts: dict[tuple[int, str], tuple[wgpu.GPUDevice, wgpu.GPUBindGroupLayout]] = {}
+_pipelines: dict[tuple, tuple[wgpu.GPUDevice, Pipeline]] = {}
 
 
-def get_pipeline(device: wgpu.GPUDevice, name: str, bindings: tuple[Binding, ...]) -> Pipeline:
-    """The pipeline of pass ``name`` on ``device``, compiled once per device and reused."""
-    key = (id(device), name)
-    hit = _pipelines.get(key)
-    if hit is not None and hit[0] is device:
-        return hit[1]
-    module = device.create_shader_module(label=name, code=load_source(name))
-    layout = device.create_bind_group_layout(label=name, entries=layout_entries(bindings))
-    pipeline = device.create_compute_pipeline(
-        label=name,
-        layout=device.create_pipeline_layout(label=name, bind_group_layouts=[layout]),
-        compute={"module": module, "entry_point": ENTRY_POINT},
+def _cached(cache: dict, key: tuple, device: wgpu.GPUDevice, make):
+    hit = cache.get(key)
+    if hit is None or hit[0] is not device:
+        hit = (device, make())
+        cache[key] = hit
+    return hit[1]
+
+
+def get_pipeline(
+    device: wgpu.GPUDevice, name: str, bindings: tuple[Binding, ...], constants: dict[str, int] | None = None
+) -> Pipeline:
+    """The pipeline of pass ``name`` on ``device``, compiled once per device and per set of constants.
+
+    Args:
+        device: the wgpu device.
+        name: the pass (a key of ``PASSES``).
+        bindings: its binding table; the bind group layout is built from it, once per device, and shared
+            by every variant of the pass, so one bind group fits them all.
+        constants: values of the shader's pipeline-overridable constants (``override`` declarations).
+    """
+    constants = dict(constants or {})
+    layout = _cached(
+        _layouts, (id(device), name), device,
+        lambda: device.create_bind_group_layout(label=name, entries=layout_entries(bindings)),
     )
-    result = Pipeline(pipeline, layout, bindings)
-    _pipelines[key] = (device, result)
-    return result
+
+    def make() -> Pipeline:
+        module = _cached(
+            _pipelines, (id(device), name, "module"), device,
+            lambda: device.create_shader_module(label=name, code=load_source(name)),
+        )
+        stage = {"module": module, "entry_point": ENTRY_POINT}
+        if constants:
+            stage["constants"] = constants
+        pipeline = device.create_compute_pipeline(
+            label=name,
+            layout=device.create_pipeline_layout(label=name, bind_group_layouts=[layout]),
+            compute=stage,
+        )
+        return Pipeline(pipeline, layout, bindings)
+
+    return _cached(_pipelines, (id(device), name, tuple(sorted(constants.items()))), device, make)

@@ -15,11 +15,21 @@ from ._bindings import BILATERAL_BINDINGS, BLUR_PARAMS
 from ._dispatch import UniformCache, bind, check_size, check_view, workgroups
 from ._shaders import get_pipeline
 
-__all__ = ["BilateralBlur", "MAX_INT_POWER"]
+__all__ = ["BilateralBlur", "MAX_INT_POWER", "NORMAL_POW_FLOAT", "normal_power"]
 
 #: sigma_normal values that are integers in [1, MAX_INT_POWER] use repeated squaring, as the torch core.
 MAX_INT_POWER = 1024
-_NO_INT_POWER = 0xFFFFFFFF
+#: ``NORMAL_POWER`` of a sigma_normal that goes through ``pow()`` (see bilateral_blur.wgsl).
+NORMAL_POW_FLOAT = 0xFFFFFFFF
+
+
+def normal_power(sigma_normal: float) -> int:
+    """The shader's ``NORMAL_POWER`` constant for ``sigma_normal``: 0, the integer exponent, or pow()."""
+    if sigma_normal == 0.0:
+        return 0
+    if sigma_normal >= 1.0 and sigma_normal.is_integer() and sigma_normal <= MAX_INT_POWER:
+        return int(sigma_normal)
+    return NORMAL_POW_FLOAT
 
 
 class BilateralBlur:
@@ -61,11 +71,18 @@ class BilateralBlur:
         self.sigma_depth = sigma_depth
         self.sigma_normal = sigma_normal
         self._params_bytes(1, 1)  # validates the parameters now
-        self._pipeline = get_pipeline(device, "bilateral_blur", BILATERAL_BINDINGS)
+        self._pipeline  # compiles the pipeline for the current sigma_normal now
         self._uniforms = UniformCache(device, "bilateral_blur params")
 
     @property
+    def _pipeline(self):
+        """The pipeline variant for the current ``sigma_normal`` (compiled once, then cached)."""
+        sn = check_non_negative("sigma_normal", self.sigma_normal)
+        return get_pipeline(self.device, "bilateral_blur", BILATERAL_BINDINGS, {"NORMAL_POWER": normal_power(sn)})
+
+    @property
     def bind_group_layout(self) -> wgpu.GPUBindGroupLayout:
+        """The bind group layout (the same object for every pipeline variant)."""
         return self._pipeline.bind_group_layout
 
     @property
@@ -77,11 +94,9 @@ class BilateralBlur:
         ss = check_positive("sigma_spatial", self.sigma_spatial)
         sd = check_positive("sigma_depth", self.sigma_depth)
         sn = check_non_negative("sigma_normal", self.sigma_normal)
-        integral = sn >= 1.0 and sn.is_integer() and sn <= MAX_INT_POWER
         return BLUR_PARAMS.pack(
             size=(width, height),
             radius=k // 2,
-            normal_power=int(sn) if integral else _NO_INT_POWER,
             sigma_spatial=ss,
             # float32(1 / sigma_depth), the factor the torch core multiplies depth by.
             inv_sigma_depth=np.float32(1.0 / sd),
@@ -117,15 +132,16 @@ class BilateralBlur:
         ):
             check_view(name, view, width, height)
         params = self._uniforms.get(self._params_bytes(width, height))
+        pipeline = self._pipeline
         group = bind(
             self.device,
-            self._pipeline,
+            pipeline,
             {"input_tex": ssgi_view, "depth_tex": depth_view, "normal_tex": normal_view,
              "output_tex": output_view, "params": params},
         )
         kwargs = {"timestamp_writes": timestamp_writes} if timestamp_writes else {}
         compute = encoder.begin_compute_pass(label="bilateral_blur", **kwargs)
-        compute.set_pipeline(self._pipeline.pipeline)
+        compute.set_pipeline(pipeline.pipeline)
         compute.set_bind_group(0, group)
         compute.dispatch_workgroups(*workgroups(width, height))
         compute.end()
