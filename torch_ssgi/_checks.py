@@ -37,9 +37,15 @@ def check_image(name: str, x: object, channels: int | None = None) -> torch.Tens
 
 
 def check_same_layout(
-    name: str, x: torch.Tensor, ref_name: str, ref: torch.Tensor, channels: int | None = None
+    name: str,
+    x: torch.Tensor,
+    ref_name: str,
+    ref: torch.Tensor,
+    channels: int | None = None,
+    *,
+    same_dtype: bool = True,
 ) -> None:
-    """Checks that ``x`` matches ``ref`` in batch and spatial size, dtype and device."""
+    """Checks that ``x`` matches ``ref`` in batch and spatial size, device and (unless told not to) dtype."""
     want = (ref.shape[0], channels if channels is not None else x.shape[1], ref.shape[2], ref.shape[3])
     if tuple(x.shape) != want:
         raise ValueError(
@@ -47,7 +53,7 @@ def check_same_layout(
         )
     if x.device != ref.device:
         raise ValueError(f"{name}: expected device {ref.device} to match {ref_name}, got {x.device}")
-    if x.dtype != ref.dtype:
+    if same_dtype and x.dtype != ref.dtype:
         raise TypeError(f"{name}: expected dtype {ref.dtype} to match {ref_name}, got {x.dtype}")
 
 

@@ -30,7 +30,15 @@ from __future__ import annotations
 import torch
 from torch import Tensor, nn
 
-from ._checks import check_image, check_same_layout, check_unit_interval
+from ._checks import (
+    check_choice,
+    check_image,
+    check_positive,
+    check_same_layout,
+    check_unit_interval,
+)
+from .clamping import clip_box, clip_history
+from .reprojection import geometry_mask, reproject, unit_normals
 
 __all__ = ["TemporalAccumulation", "temporal_blend"]
 
@@ -84,6 +92,49 @@ def _accumulate(history: Tensor | None, current: Tensor, blend_factor: float) ->
     return output.to(current.dtype), new_history.detach()
 
 
+def _accumulate_moving(
+    slot: Tensor | None,
+    current: Tensor,
+    motion: Tensor,
+    depth: Tensor,
+    normal: Tensor,
+    blend_factor: float,
+    cfg: dict,
+) -> tuple[Tensor, Tensor]:
+    """One frame of the moving mode. ``slot`` is ``(B, C + 5, H, W)``: radiance, length, depth, normal."""
+    acc = history_dtype(current.dtype)
+    B, C, H, W = current.shape
+    cur = current.to(acc)
+    valid = torch.isfinite(cur).all(dim=1, keepdim=True)
+    cur = torch.where(valid, cur, 0.0)
+    unit = unit_normals(normal.to(acc))
+    d = depth.to(acc)
+    if slot is None:
+        history = torch.full_like(cur, torch.nan)
+        length = torch.zeros_like(d)
+    else:
+        history, length, _ = reproject(
+            slot, C, motion, d, unit,
+            depth_threshold=cfg["depth_threshold"], normal_threshold=cfg["normal_threshold"],
+        )
+    has_history = ~torch.isnan(history[:, :1])
+    start = torch.where(has_history, history, cur)
+    if cfg["clamp"]:
+        low, high = clip_box(cur, valid, cfg["clamp_gamma"], cfg["clamp_space"])
+        start = clip_history(start, low, high, cfg["clamp_space"])
+    if cfg["history_length"]:
+        alpha = torch.clamp_min(1.0 / (length + 1.0), blend_factor)
+    else:
+        alpha = torch.full_like(length, blend_factor)
+    blended = torch.lerp(start, cur, alpha)
+    new_radiance = torch.where(valid, blended, history)
+    new_length = torch.where(valid, (length + 1.0).clamp_max(cfg["max_history"]), length)
+    stored_depth = torch.where(geometry_mask(d, unit), d, torch.nan)
+    new_slot = torch.cat([new_radiance, new_length, stored_depth, unit], dim=1).detach()
+    output = torch.nan_to_num(new_radiance, nan=0.0)
+    return output.to(current.dtype), new_slot
+
+
 class TemporalAccumulation(nn.Module):
     """Stateful temporal accumulation with two ping-pong history buffers (the seed's struct).
 
@@ -94,9 +145,26 @@ class TemporalAccumulation(nn.Module):
     :meth:`reset` or by any change of ``current``'s shape, dtype or device. See the module docstring
     for the per-pixel policy (first frame, NaN/Inf, precision).
 
+    Moving mode: when ``motion`` is passed (with the current ``depth`` and ``normal``), the history is
+    reprojected to ``pixel + motion`` with per-tap disocclusion tests (see :mod:`torch_ssgi.reprojection`);
+    the module keeps the previous frame's depth and normals itself, ping-ponged with the radiance. Two
+    options then apply, both on by default: a per-pixel history length ``n`` (capped at ``max_history``)
+    with ``alpha = max(blend_factor, 1 / (n + 1))``, so fresh and disoccluded pixels converge at once; and
+    neighbourhood clamping of the history to ``mean +- clamp_gamma * std`` of the current 3x3
+    neighbourhood (:mod:`torch_ssgi.clamping`). Without ``motion`` the module is exactly the seed's blend.
+    Switching between the two modes restarts the history. A rejected (non-finite) current sample holds the
+    reprojected history and its length.
+
     Args:
         blend_factor: weight of the current frame in [0, 1] (the seed: 0.1). A public attribute; it is
             checked again on every call.
+        history_length: moving mode: use the per-pixel history length.
+        max_history: moving mode: cap of the history length, >= 1.
+        clamp: moving mode: clip the reprojected history to the current neighbourhood.
+        clamp_gamma: half-width of the clip box in standard deviations, > 0 (1.0 as in common TAA).
+        clamp_space: ``"ycocg"`` (3-channel input; others use their own channels) or ``"rgb"``.
+        depth_threshold: moving mode: relative depth difference beyond which a tap is rejected, > 0.
+        normal_threshold: moving mode: minimum cosine between previous and current normals, in [-1, 1].
 
     Shape:
         - current: ``(B, C, H, W)``, any float dtype
@@ -114,9 +182,35 @@ class TemporalAccumulation(nn.Module):
     history_a: Tensor | None
     history_b: Tensor | None
 
-    def __init__(self, blend_factor: float = 0.1) -> None:
+    def __init__(
+        self,
+        blend_factor: float = 0.1,
+        *,
+        history_length: bool = True,
+        max_history: int = 32,
+        clamp: bool = True,
+        clamp_gamma: float = 1.0,
+        clamp_space: str = "ycocg",
+        depth_threshold: float = 0.1,
+        normal_threshold: float = 0.9,
+    ) -> None:
         super().__init__()
         self.blend_factor = check_unit_interval("blend_factor", blend_factor)
+        if isinstance(max_history, bool) or not isinstance(max_history, int) or max_history < 1:
+            raise ValueError(f"max_history: expected an int >= 1, got {max_history!r}")
+        if not -1.0 <= float(normal_threshold) <= 1.0:
+            raise ValueError(f"normal_threshold: expected a number in [-1, 1], got {normal_threshold}")
+        self.moving = {
+            "history_length": bool(history_length),
+            "max_history": max_history,
+            "clamp": bool(clamp),
+            "clamp_gamma": check_positive("clamp_gamma", clamp_gamma),
+            "clamp_space": check_choice("clamp_space", clamp_space, ("ycocg", "rgb")),
+            "depth_threshold": check_positive("depth_threshold", depth_threshold),
+            "normal_threshold": float(normal_threshold),
+        }
+        self._mode: str | None = None
+        self._channels = 0
         self.register_buffer("history_a", None, persistent=False)
         self.register_buffer("history_b", None, persistent=False)
         self._read_b = False  # which buffer holds the history the next frame reads
@@ -124,9 +218,20 @@ class TemporalAccumulation(nn.Module):
         self.frames_accumulated = 0
 
     @property
+    def _read_slot(self) -> Tensor | None:
+        return self.history_b if self._read_b else self.history_a
+
+    @property
     def history(self) -> Tensor | None:
         """The history the next frame reads, ``(B, C, H, W)`` in float32/float64; NaN marks empty pixels."""
-        return self.history_b if self._read_b else self.history_a
+        slot = self._read_slot
+        return slot if slot is None or self._mode == "seed" else slot[:, : self._channels]
+
+    @property
+    def history_length(self) -> Tensor | None:
+        """Moving mode: the per-pixel history length ``(B, 1, H, W)`` the next frame reads, else None."""
+        slot = self._read_slot
+        return None if slot is None or self._mode != "moving" else slot[:, self._channels : self._channels + 1]
 
     def reset(self) -> None:
         """Forgets the history: the next frame is treated as the first."""
@@ -134,6 +239,7 @@ class TemporalAccumulation(nn.Module):
         self.history_b = None
         self._read_b = False
         self._input_dtype = None
+        self._mode = None
         self.frames_accumulated = 0
 
     def swap_history(self) -> None:
@@ -147,21 +253,34 @@ class TemporalAccumulation(nn.Module):
         self._read_b = not self._read_b
         self.frames_accumulated += 1
 
-    def _matches(self, current: Tensor) -> bool:
+    def _matches(self, current: Tensor, mode: str) -> bool:
         h = self.history
         return (
             h is not None
+            and self._mode == mode
             and h.shape == current.shape
             and h.device == current.device
             and self._input_dtype == current.dtype
             and h.dtype == history_dtype(current.dtype)
         )
 
-    def forward(self, current: Tensor, *, advance: bool = True) -> Tensor:
+    def forward(
+        self,
+        current: Tensor,
+        *,
+        motion: Tensor | None = None,
+        depth: Tensor | None = None,
+        normal: Tensor | None = None,
+        advance: bool = True,
+    ) -> Tensor:
         """Blends ``current`` into the history and returns the result.
 
         Args:
             current: this frame's (blurred) SSGI signal ``(B, C, H, W)``.
+            motion: optional backward motion in pixels ``(B, 2, H, W)`` (``prev_pixel = pixel + motion``);
+                turns on the moving mode and needs ``depth`` and ``normal``. Any float dtype.
+            depth: current linear depth ``(B, 1, H, W)``, with ``motion``.
+            normal: current normals ``(B, 3, H, W)``, with ``motion``.
             advance: when False, the result is written but not made the next history until
                 :meth:`swap_history` is called (calling forward again overwrites it).
 
@@ -170,9 +289,24 @@ class TemporalAccumulation(nn.Module):
         """
         check_image("current", current)
         blend = check_unit_interval("blend_factor", self.blend_factor)
-        if not self._matches(current):
+        mode = "seed"
+        if motion is not None or depth is not None or normal is not None:
+            mode = "moving"
+            for name, t, ch in (("motion", motion, 2), ("depth", depth, 1), ("normal", normal, 3)):
+                if t is None:
+                    raise ValueError(f"{name}: required in the moving mode (motion, depth and normal together), got None")
+                check_image(name, t, channels=ch)
+                check_same_layout(name, t, "current", current, channels=ch, same_dtype=False)
+        if not self._matches(current, mode):
             self.reset()
-        output, new_history = _accumulate(self.history, current, blend)
+        if mode == "seed":
+            output, new_history = _accumulate(self._read_slot, current, blend)
+        else:
+            output, new_history = _accumulate_moving(
+                self._read_slot, current, motion, depth, normal, blend, self.moving
+            )
+        self._mode = mode
+        self._channels = current.shape[1]
         if self._read_b:
             self.history_a = new_history
         else:
@@ -183,4 +317,8 @@ class TemporalAccumulation(nn.Module):
         return output
 
     def extra_repr(self) -> str:
-        return f"blend_factor={self.blend_factor}"
+        m = self.moving
+        return (
+            f"blend_factor={self.blend_factor}, history_length={m['history_length']}, "
+            f"max_history={m['max_history']}, clamp={m['clamp']}, clamp_gamma={m['clamp_gamma']}"
+        )

@@ -1,0 +1,109 @@
+"""Reprojection of the temporal history under motion, with per-tap disocclusion tests (SVGF-style).
+
+Motion is backward screen-space motion in pixels: the surface seen at pixel centre ``c = (x + 0.5, y + 0.5)``
+was at ``c + motion`` in the previous frame. The history is fetched there with a bilinear filter whose four
+taps are tested one by one; rejected taps drop out and the accepted weights are renormalised:
+
+* a tap is **off screen** when it lies outside the image (no clamping: an off-screen tap is rejected);
+* a tap is **empty** when its history pixel is empty (after reset, or never had a valid sample);
+* a tap fails **depth** when ``|d_prev - d| > depth_threshold * |d|`` (relative linear depth);
+* a tap fails **normal** when ``dot(n_prev, n) < normal_threshold`` (both normalised);
+* pixels *without geometry* (non-finite depth or normal, or a zero-length normal: sky) accept only taps that
+  also had no geometry, with no depth or normal test;
+* a non-finite motion vector rejects all four taps (it is never propagated).
+
+When the accepted weight is below ``MIN_ACCEPTED_WEIGHT`` the pixel is **disoccluded**: its history restarts
+(length 0, the next output is the current sample). The WGSL twin (``shaders/temporal_accum.wgsl``) follows
+the same rules.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import Tensor
+
+from .bilateral import NORMAL_EPS
+
+__all__ = ["MIN_ACCEPTED_WEIGHT", "unit_normals", "geometry_mask", "reproject"]
+
+#: Below this accepted bilinear weight a pixel counts as disoccluded (SVGF uses the same 0.01).
+MIN_ACCEPTED_WEIGHT = 0.01
+
+
+def unit_normals(normal: Tensor) -> Tensor:
+    """Normals divided by ``max(|n|, 1e-6)``; non-finite normals become zero vectors. ``(B, 3, H, W)``."""
+    n = torch.where(torch.isfinite(normal).all(dim=1, keepdim=True), normal, 0.0)
+    return n * torch.rsqrt((n * n).sum(dim=1, keepdim=True).clamp_min(NORMAL_EPS * NORMAL_EPS))
+
+
+def geometry_mask(depth: Tensor, unit_normal: Tensor) -> Tensor:
+    """``(B, 1, H, W)`` bool: finite depth and a non-zero (normalised) normal."""
+    return torch.isfinite(depth) & ((unit_normal * unit_normal).sum(dim=1, keepdim=True) > 0.25)
+
+
+def reproject(
+    slot: Tensor,
+    channels: int,
+    motion: Tensor,
+    depth: Tensor,
+    unit_normal: Tensor,
+    *,
+    depth_threshold: float,
+    normal_threshold: float,
+) -> tuple[Tensor, Tensor, Tensor]:
+    """Fetches the previous frame's history at ``pixel + motion`` with tested bilinear taps.
+
+    Args:
+        slot: the history slot ``(B, C + 5, H, W)``: radiance ``C`` (NaN = empty), history length,
+            previous depth (NaN = no geometry), previous unit normal (zero = no geometry).
+        channels: ``C``.
+        motion: backward motion in pixels ``(B, 2, H, W)``, x then y.
+        depth: current linear depth ``(B, 1, H, W)``.
+        unit_normal: current normals from :func:`unit_normals` ``(B, 3, H, W)``.
+        depth_threshold: relative depth tolerance, > 0.
+        normal_threshold: minimum cosine between normals, in [-1, 1].
+
+    Returns:
+        ``(history, length, accepted)``: reprojected radiance ``(B, C, H, W)`` (NaN where disoccluded),
+        history length ``(B, 1, H, W)`` (0 where disoccluded), accepted weight ``(B, 1, H, W)``.
+    """
+    B, K, H, W = slot.shape
+    C = channels
+    dev, dt = slot.device, slot.dtype
+    motion = motion.to(dt)
+    finite_motion = torch.isfinite(motion).all(dim=1, keepdim=True)
+    motion = torch.where(finite_motion, motion, 0.0)
+    xs = torch.arange(W, device=dev, dtype=dt).view(1, 1, 1, W)
+    ys = torch.arange(H, device=dev, dtype=dt).view(1, 1, H, 1)
+    # Texel space of the previous frame: centre at +0.5, so the sample point is (x + motion_x).
+    u = xs + motion[:, 0:1]
+    v = ys + motion[:, 1:2]
+    x0, y0 = torch.floor(u), torch.floor(v)
+    fx, fy = u - x0, v - y0
+    geom = geometry_mask(depth, unit_normal)
+    d = depth.to(dt)
+    flat = slot.reshape(B, K, H * W)
+    acc = torch.zeros(B, C + 1, H, W, device=dev, dtype=dt)  # radiance and length, weighted
+    wsum = torch.zeros(B, 1, H, W, device=dev, dtype=dt)
+    for oy in (0, 1):
+        for ox in (0, 1):
+            tx, ty = x0 + ox, y0 + oy
+            w = (fx if ox else 1 - fx) * (fy if oy else 1 - fy)
+            inside = (tx >= 0) & (tx <= W - 1) & (ty >= 0) & (ty <= H - 1) & finite_motion
+            index = (ty.clamp(0, H - 1) * W + tx.clamp(0, W - 1)).long().view(B, 1, H * W)
+            tap = torch.gather(flat, 2, index.expand(B, K, H * W)).view(B, K, H, W)
+            prev_r, prev_len, prev_d, prev_n = tap[:, :C], tap[:, C : C + 1], tap[:, C + 1 : C + 2], tap[:, C + 2 :]
+            filled = ~torch.isnan(prev_r[:, :1])
+            prev_geom = geometry_mask(prev_d, prev_n)
+            depth_ok = (prev_d - d).abs() <= depth_threshold * d.abs()
+            normal_ok = (prev_n * unit_normal).sum(dim=1, keepdim=True) >= normal_threshold
+            same_surface = torch.where(geom, prev_geom & depth_ok & normal_ok, ~prev_geom)
+            ok = inside & filled & same_surface
+            w = torch.where(ok, w, 0.0)
+            acc = acc + w * torch.where(ok, torch.cat([prev_r, prev_len], dim=1), 0.0)
+            wsum = wsum + w
+    kept = wsum >= MIN_ACCEPTED_WEIGHT
+    mean = acc / torch.where(kept, wsum, 1.0)
+    history = torch.where(kept, mean[:, :C], torch.nan)
+    length = torch.where(kept, mean[:, C:], 0.0)
+    return history, length, wsum
