@@ -58,3 +58,32 @@ def wgpu_device():
             pytest.fail(f"CI=true but {WGPU_SKIP_HELP}")
         pytest.skip(WGPU_SKIP_HELP)
     return get_device()
+
+
+def _fp16_ulp(x):
+    """Spacing of float16 at |x| (2^-24 in the subnormal range), as float64."""
+    a = x.abs().double().clamp_min(2.0**-14)
+    return torch.exp2(torch.floor(torch.log2(a)) - 10)
+
+
+@pytest.fixture(scope="session")
+def wgpu_assert_fp16_close():
+    """``check(out, ref, ulps=1)``: ``out`` (wgpu) equals ``ref`` (torch) rounded to float16 within ``ulps``.
+
+    The wgpu passes accumulate in float32 like the torch ops and store float16 with round-to-nearest-even
+    (done in the shader, whatever the driver's conversion does). Two float32 results that differ by far
+    less than half a float16 ulp (float32 rounding and exp/pow/inverseSqrt accuracy: ~1e-6 relative,
+    against float16's 4.9e-4) round to the same float16 value or to neighbours: at most 1 ulp apart.
+    ``ref`` is first clamped to +-65504, as the shaders clamp before every float16 store.
+    """
+
+    def check(out, ref, ulps=1):
+        assert out.shape == ref.shape, (out.shape, ref.shape)
+        assert torch.isfinite(out).all(), "wgpu output has non-finite values"
+        r16 = ref.double().clamp(-65504, 65504).half().double()
+        err = (out.double() - r16).abs() / _fp16_ulp(r16)
+        worst = err.max().item()
+        assert worst <= ulps, f"max error {worst:.2f} float16 ulp > {ulps} (at {divmod(int(err.argmax()), 1)})"
+        return worst
+
+    return check
