@@ -367,7 +367,6 @@ def test_motion_vectors_reproject_the_previous_clean_frame():
         assert float(error.median()) < 0.01
         assert float(error.mean()) < 0.03
         assert float(still.mean()) > 5 * float(error.mean())  # the vectors do the work: zero motion fails
-        depth_in_prev = _warp(prev.depth, cur.motion)
         assert float(cur.motion.abs().max()) > 1.0
 
 
