@@ -69,12 +69,13 @@ def _shaped(key: str, t: Tensor, channels: int, sequence: bool, T: int, H: int, 
             squeezable: bool = False) -> Tensor:
     want = (T, channels, H, W) if sequence else (channels, H, W)
     shown = ("(T, " if sequence else "(") + f"{channels}, H, W)"
+    given = tuple(t.shape)
     if squeezable and t.ndim == len(want) - 1:  # depth without its channel axis
         t = t.unsqueeze(-3)
     if tuple(t.shape) != want:
         alt = f" or {('(T, ' if sequence else '(')}H, W)" if squeezable else ""
         raise FramesError(
-            f"{key}: expected shape {shown}{alt} = {want} to match radiance, got {tuple(t.shape)}"
+            f"{key}: expected shape {shown}{alt} = {want} to match radiance, got {given}"
         )
     return t if sequence else t[None]
 
