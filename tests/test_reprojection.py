@@ -123,7 +123,7 @@ def test_clipped_history_stays_in_the_clip_box():
         assert (inner >= low - 1e-5).all() and (inner <= high + 1e-5).all()
     # In the module: the output lies between the clipped history and the current sample.
     d, n = _flat_gbuffer(2, 12, 15)
-    temporal = TemporalAccumulation(0.1, clamp_space="rgb", history_length=False)
+    temporal = TemporalAccumulation(0.1, clamp_space="rgb", clamp_gamma=1.0, history_length=False)
     zero = torch.zeros(2, 2, 12, 15)
     temporal(history, motion=zero, depth=d, normal=n)
     out = temporal(current, motion=zero, depth=d, normal=n)

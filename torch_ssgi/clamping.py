@@ -6,13 +6,14 @@ sample itself, so a history that agrees with the current pixel is never pulled a
 of a flat region ``mean + std`` can fall short of the pixel's own value). For 3-channel input the box is
 taken in YCoCg, which separates luma from chroma and is exactly invertible (a shift-free linear map), so
 the box hugs the colour distribution tighter than an RGB box; other channel counts use their own
-channels. kornia has no YCoCg conversion, hence the two small functions below.
+channels. kornia has no YCoCg conversion, hence the two small functions below; the 3x3 means are one
+``avg_pool2d`` over replicate-padded sums (3x faster here than three ``kornia.filters.box_blur`` calls).
 """
 
 from __future__ import annotations
 
-import kornia
 import torch
+import torch.nn.functional as F
 from torch import Tensor
 
 __all__ = ["clip_box", "clip_history", "rgb_to_ycocg", "ycocg_to_rgb"]
@@ -54,11 +55,14 @@ def clip_box(current: Tensor, valid: Tensor, gamma: float, space: str = "ycocg")
         ``mean -+ gamma * std`` of the valid 3x3 neighbourhood, widened to contain the pixel's own sample.
     """
     x = _to_space(current, space)
+    C = x.shape[1]
     v = valid.to(x.dtype)
-    box = kornia.filters.box_blur  # replicate borders: clamped coordinates, as in the shaders
-    safe = box(v, 3, border_type="replicate").clamp_min(1e-6)
-    mean = box(x * v, 3, border_type="replicate") / safe
-    second = box(x * x * v, 3, border_type="replicate") / safe
+    xv = x * v
+    # One 3x3 mean over [v, x v, x^2 v] with replicate borders (clamped coordinates, as in the shaders).
+    sums = F.avg_pool2d(F.pad(torch.cat([v, xv, x * xv], dim=1), (1, 1, 1, 1), mode="replicate"), 3, stride=1)
+    safe = sums[:, :1].clamp_min(1e-6)
+    mean = sums[:, 1 : 1 + C] / safe
+    second = sums[:, 1 + C :] / safe
     std = torch.sqrt((second - mean * mean).clamp_min(0.0) + VARIANCE_EPS)
     low, high = mean - gamma * std, mean + gamma * std
     own = torch.where(valid, x, mean)

@@ -161,7 +161,9 @@ class TemporalAccumulation(nn.Module):
         history_length: moving mode: use the per-pixel history length.
         max_history: moving mode: cap of the history length, >= 1.
         clamp: moving mode: clip the reprojected history to the current neighbourhood.
-        clamp_gamma: half-width of the clip box in standard deviations, > 0 (1.0 as in common TAA).
+        clamp_gamma: half-width of the clip box in standard deviations, > 0. 2.0: on the built-in
+            moving-camera scene (static lighting) gamma 1.0 cost 0.7 dB against 2.0, while 2.0 still
+            removes the ghost of a lighting change (benchmarks/results/temporal_moving.md).
         clamp_space: ``"ycocg"`` (3-channel input; others use their own channels) or ``"rgb"``.
         depth_threshold: moving mode: relative depth difference beyond which a tap is rejected, > 0.
         normal_threshold: moving mode: minimum cosine between previous and current normals, in [-1, 1].
@@ -189,7 +191,7 @@ class TemporalAccumulation(nn.Module):
         history_length: bool = True,
         max_history: int = 32,
         clamp: bool = True,
-        clamp_gamma: float = 1.0,
+        clamp_gamma: float = 2.0,
         clamp_space: str = "ycocg",
         depth_threshold: float = 0.1,
         normal_threshold: float = 0.9,
