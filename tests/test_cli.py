@@ -82,7 +82,9 @@ def test_demo_on_tiny_cornell_writes_grid_and_metrics(tmp_path):
     assert den["psnr"] > noisy["psnr"] + 3.0
     assert den["ssim"] > noisy["ssim"]
     assert den["flicker"] < noisy["flicker"]
-    assert set(report["ms_per_pass"]) == {"blur", "temporal"} and all(v > 0 for v in report["ms_per_pass"].values())
+    assert set(report["ms_per_pass"]) == {"blur", "temporal"} and all(
+        v > 0 for v in report["ms_per_pass"].values()
+    )
     assert set(report["ms_per_simulated_stage"]) == {"geometry", "shading", "noise"}
     text = (out / "metrics.txt").read_text()
     assert "PSNR" in text and "SSIM" in text and "flicker" in text and "denoise: blur" in text
@@ -134,10 +136,14 @@ def test_bad_scene_files_are_one_line(tmp_path):
     assert_one_line_error(invoke("demo", "--scene", bad, "--out", tmp_path), r"bad\.toml: invalid TOML")
     unknown = tmp_path / "fx.toml"
     unknown.write_text(MOVING_TOML + "[effects.fog]\n")
-    assert_one_line_error(invoke("demo", "--scene", unknown, "--out", tmp_path), r"effects\.fog: unknown effect")
+    assert_one_line_error(
+        invoke("demo", "--scene", unknown, "--out", tmp_path), r"effects\.fog: unknown effect"
+    )
     keyless = tmp_path / "keyless.json"
     keyless.write_text(json.dumps({"width": 32, "height": 32, "frames": 1}))
-    assert_one_line_error(invoke("demo", "--scene", keyless, "--out", tmp_path), r"camera: missing required key")
+    assert_one_line_error(
+        invoke("demo", "--scene", keyless, "--out", tmp_path), r"camera: missing required key"
+    )
 
 
 def test_simulate_then_denoise_round_trip(tmp_path):
@@ -184,12 +190,27 @@ def test_denoise_with_motion_turns_temporal_off(tmp_path):
 def test_denoise_bad_npz_files_are_one_line(tmp_path):
     ok = {"radiance": np.ones((2, 3, 8, 10)), "depth": np.ones((2, 8, 10)), "normal": np.ones((2, 3, 8, 10))}
     cases = {
-        "nokey": ({k: v for k, v in ok.items() if k != "normal"}, r"missing key 'normal'; expected radiance, depth"),
-        "shape": ({**ok, "depth": np.ones((2, 8, 11))}, r"depth: expected shape \(T, 1, H, W\).*got \(2, 8, 11\)"),
-        "frames": ({**ok, "normal": np.ones((3, 3, 8, 10))}, r"normal: expected shape .*\(2, 3, 8, 10\).*got \(3, 3"),
+        "nokey": (
+            {k: v for k, v in ok.items() if k != "normal"},
+            r"missing key 'normal'; expected radiance, depth",
+        ),
+        "shape": (
+            {**ok, "depth": np.ones((2, 8, 11))},
+            r"depth: expected shape \(T, 1, H, W\).*got \(2, 8, 11\)",
+        ),
+        "frames": (
+            {**ok, "normal": np.ones((3, 3, 8, 10))},
+            r"normal: expected shape .*\(2, 3, 8, 10\).*got \(3, 3",
+        ),
         "motion": ({**ok, "motion": np.ones((2, 3, 8, 10))}, r"motion: expected shape"),
-        "ndim": ({**ok, "radiance": np.ones((8, 10))}, r"radiance: expected shape \(C, H, W\) or \(T, C, H, W\)"),
-        "dtype": ({**ok, "depth": np.array([["a"] * 10] * 8 * 2).reshape(2, 8, 10)}, r"depth: expected a real"),
+        "ndim": (
+            {**ok, "radiance": np.ones((8, 10))},
+            r"radiance: expected shape \(C, H, W\) or \(T, C, H, W\)",
+        ),
+        "dtype": (
+            {**ok, "depth": np.array([["a"] * 10] * 8 * 2).reshape(2, 8, 10)},
+            r"depth: expected a real",
+        ),
     }
     for name, (arrays, pattern) in cases.items():
         path = tmp_path / f"{name}.npz"
@@ -197,11 +218,15 @@ def test_denoise_bad_npz_files_are_one_line(tmp_path):
         assert_one_line_error(invoke("denoise", path, "--out", tmp_path / "o"), pattern)
     junk = tmp_path / "junk.npz"
     junk.write_text("not a zip")
-    assert_one_line_error(invoke("denoise", junk, "--out", tmp_path / "o"), r"junk\.npz: cannot read as \.npz")
+    assert_one_line_error(
+        invoke("denoise", junk, "--out", tmp_path / "o"), r"junk\.npz: cannot read as \.npz"
+    )
     good = tmp_path / "good.npz"
     np.savez(good, **ok)
-    assert_one_line_error(invoke("denoise", good, "--out", tmp_path / "o", "--kernel-size", "4"),
-                          r"--kernel-size: expected an odd int >= 1, got 4")
+    assert_one_line_error(
+        invoke("denoise", good, "--out", tmp_path / "o", "--kernel-size", "4"),
+        r"--kernel-size: expected an odd int >= 1, got 4",
+    )
 
 
 def test_scenes_lists_the_builtins():
@@ -213,10 +238,22 @@ def test_scenes_lists_the_builtins():
 
 def test_console_script_runs_and_import_stays_light():
     # The installed entry point, in a real process: one line on stderr, exit code 2, no traceback.
-    proc = subprocess.run([sys.executable, "-m", "torch_ssgi.cli", "demo", "--scene", "kitchen"],
-                          capture_output=True, text=True, timeout=120)
+    proc = subprocess.run(
+        [sys.executable, "-m", "torch_ssgi.cli", "demo", "--scene", "kitchen"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and "Traceback" not in proc.stderr
-    check = subprocess.run([sys.executable, "-c", "import sys, torch_ssgi; "
-                            "print('torch_ssgi.cli' in sys.modules, 'typer' in sys.modules, 'wgpu' in sys.modules)"],
-                           capture_output=True, text=True, timeout=120)
+    check = subprocess.run(
+        [
+            sys.executable,
+            "-c",
+            "import sys, torch_ssgi; "
+            "print('torch_ssgi.cli' in sys.modules, 'typer' in sys.modules, 'wgpu' in sys.modules)",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert check.stdout.split() == ["False", "False", "False"]

@@ -28,9 +28,14 @@ def test_default_denoiser_is_unchanged_blur_then_temporal():
     assert denoiser.timings == {}  # no timing unless asked for
 
 
-@pytest.mark.parametrize(("blur", "temporal", "passes"), [
-    (True, False, ("blur",)), (False, True, ("temporal",)), (False, False, ()),
-])
+@pytest.mark.parametrize(
+    ("blur", "temporal", "passes"),
+    [
+        (True, False, ("blur",)),
+        (False, True, ("temporal",)),
+        (False, False, ()),
+    ],
+)
 def test_stages_can_be_disabled(blur, temporal, passes):
     x, d, n = make_gbuffer(B=1, H=17, W=33)
     denoiser = SSGIDenoiser(enable_blur=blur, enable_temporal=temporal)
@@ -72,7 +77,9 @@ def test_for_scene_enables_only_the_needed_passes():
     assert SSGIDenoiser.for_scene(builtin_scene("moving-camera")).passes == ("blur",)
     clean = dataclasses.replace(builtin_scene("cornell"), effects=Effects())
     assert SSGIDenoiser.for_scene(clean).passes == ()
-    tuned = SSGIDenoiser.for_scene(builtin_scene("cornell"), blend_factor=0.25, kernel_size=7, time_passes=True)
+    tuned = SSGIDenoiser.for_scene(
+        builtin_scene("cornell"), blend_factor=0.25, kernel_size=7, time_passes=True
+    )
     assert tuned.temporal.blend_factor == 0.25 and tuned.blur.kernel_size == 7 and tuned.time_passes
     with pytest.raises(TypeError, match=r"for_scene: enable_temporal is decided by the scene"):
         SSGIDenoiser.for_scene(builtin_scene("cornell"), enable_temporal=True)

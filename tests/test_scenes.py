@@ -12,9 +12,29 @@ from kornia.geometry.depth import depth_to_normals
 from kornia.geometry.transform import remap
 
 from torch_ssgi.scenes import (
-    BUILTIN_SCENES, DEFAULT_SCENE, FLOAT16_MAX, Box, Camera, Effects, HdrEffect, Keyframe, Light, MotionEffect,
-    NoiseEffect, Plane, Scene, SceneError, SceneSimulator, SkyEffect, Sphere, ThinEffect, Wire, builtin_scene,
-    load_scene, read_scene_file, scene_from_dict, simulate,
+    BUILTIN_SCENES,
+    DEFAULT_SCENE,
+    FLOAT16_MAX,
+    Box,
+    Camera,
+    Effects,
+    Keyframe,
+    Light,
+    MotionEffect,
+    NoiseEffect,
+    Plane,
+    Scene,
+    SceneError,
+    SceneSimulator,
+    SkyEffect,
+    Sphere,
+    ThinEffect,
+    Wire,
+    builtin_scene,
+    load_scene,
+    read_scene_file,
+    scene_from_dict,
+    simulate,
 )
 from torch_ssgi.scenes import hdr as hdr_module
 from torch_ssgi.scenes import motion as motion_module
@@ -31,7 +51,10 @@ def small(name: str, width: int = 64, height: int = 48, frames: int = 2, **chang
 
 def minimal_dict(**overrides) -> dict:
     data = {
-        "name": "mini", "width": 40, "height": 30, "frames": 2,
+        "name": "mini",
+        "width": 40,
+        "height": 30,
+        "frames": 2,
         "camera": {"position": [0, 1, 3], "look_at": [0, 1, 0]},
         "light": {"position": [0, 1.8, 1], "intensity": 2.0},
         "objects": [
@@ -110,11 +133,18 @@ def test_toml_and_json_files_give_the_same_scene(tmp_path):
 
 def test_python_construction_matches_dict():
     scene = Scene(
-        width=40, height=30, frames=2, name="mini",
+        width=40,
+        height=30,
+        frames=2,
+        name="mini",
         camera=Camera(position=(0, 1, 3), look_at=(0, 1, 0)),
         light=Light(position=(0, 1.8, 1), intensity=2.0),
-        objects=(Plane((0, 0, -1), (0, 0, 1)), Plane((0, 0, 0), (0, 1, 0), albedo=(0.5, 0.6, 0.7)),
-                 Sphere((0, 0.5, 0), 0.5), Box((0.8, 0.3, 0), (0.4, 0.6, 0.4), rotation_y=30)),
+        objects=(
+            Plane((0, 0, -1), (0, 0, 1)),
+            Plane((0, 0, 0), (0, 1, 0), albedo=(0.5, 0.6, 0.7)),
+            Sphere((0, 0.5, 0), 0.5),
+            Box((0.8, 0.3, 0), (0.4, 0.6, 0.4), rotation_y=30),
+        ),
         effects=Effects(noise=NoiseEffect(spp=2)),
     )
     assert scene == scene_from_dict(minimal_dict())
@@ -123,37 +153,76 @@ def test_python_construction_matches_dict():
 @pytest.mark.parametrize(
     ("change", "message"),
     [
-        ({"effects": {"blur": {}}}, r"effects\.blur: unknown effect; expected one of noise, motion, sky, hdr, thin"),
+        (
+            {"effects": {"blur": {}}},
+            r"effects\.blur: unknown effect; expected one of noise, motion, sky, hdr, thin",
+        ),
         ({"width": 3}, r"width: expected an int in \[8, 8192\], got 3"),
         ({"height": 12.5}, r"height: expected an int in \[8, 8192\], got 12\.5"),
         ({"frames": 0}, r"frames: expected an int in \[1, 10000\], got 0"),
         ({"effects": {"noise": {"spp": -1}}}, r"effects\.noise\.spp: expected an int in \[1, 4096\], got -1"),
         ({"effects": {"noise": {"samples": 4}}}, r"effects\.noise\.samples: unknown key"),
-        ({"effects": {"sky": {"depth": "far"}}}, r"effects\.sky\.depth: expected one of 'inf', 'zero', got 'far'"),
+        (
+            {"effects": {"sky": {"depth": "far"}}},
+            r"effects\.sky\.depth: expected one of 'inf', 'zero', got 'far'",
+        ),
         ({"effects": {"hdr": {"peak": 100.0}}}, r"effects\.hdr\.peak: expected a number in \(65504"),
         ({"camera": {"position": [0, 1, 3]}}, r"camera\.look_at: missing required key"),
-        ({"camera": {"position": [0, 1], "look_at": [0, 0, 0]}}, r"camera\.position: expected a list of 3 numbers"),
-        ({"camera": {"position": [0, 1, 3], "look_at": [0, 1, 3]}}, r"camera\.look_at: expected a point different"),
+        (
+            {"camera": {"position": [0, 1], "look_at": [0, 0, 0]}},
+            r"camera\.position: expected a list of 3 numbers",
+        ),
+        (
+            {"camera": {"position": [0, 1, 3], "look_at": [0, 1, 3]}},
+            r"camera\.look_at: expected a point different",
+        ),
         ({"camera": {"position": [0, 1, 3], "look_at": [0, 1, 0], "fov_y": 0}}, r"camera\.fov_y: expected"),
         ({"light": {"intensity": 1.0}}, r"light\.position: missing required key"),
         ({"objects": []}, r"objects: expected at least 1 primitive"),
-        ({"objects": [{"type": "cone"}]}, r"objects\[0\]\.type: expected one of 'plane', 'box', 'sphere', got 'cone'"),
-        ({"objects": [{"type": "sphere", "center": [0, 0, 0], "radius": -1}]},
-         r"objects\[0\]\.radius: expected a number in \(0, inf\], got -1"),
-        ({"objects": [{"type": "sphere", "center": [0, 0, 0], "radius": 1, "radious": 2}]},
-         r"objects\[0\]\.radious: unknown key"),
-        ({"objects": [{"type": "box", "center": [0, 0, 0], "size": [1, 0, 1]}]}, r"objects\[0\]\.size: expected 3"),
-        ({"objects": [{"type": "plane", "point": [0, 0, 0], "normal": [0, 0, 1], "albedo": [1, 2, 0]}]},
-         r"objects\[0\]\.albedo\[1\]: expected a number in \[0, 1\], got 2"),
+        (
+            {"objects": [{"type": "cone"}]},
+            r"objects\[0\]\.type: expected one of 'plane', 'box', 'sphere', got 'cone'",
+        ),
+        (
+            {"objects": [{"type": "sphere", "center": [0, 0, 0], "radius": -1}]},
+            r"objects\[0\]\.radius: expected a number in \(0, inf\], got -1",
+        ),
+        (
+            {"objects": [{"type": "sphere", "center": [0, 0, 0], "radius": 1, "radious": 2}]},
+            r"objects\[0\]\.radious: unknown key",
+        ),
+        (
+            {"objects": [{"type": "box", "center": [0, 0, 0], "size": [1, 0, 1]}]},
+            r"objects\[0\]\.size: expected 3",
+        ),
+        (
+            {"objects": [{"type": "plane", "point": [0, 0, 0], "normal": [0, 0, 1], "albedo": [1, 2, 0]}]},
+            r"objects\[0\]\.albedo\[1\]: expected a number in \[0, 1\], got 2",
+        ),
         ({"colour": 1}, r"colour: unknown key"),
         ({"effects": {"motion": {}}}, r"effects\.motion: expected a moving camera"),
-        ({"camera": {"position": [0, 1, 3], "look_at": [0, 1, 0],
-                     "path": [{"position": [0, 1, 3], "look_at": [0, 1, 0]},
-                              {"position": [1, 1, 3], "look_at": [0, 1, 0]}]}},
-         r"camera\.path: a camera path moves the camera, which needs the 'motion' effect"),
+        (
+            {
+                "camera": {
+                    "position": [0, 1, 3],
+                    "look_at": [0, 1, 0],
+                    "path": [
+                        {"position": [0, 1, 3], "look_at": [0, 1, 0]},
+                        {"position": [1, 1, 3], "look_at": [0, 1, 0]},
+                    ],
+                }
+            },
+            r"camera\.path: a camera path moves the camera, which needs the 'motion' effect",
+        ),
         ({"effects": {"hdr": {}}}, r"effects\.hdr: expected at least one object with emission > 0"),
-        ({"objects": [{"type": "plane", "point": [0, 0, 0], "normal": [0, 0, 1], "emission": [1e5, 0, 0]}]},
-         r"emission 100000 exceeds float16 range.*add the 'hdr' effect"),
+        (
+            {
+                "objects": [
+                    {"type": "plane", "point": [0, 0, 0], "normal": [0, 0, 1], "emission": [1e5, 0, 0]}
+                ]
+            },
+            r"emission 100000 exceeds float16 range.*add the 'hdr' effect",
+        ),
         ({"effects": {"thin": {"wires": []}}}, r"effects\.thin\.wires: expected at least 1 wire"),
     ],
 )
@@ -351,14 +420,16 @@ def test_cost_is_reported_per_effect_present():
 def _warp(image: torch.Tensor, motion: torch.Tensor) -> torch.Tensor:
     """Samples ``image`` (previous frame) at ``pixel + motion``; kornia's index coordinates (centre = x)."""
     _, _, H, W = image.shape
-    ys, xs = torch.meshgrid(torch.arange(H, dtype=image.dtype), torch.arange(W, dtype=image.dtype), indexing="ij")
+    ys, xs = torch.meshgrid(
+        torch.arange(H, dtype=image.dtype), torch.arange(W, dtype=image.dtype), indexing="ij"
+    )
     return remap(image, xs + motion[:, 0], ys + motion[:, 1], mode="bilinear", align_corners=True)
 
 
 def test_motion_vectors_reproject_the_previous_clean_frame():
     scene = small("moving-camera", width=128, height=96, frames=6)
     frames = simulate(scene, dtype=torch.float64)
-    for prev, cur in zip(frames[2:], frames[3:]):
+    for prev, cur in zip(frames[2:], frames[3:], strict=False):
         valid = cur.valid.expand_as(cur.clean)
         assert 0.75 < float(cur.valid.float().mean()) < 0.995  # mostly valid, with disocclusions
         warped = _warp(prev.clean, cur.motion)
@@ -374,10 +445,17 @@ def test_motion_matches_a_hand_computed_translation():
     # A wall at z = -2 seen from z = 3: every pixel has depth 5; moving the camera by +0.1 in x moves
     # the wall by -fx * 0.1 / 5 on screen, so prev_pixel = pixel + fx * 0.02 (x), 0 (y).
     scene = Scene(
-        width=40, height=30, frames=2,
-        camera=Camera((0, 0, 3), (0, 0, -2), fov_y=40.0,
-                      path=(Keyframe((0, 0, 3), (0, 0, -2)), Keyframe((0.1, 0, 3), (0.1, 0, -2)))),
-        light=Light((0, 0, 2)), objects=(Plane((0, 0, -2), (0, 0, 1)),),
+        width=40,
+        height=30,
+        frames=2,
+        camera=Camera(
+            (0, 0, 3),
+            (0, 0, -2),
+            fov_y=40.0,
+            path=(Keyframe((0, 0, 3), (0, 0, -2)), Keyframe((0.1, 0, 3), (0.1, 0, -2))),
+        ),
+        light=Light((0, 0, 2)),
+        objects=(Plane((0, 0, -2), (0, 0, 1)),),
         effects=Effects(motion=MotionEffect()),
     )
     first, second = simulate(scene, dtype=torch.float64)
@@ -406,7 +484,9 @@ def test_random_access_equals_sequential_rendering():
 @pytest.mark.parametrize("depth_mode", ["inf", "zero"])
 def test_sky_pixels_have_no_geometry(depth_mode):
     base = small("hard-cases", frames=1)
-    scene = dataclasses.replace(base, effects=dataclasses.replace(base.effects, sky=SkyEffect(depth=depth_mode)))
+    scene = dataclasses.replace(
+        base, effects=dataclasses.replace(base.effects, sky=SkyEffect(depth=depth_mode))
+    )
     frame = SceneSimulator(scene).render(0)
     sky = ~frame.geometry
     assert 0.1 < float(sky.float().mean()) < 0.9
@@ -436,14 +516,25 @@ def test_hdr_goes_beyond_float16_only_with_the_effect():
 def test_thin_wires_are_exactly_one_pixel_wide():
     wire_albedo = (0.123, 0.456, 0.789)
     scene = Scene(
-        width=64, height=48, frames=1,
-        camera=Camera((0, 1, 4), (0, 1, 0)), light=Light((0, 3, 3), intensity=5.0),
+        width=64,
+        height=48,
+        frames=1,
+        camera=Camera((0, 1, 4), (0, 1, 0)),
+        light=Light((0, 3, 3), intensity=5.0),
         objects=(Plane((0, 0, -1), (0, 0, 1)),),
-        effects=Effects(thin=ThinEffect((Wire((-0.3, -2, 1), (0.2, 4, 1), albedo=wire_albedo),
-                                         Wire((-4, 1.3, 0), (4, 1.0, 0), albedo=wire_albedo)))),
+        effects=Effects(
+            thin=ThinEffect(
+                (
+                    Wire((-0.3, -2, 1), (0.2, 4, 1), albedo=wire_albedo),
+                    Wire((-4, 1.3, 0), (4, 1.0, 0), albedo=wire_albedo),
+                )
+            )
+        ),
     )
     frame = SceneSimulator(scene, dtype=torch.float64).render(0)
-    is_wire = (frame.albedo - torch.tensor(wire_albedo, dtype=torch.float64).view(1, 3, 1, 1)).abs().amax(1) < 1e-9
+    is_wire = (frame.albedo - torch.tensor(wire_albedo, dtype=torch.float64).view(1, 3, 1, 1)).abs().amax(
+        1
+    ) < 1e-9
     assert int(is_wire.sum()) > 48
     # The mostly-vertical wire: exactly one pixel per row in its own column band; the horizontal one: one per
     # column. Where they cross, the nearer (z = 1) wins; each row/column still has its pixel.

@@ -20,7 +20,7 @@ import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated
 
 import torch
 import typer
@@ -30,7 +30,15 @@ from rich.table import Table
 
 from .bilateral import STRATEGIES
 from .pipeline import SSGIDenoiser
-from .scenes import BUILTIN_SCENES, DEFAULT_SCENE, Scene, SceneError, SceneSimulator, builtin_scene, load_scene
+from .scenes import (
+    BUILTIN_SCENES,
+    DEFAULT_SCENE,
+    Scene,
+    SceneError,
+    SceneSimulator,
+    builtin_scene,
+    load_scene,
+)
 from .scenes.frames_npz import FramesError, read_frames, write_frames
 from .scenes.metrics import SequenceMetrics, exposure_for
 from .scenes.preview import depth_panel, mask_panel, normal_panel, radiance_panel, save_grid
@@ -118,8 +126,12 @@ def _scene(spec: str, frames: int | None, size: str | None) -> Scene:
 
 def _progress() -> Progress:
     return Progress(
-        TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
-        console=stderr, transient=False,
+        TextColumn("[bold]{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeElapsedColumn(),
+        console=stderr,
+        transient=False,
     )
 
 
@@ -143,13 +155,18 @@ def _json_safe(obj):
 
 def _mean_ms(samples: dict[str, list[float]]) -> dict[str, float]:
     """Mean per pass; the first frame (warm-up: allocation, lazy init) is left out when there are more."""
-    return {k: sum(v[1:] if len(v) > 1 else v) / len(v[1:] if len(v) > 1 else v) for k, v in samples.items() if v}
+    return {
+        k: sum(v[1:] if len(v) > 1 else v) / len(v[1:] if len(v) > 1 else v) for k, v in samples.items() if v
+    }
 
 
-def _metrics_tables(scene: Scene, summary: dict, pass_ms: dict[str, float], sim_ms: dict[str, float],
-                    passes: tuple[str, ...]) -> list[Table]:
-    quality = Table(title=f"{scene.name}: {summary['frames']} frames, {scene.width}x{scene.height}, "
-                          f"passes: {', '.join(passes) or 'none (identity)'}")
+def _metrics_tables(
+    scene: Scene, summary: dict, pass_ms: dict[str, float], sim_ms: dict[str, float], passes: tuple[str, ...]
+) -> list[Table]:
+    quality = Table(
+        title=f"{scene.name}: {summary['frames']} frames, {scene.width}x{scene.height}, "
+        f"passes: {', '.join(passes) or 'none (identity)'}"
+    )
     quality.add_column("metric")
     quality.add_column("noisy", justify="right")
     quality.add_column("denoised", justify="right")
@@ -157,9 +174,13 @@ def _metrics_tables(scene: Scene, summary: dict, pass_ms: dict[str, float], sim_
     quality.add_row("PSNR (dB, mean)", _fmt(noisy["psnr"]), _fmt(den["psnr"]))
     quality.add_row("PSNR (dB, last frame)", _fmt(noisy["psnr_last"]), _fmt(den["psnr_last"]))
     quality.add_row("SSIM (mean)", _fmt(noisy["ssim"], 4), _fmt(den["ssim"], 4))
-    quality.add_row("temporal flicker (mean |d/dt| vs truth)", _fmt(noisy["flicker"], 4), _fmt(den["flicker"], 4))
+    quality.add_row(
+        "temporal flicker (mean |d/dt| vs truth)", _fmt(noisy["flicker"], 4), _fmt(den["flicker"], 4)
+    )
 
-    cost = Table(title="cost (ms per frame)", caption="mean over frames; denoiser passes leave out the warm-up frame")
+    cost = Table(
+        title="cost (ms per frame)", caption="mean over frames; denoiser passes leave out the warm-up frame"
+    )
     cost.add_column("stage")
     cost.add_column("ms", justify="right")
     for name, ms in pass_ms.items():
@@ -178,12 +199,20 @@ def _render_text(tables: list[Table]) -> str:
     return console.export_text()
 
 
-SceneOption = Annotated[str, typer.Option("--scene", "-s", help=(
-    f"A built-in scene ({', '.join(BUILTIN_SCENES)}) or a .toml/.json scene file."))]
-FramesOption = Annotated[Optional[int], typer.Option("--frames", "-n", help="Frames to simulate "
-                                                     "(default: the scene's own).", show_default=False)]
-SizeOption = Annotated[Optional[str], typer.Option("--size", help="Override the image size, WIDTHxHEIGHT "
-                                                   "(e.g. 640x480).", show_default=False)]
+SceneOption = Annotated[
+    str,
+    typer.Option(
+        "--scene", "-s", help=(f"A built-in scene ({', '.join(BUILTIN_SCENES)}) or a .toml/.json scene file.")
+    ),
+]
+FramesOption = Annotated[
+    int | None,
+    typer.Option("--frames", "-n", help="Frames to simulate (default: the scene's own).", show_default=False),
+]
+SizeOption = Annotated[
+    str | None,
+    typer.Option("--size", help="Override the image size, WIDTHxHEIGHT (e.g. 640x480).", show_default=False),
+]
 DeviceOption = Annotated[str, typer.Option("--device", help="torch device: cpu, cuda, cuda:1, ...")]
 StrategyOption = Annotated[str, typer.Option("--strategy", help=f"Blur strategy: {', '.join(STRATEGIES)}.")]
 
@@ -192,8 +221,9 @@ StrategyOption = Annotated[str, typer.Option("--strategy", help=f"Blur strategy:
 def demo(
     scene: SceneOption = DEFAULT_SCENE,
     frames: FramesOption = None,
-    out: Annotated[Path, typer.Option("--out", "-o", help="Folder for grid.png, metrics.json, metrics.txt.")]
-    = Path("demo_out"),
+    out: Annotated[
+        Path, typer.Option("--out", "-o", help="Folder for grid.png, metrics.json, metrics.txt.")
+    ] = Path("demo_out"),
     size: SizeOption = None,
     device: DeviceOption = "cpu",
     strategy: StrategyOption = "fused",
@@ -245,10 +275,17 @@ def demo(
             stdout.print(table)
         (out / "metrics.txt").write_text(_render_text(tables), encoding="utf-8")
         report = {
-            "scene": the_scene.name, "width": the_scene.width, "height": the_scene.height,
-            "frames": the_scene.frames, "effects": list(the_scene.effects.names),
-            "passes": list(denoiser.passes), "device": str(dev), "strategy": strat,
-            "metrics": summary, "ms_per_pass": pass_ms, "ms_per_simulated_stage": sim_ms,
+            "scene": the_scene.name,
+            "width": the_scene.width,
+            "height": the_scene.height,
+            "frames": the_scene.frames,
+            "effects": list(the_scene.effects.names),
+            "passes": list(denoiser.passes),
+            "device": str(dev),
+            "strategy": strat,
+            "metrics": summary,
+            "ms_per_pass": pass_ms,
+            "ms_per_simulated_stage": sim_ms,
             "wall_seconds": elapsed,
         }
         (out / "metrics.json").write_text(json.dumps(_json_safe(report), indent=2) + "\n", encoding="utf-8")
@@ -257,22 +294,34 @@ def demo(
 
 @app.command()
 def denoise(
-    input: Annotated[Path, typer.Argument(help="A .npz file: radiance, depth, normal, optional motion "
-                                          "(one frame (C, H, W) or a sequence (T, C, H, W), channels first).",
-                                          show_default=False)],
-    out: Annotated[Path, typer.Option("--out", "-o", help="Folder for denoised.npz and preview.png.",
-                                      show_default=False)],
+    input: Annotated[
+        Path,
+        typer.Argument(
+            help="A .npz file: radiance, depth, normal, optional motion "
+            "(one frame (C, H, W) or a sequence (T, C, H, W), channels first).",
+            show_default=False,
+        ),
+    ],
+    out: Annotated[
+        Path, typer.Option("--out", "-o", help="Folder for denoised.npz and preview.png.", show_default=False)
+    ],
     blur: Annotated[bool, typer.Option("--blur/--no-blur", help="Run the bilateral blur.")] = True,
-    temporal: Annotated[Optional[bool], typer.Option(
-        "--temporal/--no-temporal",
-        help="Run temporal accumulation. Default: on, except when the file has non-zero motion vectors "
-        "(accumulating without reprojection smears under motion).", show_default=False)] = None,
+    temporal: Annotated[
+        bool | None,
+        typer.Option(
+            "--temporal/--no-temporal",
+            help="Run temporal accumulation. Default: on, except when the file has non-zero motion vectors "
+            "(accumulating without reprojection smears under motion).",
+            show_default=False,
+        ),
+    ] = None,
     kernel_size: Annotated[int, typer.Option(help="Odd blur window size.")] = 5,
     sigma_spatial: Annotated[float, typer.Option(help="Spatial sigma in pixels.")] = 2.0,
     sigma_depth: Annotated[float, typer.Option(help="Depth sigma (scene units).")] = 0.1,
     sigma_normal: Annotated[float, typer.Option(help="Normal exponent.")] = 16.0,
-    blend_factor: Annotated[float, typer.Option(help="Weight of the current frame in temporal blending.")]
-    = 0.1,
+    blend_factor: Annotated[
+        float, typer.Option(help="Weight of the current frame in temporal blending.")
+    ] = 0.1,
     device: DeviceOption = "cpu",
     strategy: StrategyOption = "fused",
 ) -> None:
@@ -289,15 +338,27 @@ def denoise(
         if use_temporal is None:
             use_temporal = not frames.has_motion
             if frames.has_motion and frames.frames > 1:
-                stderr.print("note: motion vectors found: temporal accumulation is off (no reprojection yet; "
-                             "it would smear). Pass --temporal to force it.", highlight=False)
+                stderr.print(
+                    "note: motion vectors found: temporal accumulation is off (no reprojection yet; "
+                    "it would smear). Pass --temporal to force it.",
+                    highlight=False,
+                )
         try:
-            denoiser = SSGIDenoiser(kernel_size, sigma_spatial, sigma_depth, sigma_normal, blend_factor,
-                                    strategy=strat, enable_blur=blur, enable_temporal=use_temporal,
-                                    time_passes=True)
+            denoiser = SSGIDenoiser(
+                kernel_size,
+                sigma_spatial,
+                sigma_depth,
+                sigma_normal,
+                blend_factor,
+                strategy=strat,
+                enable_blur=blur,
+                enable_temporal=use_temporal,
+                time_passes=True,
+            )
         except (ValueError, TypeError) as err:
-            raise UsageError(f"--{str(err).split(':')[0].replace('_', '-')}: "
-                             f"{str(err).split(':', 1)[-1].strip()}") from None
+            raise UsageError(
+                f"--{str(err).split(':')[0].replace('_', '-')}: {str(err).split(':', 1)[-1].strip()}"
+            ) from None
         outputs = []
         samples: dict[str, list[float]] = {name: [] for name in denoiser.passes}
         with _progress() as progress, torch.inference_mode():
@@ -313,7 +374,8 @@ def denoise(
         npz = write_frames(out / "denoised.npz", denoised=result if frames.sequence else result[0])
         last = frames.frames - 1
         exposure = exposure_for(frames.radiance[last : last + 1])
-        rgb = (lambda x: x[:, :3] if x.shape[1] >= 3 else x[:, :1].expand(-1, 3, -1, -1))
+        def rgb(x):
+            return x[:, :3] if x.shape[1] >= 3 else x[:, :1].expand(-1, 3, -1, -1)
         panels = [
             ("input", radiance_panel(rgb(frames.radiance[last : last + 1]), exposure)),
             ("denoised", radiance_panel(rgb(result[last : last + 1]), exposure)),
@@ -323,8 +385,11 @@ def denoise(
         preview = save_grid(panels, out / "preview.png")
         ms = _mean_ms(samples)
         timing = ", ".join(f"{k} {v:.2f} ms" for k, v in ms.items()) or "no pass (identity)"
-        stdout.print(f"denoised {frames.frames} frame(s) {tuple(frames.radiance.shape[1:])}: {timing} per frame; "
-                     f"wrote {npz}, {preview}", highlight=False)
+        stdout.print(
+            f"denoised {frames.frames} frame(s) {tuple(frames.radiance.shape[1:])}: {timing} per frame; "
+            f"wrote {npz}, {preview}",
+            highlight=False,
+        )
 
 
 @app.command()
@@ -343,8 +408,13 @@ def simulate(
         with _progress() as progress:
             task = progress.add_task(f"simulate {the_scene.name}", total=the_scene.frames)
             for frame in SceneSimulator(the_scene):
-                parts = {"radiance": frame.noisy, "depth": frame.depth, "normal": frame.normal,
-                         "clean": frame.clean, "albedo": frame.albedo}
+                parts = {
+                    "radiance": frame.noisy,
+                    "depth": frame.depth,
+                    "normal": frame.normal,
+                    "clean": frame.clean,
+                    "albedo": frame.albedo,
+                }
                 if frame.motion is not None:
                     parts["motion"], parts["valid"] = frame.motion, frame.valid
                 for key, value in parts.items():
@@ -352,8 +422,11 @@ def simulate(
                 progress.advance(task)
         path = out if out.suffix == ".npz" else out.with_suffix(".npz")
         write_frames(path, **{k: torch.cat(v) for k, v in keys.items()})
-        stdout.print(f"wrote {path}: {the_scene.frames} frames {the_scene.width}x{the_scene.height}, "
-                     f"keys {', '.join(keys)}", highlight=False)
+        stdout.print(
+            f"wrote {path}: {the_scene.frames} frames {the_scene.width}x{the_scene.height}, "
+            f"keys {', '.join(keys)}",
+            highlight=False,
+        )
 
 
 @app.command("scenes")
@@ -365,8 +438,13 @@ def list_scenes() -> None:
             table.add_column(column)
         for name in BUILTIN_SCENES:
             s = builtin_scene(name)
-            table.add_row(name + (" (default)" if name == DEFAULT_SCENE else ""), f"{s.width}x{s.height}",
-                          str(s.frames), ", ".join(s.effects.names) or "none", s.description)
+            table.add_row(
+                name + (" (default)" if name == DEFAULT_SCENE else ""),
+                f"{s.width}x{s.height}",
+                str(s.frames),
+                ", ".join(s.effects.names) or "none",
+                s.description,
+            )
         stdout.print(table)
 
 

@@ -1,4 +1,4 @@
-"""Field checks for scene descriptions: each raises :class:`SceneError` naming the field, the value and the rule."""
+"""Field checks for scene descriptions: each raises :class:`SceneError` naming field, value and rule."""
 
 from __future__ import annotations
 
@@ -15,8 +15,15 @@ def _show(value: object) -> str:
     return text if len(text) <= 60 else text[:57] + "..."
 
 
-def real(field: str, value: object, *, low: float | None = None, high: float | None = None,
-         low_open: bool = False, high_open: bool = False) -> float:
+def real(
+    field: str,
+    value: object,
+    *,
+    low: float | None = None,
+    high: float | None = None,
+    low_open: bool = False,
+    high_open: bool = False,
+) -> float:
     """A finite real number within ``[low, high]`` (open ends when ``*_open``)."""
     lo = "(" if low_open else "["
     hi = ")" if high_open else "]"
@@ -90,9 +97,7 @@ def check_keys(field: str, data: Mapping, allowed: Iterable[str], required: Iter
     prefix = f"{field}." if field else ""
     for key in data:
         if key not in allowed:
-            raise SceneError(
-                f"{prefix}{key}: unknown key; expected one of {', '.join(allowed)}"
-            )
+            raise SceneError(f"{prefix}{key}: unknown key; expected one of {', '.join(allowed)}")
     for key in required:
         if key not in data:
             raise SceneError(f"{prefix}{key}: missing required key")

@@ -30,13 +30,16 @@ def intrinsics(width: int, height: int, fov_y: float, *, dtype=torch.float32, de
         (24.0, 31.5, 23.5)
     """
     focal = 0.5 * height / math.tan(math.radians(fov_y) / 2)
-    K = torch.tensor([[focal, 0.0, (width - 1) / 2], [0.0, focal, (height - 1) / 2], [0.0, 0.0, 1.0]],
-                     dtype=dtype, device=device)
+    K = torch.tensor(
+        [[focal, 0.0, (width - 1) / 2], [0.0, focal, (height - 1) / 2], [0.0, 0.0, 1.0]],
+        dtype=dtype,
+        device=device,
+    )
     return K[None]
 
 
 def look_at_pose(position: Vec3, look_at: Vec3, up: Vec3, *, dtype=torch.float32, device=None) -> Tensor:
-    """``world_from_view`` ``(1, 4, 4)``: view axes x right, y down, z forward (OpenCV), origin at ``position``.
+    """``world_from_view`` ``(1, 4, 4)``: view axes x right, y down, z forward (OpenCV), at ``position``.
 
     Example:
         >>> T = look_at_pose((0, 0, 5), (0, 0, 0), (0, 1, 0))
@@ -81,7 +84,7 @@ class FrameCamera:
         return depth_to_3d_v2(ones, self.K)
 
     def world_rays(self) -> Tensor:
-        """World-space directions ``(H * W, 3)`` of :meth:`view_rays` (so the hit parameter t is view depth)."""
+        """World-space directions ``(H * W, 3)`` of :meth:`view_rays` (the hit parameter t is view depth)."""
         rays = self.view_rays().reshape(-1, 3)
         return rays @ self.world_from_view[0, :3, :3].T
 
@@ -94,8 +97,9 @@ class FrameCamera:
         return transform_points(self.world_from_view, points[None])[0]
 
 
-def frame_camera(camera: Camera, frame: int, frames: int, width: int, height: int, *,
-                 dtype=torch.float32, device=None) -> FrameCamera:
+def frame_camera(
+    camera: Camera, frame: int, frames: int, width: int, height: int, *, dtype=torch.float32, device=None
+) -> FrameCamera:
     """The :class:`FrameCamera` of ``frame`` (of ``frames``) along the camera's path (or its static view).
 
     Example:

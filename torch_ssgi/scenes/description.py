@@ -13,15 +13,30 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, fields
-from typing import Literal, Union
+from typing import Literal
 
 from . import _fields as f
 from ._prefix import field_prefix
 from .errors import SceneError
 
 __all__ = [
-    "Box", "Camera", "Effects", "EFFECT_NAMES", "FLOAT16_MAX", "HdrEffect", "Keyframe", "Light", "MotionEffect",
-    "NoiseEffect", "Plane", "Primitive", "Scene", "SkyEffect", "Sphere", "ThinEffect", "Wire",
+    "Box",
+    "Camera",
+    "Effects",
+    "EFFECT_NAMES",
+    "FLOAT16_MAX",
+    "HdrEffect",
+    "Keyframe",
+    "Light",
+    "MotionEffect",
+    "NoiseEffect",
+    "Plane",
+    "Primitive",
+    "Scene",
+    "SkyEffect",
+    "Sphere",
+    "ThinEffect",
+    "Wire",
 ]
 
 Vec3 = tuple[float, float, float]
@@ -112,7 +127,7 @@ class Sphere:
         _check_surface(self)
 
 
-Primitive = Union[Plane, Box, Sphere]
+Primitive = Plane | Box | Sphere
 PRIMITIVE_TYPES: dict[str, type] = {"plane": Plane, "box": Box, "sphere": Sphere}
 
 
@@ -145,7 +160,7 @@ class Light:
 
 
 def _check_view(position: Vec3, look_at: Vec3, up: Vec3) -> None:
-    forward = tuple(b - a for a, b in zip(position, look_at))
+    forward = tuple(b - a for a, b in zip(position, look_at, strict=False))
     norm = math.sqrt(sum(c * c for c in forward))
     if norm < 1e-9:
         raise SceneError(f"look_at: expected a point different from position, got {list(look_at)}")
@@ -156,7 +171,9 @@ def _check_view(position: Vec3, look_at: Vec3, up: Vec3) -> None:
         forward[0] * up[1] - forward[1] * up[0],
     )
     if math.sqrt(sum(c * c for c in cross)) < 1e-6 * norm * up_norm:
-        raise SceneError(f"look_at: expected a view direction not parallel to up {list(up)}, got {list(look_at)}")
+        raise SceneError(
+            f"look_at: expected a view direction not parallel to up {list(up)}, got {list(look_at)}"
+        )
 
 
 @dataclass(frozen=True)
@@ -230,7 +247,7 @@ class Camera:
         a, b = self.path[i], self.path[i + 1]
 
         def lerp(p: Vec3, q: Vec3) -> Vec3:
-            return tuple(x + t * (y - x) for x, y in zip(p, q))  # type: ignore[return-value]
+            return tuple(x + t * (y - x) for x, y in zip(p, q, strict=False))  # type: ignore[return-value]
 
         return lerp(a.position, b.position), lerp(a.look_at, b.look_at)
 
@@ -261,10 +278,16 @@ class NoiseEffect:
     def __post_init__(self) -> None:
         _set(self, "spp", f.integer("spp", self.spp, low=1, high=MAX_SPP))
         _set(self, "seed", f.integer("seed", self.seed, low=0, high=2**62))
-        _set(self, "firefly_probability",
-             f.real("firefly_probability", self.firefly_probability, low=0.0, high=0.5))
-        _set(self, "firefly_energy", f.real("firefly_energy", self.firefly_energy, low=0.0, high=1.0,
-                                           low_open=True, high_open=True))
+        _set(
+            self,
+            "firefly_probability",
+            f.real("firefly_probability", self.firefly_probability, low=0.0, high=0.5),
+        )
+        _set(
+            self,
+            "firefly_energy",
+            f.real("firefly_energy", self.firefly_energy, low=0.0, high=1.0, low_open=True, high_open=True),
+        )
 
     @property
     def has_fireflies(self) -> bool:
@@ -272,7 +295,7 @@ class NoiseEffect:
 
     @property
     def variance_factor(self) -> float:
-        """``Var[pixel] / clean^2``: ``((1 - e)^2 + e^2 (1 - p) / p) / spp`` (``1 / spp`` without fireflies)."""
+        """``Var[pixel] / clean^2``: ``((1 - e)^2 + e^2 (1 - p) / p) / spp`` (``1 / spp`` sans fireflies)."""
         p, e = self.firefly_probability, self.firefly_energy
         per_sample = 1.0 if p == 0 else (1 - e) ** 2 + e * e * (1 - p) / p
         return per_sample / self.spp
@@ -291,8 +314,11 @@ class MotionEffect:
     depth_tolerance: float = 0.02
 
     def __post_init__(self) -> None:
-        _set(self, "depth_tolerance", f.real("depth_tolerance", self.depth_tolerance, low=0.0, high=1.0,
-                                            low_open=True))
+        _set(
+            self,
+            "depth_tolerance",
+            f.real("depth_tolerance", self.depth_tolerance, low=0.0, high=1.0, low_open=True),
+        )
 
 
 @dataclass(frozen=True)
@@ -312,7 +338,7 @@ class SkyEffect:
 
 @dataclass(frozen=True)
 class HdrEffect:
-    """Radiance beyond float16: emitters are scaled so the brightest emission channel is ``peak`` (> 65504)."""
+    """Radiance beyond float16: emitters scaled so the brightest emission channel is ``peak`` (> 65504)."""
 
     peak: float = 2.0e5
 
@@ -353,7 +379,11 @@ class ThinEffect:
 
 
 EFFECT_TYPES: dict[str, type] = {
-    "noise": NoiseEffect, "motion": MotionEffect, "sky": SkyEffect, "hdr": HdrEffect, "thin": ThinEffect,
+    "noise": NoiseEffect,
+    "motion": MotionEffect,
+    "sky": SkyEffect,
+    "hdr": HdrEffect,
+    "thin": ThinEffect,
 }
 #: Effect names in the order the simulator applies them.
 EFFECT_NAMES: tuple[str, ...] = tuple(EFFECT_TYPES)
@@ -435,7 +465,9 @@ class Scene:
         _set(self, "frames", f.integer("frames", self.frames, low=1, high=MAX_FRAMES))
         for name, want in (("camera", Camera), ("light", Light), ("effects", Effects)):
             if not isinstance(getattr(self, name), want):
-                raise SceneError(f"{name}: expected a {want.__name__}, got {type(getattr(self, name)).__name__}")
+                raise SceneError(
+                    f"{name}: expected a {want.__name__}, got {type(getattr(self, name)).__name__}"
+                )
         objects = tuple(self.objects)
         if not objects:
             raise SceneError("objects: expected at least 1 primitive (plane, box, sphere), got none")

@@ -1,4 +1,4 @@
-"""The ``.npz`` layout of G-buffer frames that ``torch-ssgi denoise`` reads and ``torch-ssgi simulate`` writes.
+"""The ``.npz`` layout of G-buffer frames: ``torch-ssgi denoise`` reads it, ``torch-ssgi simulate`` writes it.
 
 =========  ==========================  ==============================  ============================
 key        one frame                   a sequence of T frames          meaning
@@ -65,8 +65,9 @@ def _as_float(key: str, array: np.ndarray) -> Tensor:
     return torch.from_numpy(np.ascontiguousarray(array, dtype=np.float32))
 
 
-def _shaped(key: str, t: Tensor, channels: int, sequence: bool, T: int, H: int, W: int, *,
-            squeezable: bool = False) -> Tensor:
+def _shaped(
+    key: str, t: Tensor, channels: int, sequence: bool, T: int, H: int, W: int, *, squeezable: bool = False
+) -> Tensor:
     want = (T, channels, H, W) if sequence else (channels, H, W)
     shown = ("(T, " if sequence else "(") + f"{channels}, H, W)"
     given = tuple(t.shape)
@@ -74,9 +75,7 @@ def _shaped(key: str, t: Tensor, channels: int, sequence: bool, T: int, H: int, 
         t = t.unsqueeze(-3)
     if tuple(t.shape) != want:
         alt = f" or {('(T, ' if sequence else '(')}H, W)" if squeezable else ""
-        raise FramesError(
-            f"{key}: expected shape {shown}{alt} = {want} to match radiance, got {given}"
-        )
+        raise FramesError(f"{key}: expected shape {shown}{alt} = {want} to match radiance, got {given}")
     return t if sequence else t[None]
 
 
@@ -105,8 +104,10 @@ def read_frames(path: str | Path) -> GBufferFrames:
     for key in REQUIRED_KEYS:
         if key not in arrays:
             found = ", ".join(sorted(arrays)) or "none"
-            raise FramesError(f"{path}: missing key {key!r}; expected radiance, depth, normal "
-                              f"(motion optional), found {found}")
+            raise FramesError(
+                f"{path}: missing key {key!r}; expected radiance, depth, normal "
+                f"(motion optional), found {found}"
+            )
     radiance = _as_float("radiance", arrays["radiance"])
     if radiance.ndim not in (3, 4):
         raise FramesError(f"radiance: expected shape (C, H, W) or (T, C, H, W), got {tuple(radiance.shape)}")
@@ -128,6 +129,8 @@ def write_frames(path: str | Path, **arrays: Tensor | np.ndarray) -> Path:
     """Writes tensors/arrays (``(T, C, H, W)`` or as given) to a compressed ``.npz``; creates the folder."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    out = {k: (v.detach().cpu().numpy() if isinstance(v, Tensor) else np.asarray(v)) for k, v in arrays.items()}
+    out = {
+        k: (v.detach().cpu().numpy() if isinstance(v, Tensor) else np.asarray(v)) for k, v in arrays.items()
+    }
     np.savez_compressed(path, **out)
     return path

@@ -31,27 +31,54 @@ Unknown keys are errors, so a typo never silently falls back to a default.
 from __future__ import annotations
 
 import json
-import tomllib
 from collections.abc import Mapping
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
+import tomllib
+
 from . import _fields as f
 from ._prefix import field_prefix
 from .description import (
-    EFFECT_NAMES, EFFECT_TYPES, PRIMITIVE_TYPES, Camera, Effects, Keyframe, Light, Scene, ThinEffect, Wire,
+    EFFECT_NAMES,
+    EFFECT_TYPES,
+    PRIMITIVE_TYPES,
+    Camera,
+    Effects,
+    Keyframe,
+    Light,
+    Scene,
+    ThinEffect,
+    Wire,
 )
 from .errors import SceneError
 
-__all__ = ["BUILTIN_SCENES", "DEFAULT_SCENE", "builtin_scene", "load_scene", "scene_from_dict", "read_scene_file"]
+__all__ = [
+    "BUILTIN_SCENES",
+    "DEFAULT_SCENE",
+    "builtin_scene",
+    "load_scene",
+    "scene_from_dict",
+    "read_scene_file",
+]
 
 #: Names of the scenes shipped in ``torch_ssgi/scenes/builtin/`` (file stem = name).
 BUILTIN_SCENES: tuple[str, ...] = ("cornell", "moving-camera", "hard-cases")
 DEFAULT_SCENE = "cornell"
 
-_SCENE_KEYS = ("name", "description", "width", "height", "frames", "ambient", "camera", "light", "objects",
-               "effects")
+_SCENE_KEYS = (
+    "name",
+    "description",
+    "width",
+    "height",
+    "frames",
+    "ambient",
+    "camera",
+    "light",
+    "objects",
+    "effects",
+)
 _CAMERA_KEYS = ("position", "look_at", "up", "fov_y", "path")
 _OBJECT_KEYS = {
     "plane": ("type", "name", "point", "normal", "albedo", "emission"),
@@ -72,8 +99,10 @@ def _camera(data: Any) -> Camera:
     data = dict(f.table("camera", data))
     f.check_keys("camera", data, _CAMERA_KEYS, ("position", "look_at"))
     path = f.array("camera.path", data.pop("path", []))
-    keys = tuple(_build(f"camera.path[{i}]", Keyframe, k, ("position", "look_at"), ("position", "look_at"))
-                 for i, k in enumerate(path))
+    keys = tuple(
+        _build(f"camera.path[{i}]", Keyframe, k, ("position", "look_at"), ("position", "look_at"))
+        for i, k in enumerate(path)
+    )
     with field_prefix("camera"):
         return Camera(**data, path=keys)
 
@@ -131,7 +160,9 @@ def scene_from_dict(data: Mapping[str, Any]) -> Scene:
     data = f.table("scene", data)
     f.check_keys("", data, _SCENE_KEYS, ("width", "height", "frames", "camera", "light", "objects"))
     objects = tuple(_object(i, o) for i, o in enumerate(f.array("objects", data["objects"])))
-    kwargs = {k: v for k, v in data.items() if k in ("name", "description", "width", "height", "frames", "ambient")}
+    kwargs = {
+        k: v for k, v in data.items() if k in ("name", "description", "width", "height", "frames", "ambient")
+    }
     return Scene(
         camera=_camera(data["camera"]),
         light=_build("light", Light, data["light"], ("position", "intensity", "color"), ("position",)),
@@ -165,7 +196,9 @@ def read_scene_file(path: str | Path) -> Scene:
     path = Path(path)
     suffix = path.suffix.lower()
     if suffix not in (".toml", ".json"):
-        raise SceneError(f"{path}: expected a .toml or .json scene file, got suffix {path.suffix or '(none)'!r}")
+        raise SceneError(
+            f"{path}: expected a .toml or .json scene file, got suffix {path.suffix or '(none)'!r}"
+        )
     try:
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
@@ -188,8 +221,12 @@ def builtin_scene(name: str = DEFAULT_SCENE) -> Scene:
         'cornell'
     """
     if name not in BUILTIN_SCENES:
-        raise SceneError(f"scene: unknown built-in scene {name!r}; expected one of {', '.join(BUILTIN_SCENES)}")
-    text = resources.files(__package__).joinpath("builtin").joinpath(f"{name}.toml").read_text(encoding="utf-8")
+        raise SceneError(
+            f"scene: unknown built-in scene {name!r}; expected one of {', '.join(BUILTIN_SCENES)}"
+        )
+    text = (
+        resources.files(__package__).joinpath("builtin").joinpath(f"{name}.toml").read_text(encoding="utf-8")
+    )
     return scene_from_dict(_parse(text, ".toml", f"builtin:{name}"))
 
 

@@ -15,11 +15,11 @@ All the camera algebra is kornia's: ``depth_to_3d_v2`` (unprojection), ``transfo
 from __future__ import annotations
 
 import torch
+from kornia.geometry import create_meshgrid
 from kornia.geometry.camera.perspective import project_points
 from kornia.geometry.depth import depth_to_3d_v2
 from kornia.geometry.linalg import transform_points
 from kornia.geometry.transform import remap
-from kornia.geometry import create_meshgrid
 from torch import Tensor
 
 from .camera import FrameCamera
@@ -34,12 +34,21 @@ NEAR = 1e-4
 
 def first_frame_motion(height: int, width: int, *, dtype=torch.float32, device=None) -> tuple[Tensor, Tensor]:
     """Motion ``(1, 2, H, W)`` zeros and valid ``(1, 1, H, W)`` all False: nothing to reproject from."""
-    return (torch.zeros(1, 2, height, width, dtype=dtype, device=device),
-            torch.zeros(1, 1, height, width, dtype=torch.bool, device=device))
+    return (
+        torch.zeros(1, 2, height, width, dtype=dtype, device=device),
+        torch.zeros(1, 1, height, width, dtype=torch.bool, device=device),
+    )
 
 
-def motion_vectors(depth: Tensor, geometry: Tensor, cam: FrameCamera, prev_depth: Tensor, prev_geometry: Tensor,
-                   prev_cam: FrameCamera, config: MotionEffect) -> tuple[Tensor, Tensor]:
+def motion_vectors(
+    depth: Tensor,
+    geometry: Tensor,
+    cam: FrameCamera,
+    prev_depth: Tensor,
+    prev_geometry: Tensor,
+    prev_cam: FrameCamera,
+    config: MotionEffect,
+) -> tuple[Tensor, Tensor]:
     """Backward motion vectors and the valid (not disoccluded) mask of the current frame.
 
     Args:
@@ -60,7 +69,7 @@ def motion_vectors(depth: Tensor, geometry: Tensor, cam: FrameCamera, prev_depth
         >>> b = frame_camera(Camera((0.1, 0, 5), (0.1, 0, 0)), 0, 1, 32, 24)
         >>> d, g = torch.full((1, 1, 24, 32), 5.0), torch.ones(1, 1, 24, 32, dtype=torch.bool)
         >>> motion, valid = motion_vectors(d, g, b, d, g, a, MotionEffect())
-        >>> round(motion[0, 0, 12, 16].item(), 3), round(motion[0, 1, 12, 16].item(), 3)  # moved right: x += 0.1
+        >>> round(motion[0, 0, 12, 16].item(), 3), round(motion[0, 1, 12, 16].item(), 3)  # camera moved right
         (0.659, 0.0)
     """
     _, _, H, W = depth.shape

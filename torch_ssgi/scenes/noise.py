@@ -30,8 +30,14 @@ def frame_generator(seed: int, frame: int, device: torch.device | str = "cpu") -
     return torch.Generator(device=device).manual_seed((seed * 1_000_003 + frame * 7919 + 1) % (2**63 - 1))
 
 
-def sample_multiplier(shape: tuple[int, ...], config: NoiseEffect, generator: torch.Generator, *,
-                      dtype: torch.dtype = torch.float32, device=None) -> Tensor:
+def sample_multiplier(
+    shape: tuple[int, ...],
+    config: NoiseEffect,
+    generator: torch.Generator,
+    *,
+    dtype: torch.dtype = torch.float32,
+    device=None,
+) -> Tensor:
     """Per-pixel mean of ``config.spp`` sample multipliers, ``shape`` (e.g. ``(B, 1, H, W)``), mean 1.
 
     Example:
@@ -39,7 +45,9 @@ def sample_multiplier(shape: tuple[int, ...], config: NoiseEffect, generator: to
         >>> abs(m.mean().item() - 1.0) < 0.05, abs(m.var().item() - 1 / 16) < 0.01
         (True, True)
     """
-    total = torch.zeros(shape, dtype=torch.float64 if dtype == torch.float64 else torch.float32, device=device)
+    total = torch.zeros(
+        shape, dtype=torch.float64 if dtype == torch.float64 else torch.float32, device=device
+    )
     left = config.spp
     while left > 0:
         n = min(left, SAMPLES_PER_CHUNK)

@@ -45,7 +45,7 @@ def depth_panel(depth: Tensor) -> np.ndarray:
 def normal_panel(normal: Tensor) -> np.ndarray:
     """Normals ``(1, 3, H, W)`` -> ``n * 0.5 + 0.5`` as RGB; zero-length normals black."""
     n = torch.nan_to_num(normal.detach().float())
-    zero = (n.abs().sum(dim=1, keepdim=True) == 0)
+    zero = n.abs().sum(dim=1, keepdim=True) == 0
     return _to_uint8(torch.where(zero, torch.zeros_like(n), n * 0.5 + 0.5))
 
 

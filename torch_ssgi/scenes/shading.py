@@ -22,8 +22,14 @@ __all__ = ["shade"]
 SHADOW_OFFSET = 1e-3
 
 
-def shade(points: Tensor, normals: Tensor, albedo: Tensor, light: Light, ambient: Vec3,
-          occluders: tuple[Primitive, ...]) -> Tensor:
+def shade(
+    points: Tensor,
+    normals: Tensor,
+    albedo: Tensor,
+    light: Light,
+    ambient: Vec3,
+    occluders: tuple[Primitive, ...],
+) -> Tensor:
     """Reflected radiance ``(N, 3)`` of surface points.
 
     Args:

@@ -72,7 +72,9 @@ class SceneSimulator:
         (torch.Size([1, 3, 24, 32]), True, ['geometry', 'noise', 'shading'])
     """
 
-    def __init__(self, scene: Scene, *, device: torch.device | str = "cpu", dtype: torch.dtype = torch.float32):
+    def __init__(
+        self, scene: Scene, *, device: torch.device | str = "cpu", dtype: torch.dtype = torch.float32
+    ):
         if not isinstance(scene, Scene):
             raise TypeError(f"scene: expected a torch_ssgi.scenes.Scene, got {type(scene).__name__}")
         if dtype not in (torch.float32, torch.float64):
@@ -152,7 +154,9 @@ class SceneSimulator:
             reflected = torch.zeros_like(gb.rays)
             g = gb.geometry
             points = gb.cam.position + gb.depth[g, None] * gb.rays[g]
-            reflected[g] = shade(points, gb.normal[g], gb.albedo[g], scene.light, scene.ambient, scene.objects)
+            reflected[g] = shade(
+                points, gb.normal[g], gb.albedo[g], scene.light, scene.ambient, scene.objects
+            )
             reflected_img = self._image(reflected)
             emitted_img = self._image(gb.emission)
         if fx.hdr is not None:
@@ -177,8 +181,16 @@ class SceneSimulator:
         for name, ms in timings.items():
             self.timings_ms[name] = self.timings_ms.get(name, 0.0) + ms
         return SceneFrame(
-            index=index, depth=depth, normal=self._image(gb.normal), albedo=self._image(gb.albedo),
-            noisy=noisy, clean=clean, geometry=geometry, motion=motion, valid=valid, timings_ms=timings,
+            index=index,
+            depth=depth,
+            normal=self._image(gb.normal),
+            albedo=self._image(gb.albedo),
+            noisy=noisy,
+            clean=clean,
+            geometry=geometry,
+            motion=motion,
+            valid=valid,
+            timings_ms=timings,
         )
 
     def _motion(self, index: int, depth: Tensor, geometry: Tensor, cam: FrameCamera, timings):
@@ -189,19 +201,29 @@ class SceneSimulator:
             _, prev_depth, prev_geometry, prev_cam = self._previous
         else:  # random access: re-cast the previous frame's G-buffer (its cost is counted as motion)
             prev = self._gbuffer(index - 1, {}, stage_prefix="motion")
-            prev_depth, prev_geometry, prev_cam = self._image(prev.depth), self._image(prev.geometry), prev.cam
-        return motion_effect.motion_vectors(depth, geometry, cam, prev_depth, prev_geometry, prev_cam,
-                                            self.scene.effects.motion)
+            prev_depth, prev_geometry, prev_cam = (
+                self._image(prev.depth),
+                self._image(prev.geometry),
+                prev.cam,
+            )
+        return motion_effect.motion_vectors(
+            depth, geometry, cam, prev_depth, prev_geometry, prev_cam, self.scene.effects.motion
+        )
 
 
-def simulate(scene: Scene, *, device: torch.device | str = "cpu", dtype: torch.dtype = torch.float32,
-             ) -> list[SceneFrame]:
+def simulate(
+    scene: Scene,
+    *,
+    device: torch.device | str = "cpu",
+    dtype: torch.dtype = torch.float32,
+) -> list[SceneFrame]:
     """All frames of ``scene`` (a list of :class:`SceneFrame`).
 
     Example:
         >>> from torch_ssgi.scenes import builtin_scene
         >>> import dataclasses
-        >>> frames = simulate(dataclasses.replace(builtin_scene("moving-camera"), width=32, height=24, frames=3))
+        >>> scene = dataclasses.replace(builtin_scene("moving-camera"), width=32, height=24, frames=3)
+        >>> frames = simulate(scene)
         >>> len(frames), frames[2].motion.shape, frames[2].valid.dtype
         (3, torch.Size([1, 2, 24, 32]), torch.bool)
     """

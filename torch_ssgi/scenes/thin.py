@@ -41,7 +41,8 @@ def _wire_pixels(a: Tensor, b: Tensor, cam: FrameCamera) -> tuple[Tensor, Tensor
     du, dv = u1 - u0, v1 - v0
     vertical = bool(dv.abs() >= du.abs())
     lo, hi, start, delta, size = (
-        (torch.minimum(v0, v1), torch.maximum(v0, v1), v0, dv, cam.height) if vertical
+        (torch.minimum(v0, v1), torch.maximum(v0, v1), v0, dv, cam.height)
+        if vertical
         else (torch.minimum(u0, u1), torch.maximum(u0, u1), u0, du, cam.width)
     )
     first, last = max(int(torch.ceil(lo)), 0), min(int(torch.floor(hi)), size - 1)
@@ -57,8 +58,15 @@ def _wire_pixels(a: Tensor, b: Tensor, cam: FrameCamera) -> tuple[Tensor, Tensor
     return xs[inside].long(), ys[inside].long(), 1.0 / inv_z[inside]
 
 
-def rasterize_wires(config: ThinEffect, cam: FrameCamera, depth: Tensor, normal: Tensor, albedo: Tensor,
-                    emission: Tensor, hit: Tensor) -> int:
+def rasterize_wires(
+    config: ThinEffect,
+    cam: FrameCamera,
+    depth: Tensor,
+    normal: Tensor,
+    albedo: Tensor,
+    emission: Tensor,
+    hit: Tensor,
+) -> int:
     """Draws the wires into the flat G-buffer in place; returns how many pixels they cover.
 
     Args:
