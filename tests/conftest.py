@@ -41,7 +41,9 @@ def gbuffer():
 
 # ---- wgpu fixtures (namespaced wgpu_*; wgpu is imported only when one is used) ----
 
-WGPU_SKIP_HELP = "no wgpu adapter: install a software Vulkan adapter with `apt-get install mesa-vulkan-drivers`"
+WGPU_SKIP_HELP = (
+    "no wgpu adapter: install a software Vulkan adapter with `apt-get install mesa-vulkan-drivers`"
+)
 
 
 @pytest.fixture(scope="session")
@@ -83,7 +85,7 @@ def wgpu_assert_fp16_close():
         r16 = ref.double().clamp(-65504, 65504).half().double()
         err = (out.double() - r16).abs() / _fp16_ulp(r16)
         worst = err.max().item()
-        assert worst <= ulps, f"max error {worst:.2f} float16 ulp > {ulps} (at {divmod(int(err.argmax()), 1)})"
+        assert worst <= ulps, f"max error {worst:.2f} float16 ulp > {ulps} (flat index {int(err.argmax())})"
         return worst
 
     return check

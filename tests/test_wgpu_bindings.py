@@ -54,7 +54,9 @@ def test_params_struct_matches_host_packing(name):
 
 
 def test_common_declares_no_binding():
-    assert _declarations(_shaders.load_source("bilateral_blur")) == _declarations(_pass_source("bilateral_blur"))
+    assert _declarations(_shaders.load_source("bilateral_blur")) == _declarations(
+        _pass_source("bilateral_blur")
+    )
     assert _declarations((_shaders.shader_dir() / _shaders.COMMON).read_text()) == []
 
 
@@ -105,3 +107,13 @@ def test_naga_rejects_a_broken_shader(wgpu_device, name):
     broken = _shaders.load_source(name).replace("fn main(", "fn main(oops: f32, ")
     with pytest.raises(Exception, match="(?i)(argument|binding|entry|location|error)"):
         wgpu_device.create_shader_module(code=broken)
+
+
+@pytest.mark.parametrize("module", ["_device", "bilateral", "temporal", "tensor_blur", "tensor_temporal"])
+def test_docstring_examples_run(wgpu_device, module):
+    import doctest
+    import importlib
+
+    mod = importlib.import_module(f"torch_ssgi.wgpu.{module}")
+    result = doctest.testmod(mod, optionflags=doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE)
+    assert result.attempted > 0 and result.failed == 0

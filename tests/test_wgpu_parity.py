@@ -112,7 +112,8 @@ def test_special_depth_everywhere(runner, wgpu_assert_fp16_close, depth_value):
 
 
 @pytest.mark.parametrize(
-    "sigma_depth,sigma_normal", [(1e-6, 16.0), (1e6, 16.0), (0.1, 0.0), (0.1, 1000.0), (1e6, 0.0), (0.1, 0.25)]
+    "sigma_depth,sigma_normal",
+    [(1e-6, 16.0), (1e6, 16.0), (0.1, 0.0), (0.1, 1000.0), (1e6, 0.0), (0.1, 0.25)],
 )
 def test_extreme_sigmas(runner, wgpu_assert_fp16_close, sigma_depth, sigma_normal):
     x, d, n = make_gbuffer(2, 3, 10, 11, seed=31)
@@ -169,8 +170,12 @@ def test_dtypes_and_layouts(runner, wgpu_assert_fp16_close):
     wgpu_assert_fp16_close(out64, ref)
     outbf = runner(x.bfloat16(), d.bfloat16(), n.bfloat16())
     assert outbf.dtype == torch.bfloat16
-    torch.testing.assert_close(outbf.float(), torch_ssgi.bilateral_blur(x.bfloat16(), d.bfloat16(), n.bfloat16()).float(),
-                               rtol=1e-2, atol=1e-2)  # bfloat16 output: one bfloat16 ulp (2^-8 relative)
+    torch.testing.assert_close(
+        outbf.float(),
+        torch_ssgi.bilateral_blur(x.bfloat16(), d.bfloat16(), n.bfloat16()).float(),
+        rtol=1e-2,
+        atol=1e-2,
+    )  # bfloat16 output: one bfloat16 ulp (2^-8 relative)
     cl = [t.contiguous(memory_format=torch.channels_last) for t in (x, d, n)]
     wgpu_assert_fp16_close(runner(*cl), ref)
     wide = [torch.stack([t, -t], dim=-1)[..., 0] for t in (x, d, n)]  # non-contiguous, same values
@@ -236,7 +241,9 @@ def _output(device, W, H):
 
     from torch_ssgi.wgpu._transfer import create_texture
 
-    return create_texture(device, W, H, "rgba16float", wgpu.TextureUsage.STORAGE_BINDING | wgpu.TextureUsage.COPY_SRC)
+    return create_texture(
+        device, W, H, "rgba16float", wgpu.TextureUsage.STORAGE_BINDING | wgpu.TextureUsage.COPY_SRC
+    )
 
 
 def _read(device, textures, W, H):

@@ -139,9 +139,17 @@ def _user_textures(device, W, H, frames):
 
     from torch_ssgi.wgpu._transfer import create_texture, upload
 
-    current = create_texture(device, W, H, "rgba32float", wgpu.TextureUsage.TEXTURE_BINDING | wgpu.TextureUsage.COPY_DST)
-    output = create_texture(device, W, H, "rgba16float", wgpu.TextureUsage.STORAGE_BINDING | wgpu.TextureUsage.COPY_SRC)
-    return current, output, lambda i: upload(device.queue, current[0], frames[i][0].permute(1, 2, 0).contiguous().numpy())
+    current = create_texture(
+        device, W, H, "rgba32float", wgpu.TextureUsage.TEXTURE_BINDING | wgpu.TextureUsage.COPY_DST
+    )
+    output = create_texture(
+        device, W, H, "rgba16float", wgpu.TextureUsage.STORAGE_BINDING | wgpu.TextureUsage.COPY_SRC
+    )
+    return (
+        current,
+        output,
+        lambda i: upload(device.queue, current[0], frames[i][0].permute(1, 2, 0).contiguous().numpy()),
+    )
 
 
 def test_seed_dispatch_and_ping_pong(tw, wgpu_device, wgpu_assert_fp16_close):

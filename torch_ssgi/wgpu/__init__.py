@@ -3,7 +3,8 @@
 Needs the ``wgpu`` extra (``pip install torch-ssgi[wgpu]``) and an adapter; a software one is Mesa's
 lavapipe (``apt-get install mesa-vulkan-drivers``). ``import torch_ssgi`` never imports this package.
 
-* Seed structs (textures and encoders are the caller's): :class:`BilateralBlur`, :class:`TemporalAccumulation`.
+* Seed structs (textures and encoders are the caller's): :class:`BilateralBlur`,
+  :class:`TemporalAccumulation`.
 * Tensors in, tensors out: :func:`bilateral_blur`, :class:`TensorBilateralBlur`,
   :class:`TensorTemporalAccumulation`.
 * :func:`get_device` gets the shared device (``power_preference="high-performance"``).
@@ -12,9 +13,7 @@ lavapipe (``apt-get install mesa-vulkan-drivers``). ``import torch_ssgi`` never 
 try:
     import wgpu as _wgpu  # noqa: F401
 except ImportError as exc:  # pragma: no cover - depends on the environment
-    raise ImportError(
-        "torch_ssgi.wgpu needs the wgpu package: pip install 'torch-ssgi[wgpu]'"
-    ) from exc
+    raise ImportError("torch_ssgi.wgpu needs the wgpu package: pip install 'torch-ssgi[wgpu]'") from exc
 
 from ._device import NO_ADAPTER_HELP, get_device, has_adapter
 from ._shaders import load_source, shader_dir

@@ -17,6 +17,8 @@ __all__ = [
     "BILATERAL_BINDINGS",
     "BLUR_PARAMS",
     "GROUP",
+    "REPROJECT_BINDINGS",
+    "REPROJECT_PARAMS",
     "TEMPORAL_BINDINGS",
     "TEMPORAL_PARAMS",
     "Binding",
@@ -144,5 +146,39 @@ TEMPORAL_PARAMS = ParamsLayout(
         ("size", "vec2<u32>"),
         ("blend_factor", "f32"),
         ("history_empty", "u32"),
+    ),
+)
+
+#: The moving-mode pass (shaders/temporal_reproject.wgsl): current frame and G-buffer, the previous frame's
+#: float32 history (radiance, aux = depth + normal, length), the float16 output and the new history.
+REPROJECT_BINDINGS: tuple[Binding, ...] = (
+    Binding(0, "current_tex", "texture_2d<f32>"),
+    Binding(1, "motion_tex", "texture_2d<f32>"),
+    Binding(2, "depth_tex", "texture_2d<f32>"),
+    Binding(3, "normal_tex", "texture_2d<f32>"),
+    Binding(4, "prev_history_tex", "texture_2d<f32>"),
+    Binding(5, "prev_aux_tex", "texture_2d<f32>"),
+    Binding(6, "prev_length_tex", "texture_2d<f32>"),
+    Binding(7, "output_tex", "texture_storage_2d<rgba16float, write>"),
+    Binding(8, "params", "ReprojectParams", "uniform"),
+    Binding(9, "history_out", "texture_storage_2d<rgba32float, write>"),
+    Binding(10, "aux_out", "texture_storage_2d<rgba32float, write>"),
+    Binding(11, "length_out", "texture_storage_2d<r32float, write>"),
+)
+
+REPROJECT_PARAMS = ParamsLayout(
+    "ReprojectParams",
+    (
+        ("size", "vec2<u32>"),
+        ("blend_factor", "f32"),
+        ("history_empty", "u32"),
+        ("history_length", "u32"),
+        ("max_history", "f32"),
+        ("clamp_history", "u32"),
+        ("clamp_gamma", "f32"),
+        ("ycocg", "u32"),
+        ("depth_threshold", "f32"),
+        ("normal_threshold", "f32"),
+        ("channels", "u32"),
     ),
 )

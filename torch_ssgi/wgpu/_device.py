@@ -46,9 +46,9 @@ def get_device(power_preference: str = "high-performance") -> wgpu.GPUDevice:
         RuntimeError: no adapter exists; the message says how to install a software one.
 
     Example:
-        >>> device = get_device()  # doctest: +SKIP
-        >>> device.adapter_info["backend_type"]  # doctest: +SKIP
-        'Vulkan'
+        >>> device = get_device()
+        >>> device is get_device()
+        True
     """
     if power_preference not in POWER_PREFERENCES:
         raise ValueError(f"power_preference: expected one of {POWER_PREFERENCES}, got {power_preference!r}")

@@ -44,7 +44,9 @@ class RGBAFrames:
         self.groups = math.ceil(C / 4)
         n = B * self.groups
         self.inputs = [create_texture(device, W, H, input_format, _SAMPLED, f"{label} in") for _ in range(n)]
-        self.outputs = [create_texture(device, W, H, "rgba16float", _OUTPUT, f"{label} out") for _ in range(n)]
+        self.outputs = [
+            create_texture(device, W, H, "rgba16float", _OUTPUT, f"{label} out") for _ in range(n)
+        ]
         self.readback = Readback(device, W, H, n)
         dtype = torch.float16 if input_format == "rgba16float" else torch.float32
         self._staging = torch.zeros((B, self.groups, H, W, 4), dtype=dtype)

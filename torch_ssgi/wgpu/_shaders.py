@@ -83,13 +83,17 @@ def get_pipeline(
     """
     constants = dict(constants or {})
     layout = _cached(
-        _layouts, (id(device), name), device,
+        _layouts,
+        (id(device), name),
+        device,
         lambda: device.create_bind_group_layout(label=name, entries=layout_entries(bindings)),
     )
 
     def make() -> Pipeline:
         module = _cached(
-            _pipelines, (id(device), name, "module"), device,
+            _pipelines,
+            (id(device), name, "module"),
+            device,
             lambda: device.create_shader_module(label=name, code=load_source(name)),
         )
         stage = {"module": module, "entry_point": ENTRY_POINT}

@@ -2,8 +2,9 @@
 
 Layout rules that bite:
 
-* ``copy_texture_to_buffer`` needs ``bytes_per_row`` to be a multiple of 256 (``COPY_BYTES_PER_ROW_ALIGNMENT``),
-  so readback rows are padded and the padding is stripped on the host (any width works).
+* ``copy_texture_to_buffer`` needs ``bytes_per_row`` to be a multiple of 256
+  (``COPY_BYTES_PER_ROW_ALIGNMENT``), so readback rows are padded and the padding is stripped on the host
+  (any width works).
 * ``queue.write_texture`` has no such rule: uploads use tight rows.
 * Textures hold 1 or 4 channels; a ``(B, C, H, W)`` tensor becomes ``B * ceil(C / 4)`` RGBA slices, channel
   ``c`` in slice ``(b, c // 4)``, channel ``c % 4``, the missing channels of the last group zero. To keep the
@@ -43,7 +44,9 @@ def padded_bytes_per_row(width: int, texture_format: str) -> int:
     return -(-row // COPY_BYTES_PER_ROW_ALIGNMENT) * COPY_BYTES_PER_ROW_ALIGNMENT
 
 
-def create_texture(device: wgpu.GPUDevice, width: int, height: int, texture_format: str, usage: int, label=""):
+def create_texture(
+    device: wgpu.GPUDevice, width: int, height: int, texture_format: str, usage: int, label=""
+):
     """A 2-D texture and its default view."""
     texture = device.create_texture(
         label=label, size=(width, height, 1), format=texture_format, usage=usage, dimension="2d"
@@ -111,7 +114,9 @@ class Readback:
         texture_format: their format (``"rgba16float"`` by default, the passes' output).
     """
 
-    def __init__(self, device: wgpu.GPUDevice, width: int, height: int, count: int, texture_format="rgba16float"):
+    def __init__(
+        self, device: wgpu.GPUDevice, width: int, height: int, count: int, texture_format="rgba16float"
+    ):
         self.width, self.height, self.count, self.format = width, height, count, texture_format
         self.bytes_per_row = padded_bytes_per_row(width, texture_format)
         self.slice_bytes = self.bytes_per_row * height

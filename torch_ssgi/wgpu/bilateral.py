@@ -47,12 +47,18 @@ class BilateralBlur:
         sigma_normal: exponent of the normal term, >= 0 (the seed: 16.0).
 
     Example:
-        >>> from torch_ssgi.wgpu import get_device  # doctest: +SKIP
-        >>> device = get_device()  # doctest: +SKIP
-        >>> blur = BilateralBlur(device)  # doctest: +SKIP
-        >>> encoder = device.create_command_encoder()  # doctest: +SKIP
-        >>> blur.dispatch(encoder, ssgi_view, depth_view, normal_view, output_view, 640, 360)  # doctest: +SKIP
-        >>> device.queue.submit([encoder.finish()])  # doctest: +SKIP
+        >>> import wgpu
+        >>> from torch_ssgi.wgpu import BilateralBlur, get_device
+        >>> device = get_device()
+        >>> usage = wgpu.TextureUsage.TEXTURE_BINDING | wgpu.TextureUsage.STORAGE_BINDING
+        >>> def view(fmt):
+        ...     return device.create_texture(size=(640, 360, 1), format=fmt, usage=usage).create_view()
+        >>> ssgi, depth, normal = view("rgba16float"), view("r32float"), view("rgba32float")
+        >>> output = view("rgba16float")
+        >>> blur = BilateralBlur(device)
+        >>> encoder = device.create_command_encoder()
+        >>> blur.dispatch(encoder, ssgi, depth, normal, output, 640, 360)
+        >>> device.queue.submit([encoder.finish()])
     """
 
     def __init__(
@@ -71,14 +77,16 @@ class BilateralBlur:
         self.sigma_depth = sigma_depth
         self.sigma_normal = sigma_normal
         self._params_bytes(1, 1)  # validates the parameters now
-        self._pipeline  # compiles the pipeline for the current sigma_normal now
+        _ = self._pipeline  # compiles the pipeline for the current sigma_normal now
         self._uniforms = UniformCache(device, "bilateral_blur params")
 
     @property
     def _pipeline(self):
         """The pipeline variant for the current ``sigma_normal`` (compiled once, then cached)."""
         sn = check_non_negative("sigma_normal", self.sigma_normal)
-        return get_pipeline(self.device, "bilateral_blur", BILATERAL_BINDINGS, {"NORMAL_POWER": normal_power(sn)})
+        return get_pipeline(
+            self.device, "bilateral_blur", BILATERAL_BINDINGS, {"NORMAL_POWER": normal_power(sn)}
+        )
 
     @property
     def bind_group_layout(self) -> wgpu.GPUBindGroupLayout:
@@ -127,8 +135,10 @@ class BilateralBlur:
         """
         width, height = check_size(width, height)
         for name, view in (
-            ("ssgi_view", ssgi_view), ("depth_view", depth_view),
-            ("normal_view", normal_view), ("output_view", output_view),
+            ("ssgi_view", ssgi_view),
+            ("depth_view", depth_view),
+            ("normal_view", normal_view),
+            ("output_view", output_view),
         ):
             check_view(name, view, width, height)
         params = self._uniforms.get(self._params_bytes(width, height))
@@ -136,8 +146,13 @@ class BilateralBlur:
         group = bind(
             self.device,
             pipeline,
-            {"input_tex": ssgi_view, "depth_tex": depth_view, "normal_tex": normal_view,
-             "output_tex": output_view, "params": params},
+            {
+                "input_tex": ssgi_view,
+                "depth_tex": depth_view,
+                "normal_tex": normal_view,
+                "output_tex": output_view,
+                "params": params,
+            },
         )
         kwargs = {"timestamp_writes": timestamp_writes} if timestamp_writes else {}
         compute = encoder.begin_compute_pass(label="bilateral_blur", **kwargs)

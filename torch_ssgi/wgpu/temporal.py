@@ -44,10 +44,21 @@ class TemporalAccumulation:
         frames_accumulated: frames made history by :meth:`swap_history` since construction or reset.
 
     Example:
-        >>> temporal = TemporalAccumulation(device, 640, 360)  # doctest: +SKIP
-        >>> temporal.blend_factor = 0.1  # doctest: +SKIP
-        >>> temporal.dispatch(encoder, current_view, output_view, 640, 360)  # doctest: +SKIP
-        >>> device.queue.submit([encoder.finish()]); temporal.swap_history()  # doctest: +SKIP
+        >>> import wgpu
+        >>> from torch_ssgi.wgpu import TemporalAccumulation, get_device
+        >>> device = get_device()
+        >>> usage = wgpu.TextureUsage.TEXTURE_BINDING | wgpu.TextureUsage.STORAGE_BINDING
+        >>> def view(fmt):
+        ...     return device.create_texture(size=(640, 360, 1), format=fmt, usage=usage).create_view()
+        >>> current, output = view("rgba16float"), view("rgba16float")
+        >>> temporal = TemporalAccumulation(device, 640, 360)
+        >>> temporal.blend_factor = 0.1
+        >>> encoder = device.create_command_encoder()
+        >>> temporal.dispatch(encoder, current, output, 640, 360)
+        >>> device.queue.submit([encoder.finish()])
+        >>> temporal.swap_history()
+        >>> temporal.read_index, temporal.frames_accumulated
+        (1, 1)
     """
 
     def __init__(self, device: wgpu.GPUDevice, width: int, height: int, blend_factor: float = 0.1) -> None:
@@ -56,7 +67,9 @@ class TemporalAccumulation:
         self.device = device
         self.width, self.height = check_size(width, height)
         self.blend_factor = check_unit_interval("blend_factor", blend_factor)
-        usage = wgpu.TextureUsage.TEXTURE_BINDING | wgpu.TextureUsage.STORAGE_BINDING | wgpu.TextureUsage.COPY_SRC
+        usage = (
+            wgpu.TextureUsage.TEXTURE_BINDING | wgpu.TextureUsage.STORAGE_BINDING | wgpu.TextureUsage.COPY_SRC
+        )
         pairs = [create_texture(device, width, height, HISTORY_FORMAT, usage, f"history {n}") for n in "AB"]
         self.history_textures = tuple(t for t, _ in pairs)
         self._history_views = tuple(v for _, v in pairs)
@@ -115,12 +128,19 @@ class TemporalAccumulation:
         check_view("current_view", current_view, width, height)
         check_view("output_view", output_view, width, height)
         blend = check_unit_interval("blend_factor", self.blend_factor)
-        data = TEMPORAL_PARAMS.pack(size=(width, height), blend_factor=blend, history_empty=int(self._history_empty))
+        data = TEMPORAL_PARAMS.pack(
+            size=(width, height), blend_factor=blend, history_empty=int(self._history_empty)
+        )
         group = bind(
             self.device,
             self._pipeline,
-            {"current_tex": current_view, "history_tex": self.history_view, "output_tex": output_view,
-             "params": self._uniforms.get(data), "new_history_tex": self.written_history_view},
+            {
+                "current_tex": current_view,
+                "history_tex": self.history_view,
+                "output_tex": output_view,
+                "params": self._uniforms.get(data),
+                "new_history_tex": self.written_history_view,
+            },
         )
         kwargs = {"timestamp_writes": timestamp_writes} if timestamp_writes else {}
         compute = encoder.begin_compute_pass(label="temporal_accum", **kwargs)

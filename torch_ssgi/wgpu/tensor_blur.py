@@ -22,7 +22,9 @@ class _GuideTextures:
 
     def __init__(self, device: wgpu.GPUDevice, batch: int, height: int, width: int) -> None:
         self.key = (batch, height, width)
-        self.depth = [create_texture(device, width, height, "r32float", _GUIDE_USAGE, "depth") for _ in range(batch)]
+        self.depth = [
+            create_texture(device, width, height, "r32float", _GUIDE_USAGE, "depth") for _ in range(batch)
+        ]
         self.normal = [
             create_texture(device, width, height, "rgba32float", _GUIDE_USAGE, "normal") for _ in range(batch)
         ]
@@ -50,10 +52,11 @@ class TensorBilateralBlur:
 
     Example:
         >>> import torch
-        >>> runner = TensorBilateralBlur()  # doctest: +SKIP
-        >>> x, d = torch.rand(2, 3, 17, 33), torch.rand(2, 1, 17, 33)  # doctest: +SKIP
-        >>> n = torch.nn.functional.normalize(torch.randn(2, 3, 17, 33), dim=1)  # doctest: +SKIP
-        >>> runner(x, d, n, kernel_size=5).shape  # doctest: +SKIP
+        >>> from torch_ssgi.wgpu import TensorBilateralBlur
+        >>> runner = TensorBilateralBlur()
+        >>> x, d = torch.rand(2, 3, 17, 33), torch.rand(2, 1, 17, 33)
+        >>> n = torch.nn.functional.normalize(torch.randn(2, 3, 17, 33), dim=1)
+        >>> runner(x, d, n, kernel_size=5).shape
         torch.Size([2, 3, 17, 33])
     """
 
@@ -83,7 +86,12 @@ class TensorBilateralBlur:
         sigma_depth: float = 0.1,
         sigma_normal: float = 16.0,
     ) -> Tensor:
-        """Blurs ``radiance`` ``(B, C, H, W)`` guided by ``depth`` ``(B, 1, H, W)``, ``normal`` ``(B, 3, H, W)``.
+        """Blurs ``radiance`` ``(B, C, H, W)``, guided by ``depth`` ``(B, 1, H, W)`` and ``normal``.
+
+        Args:
+            radiance: ``(B, C, H, W)``, any ``C >= 1``, any float dtype.
+            depth: ``(B, 1, H, W)``; normal: ``(B, 3, H, W)``; same dtype and device as ``radiance``.
+            kernel_size, sigma_spatial, sigma_depth, sigma_normal: as :func:`torch_ssgi.bilateral_blur`.
 
         Returns:
             ``(B, C, H, W)`` in the dtype and on the device of ``radiance``.
@@ -136,9 +144,10 @@ def bilateral_blur(
 
     Example:
         >>> import torch
-        >>> x, d = torch.rand(1, 3, 8, 12), torch.ones(1, 1, 8, 12)  # doctest: +SKIP
-        >>> n = torch.zeros(1, 3, 8, 12); n[:, 2] = 1  # doctest: +SKIP
-        >>> bilateral_blur(x, d, n).shape  # doctest: +SKIP
+        >>> from torch_ssgi.wgpu import bilateral_blur
+        >>> x, d = torch.rand(1, 3, 8, 12), torch.ones(1, 1, 8, 12)
+        >>> n = torch.zeros(1, 3, 8, 12); n[:, 2] = 1
+        >>> bilateral_blur(x, d, n).shape
         torch.Size([1, 3, 8, 12])
     """
     device = device if device is not None else get_device()
@@ -147,6 +156,11 @@ def bilateral_blur(
         hit = (device, TensorBilateralBlur(device))
         _runners[id(device)] = hit
     return hit[1](
-        radiance, depth, normal,
-        kernel_size=kernel_size, sigma_spatial=sigma_spatial, sigma_depth=sigma_depth, sigma_normal=sigma_normal,
+        radiance,
+        depth,
+        normal,
+        kernel_size=kernel_size,
+        sigma_spatial=sigma_spatial,
+        sigma_depth=sigma_depth,
+        sigma_normal=sigma_normal,
     )

@@ -34,10 +34,11 @@ class TensorTemporalAccumulation(nn.Module):
 
     Example:
         >>> import torch
-        >>> temporal = TensorTemporalAccumulation(blend_factor=0.1)  # doctest: +SKIP
-        >>> first = temporal(torch.ones(1, 3, 4, 6))  # doctest: +SKIP
-        >>> second = temporal(torch.zeros(1, 3, 4, 6))  # doctest: +SKIP
-        >>> round(first.mean().item(), 3), round(second.mean().item(), 3)  # doctest: +SKIP
+        >>> from torch_ssgi.wgpu import TensorTemporalAccumulation
+        >>> temporal = TensorTemporalAccumulation(blend_factor=0.1)
+        >>> first = temporal(torch.ones(1, 3, 4, 6))
+        >>> second = temporal(torch.zeros(1, 3, 4, 6))
+        >>> round(first.mean().item(), 3), round(second.mean().item(), 3)
         (1.0, 0.9)
     """
 
@@ -60,7 +61,11 @@ class TensorTemporalAccumulation(nn.Module):
 
     def _prepare(self, current: Tensor) -> RGBAFrames:
         fmt = radiance_format(current.dtype)
-        if self._frames is None or not self._frames.matches(current.shape, fmt) or self._dtype != current.dtype:
+        if (
+            self._frames is None
+            or not self._frames.matches(current.shape, fmt)
+            or self._dtype != current.dtype
+        ):
             _, _, H, W = current.shape
             self._frames = RGBAFrames(self.device, current.shape, fmt, "temporal_accum")
             self._passes = [TemporalAccumulation(self.device, W, H) for _ in self._frames.inputs]

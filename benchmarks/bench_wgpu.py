@@ -1,0 +1,256 @@
+"""wgpu passes vs the torch path, at 512x512 and 1920x1080: dispatch, upload, readback, full calls.
+
+Run: ``XDG_RUNTIME_DIR=$(mktemp -d) python benchmarks/bench_wgpu.py [--runs 7] [--out PATH]``.
+Writes ``benchmarks/results/wgpu_<adapter>.md`` (``wgpu_lavapipe.md`` on Mesa's software Vulkan).
+
+* dispatch: GPU time of one compute pass from timestamp queries (nanoseconds, when the adapter has the
+  ``timestamp-query`` feature), else the wall time of submit + wait.
+* upload: pack the tensors into RGBA + ``write_texture`` + the queue's copy (submit, then wait).
+* readback: ``copy_texture_to_buffer`` + map + strip the 256-byte row padding + back to a tensor.
+* full call: tensor in, tensor out (``TensorBilateralBlur`` / ``TensorTemporalAccumulation``).
+* torch: ``torch_ssgi.bilateral_blur(strategy="fused")`` and ``torch_ssgi.TemporalAccumulation`` on
+  the CPU, in the same run.
+
+Every number is the median of ``--runs`` (>= 5) runs after one warm-up run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import os
+import platform
+import statistics
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+import wgpu
+
+import torch_ssgi
+import torch_ssgi.wgpu as tw
+
+SIZES = ((512, 512), (1920, 1080))
+TARGET_DISPATCH_MS = 250.0  # blur at 1920x1080 on lavapipe
+TARGET_TRANSFER_SHARE = 0.15  # upload + pack + readback / full tensor-to-tensor call
+
+
+def cpu_name() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown"
+
+
+def median_ms(fn, runs: int) -> float:
+    fn()  # warm-up
+    times = []
+    for _ in range(runs):
+        t0 = time.perf_counter()
+        fn()
+        times.append((time.perf_counter() - t0) * 1e3)
+    return statistics.median(times)
+
+
+class PassTimer:
+    """GPU time of one compute pass: timestamp queries when available, else wall time of submit + wait."""
+
+    def __init__(self, device: wgpu.GPUDevice) -> None:
+        self.device = device
+        self.timestamps = "timestamp-query" in device.features
+        self.wait_buffer = device.create_buffer(
+            size=16, usage=wgpu.BufferUsage.COPY_DST | wgpu.BufferUsage.MAP_READ
+        )
+        if self.timestamps:
+            self.query_set = device.create_query_set(type="timestamp", count=2)
+            self.resolve = device.create_buffer(
+                size=16, usage=wgpu.BufferUsage.QUERY_RESOLVE | wgpu.BufferUsage.COPY_SRC
+            )
+
+    def wait(self, encoder=None) -> None:
+        """Submits ``encoder`` (or nothing) and waits: mapping a buffer written last is the wait."""
+        encoder = encoder or self.device.create_command_encoder()
+        encoder.clear_buffer(self.wait_buffer) if not self.timestamps else None
+        self.device.queue.submit([encoder.finish()])
+        self.wait_buffer.map_sync(wgpu.MapMode.READ)
+        self.wait_buffer.unmap()
+
+    def time_ms(self, record) -> float:
+        """Runs ``record(encoder, timestamp_writes)`` once; returns the pass's milliseconds."""
+        encoder = self.device.create_command_encoder()
+        if not self.timestamps:
+            t0 = time.perf_counter()
+            record(encoder, None)
+            self.wait(encoder)
+            return (time.perf_counter() - t0) * 1e3
+        writes = {
+            "query_set": self.query_set,
+            "beginning_of_pass_write_index": 0,
+            "end_of_pass_write_index": 1,
+        }
+        record(encoder, writes)
+        encoder.resolve_query_set(self.query_set, 0, 2, self.resolve, 0)
+        encoder.copy_buffer_to_buffer(self.resolve, 0, self.wait_buffer, 0, 16)
+        self.device.queue.submit([encoder.finish()])
+        self.wait_buffer.map_sync(wgpu.MapMode.READ)
+        t = np.frombuffer(self.wait_buffer.read_mapped(), dtype=np.uint64)
+        self.wait_buffer.unmap()
+        return float(t[1] - t[0]) / 1e6  # nanoseconds -> ms
+
+    def median_ms(self, record, runs: int) -> float:
+        self.time_ms(record)
+        return statistics.median(self.time_ms(record) for _ in range(runs))
+
+
+def gbuffer(W: int, H: int):
+    g = torch.Generator().manual_seed(0)
+    x = torch.rand(1, 3, H, W, generator=g)
+    d = (
+        1.0
+        + 0.5 * (torch.arange(W) >= W // 2).float().expand(1, 1, H, W)
+        + 0.02 * torch.rand(1, 1, H, W, generator=g)
+    )
+    n = torch.nn.functional.normalize(
+        torch.randn(1, 3, H, W, generator=g) * 0.1 + torch.tensor([0, 0, 1.0]).view(1, 3, 1, 1), dim=1
+    )
+    return x, d, n
+
+
+def bench_blur(device, timer: PassTimer, W: int, H: int, runs: int) -> dict:
+    x, d, n = gbuffer(W, H)
+    runner = tw.TensorBilateralBlur(device)
+    runner(x, d, n)  # builds textures and pipeline
+    frames, guides = runner._resources(x)
+    (_, in_view), (_, out_view) = frames.inputs[0], frames.outputs[0]
+
+    def record(encoder, writes):
+        runner.blur.dispatch(
+            encoder, in_view, guides.depth[0][1], guides.normal[0][1], out_view, W, H, timestamp_writes=writes
+        )
+
+    def upload():
+        frames.upload(x)
+        guides.upload(device.queue, d, n)
+        timer.wait()
+
+    def readback():
+        encoder = device.create_command_encoder()
+        frames.read_outputs(encoder)
+        device.queue.submit([encoder.finish()])
+        frames.result(3).to(torch.float32)
+
+    return {
+        "dispatch": timer.median_ms(record, runs),
+        "upload": median_ms(upload, runs),
+        "readback": median_ms(readback, runs),
+        "full": median_ms(lambda: runner(x, d, n), runs),
+        "torch": median_ms(lambda: torch_ssgi.bilateral_blur(x, d, n, strategy="fused"), runs),
+    }
+
+
+def bench_temporal(device, timer: PassTimer, W: int, H: int, runs: int) -> dict:
+    x = torch.rand(1, 3, H, W)
+    module = tw.TensorTemporalAccumulation(0.1, device=device)
+    module(x)
+    module(x)
+    frames, temporal = module._frames, module._passes[0]
+    (_, in_view), (_, out_view) = frames.inputs[0], frames.outputs[0]
+
+    def record(encoder, writes):
+        temporal.dispatch(encoder, in_view, out_view, W, H, timestamp_writes=writes)
+
+    def upload():
+        frames.upload(x)
+        timer.wait()
+
+    def readback():
+        encoder = device.create_command_encoder()
+        frames.read_outputs(encoder)
+        device.queue.submit([encoder.finish()])
+        frames.result(3).to(torch.float32)
+
+    ref = torch_ssgi.TemporalAccumulation(0.1)
+    ref(x)
+    return {
+        "dispatch": timer.median_ms(record, runs),
+        "upload": median_ms(upload, runs),
+        "readback": median_ms(readback, runs),
+        "full": median_ms(lambda: module(x), runs),
+        "torch": median_ms(lambda: ref(x), runs),
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--runs", type=int, default=7, help="timed runs per number (>= 5), after one warm-up")
+    parser.add_argument("--out", type=Path, default=None, help="results file (default: by adapter)")
+    args = parser.parse_args()
+    if args.runs < 5:
+        parser.error(f"--runs: expected >= 5, got {args.runs}")
+    device = tw.get_device()
+    info = device.adapter_info
+    timer = PassTimer(device)
+    rows = []
+    for W, H in SIZES:
+        for name, fn in (("bilateral_blur", bench_blur), ("temporal_accum", bench_temporal)):
+            r = fn(device, timer, W, H, args.runs)
+            r["share"] = (r["upload"] + r["readback"]) / r["full"]
+            rows.append((name, W, H, r))
+            print(f"{name:15s} {W}x{H}: " + ", ".join(f"{k} {v:.4g}" for k, v in r.items()), flush=True)
+
+    blur_hd = next(r for n, W, H, r in rows if n == "bilateral_blur" and (W, H) == (1920, 1080))
+    software = info.get("adapter_type") == "CPU" or "llvmpipe" in info.get("device", "")
+    lines = [
+        f"# wgpu passes vs torch ({info.get('device', '?')})",
+        "",
+        f"Date: {datetime.datetime.now().astimezone().isoformat(timespec='seconds')}  ",
+        f"Machine: {platform.platform()}, CPU {cpu_name()}, {os.cpu_count()} logical cores  ",
+        f"Versions: Python {platform.python_version()}, torch {torch.__version__} "
+        f"({torch.get_num_threads()} threads), wgpu-py {wgpu.__version__}, "
+        f"torch_ssgi {torch_ssgi.__version__}  ",
+        f"Adapter: {info.get('device')} / {info.get('description')} ({info.get('adapter_type')}, "
+        f"{info.get('backend_type')})  ",
+        f"Timing: dispatch from {'timestamp queries (ns)' if timer.timestamps else 'wall clock'}; "
+        f"medians of {args.runs} runs after a warm-up. B = 1, C = 3, float32 tensors, kernel 5x5, "
+        "seed sigmas. Produced by `benchmarks/bench_wgpu.py`.",
+        "",
+        "| pass | size | dispatch ms | upload ms | readback ms | full call ms | upload+readback share "
+        "| torch CPU ms |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for name, W, H, r in rows:
+        lines.append(
+            f"| {name} | {W}x{H} | {r['dispatch']:.2f} | {r['upload']:.2f} | {r['readback']:.2f} | "
+            f"{r['full']:.2f} | {100 * r['share']:.1f}% | {r['torch']:.2f} |"
+        )
+    met_dispatch = blur_hd["dispatch"] <= TARGET_DISPATCH_MS
+    met_share = blur_hd["share"] <= TARGET_TRANSFER_SHARE
+    lines += [
+        "",
+        "Targets (lavapipe, bilateral_blur at 1920x1080):",
+        f"- dispatch <= {TARGET_DISPATCH_MS:.0f} ms: {blur_hd['dispatch']:.1f} ms, "
+        f"{'met' if met_dispatch else 'NOT met'}{'' if software else ' (not a software adapter)'}",
+        f"- upload + pack + readback <= {100 * TARGET_TRANSFER_SHARE:.0f}% of the full call: "
+        f"{100 * blur_hd['share']:.1f}%, {'met' if met_share else 'NOT met'}",
+        "",
+        "Upload is host packing + `write_texture` + the queue's copy (waited for); readback is "
+        "`copy_texture_to_buffer` + map + row-padding strip + tensor. The full call also creates the encoder "
+        "and bind groups, so it is a little more than the sum of the parts.",
+    ]
+    tag = (
+        "lavapipe"
+        if "llvmpipe" in info.get("device", "")
+        else "".join(c if c.isalnum() else "_" for c in info.get("device", "adapter").lower())[:40]
+    )
+    out = args.out or Path(__file__).parent / "results" / f"wgpu_{tag}.md"
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text("\n".join(lines) + "\n")
+    print(f"wrote {out}")
+
+
+if __name__ == "__main__":
+    main()
