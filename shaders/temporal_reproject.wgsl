@@ -199,10 +199,10 @@ fn clip_to_neighbourhood(start: vec4<f32>, p: vec2<i32>, cur: vec4<f32>, valid: 
     let safe = max(sum_v / 9.0, BOX_MIN_FRACTION);
     let mean = (sum_x / 9.0) / safe;
     let second = (sum_xx / 9.0) / safe;
-    let std = sqrt(max(second - mean * mean, vec4<f32>(0.0)) + VARIANCE_EPS);
+    let sigma = sqrt(max(second - mean * mean, vec4<f32>(0.0)) + VARIANCE_EPS);
     let own = select(mean, to_space(cur, ycocg), valid);
-    let low = min(mean - params.clamp_gamma * std, own);
-    let high = max(mean + params.clamp_gamma * std, own);
+    let low = min(mean - params.clamp_gamma * sigma, own);
+    let high = max(mean + params.clamp_gamma * sigma, own);
     return from_space(min(max(to_space(start, ycocg), low), high), ycocg);
 }
 

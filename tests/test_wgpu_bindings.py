@@ -14,6 +14,7 @@ DECL = re.compile(r"@group\((\d+)\)\s*@binding\((\d+)\)\s*var(?:<(\w+)>)?\s+(\w+
 PASSES = {
     "bilateral_blur": (_bindings.BILATERAL_BINDINGS, _bindings.BLUR_PARAMS),
     "temporal_accum": (_bindings.TEMPORAL_BINDINGS, _bindings.TEMPORAL_PARAMS),
+    "temporal_reproject": (_bindings.REPROJECT_BINDINGS, _bindings.REPROJECT_PARAMS),
 }
 
 

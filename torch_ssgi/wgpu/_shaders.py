@@ -20,7 +20,11 @@ __all__ = ["COMMON", "PASSES", "Pipeline", "get_pipeline", "load_source", "shade
 #: The file every pass is composed after.
 COMMON = "common.wgsl"
 #: Pass name -> shader file (named after its Python twin).
-PASSES = {"bilateral_blur": "bilateral_blur.wgsl", "temporal_accum": "temporal_accum.wgsl"}
+PASSES = {
+    "bilateral_blur": "bilateral_blur.wgsl",
+    "temporal_accum": "temporal_accum.wgsl",
+    "temporal_reproject": "temporal_reproject.wgsl",
+}
 ENTRY_POINT = "main"
 
 _PACKAGE = Path(__file__).resolve().parent.parent
