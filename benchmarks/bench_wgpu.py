@@ -72,9 +72,10 @@ class PassTimer:
             )
 
     def wait(self, encoder=None) -> None:
-        """Submits ``encoder`` (or nothing) and waits: mapping a buffer written last is the wait."""
+        """Submits ``encoder`` (or an empty one) and waits: mapping a buffer that this submit writes is
+        the wait (``on_submitted_work_done_sync`` raised TypeError here)."""
         encoder = encoder or self.device.create_command_encoder()
-        encoder.clear_buffer(self.wait_buffer) if not self.timestamps else None
+        encoder.clear_buffer(self.wait_buffer)
         self.device.queue.submit([encoder.finish()])
         self.wait_buffer.map_sync(wgpu.MapMode.READ)
         self.wait_buffer.unmap()

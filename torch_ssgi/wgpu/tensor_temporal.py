@@ -19,8 +19,8 @@ class TensorTemporalAccumulation(nn.Module):
 
     Each RGBA slice of the input (``B * ceil(C / 4)`` of them) has its own
     :class:`torch_ssgi.wgpu.TemporalAccumulation` with float32 ping-pong histories; textures, pipelines
-    and the readback buffer are kept while the input's shape and dtype stay the same. Any change of
-    shape or dtype, or :meth:`reset`, forgets the history (as the torch module). The output passes through
+    and the readback buffer are kept while the input's shape, dtype and device stay the same. Any change
+    of them, or :meth:`reset`, forgets the history (as the torch module does). The output passes through
     an ``rgba16float`` texture: it equals the torch module's output rounded to float16, values beyond the
     float16 range clamped to +-65504, returned in the dtype and on the device of ``current``.
 
@@ -48,7 +48,7 @@ class TensorTemporalAccumulation(nn.Module):
         self.device = device if device is not None else get_device()
         self._frames: RGBAFrames | None = None
         self._passes: list[TemporalAccumulation] = []
-        self._dtype: torch.dtype | None = None
+        self._key: tuple | None = None  # (shape, dtype, device) of the frames the history belongs to
 
     @property
     def frames_accumulated(self) -> int:
@@ -60,16 +60,13 @@ class TensorTemporalAccumulation(nn.Module):
             p.reset()
 
     def _prepare(self, current: Tensor) -> RGBAFrames:
-        fmt = radiance_format(current.dtype)
-        if (
-            self._frames is None
-            or not self._frames.matches(current.shape, fmt)
-            or self._dtype != current.dtype
-        ):
+        key = (tuple(current.shape), current.dtype, current.device)
+        if self._frames is None or self._key != key:
             _, _, H, W = current.shape
+            fmt = radiance_format(current.dtype)
             self._frames = RGBAFrames(self.device, current.shape, fmt, "temporal_accum")
             self._passes = [TemporalAccumulation(self.device, W, H) for _ in self._frames.inputs]
-            self._dtype = current.dtype
+            self._key = key
         return self._frames
 
     def forward(self, current: Tensor) -> Tensor:
