@@ -31,14 +31,15 @@ def radiance_panel(radiance: Tensor, exposure: float) -> np.ndarray:
 
 
 def depth_panel(depth: Tensor) -> np.ndarray:
-    """Depth ``(1, 1, H, W)`` -> grey, near = bright, scaled to the 1-99 % range; no-geometry pixels black."""
+    """Depth ``(1, 1, H, W)`` -> grey, near = bright: log depth over its 1-99 % range; no geometry = black."""
     d = depth.detach().float()
     ok = torch.isfinite(d) & (d > 0)
     if not bool(ok.any()):
         return _to_uint8(torch.zeros_like(d))
-    values = d[ok]
+    log_d = torch.where(ok, d, torch.ones_like(d)).log()
+    values = log_d[ok]
     lo, hi = torch.quantile(values, 0.01), torch.quantile(values, 0.99)
-    scaled = 1.0 - ((d - lo) / (hi - lo).clamp_min(1e-12)).clamp(0, 1) * 0.85
+    scaled = 1.0 - ((log_d - lo) / (hi - lo).clamp_min(1e-12)).clamp(0, 1) * 0.85
     return _to_uint8(torch.where(ok, scaled, torch.zeros_like(d)))
 
 
