@@ -99,7 +99,7 @@ def test_demo_with_a_moving_scene_file(tmp_path):
     result = invoke("demo", "--scene", scene, "--out", tmp_path / "out")
     assert result.exit_code == 0, result.stderr
     report = json.loads((tmp_path / "out" / "metrics.json").read_text())
-    assert report["passes"] == ["blur"] and report["effects"] == ["noise", "motion"]
+    assert report["passes"] == ["blur", "temporal"] and report["effects"] == ["noise", "motion"]
     assert "motion" in report["ms_per_simulated_stage"]
     assert Image.open(tmp_path / "out" / "grid.png").width == 6 * 192  # + the disocclusion mask
 
@@ -176,15 +176,19 @@ def test_denoise_single_frame_keeps_its_layout(tmp_path):
         assert data["denoised"].std() < rng.random((3, 20, 30)).std()  # flat G-buffer: blurred
 
 
-def test_denoise_with_motion_turns_temporal_off(tmp_path):
+def test_denoise_with_motion_reprojects(tmp_path):
     scene = tmp_path / "moving.toml"
     scene.write_text(MOVING_TOML)
     npz = tmp_path / "moving.npz"
     assert invoke("simulate", "--scene", scene, "--out", npz).exit_code == 0
     result = invoke("denoise", npz, "--out", tmp_path / "o")
     assert result.exit_code == 0, result.stderr
-    assert "temporal accumulation is off" in result.stderr
-    assert "blur" in result.stdout and "temporal" not in result.stdout.split("per frame")[0]
+    assert "blur" in result.stdout and "temporal" in result.stdout
+    data = np.load(tmp_path / "o" / "denoised.npz")
+    clean = np.load(npz)["clean"]
+    noisy = np.load(npz)["radiance"]
+    # The reprojecting temporal pass under motion: better than the noisy input on the last frame.
+    assert ((data["denoised"][-1] - clean[-1]) ** 2).mean() < 0.5 * ((noisy[-1] - clean[-1]) ** 2).mean()
 
 
 def test_denoise_bad_npz_files_are_one_line(tmp_path):

@@ -74,7 +74,7 @@ def test_time_passes_reports_ms_of_the_last_call_per_enabled_pass():
 def test_for_scene_enables_only_the_needed_passes():
     assert SSGIDenoiser.for_scene(builtin_scene("cornell")).passes == ("blur", "temporal")
     assert SSGIDenoiser.for_scene(builtin_scene("hard-cases")).passes == ("blur", "temporal")
-    assert SSGIDenoiser.for_scene(builtin_scene("moving-camera")).passes == ("blur",)
+    assert SSGIDenoiser.for_scene(builtin_scene("moving-camera")).passes == ("blur", "temporal")
     clean = dataclasses.replace(builtin_scene("cornell"), effects=Effects())
     assert SSGIDenoiser.for_scene(clean).passes == ()
     tuned = SSGIDenoiser.for_scene(
@@ -112,13 +112,17 @@ def test_for_scene_denoiser_beats_the_noisy_input_on_cornell():
     assert _mse(out, frame.clean) < 0.5 * _mse(frame.noisy, frame.clean)
 
 
-def test_temporal_without_reprojection_smears_under_motion():
-    # Why for_scene drops temporal for a moving camera: history pixels belong to other surfaces.
+def test_moving_scene_reprojects_and_the_seed_blend_would_smear():
+    # Why for_scene's temporal pass needs motion for a moving camera: without reprojection, history
+    # pixels belong to other surfaces; with it, accumulation beats the blur alone.
     scene = small("moving-camera")
-    blur_only, with_temporal = SSGIDenoiser.for_scene(scene), SSGIDenoiser()
-    assert blur_only.passes == ("blur",)
+    moving = SSGIDenoiser.for_scene(scene)
+    blur_only, seed = SSGIDenoiser(enable_temporal=False), SSGIDenoiser()
+    assert moving.passes == ("blur", "temporal")
     for frame in simulate(scene):
         a = blur_only(frame.noisy, frame.depth, frame.normal)
-        b = with_temporal(frame.noisy, frame.depth, frame.normal)
+        b = seed(frame.noisy, frame.depth, frame.normal)
+        c = moving(frame.noisy, frame.depth, frame.normal, frame.motion)
     assert _mse(a, frame.clean) < 0.5 * _mse(b, frame.clean)
+    assert _mse(c, frame.clean) < _mse(a, frame.clean)
     assert _mse(a, frame.clean) < 0.5 * _mse(frame.noisy, frame.clean)

@@ -247,7 +247,7 @@ def demo(
             task = progress.add_task(f"{the_scene.name}", total=the_scene.frames)
             with torch.inference_mode():
                 for frame in simulator:
-                    denoised = denoiser(frame.noisy, frame.depth, frame.normal)
+                    denoised = denoiser(frame.noisy, frame.depth, frame.normal, frame.motion)
                     for name, ms in denoiser.timings.items():
                         pass_samples[name].append(ms)
                     metrics.add(frame.clean, {"noisy": frame.noisy, "denoised": denoised}, frame.geometry)
@@ -307,14 +307,12 @@ def denoise(
     ],
     blur: Annotated[bool, typer.Option("--blur/--no-blur", help="Run the bilateral blur.")] = True,
     temporal: Annotated[
-        bool | None,
+        bool,
         typer.Option(
             "--temporal/--no-temporal",
-            help="Run temporal accumulation. Default: on, except when the file has non-zero motion vectors "
-            "(accumulating without reprojection smears under motion).",
-            show_default=False,
+            help="Run temporal accumulation (with motion vectors in the file: the reprojecting mode).",
         ),
-    ] = None,
+    ] = True,
     kernel_size: Annotated[int, typer.Option(help="Odd blur window size.")] = 5,
     sigma_spatial: Annotated[float, typer.Option(help="Spatial sigma in pixels.")] = 2.0,
     sigma_depth: Annotated[float, typer.Option(help="Depth sigma (scene units).")] = 0.1,
@@ -335,14 +333,6 @@ def denoise(
         dev, strat = _device(device), _strategy(strategy)
         frames = read_frames(input)
         use_temporal = temporal
-        if use_temporal is None:
-            use_temporal = not frames.has_motion
-            if frames.has_motion and frames.frames > 1:
-                stderr.print(
-                    "note: motion vectors found: temporal accumulation is off (no reprojection yet; "
-                    "it would smear). Pass --temporal to force it.",
-                    highlight=False,
-                )
         try:
             denoiser = SSGIDenoiser(
                 kernel_size,
@@ -365,7 +355,8 @@ def denoise(
             task = progress.add_task(f"denoise {input.name}", total=frames.frames)
             for t in range(frames.frames):
                 x, d, n = (a[t : t + 1].to(dev) for a in (frames.radiance, frames.depth, frames.normal))
-                outputs.append(denoiser(x, d, n).cpu())
+                motion = None if frames.motion is None else frames.motion[t : t + 1].to(dev)
+                outputs.append(denoiser(x, d, n, motion).cpu())
                 for name, ms in denoiser.timings.items():
                     samples[name].append(ms)
                 progress.advance(task)

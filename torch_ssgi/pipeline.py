@@ -7,10 +7,10 @@ identity. :meth:`SSGIDenoiser.for_scene` switches on only what a simulated scene
 scene                       passes                      why
 ==========================  ==========================  ====================================================
 no ``noise`` effect         none (identity)             nothing to denoise: the signal is the ground truth
-static camera, noisy        blur + temporal             accumulation without reprojection is exact here
-moving camera, noisy        blur only                   accumulating without reprojection smears under
-                                                        motion (history pixels belong to other surfaces);
-                                                        a reprojecting temporal pass is future work
+static camera, noisy        blur + temporal (seed)      accumulation without reprojection is exact here
+moving camera, noisy        blur + temporal (moving)    pass ``motion`` to ``forward``: the history is
+                                                        reprojected with disocclusion tests, history length
+                                                        and clamping (the seed blend would smear)
 ==========================  ==========================  ====================================================
 
 Per-pass cost: with ``time_passes=True`` every call records ``timings`` (milliseconds of the last call per
@@ -114,7 +114,7 @@ class SSGIDenoiser(nn.Module):
             >>> SSGIDenoiser.for_scene(builtin_scene("cornell")).passes
             ('blur', 'temporal')
             >>> SSGIDenoiser.for_scene(builtin_scene("moving-camera")).passes
-            ('blur',)
+            ('blur', 'temporal')
         """
         for key in ("enable_blur", "enable_temporal"):
             if key in kwargs:
@@ -123,7 +123,7 @@ class SSGIDenoiser(nn.Module):
         if effects is None or not hasattr(scene, "is_moving"):
             raise TypeError(f"scene: expected a torch_ssgi.scenes.Scene, got {type(scene).__name__}")
         noisy = effects.noise is not None
-        return cls(**kwargs, enable_blur=noisy, enable_temporal=noisy and not scene.is_moving)
+        return cls(**kwargs, enable_blur=noisy, enable_temporal=noisy)
 
     @property
     def passes(self) -> tuple[str, ...]:
@@ -144,7 +144,17 @@ class SSGIDenoiser(nn.Module):
         self.timings[name] = (time.perf_counter() - start) * 1e3
         return out
 
-    def forward(self, radiance: Tensor, depth: Tensor, normal: Tensor) -> Tensor:
+    def forward(self, radiance: Tensor, depth: Tensor, normal: Tensor, motion: Tensor | None = None) -> Tensor:
+        """Denoises one frame.
+
+        Args:
+            radiance: noisy SSGI ``(B, C, H, W)``; depth ``(B, 1, H, W)``; normal ``(B, 3, H, W)``.
+            motion: optional backward motion in pixels ``(B, 2, H, W)``: the temporal pass then runs its
+                moving mode (reprojection, disocclusion, history length, clamping); without it, the seed's.
+
+        Returns:
+            The denoised frame ``(B, C, H, W)`` in the dtype of ``radiance``.
+        """
         self.timings = {}
         if not self.enable_blur:  # the blur checks its own inputs; keep the same contract without it
             check_image("radiance", radiance)
@@ -156,8 +166,14 @@ class SSGIDenoiser(nn.Module):
         if self.enable_blur:
             out = self._timed("blur", self.blur, out, depth, normal)
         if self.enable_temporal:
-            out = self._timed("temporal", self.temporal, out)
+            if motion is None:
+                out = self._timed("temporal", self.temporal, out)
+            else:
+                out = self._timed("temporal", self._moving_temporal, out, depth, normal, motion)
         return out
+
+    def _moving_temporal(self, current: Tensor, depth: Tensor, normal: Tensor, motion: Tensor) -> Tensor:
+        return self.temporal(current, motion=motion, depth=depth, normal=normal)
 
     def reset(self) -> None:
         """Forgets the temporal history (the next frame is a first frame)."""
