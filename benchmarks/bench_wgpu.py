@@ -46,14 +46,27 @@ def cpu_name() -> str:
     return platform.processor() or "unknown"
 
 
-def median_ms(fn, runs: int) -> float:
+class Timing(float):
+    """A median in ms that also carries the fastest run (``.min``): on a shared machine the minimum shows
+    the uncontended cost, the median what a run typically got."""
+
+    def __new__(cls, times):
+        obj = super().__new__(cls, statistics.median(times))
+        obj.min = min(times)
+        return obj
+
+    def __format__(self, spec):
+        return f"{float(self):{spec}} ({self.min:{spec}})"
+
+
+def median_ms(fn, runs: int) -> Timing:
     fn()  # warm-up
     times = []
     for _ in range(runs):
         t0 = time.perf_counter()
         fn()
         times.append((time.perf_counter() - t0) * 1e3)
-    return statistics.median(times)
+    return Timing(times)
 
 
 class PassTimer:
@@ -102,9 +115,9 @@ class PassTimer:
         self.wait_buffer.unmap()
         return float(t[1] - t[0]) / 1e6  # nanoseconds -> ms
 
-    def median_ms(self, record, runs: int) -> float:
+    def median_ms(self, record, runs: int) -> Timing:
         self.time_ms(record)
-        return statistics.median(self.time_ms(record) for _ in range(runs))
+        return Timing([self.time_ms(record) for _ in range(runs)])
 
 
 def gbuffer(W: int, H: int):
@@ -199,9 +212,10 @@ def main() -> None:
     for W, H in SIZES:
         for name, fn in (("bilateral_blur", bench_blur), ("temporal_accum", bench_temporal)):
             r = fn(device, timer, W, H, args.runs)
-            r["share"] = (r["upload"] + r["readback"]) / r["full"]
+            r["share"] = (float(r["upload"]) + float(r["readback"])) / float(r["full"])
             rows.append((name, W, H, r))
             print(f"{name:15s} {W}x{H}: " + ", ".join(f"{k} {v:.4g}" for k, v in r.items()), flush=True)
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
 
     blur_hd = next(r for n, W, H, r in rows if n == "bilateral_blur" and (W, H) == (1920, 1080))
     software = info.get("adapter_type") == "CPU" or "llvmpipe" in info.get("device", "")
@@ -216,8 +230,10 @@ def main() -> None:
         f"Adapter: {info.get('device')} / {info.get('description')} ({info.get('adapter_type')}, "
         f"{info.get('backend_type')})  ",
         f"Timing: dispatch from {'timestamp queries (ns)' if timer.timestamps else 'wall clock'}; "
-        f"medians of {args.runs} runs after a warm-up. B = 1, C = 3, float32 tensors, kernel 5x5, "
-        "seed sigmas. Produced by `benchmarks/bench_wgpu.py`.",
+        f"median (fastest) of {args.runs} runs after a warm-up. B = 1, C = 3, float32 tensors, kernel 5x5, "
+        "seed sigmas. Produced by `benchmarks/bench_wgpu.py`.  ",
+        f"Load average at the end of the run: {load:.2f} (other processes share this machine; the fastest "
+        "run is the better estimate of the uncontended cost).",
         "",
         "| pass | size | dispatch ms | upload ms | readback ms | full call ms | upload+readback share "
         "| torch CPU ms |",
@@ -225,16 +241,18 @@ def main() -> None:
     ]
     for name, W, H, r in rows:
         lines.append(
-            f"| {name} | {W}x{H} | {r['dispatch']:.2f} | {r['upload']:.2f} | {r['readback']:.2f} | "
-            f"{r['full']:.2f} | {100 * r['share']:.1f}% | {r['torch']:.2f} |"
+            f"| {name} | {W}x{H} | {r['dispatch']:.1f} | {r['upload']:.1f} | {r['readback']:.1f} | "
+            f"{r['full']:.1f} | {100 * r['share']:.1f}% | {r['torch']:.1f} |"
         )
-    met_dispatch = blur_hd["dispatch"] <= TARGET_DISPATCH_MS
+    met_dispatch = float(blur_hd["dispatch"]) <= TARGET_DISPATCH_MS
     met_share = blur_hd["share"] <= TARGET_TRANSFER_SHARE
     lines += [
         "",
         "Targets (lavapipe, bilateral_blur at 1920x1080):",
-        f"- dispatch <= {TARGET_DISPATCH_MS:.0f} ms: {blur_hd['dispatch']:.1f} ms, "
-        f"{'met' if met_dispatch else 'NOT met'}{'' if software else ' (not a software adapter)'}",
+        f"- dispatch <= {TARGET_DISPATCH_MS:.0f} ms: median {float(blur_hd['dispatch']):.1f} ms, "
+        f"{'met' if met_dispatch else 'NOT met'} (fastest run {blur_hd['dispatch'].min:.1f} ms, "
+        f"{'met' if blur_hd['dispatch'].min <= TARGET_DISPATCH_MS else 'NOT met'})"
+        f"{'' if software else ' (not a software adapter)'}",
         f"- upload + pack + readback <= {100 * TARGET_TRANSFER_SHARE:.0f}% of the full call: "
         f"{100 * blur_hd['share']:.1f}%, {'met' if met_share else 'NOT met'}",
         "",

@@ -72,7 +72,13 @@ def to_host_float32(x: Tensor) -> Tensor:
 
 
 def mark_invalid_pixels(x: Tensor) -> Tensor:
-    """Sets every channel of a pixel to NaN when any of its channels is not finite, ``(B, C, H, W)``."""
+    """Sets every channel of a pixel to NaN when any of its channels is not finite, ``(B, C, H, W)``.
+
+    A finite total sum proves every element finite (one cheap reduction, the common case); otherwise (a
+    non-finite element, or finite values whose sum overflows) the exact per-pixel test runs.
+    """
+    if bool(torch.isfinite(x.sum())):
+        return x
     valid = torch.isfinite(x).all(dim=1, keepdim=True)
     return x if bool(valid.all()) else torch.where(valid, x, torch.nan)
 
