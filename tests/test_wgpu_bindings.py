@@ -110,7 +110,10 @@ def test_naga_rejects_a_broken_shader(wgpu_device, name):
         wgpu_device.create_shader_module(code=broken)
 
 
-@pytest.mark.parametrize("module", ["_device", "bilateral", "temporal", "tensor_blur", "tensor_temporal"])
+@pytest.mark.parametrize(
+    "module",
+    ["_device", "bilateral", "temporal", "tensor_blur", "tensor_temporal", "reproject", "tensor_reproject"],
+)
 def test_docstring_examples_run(wgpu_device, module):
     import doctest
     import importlib

@@ -18,15 +18,19 @@ except ImportError as exc:  # pragma: no cover - depends on the environment
 from ._device import NO_ADAPTER_HELP, get_device, has_adapter
 from ._shaders import load_source, shader_dir
 from .bilateral import BilateralBlur
+from .reproject import ReprojectingTemporalAccumulation
 from .temporal import TemporalAccumulation
 from .tensor_blur import TensorBilateralBlur, bilateral_blur
+from .tensor_reproject import TensorReprojectingTemporalAccumulation
 from .tensor_temporal import TensorTemporalAccumulation
 
 __all__ = [
     "NO_ADAPTER_HELP",
     "BilateralBlur",
+    "ReprojectingTemporalAccumulation",
     "TemporalAccumulation",
     "TensorBilateralBlur",
+    "TensorReprojectingTemporalAccumulation",
     "TensorTemporalAccumulation",
     "bilateral_blur",
     "get_device",
