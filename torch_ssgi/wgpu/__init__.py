@@ -7,6 +7,9 @@ lavapipe (``apt-get install mesa-vulkan-drivers``). ``import torch_ssgi`` never 
   :class:`TemporalAccumulation`.
 * Tensors in, tensors out: :func:`bilateral_blur`, :class:`TensorBilateralBlur`,
   :class:`TensorTemporalAccumulation`.
+* The moving mode (reprojection, history length, clamping; ``C <= 4``): the host struct
+  :class:`ReprojectingTemporalAccumulation` and :class:`TensorReprojectingTemporalAccumulation`, which
+  takes the torch module's ``forward(current, motion=, depth=, normal=)`` (and its seed mode without them).
 * :func:`get_device` gets the shared device (``power_preference="high-performance"``).
 """
 
