@@ -13,7 +13,7 @@ taps are tested one by one; rejected taps drop out and the accepted weights are 
 * a non-finite motion vector rejects all four taps (it is never propagated).
 
 When the accepted weight is below ``MIN_ACCEPTED_WEIGHT`` the pixel is **disoccluded**: its history restarts
-(length 0, the next output is the current sample). The WGSL twin (``shaders/temporal_accum.wgsl``) follows
+(length 0, the next output is the current sample). The WGSL twin (``shaders/temporal_reproject.wgsl``) follows
 the same rules.
 """
 
