@@ -60,7 +60,9 @@ def median_ms(fn: Callable[[], object], repeats: int = 7, warmup: int = 2) -> tu
 
 def peak_extra_bytes(fn: Callable[[], object]) -> int:
     """Peak of live torch CPU allocations made during one call of ``fn`` (its output included)."""
-    with torch.profiler.profile(activities=[torch.profiler.ProfilerActivity.CPU], profile_memory=True) as prof:
+    with torch.profiler.profile(
+        activities=[torch.profiler.ProfilerActivity.CPU], profile_memory=True
+    ) as prof:
         out = fn()
     del out
     # Allocations are attributed to the op that made them (its self memory); frees appear as "[memory]".

@@ -26,7 +26,9 @@ def gbuffer(H: int, W: int):
     x = torch.rand(1, 3, H, W, generator=g)
     xs = torch.arange(W).view(1, 1, 1, W).float()
     d = 1.0 + 0.5 * (xs > W / 2) + 0.02 * torch.rand(1, 1, H, W, generator=g)
-    n = torch.nn.functional.normalize(torch.randn(1, 3, H, W, generator=g) * 0.1 + torch.tensor([0, 0, 1.0]).view(1, 3, 1, 1), dim=1)
+    n = torch.nn.functional.normalize(
+        torch.randn(1, 3, H, W, generator=g) * 0.1 + torch.tensor([0, 0, 1.0]).view(1, 3, 1, 1), dim=1
+    )
     return x, d, n
 
 
@@ -60,12 +62,17 @@ def main(quick: bool = typer.Option(False, help="512x512 only, fewer repeats"), 
         kornia_ms = results["kornia joint_bilateral_blur"][0]
         for name, (med, lo, hi, mem) in results.items():
             rows.append((f"{W}x{H}", name, med, lo, hi, mem, kornia_ms / med))
-        rows.append((f"{W}x{H}", "compile time of 'compiled' (one-off)", compile_s * 1e3, None, None, None, None))
+        rows.append(
+            (f"{W}x{H}", "compile time of 'compiled' (one-off)", compile_s * 1e3, None, None, None, None)
+        )
 
     table = Table(title="bilateral blur, fp32, 5x5, B=1, C=3 (median of runs)")
     for col in ("size", "path", "median ms", "min-max ms", "peak extra MiB", "speed-up vs kornia"):
         table.add_column(col)
-    md = ["| size | path | median ms | min-max ms | peak extra MiB | speed-up vs kornia |", "|---|---|---|---|---|---|"]
+    md = [
+        "| size | path | median ms | min-max ms | peak extra MiB | speed-up vs kornia |",
+        "|---|---|---|---|---|---|",
+    ]
     for size, name, med, lo, hi, mem, ratio in rows:
         cells = [
             size,
@@ -82,12 +89,12 @@ def main(quick: bool = typer.Option(False, help="512x512 only, fewer repeats"), 
         RESULTS.mkdir(exist_ok=True)
         text = (
             "# Bilateral blur on the CPU\n\n"
-            + machine_header({"kornia peer": "joint_bilateral_blur(x, cat(depth, normal), 5, 0.1, (2, 2), replicate)"})
+            + machine_header(
+                {"kornia peer": "joint_bilateral_blur(x, cat(depth, normal), 5, 0.1, (2, 2), replicate)"}
+            )
             + "\n\nCommand: `.venv/bin/python benchmarks/bench_blur.py`. Peak extra memory: torch CPU allocations "
             "during one call (output included), from the profiler; not measured for the compiled path, whose "
-            "buffers inductor allocates outside the profiler's view.\n\n"
-            + "\n".join(md)
-            + "\n"
+            "buffers inductor allocates outside the profiler's view.\n\n" + "\n".join(md) + "\n"
         )
         (RESULTS / "blur_cpu.md").write_text(text)
         console.print(f"wrote {RESULTS / 'blur_cpu.md'}")

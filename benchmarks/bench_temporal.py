@@ -47,7 +47,11 @@ def run_quality(frames_n: int):
             out = bilateral_blur(f.noisy, f.depth, f.normal)
             if temporal is not None:
                 moving = mode != "blur + seed accumulation"
-                out = temporal(out, motion=f.motion, depth=f.depth, normal=f.normal) if moving else temporal(out)
+                out = (
+                    temporal(out, motion=f.motion, depth=f.depth, normal=f.normal)
+                    if moving
+                    else temporal(out)
+                )
             shown, truth = display(out, exposure), display(f.clean, exposure)
             psnr.append(float(kornia.metrics.psnr(shown, truth, 1.0)))
             ssim.append(float(kornia.metrics.ssim(shown, truth, 11).mean()))
@@ -56,7 +60,8 @@ def run_quality(frames_n: int):
             prev = (shown, truth)
         table[mode] = (psnr, ssim, flicker)
     noisy_psnr = [
-        float(kornia.metrics.psnr(display(f.noisy, exposure), display(f.clean, exposure), 1.0)) for f in frames
+        float(kornia.metrics.psnr(display(f.noisy, exposure), display(f.clean, exposure), 1.0))
+        for f in frames
     ]
     return scene, table, noisy_psnr
 
@@ -65,7 +70,9 @@ def run_timing(H: int, W: int, repeats: int):
     g = torch.Generator().manual_seed(0)
     x = torch.rand(1, 3, H, W, generator=g)
     d = 1.0 + torch.rand(1, 1, H, W, generator=g)
-    n = torch.nn.functional.normalize(torch.randn(1, 3, H, W, generator=g) * 0.1 + torch.tensor([0.0, 0, 1]).view(1, 3, 1, 1), dim=1)
+    n = torch.nn.functional.normalize(
+        torch.randn(1, 3, H, W, generator=g) * 0.1 + torch.tensor([0.0, 0, 1]).view(1, 3, 1, 1), dim=1
+    )
     motion = torch.randn(1, 2, H, W, generator=g)
     times = {}
     with torch.no_grad():
@@ -78,12 +85,18 @@ def run_timing(H: int, W: int, repeats: int):
                 times[mode] = median_ms(lambda t=t: t(x), repeats=repeats)[0]
             else:
                 t(x, motion=motion, depth=d, normal=n)
-                times[mode] = median_ms(lambda t=t: t(x, motion=motion, depth=d, normal=n), repeats=repeats)[0]
+                times[mode] = median_ms(lambda t=t: t(x, motion=motion, depth=d, normal=n), repeats=repeats)[
+                    0
+                ]
     return times
 
 
 @app.command()
-def main(quick: bool = typer.Option(False, help="time at 512x512 instead of 1920x1080"), frames: int = 12, repeats: int = 7):
+def main(
+    quick: bool = typer.Option(False, help="time at 512x512 instead of 1920x1080"),
+    frames: int = 12,
+    repeats: int = 7,
+):
     console = Console()
     scene, table, noisy_psnr = run_quality(frames)
     H, W = (512, 512) if quick else (1080, 1920)
@@ -107,7 +120,10 @@ def main(quick: bool = typer.Option(False, help="time at 512x512 instead of 1920
     summary = Table(title=f"summary (time: temporal pass alone at {W}x{H}, fp32, median of {repeats})")
     for col in ("mode", "mean PSNR", "last PSNR", "mean SSIM", "flicker", "ms/frame", "x seed blend"):
         summary.add_column(col)
-    md2 = ["| mode | mean PSNR | last PSNR | mean SSIM | flicker | ms/frame | x seed blend |", "|---|---|---|---|---|---|---|"]
+    md2 = [
+        "| mode | mean PSNR | last PSNR | mean SSIM | flicker | ms/frame | x seed blend |",
+        "|---|---|---|---|---|---|---|",
+    ]
     for mode, (psnr, ssim, flick) in table.items():
         ms = times.get(mode)
         cells = [
@@ -125,8 +141,14 @@ def main(quick: bool = typer.Option(False, help="time at 512x512 instead of 1920
     k = min(8, n) - 1
     checks = [
         ("full mode never below blur alone on any frame", all(f >= b for f, b in zip(full_psnr, blur_psnr))),
-        (f"gain over blur alone at frame {k + 1} >= 2 dB ({full_psnr[k] - blur_psnr[k]:+.2f} dB)", full_psnr[k] - blur_psnr[k] >= 2.0),
-        (f"full mode <= 10x seed blend ({times['+ clamping (full)'] / seed_ms:.1f}x)", times["+ clamping (full)"] <= 10 * seed_ms),
+        (
+            f"gain over blur alone at frame {k + 1} >= 2 dB ({full_psnr[k] - blur_psnr[k]:+.2f} dB)",
+            full_psnr[k] - blur_psnr[k] >= 2.0,
+        ),
+        (
+            f"full mode <= 10x seed blend ({times['+ clamping (full)'] / seed_ms:.1f}x)",
+            times["+ clamping (full)"] <= 10 * seed_ms,
+        ),
     ]
     for text, ok in checks:
         console.print(("[green]met[/green] " if ok else "[red]NOT met[/red] ") + text)
@@ -137,8 +159,13 @@ def main(quick: bool = typer.Option(False, help="time at 512x512 instead of 1920
         + machine_header()
         + f"\n\nCommand: `.venv/bin/python benchmarks/bench_temporal.py{' --quick' if quick else ''}`. Blur: seed "
         "defaults. Quality on the tone-mapped display image (the demo's), against the scene's clean signal.\n\n"
-        "## PSNR per frame (dB)\n\n" + "\n".join(md) + "\n\n## Summary\n\n" + "\n".join(md2) + "\n\n## Targets\n\n"
-        + "\n".join(f"- {'met' if ok else 'NOT met'}: {text}" for text, ok in checks) + "\n"
+        "## PSNR per frame (dB)\n\n"
+        + "\n".join(md)
+        + "\n\n## Summary\n\n"
+        + "\n".join(md2)
+        + "\n\n## Targets\n\n"
+        + "\n".join(f"- {'met' if ok else 'NOT met'}: {text}" for text, ok in checks)
+        + "\n"
     )
     console.print(f"wrote {out}")
 

@@ -265,7 +265,9 @@ def test_all_weights_underflow_falls_back_to_centre():
     assert out[0, :, 1, 1].tolist() == [0.0, 0.0]
     # And with a valid centre, the weight sum is the centre's weight 1: output equals input.
     x[0, :, 1, 1] = 0.25
-    torch.testing.assert_close(bilateral_blur(x, d, n, kernel_size=3, sigma_depth=1e-3), x, rtol=2.4e-7, atol=0)
+    torch.testing.assert_close(
+        bilateral_blur(x, d, n, kernel_size=3, sigma_depth=1e-3), x, rtol=2.4e-7, atol=0
+    )
 
 
 @pytest.mark.parametrize("size", [(1, 1), (1, 7), (7, 1), (2, 3)])
@@ -308,19 +310,27 @@ def test_gradients_finite_on_hard_cases(strategy):
 
 def test_bad_tensors():
     x, d, n = make_gbuffer(2, 3, 8, 10)
-    with pytest.raises(ValueError, match=r"radiance: expected a 4-D tensor \(B, C, H, W\), got shape \(3, 8, 10\)"):
+    with pytest.raises(
+        ValueError, match=r"radiance: expected a 4-D tensor \(B, C, H, W\), got shape \(3, 8, 10\)"
+    ):
         bilateral_blur(x[0], d, n)
-    with pytest.raises(ValueError, match=r"depth: expected shape \(B, 1, H, W\) with 1 channels, got \(2, 3, 8, 10\)"):
+    with pytest.raises(
+        ValueError, match=r"depth: expected shape \(B, 1, H, W\) with 1 channels, got \(2, 3, 8, 10\)"
+    ):
         bilateral_blur(x, x, n)
     with pytest.raises(ValueError, match=r"normal: expected shape \(B, 3, H, W\) with 3 channels"):
         bilateral_blur(x, d, d)
     with pytest.raises(ValueError, match=r"depth: expected shape \(2, 1, 8, 10\) to match radiance"):
         bilateral_blur(x, d[:1], n)
-    with pytest.raises(ValueError, match=r"normal: expected shape \(2, 3, 8, 10\) to match radiance .* got \(2, 3, 8, 9\)"):
+    with pytest.raises(
+        ValueError, match=r"normal: expected shape \(2, 3, 8, 10\) to match radiance .* got \(2, 3, 8, 9\)"
+    ):
         bilateral_blur(x, d, n[..., :9])
     with pytest.raises(TypeError, match=r"radiance: expected a floating dtype .* got torch.int64"):
         bilateral_blur(x.long(), d, n)
-    with pytest.raises(TypeError, match=r"depth: expected dtype torch.float32 to match radiance, got torch.float64"):
+    with pytest.raises(
+        TypeError, match=r"depth: expected dtype torch.float32 to match radiance, got torch.float64"
+    ):
         bilateral_blur(x, d.double(), n)
     with pytest.raises(TypeError, match=r"normal: expected a torch.Tensor, got list"):
         bilateral_blur(x, d, [1, 2, 3])
@@ -351,7 +361,11 @@ def test_tensors_on_different_devices_are_rejected():
         ({"sigma_depth": math.nan}, ValueError, r"sigma_depth: expected a finite number, got nan"),
         ({"sigma_normal": -0.5}, ValueError, r"sigma_normal: expected a number >= 0, got -0.5"),
         ({"sigma_normal": "16"}, TypeError, r"sigma_normal: expected a real number, got '16'"),
-        ({"strategy": "naive"}, ValueError, r"strategy: expected one of 'fused', 'unfold', 'compiled', got 'naive'"),
+        (
+            {"strategy": "naive"},
+            ValueError,
+            r"strategy: expected one of 'fused', 'unfold', 'compiled', got 'naive'",
+        ),
     ],
 )
 def test_bad_parameters(kwargs, exc, pattern):

@@ -67,7 +67,9 @@ def test_subpixel_translation_reprojects_previous_frame():
     slot = torch.cat([prev, torch.ones(1, 1, H, W), d, n], dim=1)
     motion = torch.zeros(1, 2, H, W)
     motion[:, 0] = -t
-    history, length, weight = reproject(slot, 3, motion, d, unit_normals(n), depth_threshold=0.1, normal_threshold=0.9)
+    history, length, weight = reproject(
+        slot, 3, motion, d, unit_normals(n), depth_threshold=0.1, normal_threshold=0.9
+    )
     inner = (Ellipsis, slice(None), slice(2, None))  # columns 0, 1 come from off screen
     # Linear interpolation error bound in x: max|f''| / 8 = 0.4 * 0.21^2 / 8 = 2.2e-3.
     torch.testing.assert_close(history[inner], current[inner], rtol=0, atol=2.3e-3)
@@ -191,7 +193,9 @@ def test_long_random_motion_run_stays_finite_and_flat():
     g = torch.Generator().manual_seed(5)
     H, W = 48, 64
     d = 1.0 + torch.rand(1, 1, H, W, generator=g)
-    n = torch.nn.functional.normalize(torch.randn(1, 3, H, W, generator=g) + torch.tensor([0, 0, 3.0]).view(1, 3, 1, 1), dim=1)
+    n = torch.nn.functional.normalize(
+        torch.randn(1, 3, H, W, generator=g) + torch.tensor([0, 0, 3.0]).view(1, 3, 1, 1), dim=1
+    )
     temporal = TemporalAccumulation(0.1)
     rss = []
     for i in range(1000):
@@ -211,9 +215,14 @@ def test_bad_moving_inputs():
     temporal = TemporalAccumulation()
     temporal(x, motion=torch.zeros(1, 2, 8, 8), depth=d, normal=n)
     before = temporal.history.clone()
-    with pytest.raises(ValueError, match=r"motion: expected shape \(B, 2, H, W\) with 2 channels, got \(1, 3, 8, 8\)"):
+    with pytest.raises(
+        ValueError, match=r"motion: expected shape \(B, 2, H, W\) with 2 channels, got \(1, 3, 8, 8\)"
+    ):
         temporal(x, motion=torch.zeros(1, 3, 8, 8), depth=d, normal=n)
-    with pytest.raises(ValueError, match=r"motion: expected shape \(1, 2, 8, 8\) to match current \(1, 3, 8, 8\), got \(1, 2, 8, 7\)"):
+    with pytest.raises(
+        ValueError,
+        match=r"motion: expected shape \(1, 2, 8, 8\) to match current \(1, 3, 8, 8\), got \(1, 2, 8, 7\)",
+    ):
         temporal(x, motion=torch.zeros(1, 2, 8, 7), depth=d, normal=n)
     with pytest.raises(ValueError, match=r"depth: required in the moving mode"):
         temporal(x, motion=torch.zeros(1, 2, 8, 8), normal=n)

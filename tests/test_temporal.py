@@ -267,7 +267,9 @@ def test_bad_current_leaves_history_untouched():
     x = torch.rand(1, 3, 4, 4)
     temporal(x)
     before = temporal.history.clone()
-    with pytest.raises(ValueError, match=r"current: expected a 4-D tensor \(B, C, H, W\), got shape \(3, 4, 4\)"):
+    with pytest.raises(
+        ValueError, match=r"current: expected a 4-D tensor \(B, C, H, W\), got shape \(3, 4, 4\)"
+    ):
         temporal(x[0])
     with pytest.raises(TypeError, match=r"current: expected a floating dtype .* got torch.int32"):
         temporal(x.int())

@@ -185,7 +185,9 @@ def _padded_rows(t: Tensor, y0: int, y1: int, r: int, dtype: torch.dtype) -> Ten
     return F.pad(tile, pads, mode="replicate") if any(pads) else tile
 
 
-def _prepared_tile(radiance: Tensor, depth: Tensor, normal: Tensor, y0: int, y1: int, r: int, sigma_depth: float):
+def _prepared_tile(
+    radiance: Tensor, depth: Tensor, normal: Tensor, y0: int, y1: int, r: int, sigma_depth: float
+):
     acc = accumulation_dtype(radiance.dtype)
     return _prepare(*(_padded_rows(t, y0, y1, r, acc) for t in (radiance, depth, normal)), sigma_depth)
 
@@ -212,7 +214,12 @@ def _run_tiled(radiance, depth, normal, kernel_size, sigma_depth, rows_per_tile,
 
 
 def _shifted_accumulate(
-    xa: Tensor, d: Tensor, n: Tensor, spatial: list[float], kernel_size: int, sigma_normal: float,
+    xa: Tensor,
+    d: Tensor,
+    n: Tensor,
+    spatial: list[float],
+    kernel_size: int,
+    sigma_normal: float,
     rows: tuple[int, int] | None = None,
 ) -> Tensor:
     """Sum over window offsets of ``w * xa(q)`` for output rows ``rows`` (all when None), one offset at a time.
@@ -237,7 +244,12 @@ def _shifted_accumulate(
 
 
 def _symmetric_accumulate(
-    xa: Tensor, d: Tensor, n: Tensor, spatial: list[float], kernel_size: int, sigma_normal: float,
+    xa: Tensor,
+    d: Tensor,
+    n: Tensor,
+    spatial: list[float],
+    kernel_size: int,
+    sigma_normal: float,
     rows: tuple[int, int],
 ) -> Tensor:
     """Same sum as :func:`_shifted_accumulate`, computing each range weight once for offsets +o and -o.
@@ -260,8 +272,10 @@ def _symmetric_accumulate(
             r0, r1 = y0 + r - oy, y1 + r
             c0, c1 = r - max(ox, 0), r + W + max(-ox, 0)
             g = _pair_weight(
-                d[:, :, r0:r1, c0:c1], n[:, :, r0:r1, c0:c1],
-                d[:, :, r0 + oy : r1 + oy, c0 + ox : c1 + ox], n[:, :, r0 + oy : r1 + oy, c0 + ox : c1 + ox],
+                d[:, :, r0:r1, c0:c1],
+                n[:, :, r0:r1, c0:c1],
+                d[:, :, r0 + oy : r1 + oy, c0 + ox : c1 + ox],
+                n[:, :, r0 + oy : r1 + oy, c0 + ox : c1 + ox],
                 sigma_normal,
             )
             fwd = g[:, :, oy : oy + h, max(ox, 0) : max(ox, 0) + W]
@@ -280,17 +294,6 @@ def _core_fused(radiance, depth, normal, kernel_size, sigma_spatial, sigma_depth
         return _symmetric_accumulate(xa, d, n, spatial, kernel_size, sigma_normal, (0, h))
 
     return _run_tiled(radiance, depth, normal, kernel_size, sigma_depth, rows_per_tile, accumulate)
-
-
-def _core_whole_frame(radiance, depth, normal, kernel_size, sigma_spatial, sigma_depth, sigma_normal):
-    """Untiled shifted accumulation: the form ``torch.compile`` fuses into one loop."""
-    H = radiance.shape[2]
-    r = kernel_size // 2
-    xa, x0, d, n, geom = _prepared_tile(radiance, depth, normal, 0, H, r, sigma_depth)
-    spatial = gaussian_weights(kernel_size, sigma_spatial)
-    acc = _shifted_accumulate(xa, d, n, spatial, kernel_size, sigma_normal)
-    inner = (slice(None), slice(None), slice(r, r + H), slice(r, r + radiance.shape[3]))
-    return _finish(acc, x0[inner], geom[inner], radiance.dtype)
 
 
 def _core_unfold(radiance, depth, normal, kernel_size, sigma_spatial, sigma_depth, sigma_normal, tile_bytes):
@@ -316,15 +319,28 @@ def _core_unfold(radiance, depth, normal, kernel_size, sigma_spatial, sigma_dept
     return _run_tiled(radiance, depth, normal, kernel_size, sigma_depth, rows_per_tile, accumulate)
 
 
-_compiled_core: Callable | None = None
+_compiled_stages: tuple[Callable, Callable, Callable] | None = None
 
 
-def _get_compiled_core() -> Callable:
-    global _compiled_core
-    if _compiled_core is None:
+def _core_compiled(radiance, depth, normal, kernel_size, sigma_spatial, sigma_depth, sigma_normal):
+    """Untiled shifted accumulation (:func:`_shifted_accumulate`) with each stage compiled on its own.
 
-        _compiled_core = torch.compile(_core_whole_frame, dynamic=False)
-    return _compiled_core
+    Compiled as one function, inductor inlines the per-pixel preparation (sanitising, normalising) into
+    every window offset and recomputes it k*k times; three graphs (prepare, accumulate, finish) keep the
+    accumulation one fused loop over prepared inputs.
+    """
+    global _compiled_stages
+    if _compiled_stages is None:
+        _compiled_stages = tuple(
+            torch.compile(f, dynamic=False) for f in (_prepared_tile, _shifted_accumulate, _finish)
+        )
+    prepare, accumulate, finish = _compiled_stages
+    H, W = radiance.shape[2], radiance.shape[3]
+    r = kernel_size // 2
+    xa, x0, d, n, geom = prepare(radiance, depth, normal, 0, H, r, sigma_depth)
+    acc = accumulate(xa, d, n, gaussian_weights(kernel_size, sigma_spatial), kernel_size, sigma_normal)
+    inner = (slice(None), slice(None), slice(r, r + H), slice(r, r + W))
+    return finish(acc, x0[inner], geom[inner], radiance.dtype)
 
 
 def bilateral_blur(
@@ -368,13 +384,21 @@ def bilateral_blur(
     _check_inputs(radiance, depth, normal)
     _check_params(kernel_size, sigma_spatial, sigma_depth, sigma_normal)
     check_choice("strategy", strategy, STRATEGIES)
-    args = (radiance, depth, normal, kernel_size, float(sigma_spatial), float(sigma_depth), float(sigma_normal))
+    args = (
+        radiance,
+        depth,
+        normal,
+        kernel_size,
+        float(sigma_spatial),
+        float(sigma_depth),
+        float(sigma_normal),
+    )
     if strategy == "unfold":
         if isinstance(tile_bytes, bool) or not isinstance(tile_bytes, int) or tile_bytes < 1:
             raise ValueError(f"tile_bytes: expected an int >= 1, got {tile_bytes!r}")
         return _core_unfold(*args, tile_bytes)
     if strategy == "compiled":
-        return _get_compiled_core()(*args)
+        return _core_compiled(*args)
     return _core_fused(*args)
 
 

@@ -144,7 +144,9 @@ class SSGIDenoiser(nn.Module):
         self.timings[name] = (time.perf_counter() - start) * 1e3
         return out
 
-    def forward(self, radiance: Tensor, depth: Tensor, normal: Tensor, motion: Tensor | None = None) -> Tensor:
+    def forward(
+        self, radiance: Tensor, depth: Tensor, normal: Tensor, motion: Tensor | None = None
+    ) -> Tensor:
         """Denoises one frame.
 
         Args:

@@ -92,7 +92,12 @@ def reproject(
             inside = (tx >= 0) & (tx <= W - 1) & (ty >= 0) & (ty <= H - 1) & finite_motion
             index = (ty.clamp(0, H - 1) * W + tx.clamp(0, W - 1)).long().view(B, 1, H * W)
             tap = torch.gather(flat, 2, index.expand(B, K, H * W)).view(B, K, H, W)
-            prev_r, prev_len, prev_d, prev_n = tap[:, :C], tap[:, C : C + 1], tap[:, C + 1 : C + 2], tap[:, C + 2 :]
+            prev_r, prev_len, prev_d, prev_n = (
+                tap[:, :C],
+                tap[:, C : C + 1],
+                tap[:, C + 1 : C + 2],
+                tap[:, C + 2 :],
+            )
             filled = ~torch.isnan(prev_r[:, :1])
             prev_geom = geometry_mask(prev_d, prev_n)
             depth_ok = (prev_d - d).abs() <= depth_threshold * d.abs()

@@ -114,8 +114,13 @@ def _accumulate_moving(
         length = torch.zeros_like(d)
     else:
         history, length, _ = reproject(
-            slot, C, motion, d, unit,
-            depth_threshold=cfg["depth_threshold"], normal_threshold=cfg["normal_threshold"],
+            slot,
+            C,
+            motion,
+            d,
+            unit,
+            depth_threshold=cfg["depth_threshold"],
+            normal_threshold=cfg["normal_threshold"],
         )
     has_history = ~torch.isnan(history[:, :1])
     start = torch.where(has_history, history, cur)
@@ -233,7 +238,9 @@ class TemporalAccumulation(nn.Module):
     def history_length(self) -> Tensor | None:
         """Moving mode: the per-pixel history length ``(B, 1, H, W)`` the next frame reads, else None."""
         slot = self._read_slot
-        return None if slot is None or self._mode != "moving" else slot[:, self._channels : self._channels + 1]
+        return (
+            None if slot is None or self._mode != "moving" else slot[:, self._channels : self._channels + 1]
+        )
 
     def reset(self) -> None:
         """Forgets the history: the next frame is treated as the first."""
@@ -296,7 +303,9 @@ class TemporalAccumulation(nn.Module):
             mode = "moving"
             for name, t, ch in (("motion", motion, 2), ("depth", depth, 1), ("normal", normal, 3)):
                 if t is None:
-                    raise ValueError(f"{name}: required in the moving mode (motion, depth and normal together), got None")
+                    raise ValueError(
+                        f"{name}: required in the moving mode (motion, depth and normal together), got None"
+                    )
                 check_image(name, t, channels=ch)
                 check_same_layout(name, t, "current", current, channels=ch, same_dtype=False)
         if not self._matches(current, mode):
