@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 import torch
 import wgpu
+from _common import cpu_name
 
 import torch_ssgi
 import torch_ssgi.wgpu as tw
@@ -34,16 +35,6 @@ import torch_ssgi.wgpu as tw
 SIZES = ((512, 512), (1920, 1080))
 TARGET_DISPATCH_MS = 250.0  # blur at 1920x1080 on lavapipe
 TARGET_TRANSFER_SHARE = 0.15  # upload + pack + readback / full tensor-to-tensor call
-
-
-def cpu_name() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
 
 
 class Timing(float):
