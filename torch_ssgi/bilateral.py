@@ -59,7 +59,14 @@ from ._checks import (
     check_same_layout,
 )
 
-__all__ = ["BilateralBlur", "bilateral_blur", "gaussian_weights", "STRATEGIES"]
+__all__ = [
+    "BilateralBlur",
+    "bilateral_blur",
+    "gaussian_weights",
+    "check_blur_inputs",
+    "check_blur_params",
+    "STRATEGIES",
+]
 
 Strategy = Literal["fused", "unfold", "compiled"]
 STRATEGIES: tuple[str, ...] = ("fused", "unfold", "compiled")
@@ -97,7 +104,8 @@ def accumulation_dtype(dtype: torch.dtype) -> torch.dtype:
     return torch.float64 if dtype == torch.float64 else torch.float32
 
 
-def _check_inputs(radiance: Tensor, depth: Tensor, normal: Tensor) -> None:
+def check_blur_inputs(radiance: Tensor, depth: Tensor, normal: Tensor) -> None:
+    """Raises the blur's errors for bad G-buffer tensors; shared by every blur implementation (torch, wgpu)."""
     check_image("radiance", radiance)
     check_image("depth", depth, channels=1)
     check_image("normal", normal, channels=3)
@@ -105,7 +113,8 @@ def _check_inputs(radiance: Tensor, depth: Tensor, normal: Tensor) -> None:
     check_same_layout("normal", normal, "radiance", radiance, channels=3)
 
 
-def _check_params(kernel_size: int, sigma_spatial: float, sigma_depth: float, sigma_normal: float) -> None:
+def check_blur_params(kernel_size: int, sigma_spatial: float, sigma_depth: float, sigma_normal: float) -> None:
+    """Raises the blur's errors for bad window size or sigmas; shared by every blur implementation."""
     check_odd_size("kernel_size", kernel_size)
     check_positive("sigma_spatial", sigma_spatial)
     check_positive("sigma_depth", sigma_depth)
@@ -381,8 +390,8 @@ def bilateral_blur(
         >>> bilateral_blur(radiance, depth, normal).shape
         torch.Size([1, 3, 32, 48])
     """
-    _check_inputs(radiance, depth, normal)
-    _check_params(kernel_size, sigma_spatial, sigma_depth, sigma_normal)
+    check_blur_inputs(radiance, depth, normal)
+    check_blur_params(kernel_size, sigma_spatial, sigma_depth, sigma_normal)
     check_choice("strategy", strategy, STRATEGIES)
     args = (
         radiance,
@@ -435,7 +444,7 @@ class BilateralBlur(nn.Module):
         strategy: Strategy = "fused",
     ) -> None:
         super().__init__()
-        _check_params(kernel_size, sigma_spatial, sigma_depth, sigma_normal)
+        check_blur_params(kernel_size, sigma_spatial, sigma_depth, sigma_normal)
         check_choice("strategy", strategy, STRATEGIES)
         self.kernel_size = kernel_size
         self.sigma_spatial = float(sigma_spatial)

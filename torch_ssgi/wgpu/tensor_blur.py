@@ -6,7 +6,7 @@ import torch
 import wgpu
 from torch import Tensor
 
-from ..bilateral import _check_inputs
+from ..bilateral import check_blur_inputs
 from ._device import get_device
 from ._frames import RGBAFrames, check_texture_size, radiance_format
 from ._transfer import create_texture, upload
@@ -96,7 +96,7 @@ class TensorBilateralBlur:
         Returns:
             ``(B, C, H, W)`` in the dtype and on the device of ``radiance``.
         """
-        _check_inputs(radiance, depth, normal)
+        check_blur_inputs(radiance, depth, normal)
         check_texture_size(self.device, "radiance", radiance)
         blur = self.blur
         blur.kernel_size, blur.sigma_spatial = kernel_size, sigma_spatial
