@@ -33,8 +33,9 @@ Strategies (selectable with ``strategy=``; all agree within float32 rounding, cr
 * ``"fused"`` (default): shifted accumulation, one window offset at a time over row tiles, no
   neighbourhood tensor. Peak extra memory ~ ``(C + 8) x 4 B`` per pixel of the frame plus a few row tiles.
   The fastest that needs no compilation.
-* ``"compiled"``: the same shifted accumulation over the whole frame through ``torch.compile``, fused into
-  one loop; fastest at steady state, pays a one-off compile per input shape (seconds).
+* ``"compiled"``: the same symmetric accumulation over the whole frame through ``torch.compile`` (two
+  graphs: the padded guides, then accumulate + finish); fastest at steady state, pays a one-off compile
+  per input shape and parameter set (seconds).
 * ``"unfold"``: neighbourhoods from ``F.unfold``, in row tiles so that the unfolded neighbourhoods of one
   tile stay within ``tile_bytes`` (64 MiB default). Peak extra memory <= ``tile_bytes`` plus the prepared
   full-frame guides, ``(C + 6) x 4 B`` per padded pixel (float32 accumulation).
@@ -105,7 +106,7 @@ def accumulation_dtype(dtype: torch.dtype) -> torch.dtype:
 
 
 def check_blur_inputs(radiance: Tensor, depth: Tensor, normal: Tensor) -> None:
-    """Raises the blur's errors for bad G-buffer tensors; shared by every blur implementation (torch, wgpu)."""
+    """Raises the blur's errors for bad G-buffer tensors; shared by the torch and wgpu blurs."""
     check_image("radiance", radiance)
     check_image("depth", depth, channels=1)
     check_image("normal", normal, channels=3)
@@ -113,12 +114,21 @@ def check_blur_inputs(radiance: Tensor, depth: Tensor, normal: Tensor) -> None:
     check_same_layout("normal", normal, "radiance", radiance, channels=3)
 
 
-def check_blur_params(kernel_size: int, sigma_spatial: float, sigma_depth: float, sigma_normal: float) -> None:
+def check_blur_params(
+    kernel_size: int, sigma_spatial: float, sigma_depth: float, sigma_normal: float
+) -> None:
     """Raises the blur's errors for bad window size or sigmas; shared by every blur implementation."""
     check_odd_size("kernel_size", kernel_size)
     check_positive("sigma_spatial", sigma_spatial)
     check_positive("sigma_depth", sigma_depth)
     check_non_negative("sigma_normal", sigma_normal)
+
+
+def _sample_masks(x: Tensor, d: Tensor, n: Tensor) -> tuple[Tensor, Tensor]:
+    """``(x_ok, geom)``, each ``(B, 1, H, W)`` bool: all radiance channels finite; depth and normal finite."""
+    x_ok = torch.isfinite(x).all(dim=1, keepdim=True)
+    geom = torch.isfinite(d) & torch.isfinite(n).all(dim=1, keepdim=True)
+    return x_ok, geom
 
 
 def _prepare(radiance: Tensor, depth: Tensor, normal: Tensor, sigma_depth: float):
@@ -130,15 +140,11 @@ def _prepare(radiance: Tensor, depth: Tensor, normal: Tensor, sigma_depth: float
     set to 0; ``n`` the normalised normals; ``geom`` the ``(B, 1, H, W)`` bool "pixel has geometry".
     """
     x, d, n = radiance, depth, normal
-    acc = x.dtype
-    x_ok = torch.isfinite(x).all(dim=1, keepdim=True)
-    n_ok = torch.isfinite(n).all(dim=1, keepdim=True)
-    d_ok = torch.isfinite(d)
-    geom = d_ok & n_ok
-    gate = (geom & x_ok).to(acc)
+    x_ok, geom = _sample_masks(x, d, n)
+    gate = (geom & x_ok).to(x.dtype)
     x0 = torch.where(x_ok, x, 0.0)
-    d = torch.where(d_ok, d, 0.0) * (1.0 / sigma_depth)
-    n = torch.where(n_ok, n, 0.0)
+    d = torch.where(torch.isfinite(d), d, 0.0) * (1.0 / sigma_depth)
+    n = torch.where(torch.isfinite(n).all(dim=1, keepdim=True), n, 0.0)
     n = n * torch.rsqrt((n * n).sum(dim=1, keepdim=True).clamp_min(NORMAL_EPS * NORMAL_EPS))
     xa = torch.cat([x0 * gate, gate], dim=1)
     return xa, x0, d, n, geom
@@ -186,7 +192,7 @@ def _finish(acc: Tensor, x0: Tensor, geom: Tensor, out_dtype: torch.dtype) -> Te
 
 
 def _padded_rows(t: Tensor, y0: int, y1: int, r: int, dtype: torch.dtype) -> Tensor:
-    """Rows ``[y0 - r, y1 + r)`` and columns ``[-r, W + r)`` of ``t`` with coordinates clamped to the image."""
+    """Rows ``[y0 - r, y1 + r)`` and columns ``[-r, W + r)`` of ``t``, coordinates clamped to the image."""
     H = t.shape[2]
     a, b = max(0, y0 - r), min(H, y1 + r)
     tile = t[:, :, a:b].to(dtype)
@@ -222,36 +228,6 @@ def _run_tiled(radiance, depth, normal, kernel_size, sigma_depth, rows_per_tile,
     return out
 
 
-def _shifted_accumulate(
-    xa: Tensor,
-    d: Tensor,
-    n: Tensor,
-    spatial: list[float],
-    kernel_size: int,
-    sigma_normal: float,
-    rows: tuple[int, int] | None = None,
-) -> Tensor:
-    """Sum over window offsets of ``w * xa(q)`` for output rows ``rows`` (all when None), one offset at a time.
-
-    ``xa``, ``d``, ``n`` are replicate-padded by ``r``; the centre values are the inner slice. This is the
-    plain form that ``torch.compile`` fuses into one loop.
-    """
-    k, r = kernel_size, kernel_size // 2
-    H, W = d.shape[2] - 2 * r, d.shape[3] - 2 * r
-    y0, y1 = rows if rows is not None else (0, H)
-    h = y1 - y0
-    dc, nc = d[:, :, y0 + r : y1 + r, r : r + W], n[:, :, y0 + r : y1 + r, r : r + W]
-    acc = None
-    for dy in range(k):
-        ys = slice(y0 + dy, y0 + dy + h)
-        for dx in range(k):
-            xs = slice(dx, dx + W)
-            w = _pair_weight(dc, nc, d[:, :, ys, xs], n[:, :, ys, xs], sigma_normal)
-            term = xa[:, :, ys, xs] * (w * spatial[dy * k + dx])
-            acc = term if acc is None else acc + term
-    return acc
-
-
 def _symmetric_accumulate(
     xa: Tensor,
     d: Tensor,
@@ -261,7 +237,9 @@ def _symmetric_accumulate(
     sigma_normal: float,
     rows: tuple[int, int],
 ) -> Tensor:
-    """Same sum as :func:`_shifted_accumulate`, computing each range weight once for offsets +o and -o.
+    """Sum over window offsets of ``w * xa(q)`` for output rows ``rows``, inputs padded by ``r``.
+
+    Each range weight is computed once for offsets +o and -o.
 
     ``w(p, p + o)`` and ``w(p, p - o)`` are the same symmetric pair weight ``g_o(u) = w(u, u + o)`` on the
     padded grid, read at ``u = p`` and ``u = p - o``; replicate padding makes the padded grid an ordinary
@@ -328,28 +306,39 @@ def _core_unfold(radiance, depth, normal, kernel_size, sigma_spatial, sigma_dept
     return _run_tiled(radiance, depth, normal, kernel_size, sigma_depth, rows_per_tile, accumulate)
 
 
-_compiled_stages: tuple[Callable, Callable, Callable] | None = None
+_compiled_stages: tuple[Callable, Callable] | None = None
+
+
+def _compiled_guides(radiance, depth, normal, r, sigma_depth):
+    xa, _, d, n, _ = _prepared_tile(radiance, depth, normal, 0, radiance.shape[2], r, sigma_depth)
+    return xa, d, n
+
+
+def _compiled_accumulate(xa, d, n, radiance, depth, normal, spatial, kernel_size, sigma_normal):
+    acc_dtype = xa.dtype
+    x, dd, nn_ = radiance.to(acc_dtype), depth.to(acc_dtype), normal.to(acc_dtype)
+    acc = _symmetric_accumulate(xa, d, n, spatial, kernel_size, sigma_normal, (0, radiance.shape[2]))
+    x_ok, geom = _sample_masks(x, dd, nn_)
+    return _finish(acc, torch.where(x_ok, x, 0.0), geom, radiance.dtype)
 
 
 def _core_compiled(radiance, depth, normal, kernel_size, sigma_spatial, sigma_depth, sigma_normal):
-    """Untiled shifted accumulation (:func:`_shifted_accumulate`) with each stage compiled on its own.
+    """The whole-frame symmetric accumulation through ``torch.compile``, as two graphs.
 
     Compiled as one function, inductor inlines the per-pixel preparation (sanitising, normalising) into
-    every window offset and recomputes it k*k times; three graphs (prepare, accumulate, finish) keep the
-    accumulation one fused loop over prepared inputs.
+    every window offset and recomputes it k*k times; a first graph writes the padded guides once, the
+    second accumulates and finishes (the fallback masks it needs at the centre come from the raw inputs).
     """
     global _compiled_stages
     if _compiled_stages is None:
         _compiled_stages = tuple(
-            torch.compile(f, dynamic=False) for f in (_prepared_tile, _shifted_accumulate, _finish)
+            torch.compile(f, dynamic=False) for f in (_compiled_guides, _compiled_accumulate)
         )
-    prepare, accumulate, finish = _compiled_stages
-    H, W = radiance.shape[2], radiance.shape[3]
+    guides, accumulate = _compiled_stages
     r = kernel_size // 2
-    xa, x0, d, n, geom = prepare(radiance, depth, normal, 0, H, r, sigma_depth)
-    acc = accumulate(xa, d, n, gaussian_weights(kernel_size, sigma_spatial), kernel_size, sigma_normal)
-    inner = (slice(None), slice(None), slice(r, r + H), slice(r, r + W))
-    return finish(acc, x0[inner], geom[inner], radiance.dtype)
+    xa, d, n = guides(radiance, depth, normal, r, sigma_depth)
+    spatial = gaussian_weights(kernel_size, sigma_spatial)
+    return accumulate(xa, d, n, radiance, depth, normal, spatial, kernel_size, sigma_normal)
 
 
 def bilateral_blur(
