@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import wgpu
 
+from ._shaders import get_pipeline
+from ._transfer import create_texture
+
 WORKGROUP = 16  # @workgroup_size(16, 16) in every pass
 
 
@@ -24,9 +27,24 @@ def check_size(width: object, height: object) -> tuple[int, int]:
     return width, height  # type: ignore[return-value]
 
 
-def workgroups(width: int, height: int) -> tuple[int, int]:
-    """Workgroups covering ``width x height`` with 16 x 16 invocations each."""
-    return -(-width // WORKGROUP), -(-height // WORKGROUP)
+def check_device(device: object) -> wgpu.GPUDevice:
+    if not isinstance(device, wgpu.GPUDevice):
+        raise TypeError(f"device: expected a wgpu.GPUDevice, got {type(device).__name__}")
+    return device
+
+
+def check_views(width: object, height: object, **views: object) -> tuple[int, int]:
+    """Checks the size, then every ``name=view`` (in the given order) against it; returns the size."""
+    width, height = check_size(width, height)
+    for name, view in views.items():
+        check_view(name, view, width, height)
+    return width, height
+
+
+def workgroups(width: int, height: int, rows: int = 1) -> tuple[int, int]:
+    """Workgroups covering ``width x height`` with 16 x 16 invocations each, ``rows`` pixels of a column
+    per invocation (1 in every pass but the blur)."""
+    return -(-width // WORKGROUP), -(-height // (WORKGROUP * rows))
 
 
 class UniformCache:
@@ -62,3 +80,89 @@ def bind(device, pipeline, resources: dict[str, object]) -> wgpu.GPUBindGroup:
             res = {"buffer": res, "offset": 0, "size": res.size}
         entries.append({"binding": b.index, "resource": res})
     return device.create_bind_group(layout=pipeline.bind_group_layout, entries=entries)
+
+
+def record_pass(
+    encoder: wgpu.GPUCommandEncoder,
+    label: str,
+    pipeline,
+    group: wgpu.GPUBindGroup,
+    grid: tuple[int, int],
+    timestamp_writes: dict | None = None,
+) -> None:
+    """Records one compute pass: ``pipeline`` (a ``_shaders.Pipeline``) with bind group 0 over ``grid``
+    workgroups; ``timestamp_writes`` optional (``ComputePassTimestampWrites``)."""
+    kwargs = {"timestamp_writes": timestamp_writes} if timestamp_writes else {}
+    compute = encoder.begin_compute_pass(label=label, **kwargs)
+    compute.set_pipeline(pipeline.pipeline)
+    compute.set_bind_group(0, group)
+    compute.dispatch_workgroups(*grid)
+    compute.end()
+
+
+def history_pair(device: wgpu.GPUDevice, width: int, height: int, texture_format: str, label: str):
+    """Two history textures A/B (sampled, storage, copy source) and their views: ``((A, B), (vA, vB))``."""
+    usage = wgpu.TextureUsage.TEXTURE_BINDING | wgpu.TextureUsage.STORAGE_BINDING | wgpu.TextureUsage.COPY_SRC
+    made = [create_texture(device, width, height, texture_format, usage, f"{label} {n}") for n in "AB"]
+    return tuple(t for t, _ in made), tuple(v for _, v in made)
+
+
+class PingPong:
+    """The ping-pong bookkeeping of a pass with history textures A/B (the seed's ``swap_history``).
+
+    Frame N reads set ``read_index`` and writes the other; :meth:`swap_history` flips them once a dispatch
+    has written; dispatching again before that recomputes the same frame. After construction or
+    :meth:`reset` the history is empty. Subclasses call :meth:`_init_history_size` (``device``, ``width``,
+    ``height``: the history size) and :meth:`_init_pipeline` when built, and :meth:`_check_history_size`
+    and :meth:`_mark_written` in each dispatch.
+    """
+
+    device: wgpu.GPUDevice
+    width: int
+    height: int
+
+    def _init_history_size(self, device: object, width: object, height: object) -> None:
+        self.device = check_device(device)
+        self.width, self.height = check_size(width, height)
+
+    def _init_pipeline(self, name: str, bindings) -> None:
+        """The pass's pipeline and uniform buffers, then an empty history (:meth:`reset`)."""
+        self._pipeline = get_pipeline(self.device, name, bindings)
+        self._uniforms = UniformCache(self.device, f"{name} params")
+        self.reset()
+
+    @property
+    def bind_group_layout(self) -> wgpu.GPUBindGroupLayout:
+        return self._pipeline.bind_group_layout
+
+    def reset(self) -> None:
+        """Forgets the history: the next frame is treated as the first."""
+        self.read_index = 0
+        self.frames_accumulated = 0
+        self._history_empty = True
+        self._written = False
+
+    @property
+    def write_index(self) -> int:
+        """Which texture of each pair the next dispatch writes."""
+        return 1 - self.read_index
+
+    def _check_history_size(self, width: object, height: object) -> tuple[int, int]:
+        width, height = check_size(width, height)
+        if (width, height) != (self.width, self.height):
+            raise ValueError(
+                f"width, height: expected the history size {self.width}x{self.height}, got {width}x{height}"
+            )
+        return width, height
+
+    def _mark_written(self) -> None:
+        self._written = True
+
+    def swap_history(self) -> None:
+        """Flips the ping-pong: the history written by the last dispatch is the one read next."""
+        if not self._written:
+            raise RuntimeError("swap_history: no dispatch since construction, reset() or the last swap")
+        self.read_index = 1 - self.read_index
+        self._history_empty = False
+        self._written = False
+        self.frames_accumulated += 1

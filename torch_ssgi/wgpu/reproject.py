@@ -22,9 +22,7 @@ import wgpu
 
 from .._checks import check_unit_interval
 from ._bindings import REPROJECT_BINDINGS, REPROJECT_PARAMS
-from ._dispatch import UniformCache, bind, check_size, check_view, workgroups
-from ._shaders import get_pipeline
-from ._transfer import create_texture
+from ._dispatch import PingPong, bind, check_views, history_pair, record_pass, workgroups
 
 __all__ = [
     "AUX_FORMAT",
@@ -63,7 +61,7 @@ def check_channels(name: str, channels: object) -> int:
     return channels
 
 
-class ReprojectingTemporalAccumulation:
+class ReprojectingTemporalAccumulation(PingPong):
     """Moving-mode temporal accumulation compute pass with ping-pong float32 histories.
 
     Frame N reads history set A and writes set B; after :meth:`swap_history`, frame N+1 reads B and
@@ -114,37 +112,14 @@ class ReprojectingTemporalAccumulation:
         channels: int = 3,
         **options,
     ) -> None:
-        if not isinstance(device, wgpu.GPUDevice):
-            raise TypeError(f"device: expected a wgpu.GPUDevice, got {type(device).__name__}")
-        self.device = device
-        self.width, self.height = check_size(width, height)
+        self._init_history_size(device, width, height)
         self.channels = check_channels("channels", channels)
         self.blend_factor, self.moving = moving_options(blend_factor, **options)
-        usage = (
-            wgpu.TextureUsage.TEXTURE_BINDING | wgpu.TextureUsage.STORAGE_BINDING | wgpu.TextureUsage.COPY_SRC
-        )
-
-        def pair(fmt: str, label: str):
-            made = [create_texture(device, width, height, fmt, usage, f"{label} {n}") for n in "AB"]
-            return tuple(t for t, _ in made), tuple(v for _, v in made)
-
-        self.history_textures, self._history_views = pair(HISTORY_FORMAT, "reproject history")
-        self.aux_textures, self._aux_views = pair(AUX_FORMAT, "reproject aux")
-        self.length_textures, self._length_views = pair(LENGTH_FORMAT, "reproject length")
-        self._pipeline = get_pipeline(device, "temporal_reproject", REPROJECT_BINDINGS)
-        self._uniforms = UniformCache(device, "temporal_reproject params")
-        self.reset()
-
-    @property
-    def bind_group_layout(self) -> wgpu.GPUBindGroupLayout:
-        return self._pipeline.bind_group_layout
-
-    def reset(self) -> None:
-        """Forgets the history: the next frame is treated as the first."""
-        self.read_index = 0
-        self.frames_accumulated = 0
-        self._history_empty = True
-        self._written = False
+        size = (device, width, height)
+        self.history_textures, self._history_views = history_pair(*size, HISTORY_FORMAT, "reproject history")
+        self.aux_textures, self._aux_views = history_pair(*size, AUX_FORMAT, "reproject aux")
+        self.length_textures, self._length_views = history_pair(*size, LENGTH_FORMAT, "reproject length")
+        self._init_pipeline("temporal_reproject", REPROJECT_BINDINGS)
 
     def _params(self, width: int, height: int) -> bytes:
         m = self.moving
@@ -178,8 +153,8 @@ class ReprojectingTemporalAccumulation:
     ) -> None:
         """Records one frame into ``encoder``: reprojects the history, writes the output and the new history.
 
-        The new history becomes the one read next only after :meth:`swap_history`; dispatching again
-        before that recomputes the same frame.
+        As in every ping-pong pass (:class:`PingPong`), the history written here is read from the next
+        :meth:`swap_history` on.
 
         Args:
             encoder: a command encoder; the caller submits it.
@@ -190,20 +165,17 @@ class ReprojectingTemporalAccumulation:
             width, height: must equal the history size given at construction; every view at least as large.
             timestamp_writes: optional ``ComputePassTimestampWrites`` for the pass.
         """
-        width, height = check_size(width, height)
-        if (width, height) != (self.width, self.height):
-            raise ValueError(
-                f"width, height: expected the history size {self.width}x{self.height}, got {width}x{height}"
-            )
-        for name, view in (
-            ("current_view", current_view),
-            ("motion_view", motion_view),
-            ("depth_view", depth_view),
-            ("normal_view", normal_view),
-            ("output_view", output_view),
-        ):
-            check_view(name, view, width, height)
-        read, write = self.read_index, 1 - self.read_index
+        width, height = self._check_history_size(width, height)
+        check_views(
+            width,
+            height,
+            current_view=current_view,
+            motion_view=motion_view,
+            depth_view=depth_view,
+            normal_view=normal_view,
+            output_view=output_view,
+        )
+        read, write = self.read_index, self.write_index
         group = bind(
             self.device,
             self._pipeline,
@@ -222,22 +194,9 @@ class ReprojectingTemporalAccumulation:
                 "length_out": self._length_views[write],
             },
         )
-        kwargs = {"timestamp_writes": timestamp_writes} if timestamp_writes else {}
-        compute = encoder.begin_compute_pass(label="temporal_reproject", **kwargs)
-        compute.set_pipeline(self._pipeline.pipeline)
-        compute.set_bind_group(0, group)
-        compute.dispatch_workgroups(*workgroups(width, height))
-        compute.end()
-        self._written = True
-
-    def swap_history(self) -> None:
-        """Flips the ping-pong: the history written by the last dispatch is the one read next."""
-        if not self._written:
-            raise RuntimeError("swap_history: no dispatch since construction, reset() or the last swap")
-        self.read_index = 1 - self.read_index
-        self._history_empty = False
-        self._written = False
-        self.frames_accumulated += 1
+        grid = workgroups(width, height)
+        record_pass(encoder, "temporal_reproject", self._pipeline, group, grid, timestamp_writes)
+        self._mark_written()
 
     def __repr__(self) -> str:
         m = self.moving

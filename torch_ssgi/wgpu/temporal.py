@@ -16,16 +16,14 @@ import wgpu
 
 from .._checks import check_unit_interval
 from ._bindings import TEMPORAL_BINDINGS, TEMPORAL_PARAMS
-from ._dispatch import UniformCache, bind, check_size, check_view, workgroups
-from ._shaders import get_pipeline
-from ._transfer import create_texture
+from ._dispatch import PingPong, bind, check_views, history_pair, record_pass, workgroups
 
 __all__ = ["HISTORY_FORMAT", "TemporalAccumulation"]
 
 HISTORY_FORMAT = "rgba32float"
 
 
-class TemporalAccumulation:
+class TemporalAccumulation(PingPong):
     """Temporal accumulation compute pass with two ping-pong history textures (the seed's struct).
 
     Frame N reads history A and writes history B; after :meth:`swap_history`, frame N+1 reads B and
@@ -62,24 +60,12 @@ class TemporalAccumulation:
     """
 
     def __init__(self, device: wgpu.GPUDevice, width: int, height: int, blend_factor: float = 0.1) -> None:
-        if not isinstance(device, wgpu.GPUDevice):
-            raise TypeError(f"device: expected a wgpu.GPUDevice, got {type(device).__name__}")
-        self.device = device
-        self.width, self.height = check_size(width, height)
+        self._init_history_size(device, width, height)
         self.blend_factor = check_unit_interval("blend_factor", blend_factor)
-        usage = (
-            wgpu.TextureUsage.TEXTURE_BINDING | wgpu.TextureUsage.STORAGE_BINDING | wgpu.TextureUsage.COPY_SRC
+        self.history_textures, self._history_views = history_pair(
+            device, width, height, HISTORY_FORMAT, "history"
         )
-        pairs = [create_texture(device, width, height, HISTORY_FORMAT, usage, f"history {n}") for n in "AB"]
-        self.history_textures = tuple(t for t, _ in pairs)
-        self._history_views = tuple(v for _, v in pairs)
-        self._pipeline = get_pipeline(device, "temporal_accum", TEMPORAL_BINDINGS)
-        self._uniforms = UniformCache(device, "temporal_accum params")
-        self.reset()
-
-    @property
-    def bind_group_layout(self) -> wgpu.GPUBindGroupLayout:
-        return self._pipeline.bind_group_layout
+        self._init_pipeline("temporal_accum", TEMPORAL_BINDINGS)
 
     @property
     def history_view(self) -> wgpu.GPUTextureView:
@@ -89,14 +75,7 @@ class TemporalAccumulation:
     @property
     def written_history_view(self) -> wgpu.GPUTextureView:
         """The history the next dispatch writes (the read one after :meth:`swap_history`)."""
-        return self._history_views[1 - self.read_index]
-
-    def reset(self) -> None:
-        """Forgets the history: the next frame is treated as the first."""
-        self.read_index = 0
-        self.frames_accumulated = 0
-        self._history_empty = True
-        self._written = False
+        return self._history_views[self.write_index]
 
     def dispatch(
         self,
@@ -110,8 +89,7 @@ class TemporalAccumulation:
     ) -> None:
         """Records one blend into ``encoder``: reads the history, writes ``output_view`` and the new history.
 
-        The new history becomes the one read next only after :meth:`swap_history`; dispatching again
-        before that recomputes the same frame.
+        The new history is read only after :meth:`swap_history` (see :class:`PingPong`).
 
         Args:
             encoder: a command encoder; the caller submits it.
@@ -120,13 +98,8 @@ class TemporalAccumulation:
             width, height: must equal the history size given at construction.
             timestamp_writes: optional ``ComputePassTimestampWrites`` for the pass.
         """
-        width, height = check_size(width, height)
-        if (width, height) != (self.width, self.height):
-            raise ValueError(
-                f"width, height: expected the history size {self.width}x{self.height}, got {width}x{height}"
-            )
-        check_view("current_view", current_view, width, height)
-        check_view("output_view", output_view, width, height)
+        width, height = self._check_history_size(width, height)
+        check_views(width, height, current_view=current_view, output_view=output_view)
         blend = check_unit_interval("blend_factor", self.blend_factor)
         data = TEMPORAL_PARAMS.pack(
             size=(width, height), blend_factor=blend, history_empty=int(self._history_empty)
@@ -142,22 +115,10 @@ class TemporalAccumulation:
                 "new_history_tex": self.written_history_view,
             },
         )
-        kwargs = {"timestamp_writes": timestamp_writes} if timestamp_writes else {}
-        compute = encoder.begin_compute_pass(label="temporal_accum", **kwargs)
-        compute.set_pipeline(self._pipeline.pipeline)
-        compute.set_bind_group(0, group)
-        compute.dispatch_workgroups(*workgroups(width, height))
-        compute.end()
-        self._written = True
-
-    def swap_history(self) -> None:
-        """Flips the ping-pong: the history written by the last dispatch is the one read next."""
-        if not self._written:
-            raise RuntimeError("swap_history: no dispatch since construction, reset() or the last swap")
-        self.read_index = 1 - self.read_index
-        self._history_empty = False
-        self._written = False
-        self.frames_accumulated += 1
+        record_pass(
+            encoder, "temporal_accum", self._pipeline, group, workgroups(width, height), timestamp_writes
+        )
+        self._mark_written()
 
     def __repr__(self) -> str:
         return f"TemporalAccumulation({self.width}x{self.height}, blend_factor={self.blend_factor})"

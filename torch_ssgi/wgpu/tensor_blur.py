@@ -119,15 +119,7 @@ _runners: dict[int, tuple[wgpu.GPUDevice, TensorBilateralBlur]] = {}
 
 
 def bilateral_blur(
-    radiance: Tensor,
-    depth: Tensor,
-    normal: Tensor,
-    *,
-    kernel_size: int = 5,
-    sigma_spatial: float = 2.0,
-    sigma_depth: float = 0.1,
-    sigma_normal: float = 16.0,
-    device: wgpu.GPUDevice | None = None,
+    radiance: Tensor, depth: Tensor, normal: Tensor, *, device: wgpu.GPUDevice | None = None, **params
 ) -> Tensor:
     """:func:`torch_ssgi.bilateral_blur` on wgpu, through a shared :class:`TensorBilateralBlur` per device.
 
@@ -135,8 +127,9 @@ def bilateral_blur(
         radiance: ``(B, C, H, W)``, any ``C >= 1``, any float dtype.
         depth: ``(B, 1, H, W)``, same dtype and device.
         normal: ``(B, 3, H, W)``, same dtype and device.
-        kernel_size, sigma_spatial, sigma_depth, sigma_normal: as :func:`torch_ssgi.bilateral_blur`.
         device: a ``wgpu.GPUDevice``; default :func:`torch_ssgi.wgpu.get_device`.
+        **params: ``kernel_size``, ``sigma_spatial``, ``sigma_depth``, ``sigma_normal``, as
+            :func:`torch_ssgi.bilateral_blur` (same defaults: those of :meth:`TensorBilateralBlur.__call__`).
 
     Returns:
         ``(B, C, H, W)``: the torch op's result rounded to float16 (see :class:`TensorBilateralBlur`), in
@@ -155,12 +148,4 @@ def bilateral_blur(
     if hit is None or hit[0] is not device:
         hit = (device, TensorBilateralBlur(device))
         _runners[id(device)] = hit
-    return hit[1](
-        radiance,
-        depth,
-        normal,
-        kernel_size=kernel_size,
-        sigma_spatial=sigma_spatial,
-        sigma_depth=sigma_depth,
-        sigma_normal=sigma_normal,
-    )
+    return hit[1](radiance, depth, normal, **params)
