@@ -30,9 +30,10 @@ Hard-case policy (the WGSL twin ``shaders/bilateral_blur.wgsl`` implements the s
 
 Strategies (selectable with ``strategy=``; all agree within float32 rounding, cross-checked in tests):
 
-* ``"fused"`` (default): shifted accumulation, one window offset at a time over row tiles, no
-  neighbourhood tensor. Peak extra memory ~ ``(C + 8) x 4 B`` per pixel of the frame plus a few row tiles.
-  The fastest that needs no compilation.
+* ``"fused"`` (default): shifted accumulation, one window offset at a time over row tiles of about
+  64k pixels, each symmetric pair weight computed once for +o and -o; no neighbourhood tensor. Peak extra
+  memory: the output plus one tile's temporaries (34 MiB at 1920x1080, C = 3, output included). The
+  fastest that needs no compilation.
 * ``"compiled"``: the same symmetric accumulation over the whole frame through ``torch.compile`` (two
   graphs: the padded guides, then accumulate + finish); fastest at steady state, pays a one-off compile
   per input shape and parameter set (seconds).
@@ -59,6 +60,7 @@ from ._checks import (
     check_positive,
     check_same_layout,
 )
+from ._finite import finite_pixels
 
 __all__ = [
     "BilateralBlur",
@@ -124,11 +126,10 @@ def check_blur_params(
     check_non_negative("sigma_normal", sigma_normal)
 
 
-def _sample_masks(x: Tensor, d: Tensor, n: Tensor) -> tuple[Tensor, Tensor]:
-    """``(x_ok, geom)``, each ``(B, 1, H, W)`` bool: all radiance channels finite; depth and normal finite."""
-    x_ok = torch.isfinite(x).all(dim=1, keepdim=True)
-    geom = torch.isfinite(d) & torch.isfinite(n).all(dim=1, keepdim=True)
-    return x_ok, geom
+def _sample_masks(x: Tensor, d: Tensor, n: Tensor) -> tuple[Tensor, Tensor, Tensor, Tensor]:
+    """``(x_ok, d_ok, n_ok, geom)``, each ``(B, 1, H, W)`` bool; ``geom = d_ok & n_ok``."""
+    x_ok, d_ok, n_ok = finite_pixels(x), finite_pixels(d), finite_pixels(n)
+    return x_ok, d_ok, n_ok, d_ok & n_ok
 
 
 def _prepare(radiance: Tensor, depth: Tensor, normal: Tensor, sigma_depth: float):
@@ -140,11 +141,11 @@ def _prepare(radiance: Tensor, depth: Tensor, normal: Tensor, sigma_depth: float
     set to 0; ``n`` the normalised normals; ``geom`` the ``(B, 1, H, W)`` bool "pixel has geometry".
     """
     x, d, n = radiance, depth, normal
-    x_ok, geom = _sample_masks(x, d, n)
+    x_ok, d_ok, n_ok, geom = _sample_masks(x, d, n)
     gate = (geom & x_ok).to(x.dtype)
     x0 = torch.where(x_ok, x, 0.0)
-    d = torch.where(torch.isfinite(d), d, 0.0) * (1.0 / sigma_depth)
-    n = torch.where(torch.isfinite(n).all(dim=1, keepdim=True), n, 0.0)
+    d = torch.where(d_ok, d, 0.0) * (1.0 / sigma_depth)
+    n = torch.where(n_ok, n, 0.0)
     n = n * torch.rsqrt((n * n).sum(dim=1, keepdim=True).clamp_min(NORMAL_EPS * NORMAL_EPS))
     xa = torch.cat([x0 * gate, gate], dim=1)
     return xa, x0, d, n, geom
@@ -318,7 +319,7 @@ def _compiled_accumulate(xa, d, n, radiance, depth, normal, spatial, kernel_size
     acc_dtype = xa.dtype
     x, dd, nn_ = radiance.to(acc_dtype), depth.to(acc_dtype), normal.to(acc_dtype)
     acc = _symmetric_accumulate(xa, d, n, spatial, kernel_size, sigma_normal, (0, radiance.shape[2]))
-    x_ok, geom = _sample_masks(x, dd, nn_)
+    x_ok, _, _, geom = _sample_masks(x, dd, nn_)
     return _finish(acc, torch.where(x_ok, x, 0.0), geom, radiance.dtype)
 
 

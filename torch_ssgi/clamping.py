@@ -70,5 +70,5 @@ def clip_box(current: Tensor, valid: Tensor, gamma: float, space: str = "ycocg")
 
 
 def clip_history(history: Tensor, low: Tensor, high: Tensor, space: str = "ycocg") -> Tensor:
-    """``history`` ``(B, C, H, W)`` clamped into ``[low, high]`` (from :func:`clip_box`), back in its space."""
+    """``history`` ``(B, C, H, W)`` clamped into ``[low, high]`` (:func:`clip_box`), back in its space."""
     return _from_space(torch.minimum(torch.maximum(_to_space(history, space), low), high), space)

@@ -22,6 +22,7 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
+from ._finite import finite_pixels
 from .bilateral import NORMAL_EPS
 
 __all__ = ["MIN_ACCEPTED_WEIGHT", "unit_normals", "geometry_mask", "reproject"]
@@ -32,7 +33,7 @@ MIN_ACCEPTED_WEIGHT = 0.01
 
 def unit_normals(normal: Tensor) -> Tensor:
     """Normals divided by ``max(|n|, 1e-6)``; non-finite normals become zero vectors. ``(B, 3, H, W)``."""
-    n = torch.where(torch.isfinite(normal).all(dim=1, keepdim=True), normal, 0.0)
+    n = torch.where(finite_pixels(normal), normal, 0.0)
     return n * torch.rsqrt((n * n).sum(dim=1, keepdim=True).clamp_min(NORMAL_EPS * NORMAL_EPS))
 
 
@@ -71,7 +72,7 @@ def reproject(
     C = channels
     dev, dt = slot.device, slot.dtype
     motion = motion.to(dt)
-    finite_motion = torch.isfinite(motion).all(dim=1, keepdim=True)
+    finite_motion = finite_pixels(motion)
     motion = torch.where(finite_motion, motion, 0.0)
     xs = torch.arange(W, device=dev, dtype=dt).view(1, 1, 1, W)
     ys = torch.arange(H, device=dev, dtype=dt).view(1, 1, H, 1)

@@ -37,6 +37,7 @@ from ._checks import (
     check_same_layout,
     check_unit_interval,
 )
+from ._finite import finite_pixels
 from .clamping import clip_box, clip_history
 from .reprojection import geometry_mask, reproject, unit_normals
 
@@ -80,7 +81,7 @@ def _accumulate(history: Tensor | None, current: Tensor, blend_factor: float) ->
     """One frame of the policy table above. Returns ``(output, new_history)``; ``history`` may be None."""
     acc = history_dtype(current.dtype)
     cur = current.to(acc)
-    valid = torch.isfinite(cur).all(dim=1, keepdim=True)
+    valid = finite_pixels(cur)
     cur = torch.where(valid, cur, 0.0)
     if history is None:
         new_history = torch.where(valid, cur, torch.nan)
@@ -105,7 +106,7 @@ def _accumulate_moving(
     acc = history_dtype(current.dtype)
     B, C, H, W = current.shape
     cur = current.to(acc)
-    valid = torch.isfinite(cur).all(dim=1, keepdim=True)
+    valid = finite_pixels(cur)
     cur = torch.where(valid, cur, 0.0)
     unit = unit_normals(normal.to(acc))
     d = depth.to(acc)
