@@ -439,6 +439,31 @@ def list_scenes() -> None:
         stdout.print(table)
 
 
+@app.command()
+def bench(
+    quick: Annotated[
+        bool, typer.Option("--quick", help="A ~2-minute subset: 512x512 only, fewer settings and frames.")
+    ] = False,
+    out: Annotated[
+        Path | None,
+        typer.Option(
+            "--out",
+            "-o",
+            help="Folder for accuracy_vs_time.md/.json and the PNG plots "
+            "(default: the checkout's benchmarks/results, else ./bench_out).",
+            show_default=False,
+        ),
+    ] = None,
+) -> None:
+    """Run the accuracy-vs-time study (torch_ssgi.study): time, memory, error vs float64 and quality on the
+    built-in scenes for every blur/temporal setting, with kornia and OpenCV peers and this machine's floors.
+    The full run takes ~15 minutes on 2 cores; --quick writes *_quick.* files."""
+    from . import study  # imported here: the study pulls in kornia, matplotlib and wgpu when it runs
+
+    with _user_errors():
+        study.run_study(study.quick_options() if quick else study.full_options(), out)
+
+
 def main() -> None:  # pragma: no cover - console entry point alias
     app()
 

@@ -1,0 +1,47 @@
+"""The accuracy-vs-time study (issue 6): the thin script; the study itself is :mod:`torch_ssgi.study`.
+
+Run: ``.venv/bin/python benchmarks/accuracy_vs_time.py [--quick] [--out DIR]`` (the same as
+``torch-ssgi bench``). The full run (~15 min on 2 cores) writes ``benchmarks/results/accuracy_vs_time.md``,
+``accuracy_vs_time.json`` and the plots ``accuracy_vs_time_{error,psnr,scaling}.png``; ``--quick``
+(~2 min) writes ``*_quick.*`` beside them. Importable: ``run_study``, ``full_options``, ``quick_options``,
+``smoke_options`` and the per-part runners are re-exported from :mod:`torch_ssgi.study`.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from torch_ssgi.study import (  # noqa: F401 - re-exported for importers of this script
+    StudyOptions,
+    full_options,
+    measure_floors,
+    quick_options,
+    run_blur,
+    run_quality,
+    run_scaling,
+    run_study,
+    run_temporal,
+    smoke_options,
+)
+
+app = typer.Typer(add_completion=False)
+
+
+@app.command()
+def main(
+    quick: Annotated[bool, typer.Option("--quick", help="~2-minute subset")] = False,
+    smoke: Annotated[
+        bool, typer.Option("--smoke", help="the tests' tiny configuration (seconds; no timing value)")
+    ] = False,
+    out: Annotated[Path | None, typer.Option("--out", help="output folder")] = None,
+) -> None:
+    opts = smoke_options() if smoke else quick_options() if quick else full_options()
+    flag = " --smoke" if smoke else " --quick" if quick else ""
+    run_study(opts, out, command=f".venv/bin/python benchmarks/accuracy_vs_time.py{flag}")
+
+
+if __name__ == "__main__":
+    app()

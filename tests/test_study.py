@@ -1,0 +1,82 @@
+"""The accuracy-vs-time study still runs: its smallest configuration, in-process, with sane outputs.
+
+No timing assertions (CI machines vary); this proves the study, its tables and its plots work end to end.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import math
+
+import pytest
+from typer.testing import CliRunner
+
+from torch_ssgi import study
+from torch_ssgi.cli import app
+
+
+@pytest.fixture(scope="module")
+def smoke(tmp_path_factory):
+    out = tmp_path_factory.mktemp("study")
+    return study.run_study(study.smoke_options(), out), out
+
+
+def test_files_written(smoke):
+    results, out = smoke
+    md = out / "accuracy_vs_time_smoke.md"
+    assert md.is_file() and (out / "accuracy_vs_time_smoke.json").is_file()
+    text = md.read_text()
+    for heading in (
+        "## Floors",
+        "## Blur settings",
+        "## Temporal settings",
+        "## Quality",
+        "## Scaling with pixel",
+    ):
+        assert heading in text
+    assert "| setting | size | median ms |" in text and "x mem" in text and "x cmp" in text
+    assert "- torch:" in text and "- date:" in text  # machine_header
+    if importlib.util.find_spec("matplotlib") is not None:
+        for name in results["plots"]:
+            png = out / name
+            assert png.is_file() and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+        assert len(results["plots"]) == 3
+
+
+def test_rows_are_sane(smoke):
+    results, out = smoke
+    data = json.loads((out / "accuracy_vs_time_smoke.json").read_text())
+    floors = data["floors"]
+    assert floors["bandwidth_gbs"] > 0 and floors["gflops"] > 0
+    blur = {r["config"]: r for r in data["blur"]}
+    for name in (
+        "fused k3",
+        "fused k5",
+        "unfold k5",
+        "fused k5 float16",
+        "fused k5 bfloat16",
+        "kornia joint_bilateral k5",
+    ):
+        assert name in blur, name
+    for r in data["blur"] + data["temporal"]:
+        assert r["median_ms"] > 0 and r["min_ms"] <= r["median_ms"] <= r["max_ms"]
+        assert r["x_mem_floor"] > 0 and r["x_compute_floor"] > 0
+        if r["backend"] != "opencv":
+            assert math.isfinite(r["rel_l2_err"]) and r["rel_l2_err"] >= 0
+    # float32 strategies agree with the float64 formula to float32 rounding; half precision does not
+    assert blur["fused k5"]["rel_l2_err"] < 1e-5 and blur["unfold k5"]["rel_l2_err"] < 1e-5
+    assert blur["fused k5 bfloat16"]["rel_l2_err"] > blur["fused k5"]["rel_l2_err"]
+    modes = {r["mode"] for r in data["temporal"]}
+    assert modes == set(study.TEMPORAL_MODES)
+    scenes = {r["scene"] for r in data["quality"]}
+    assert scenes == set(study.smoke_options().scenes)
+    for r in data["quality"]:
+        assert 0 < r["psnr"] < 100 and -1 <= r["ssim"] <= 1
+    assert set(data["fits"]["pixels"]) == {"fused", "temporal"}
+
+
+def test_bench_command_is_registered():
+    result = CliRunner().invoke(app, ["bench", "--help"])
+    assert result.exit_code == 0
+    assert "--quick" in result.output and "--out" in result.output
