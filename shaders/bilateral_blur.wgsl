@@ -37,6 +37,9 @@ struct BlurParams {
 //                      the exponent's bits cost ~40% of the pass on lavapipe);
 //   NORMAL_POW_FLOAT : any other sigma_normal: pow() with params.sigma_normal.
 override NORMAL_POWER: u32 = 16u;
+// The kernel radius, kernel_size / 2, fixed when the pipeline is created (one pipeline per radius, cached
+// like NORMAL_POWER) so that the window loops have constant bounds. params.radius holds the same value.
+override RADIUS: i32 = 2;
 const NORMAL_POW_FLOAT: u32 = 0xffffffffu;
 // |n| is clamped below at 1e-6 (torch_ssgi.bilateral.NORMAL_EPS), i.e. |n|^2 at 1e-12.
 const NORMAL_EPS_SQ: f32 = 1e-12;
@@ -108,33 +111,67 @@ fn pair_weight(centre: vec4<f32>, q: vec4<f32>, r2: f32, inv_two_s2: f32) -> f32
     return exp(-(r2 * inv_two_s2) - abs(q.x - centre.x)) * normal_term(dot(centre.yzw, q.yzw));
 }
 
+// Each invocation blurs a block of COLS x ROWS pixels, (x0 .. x0 + COLS - 1, y0 .. y0 + ROWS - 1), and
+// slides the window over it: the (COLS + 2r) x (ROWS + 2r) samples the block needs are loaded and
+// prepared once each, not once per pixel (2 x 4, r = 2: 48 samples for 8 pixels instead of 200; on
+// lavapipe the texture loads were most of the pass). A pixel's sum still runs over dy, then dx,
+// ascending, so its result is bit for bit that of one invocation per pixel. The host dispatches
+// ceil(width / (16 COLS)) x ceil(height / (16 ROWS)) workgroups of 16 x 16 invocations
+// (torch_ssgi/wgpu/bilateral.py BLOCK, checked against these constants by the tests).
+const COLS: i32 = 2;
+const ROWS: i32 = 4;
+const BLOCK: i32 = COLS * ROWS;
+
 @compute @workgroup_size(16, 16)
 fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
-    let size = params.size;
-    if (gid.x >= size.x || gid.y >= size.y) {
+    let size = vec2<i32>(params.size);
+    let x0 = i32(gid.x) * COLS;
+    let y0 = i32(gid.y) * ROWS;
+    if (x0 >= size.x || y0 >= size.y) {
         return;
     }
-    let p = vec2<i32>(gid.xy);
-    let centre = load_sample(p);
-    var result = centre.radiance; // the fallback: the centre value, 0 where it is not finite
-    if (centre.geometry) {
-        let r = i32(params.radius);
-        let inv_two_s2 = 1.0 / (2.0 * params.sigma_spatial * params.sigma_spatial);
-        var num = vec4<f32>(0.0);
-        var den = 0.0;
-        for (var dy = -r; dy <= r; dy = dy + 1) {
-            for (var dx = -r; dx <= r; dx = dx + 1) {
-                let s = load_sample(clamp_coord(p + vec2<i32>(dx, dy), size));
+    let inv_two_s2 = 1.0 / (2.0 * params.sigma_spatial * params.sigma_spatial);
+    // The block's centre pixels (index i = row * COLS + column), hoisted out of the window loops: their
+    // guides, fallback values and geometry flags, and the running sums.
+    var guide: array<vec4<f32>, BLOCK>;
+    var fallback: array<vec4<f32>, BLOCK>;
+    var geometry: array<bool, BLOCK>;
+    var num: array<vec4<f32>, BLOCK>;
+    var den: array<f32, BLOCK>;
+    for (var i = 0; i < BLOCK; i = i + 1) {
+        let c = load_sample(clamp_coord(vec2<i32>(x0 + i % COLS, y0 + i / COLS), params.size));
+        guide[i] = c.guide;
+        fallback[i] = c.radiance; // the centre value, 0 where it is not finite
+        geometry[i] = c.geometry;
+        num[i] = vec4<f32>(0.0);
+        den[i] = 0.0;
+    }
+    // RADIUS, COLS and ROWS are constants when the pipeline is created: the loop over the block has a
+    // constant trip count and is unrolled, so the per-pixel arrays are indexed by constants (registers,
+    // not memory). Every test below depends on the loop counters only, never on the pixel's data.
+    for (var ry = -RADIUS; ry < ROWS + RADIUS; ry = ry + 1) {
+        for (var rx = -RADIUS; rx < COLS + RADIUS; rx = rx + 1) {
+            let s = load_sample(clamp_coord(vec2<i32>(x0 + rx, y0 + ry), params.size));
+            for (var i = 0; i < BLOCK; i = i + 1) {
+                let dx = rx - i % COLS;
+                let dy = ry - i / COLS;
+                if (abs(dx) > RADIUS || abs(dy) > RADIUS) {
+                    continue;
+                }
                 // A gated-out sample has finite, sanitised values, so w * 0 adds exactly 0 (no branch).
-                let w = pair_weight(centre.guide, s.guide, f32(dx * dx + dy * dy), inv_two_s2) * s.gate;
-                num = num + s.radiance * w;
-                den = den + w;
+                let w = pair_weight(guide[i], s.guide, f32(dx * dx + dy * dy), inv_two_s2) * s.gate;
+                num[i] = num[i] + s.radiance * w;
+                den[i] = den[i] + w;
             }
         }
-        // Fallback to the centre value when the weight sum underflowed or no sample gave weight.
-        if (den >= F32_MIN_NORMAL) {
-            result = num / den;
+    }
+    for (var i = 0; i < BLOCK; i = i + 1) {
+        let q = vec2<i32>(x0 + i % COLS, y0 + i / COLS);
+        if (q.x < size.x && q.y < size.y) {
+            // No geometry keeps the centre value, and so does a weight sum that underflowed or got no
+            // weight (never 0 / 0: the quotient is computed but not selected then).
+            let ok = geometry[i] && den[i] >= F32_MIN_NORMAL;
+            textureStore(output_tex, q, to_f16_store(select(fallback[i], num[i] / den[i], ok)));
         }
     }
-    textureStore(output_tex, p, to_f16_store(result));
 }

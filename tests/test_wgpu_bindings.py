@@ -80,7 +80,23 @@ def test_parser_sees_a_wrong_binding():
 def test_workgroup_and_bounds_check(name):
     src = _strip_comments(_pass_source(name))
     assert "@workgroup_size(16, 16)" in src
-    assert re.search(r"if \(gid\.x >= size\.x \|\| gid\.y >= size\.y\) \{\s*return;", src)
+    if name == "bilateral_blur":
+        # One invocation per COLS x ROWS block: its first pixel is tested, and every pixel's store.
+        assert re.search(r"let x0 = i32\(gid\.x\) \* COLS;\s*let y0 = i32\(gid\.y\) \* ROWS;", src)
+        assert re.search(r"if \(x0 >= size\.x \|\| y0 >= size\.y\) \{\s*return;", src)
+        assert re.search(
+            r"if \(q\.x < size\.x && q\.y < size\.y\) \{\s*[^}]*textureStore\(output_tex, q,", src
+        )
+    else:
+        assert re.search(r"if \(gid\.x >= size\.x \|\| gid\.y >= size\.y\) \{\s*return;", src)
+
+
+def test_blur_block_matches_host():
+    from torch_ssgi.wgpu.bilateral import BLOCK
+
+    src = _strip_comments(_pass_source("bilateral_blur"))
+    cols, rows = re.findall(r"const COLS: i32 = (\d+);", src), re.findall(r"const ROWS: i32 = (\d+);", src)
+    assert (cols, rows) == ([str(BLOCK[0])], [str(BLOCK[1])])
 
 
 def test_layout_entries_follow_types():

@@ -41,10 +41,10 @@ def check_views(width: object, height: object, **views: object) -> tuple[int, in
     return width, height
 
 
-def workgroups(width: int, height: int, rows: int = 1) -> tuple[int, int]:
-    """Workgroups covering ``width x height`` with 16 x 16 invocations each, ``rows`` pixels of a column
-    per invocation (1 in every pass but the blur)."""
-    return -(-width // WORKGROUP), -(-height // (WORKGROUP * rows))
+def workgroups(width: int, height: int, cols: int = 1, rows: int = 1) -> tuple[int, int]:
+    """Workgroups covering ``width x height`` with 16 x 16 invocations each, one block of ``cols x rows``
+    pixels per invocation (one pixel in every pass but the blur)."""
+    return -(-width // (WORKGROUP * cols)), -(-height // (WORKGROUP * rows))
 
 
 class UniformCache:

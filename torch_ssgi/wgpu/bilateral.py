@@ -12,10 +12,14 @@ import wgpu
 
 from .._checks import check_non_negative, check_odd_size, check_positive
 from ._bindings import BILATERAL_BINDINGS, BLUR_PARAMS
-from ._dispatch import UniformCache, bind, check_size, check_view, workgroups
+from ._dispatch import UniformCache, bind, check_device, check_views, record_pass, workgroups
 from ._shaders import get_pipeline
 
-__all__ = ["BilateralBlur", "MAX_INT_POWER", "NORMAL_POW_FLOAT", "normal_power"]
+__all__ = ["BLOCK", "BilateralBlur", "MAX_INT_POWER", "NORMAL_POW_FLOAT", "normal_power"]
+
+#: ``(COLS, ROWS)``: the pixels one invocation blurs (``const COLS``/``ROWS`` in bilateral_blur.wgsl), so
+#: a 16 x 16 workgroup covers ``16 COLS x 16 ROWS`` pixels.
+BLOCK = (2, 4)
 
 #: sigma_normal values that are integers in [1, MAX_INT_POWER] use repeated squaring, as the torch core.
 MAX_INT_POWER = 1024
@@ -69,9 +73,7 @@ class BilateralBlur:
         sigma_depth: float = 0.1,
         sigma_normal: float = 16.0,
     ) -> None:
-        if not isinstance(device, wgpu.GPUDevice):
-            raise TypeError(f"device: expected a wgpu.GPUDevice, got {type(device).__name__}")
-        self.device = device
+        self.device = check_device(device)
         self.kernel_size = kernel_size
         self.sigma_spatial = sigma_spatial
         self.sigma_depth = sigma_depth
@@ -82,11 +84,11 @@ class BilateralBlur:
 
     @property
     def _pipeline(self):
-        """The pipeline variant for the current ``sigma_normal`` (compiled once, then cached)."""
+        """The pipeline variant for the current ``sigma_normal`` and kernel radius (compiled once, cached)."""
         sn = check_non_negative("sigma_normal", self.sigma_normal)
-        return get_pipeline(
-            self.device, "bilateral_blur", BILATERAL_BINDINGS, {"NORMAL_POWER": normal_power(sn)}
-        )
+        k = check_odd_size("kernel_size", self.kernel_size)
+        constants = {"NORMAL_POWER": normal_power(sn), "RADIUS": k // 2}
+        return get_pipeline(self.device, "bilateral_blur", BILATERAL_BINDINGS, constants)
 
     @property
     def bind_group_layout(self) -> wgpu.GPUBindGroupLayout:
@@ -133,14 +135,14 @@ class BilateralBlur:
             timestamp_writes: optional ``ComputePassTimestampWrites`` for the pass (needs the
                 ``timestamp-query`` feature).
         """
-        width, height = check_size(width, height)
-        for name, view in (
-            ("ssgi_view", ssgi_view),
-            ("depth_view", depth_view),
-            ("normal_view", normal_view),
-            ("output_view", output_view),
-        ):
-            check_view(name, view, width, height)
+        width, height = check_views(
+            width,
+            height,
+            ssgi_view=ssgi_view,
+            depth_view=depth_view,
+            normal_view=normal_view,
+            output_view=output_view,
+        )
         params = self._uniforms.get(self._params_bytes(width, height))
         pipeline = self._pipeline
         group = bind(
@@ -154,12 +156,8 @@ class BilateralBlur:
                 "params": params,
             },
         )
-        kwargs = {"timestamp_writes": timestamp_writes} if timestamp_writes else {}
-        compute = encoder.begin_compute_pass(label="bilateral_blur", **kwargs)
-        compute.set_pipeline(pipeline.pipeline)
-        compute.set_bind_group(0, group)
-        compute.dispatch_workgroups(*workgroups(width, height))
-        compute.end()
+        grid = workgroups(width, height, *BLOCK)
+        record_pass(encoder, "bilateral_blur", pipeline, group, grid, timestamp_writes)
 
     def __repr__(self) -> str:
         return (
