@@ -58,11 +58,10 @@ def _assert_output(out, ref):
 
 
 def _assert_state(gpu, ref):
-    """The wgpu float32 history (radiance, length, aux) against the torch module's slot."""
+    """The wgpu float32 history (radiance, length, aux) against the torch module's state."""
     radiance, length, aux = gpu.read_history()
-    C = radiance.shape[1]
-    slot = ref._read_slot
-    want_r, want_len, want_aux = slot[:, :C], slot[:, C : C + 1], slot[:, C + 1 :]
+    want_r, want_len = ref.history, ref.history_length
+    want_aux = torch.cat(ref.history_guides, dim=1)
     assert torch.equal(torch.isnan(radiance), torch.isnan(want_r)), "empty history pixels differ"
     torch.testing.assert_close(
         radiance.nan_to_num(), want_r.float().nan_to_num(), rtol=HIST_TOL, atol=HIST_TOL

@@ -7,7 +7,8 @@ of a flat region ``mean + std`` can fall short of the pixel's own value). For 3-
 taken in YCoCg, which separates luma from chroma and is exactly invertible (a shift-free linear map), so
 the box hugs the colour distribution tighter than an RGB box; other channel counts use their own
 channels. kornia has no YCoCg conversion, hence the two small functions below; the 3x3 means are one
-``avg_pool2d`` over replicate-padded sums (3x faster here than three ``kornia.filters.box_blur`` calls).
+pass of shifted sums over replicate-padded ``[v, x v, x^2 v]`` (6x faster here than three
+``kornia.filters.box_blur`` calls).
 """
 
 from __future__ import annotations
@@ -58,8 +59,18 @@ def clip_box(current: Tensor, valid: Tensor, gamma: float, space: str = "ycocg")
     C = x.shape[1]
     v = valid.to(x.dtype)
     xv = x * v
-    # One 3x3 mean over [v, x v, x^2 v] with replicate borders (clamped coordinates, as in the shaders).
-    sums = F.avg_pool2d(F.pad(torch.cat([v, xv, x * xv], dim=1), (1, 1, 1, 1), mode="replicate"), 3, stride=1)
+    # One 3x3 mean over [v, x v, x^2 v] with replicate borders (clamped coordinates, as in the shaders):
+    # nine shifted slices summed in row-major order, then / 9, the WGSL twin's order exactly (E[x^2] -
+    # mean^2 cancels catastrophically on flat neighbourhoods, so the order must match for parity). 2x
+    # faster here than avg_pool2d.
+    p = F.pad(torch.cat([v, xv, x * xv], dim=1), (1, 1, 1, 1), mode="replicate")
+    H, W = x.shape[2], x.shape[3]
+    total = p[..., 0:H, 0:W]
+    for dy in range(3):
+        for dx in range(3):
+            if dy or dx:
+                total = total + p[..., dy : dy + H, dx : dx + W]
+    sums = total / 9.0
     safe = sums[:, :1].clamp_min(1e-6)
     mean = sums[:, 1 : 1 + C] / safe
     second = sums[:, 1 + C :] / safe

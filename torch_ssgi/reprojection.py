@@ -55,8 +55,9 @@ def reproject(
     """Fetches the previous frame's history at ``pixel + motion`` with tested bilinear taps.
 
     Args:
-        slot: the history slot ``(B, C + 5, H, W)``: radiance ``C`` (NaN = empty), history length,
-            previous depth (NaN = no geometry), previous unit normal (zero = no geometry).
+        slot: the history slot ``(B, C + 5, H, W)``, best in ``channels_last`` memory format (the taps
+            are then row gathers): radiance ``C`` (0 where empty), history length (0 = empty), previous
+            depth (NaN = no geometry), previous unit normal.
         channels: ``C``.
         motion: backward motion in pixels ``(B, 2, H, W)``, x then y.
         depth: current linear depth ``(B, 1, H, W)``.
@@ -82,32 +83,31 @@ def reproject(
     x0, y0 = torch.floor(u), torch.floor(v)
     fx, fy = u - x0, v - y0
     geom = geometry_mask(depth, unit_normal)
+    not_geom = ~geom
     d = depth.to(dt)
-    flat = slot.reshape(B, K, H * W)
-    acc = torch.zeros(B, C + 1, H, W, device=dev, dtype=dt)  # radiance and length, weighted
-    wsum = torch.zeros(B, 1, H, W, device=dev, dtype=dt)
+    depth_tol = depth_threshold * d.abs()
+    # Pixel-major rows of the slot (a view when it is channels_last): one row gather fetches a whole tap.
+    rows = slot.permute(0, 2, 3, 1).reshape(B * H * W, K)
+    batch = (torch.arange(B, device=dev) * (H * W)).view(B, 1, 1, 1)
+    acc = None  # radiance and length, weighted
+    wsum = None
     for oy in (0, 1):
         for ox in (0, 1):
             tx, ty = x0 + ox, y0 + oy
             w = (fx if ox else 1 - fx) * (fy if oy else 1 - fy)
             inside = (tx >= 0) & (tx <= W - 1) & (ty >= 0) & (ty <= H - 1) & finite_motion
-            index = (ty.clamp(0, H - 1) * W + tx.clamp(0, W - 1)).long().view(B, 1, H * W)
-            tap = torch.gather(flat, 2, index.expand(B, K, H * W)).view(B, K, H, W)
-            prev_r, prev_len, prev_d, prev_n = (
-                tap[:, :C],
-                tap[:, C : C + 1],
-                tap[:, C + 1 : C + 2],
-                tap[:, C + 2 :],
-            )
-            filled = ~torch.isnan(prev_r[:, :1])
-            prev_geom = geometry_mask(prev_d, prev_n)
-            depth_ok = (prev_d - d).abs() <= depth_threshold * d.abs()
+            index = (ty.clamp(0, H - 1) * W + tx.clamp(0, W - 1)).long() + batch
+            tap = rows.index_select(0, index.view(-1)).view(B, H, W, K).permute(0, 3, 1, 2)
+            prev_vals, prev_len = tap[:, : C + 1], tap[:, C : C + 1]
+            prev_d, prev_n = tap[:, C + 1 : C + 2], tap[:, C + 2 :]
+            filled = prev_len > 0  # an empty history pixel has length 0 (and radiance 0) in the slot
+            prev_geom = prev_d == prev_d  # the slot stores NaN depth for pixels without geometry
+            depth_ok = (prev_d - d).abs() <= depth_tol
             normal_ok = (prev_n * unit_normal).sum(dim=1, keepdim=True) >= normal_threshold
-            same_surface = torch.where(geom, prev_geom & depth_ok & normal_ok, ~prev_geom)
-            ok = inside & filled & same_surface
-            w = torch.where(ok, w, 0.0)
-            acc = acc + w * torch.where(ok, torch.cat([prev_r, prev_len], dim=1), 0.0)
-            wsum = wsum + w
+            same_surface = (geom & prev_geom & depth_ok & normal_ok) | (not_geom & ~prev_geom)
+            w = w * (inside & filled & same_surface)
+            acc = w * prev_vals if acc is None else acc.addcmul(w, prev_vals)
+            wsum = w if wsum is None else wsum + w
     kept = wsum >= MIN_ACCEPTED_WEIGHT
     mean = acc / torch.where(kept, wsum, 1.0)
     history = torch.where(kept, mean[:, :C], torch.nan)

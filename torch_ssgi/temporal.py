@@ -102,7 +102,11 @@ def _accumulate_moving(
     blend_factor: float,
     cfg: dict,
 ) -> tuple[Tensor, Tensor]:
-    """One frame of the moving mode. ``slot`` is ``(B, C + 5, H, W)``: radiance, length, depth, normal."""
+    """One frame of the moving mode.
+
+    ``slot`` is ``(B, C + 5, H, W)`` in ``channels_last`` memory format: radiance (0 where empty), history
+    length (0 = empty), depth (NaN without geometry), unit normal. See :func:`reproject`.
+    """
     acc = history_dtype(current.dtype)
     B, C, H, W = current.shape
     cur = current.to(acc)
@@ -136,9 +140,9 @@ def _accumulate_moving(
     new_radiance = torch.where(valid, blended, history)
     new_length = torch.where(valid, (length + 1.0).clamp_max(cfg["max_history"]), length)
     stored_depth = torch.where(geometry_mask(d, unit), d, torch.nan)
-    new_slot = torch.cat([new_radiance, new_length, stored_depth, unit], dim=1).detach()
-    output = torch.nan_to_num(new_radiance, nan=0.0)
-    return output.to(current.dtype), new_slot
+    output = torch.nan_to_num(new_radiance, nan=0.0)  # empty pixels: 0 out, and 0 with length 0 in the slot
+    new_slot = torch.cat([output, new_length, stored_depth, unit], dim=1).detach()
+    return output.to(current.dtype), new_slot.contiguous(memory_format=torch.channels_last)
 
 
 class TemporalAccumulation(nn.Module):
@@ -233,7 +237,20 @@ class TemporalAccumulation(nn.Module):
     def history(self) -> Tensor | None:
         """The history the next frame reads, ``(B, C, H, W)`` in float32/float64; NaN marks empty pixels."""
         slot = self._read_slot
-        return slot if slot is None or self._mode == "seed" else slot[:, : self._channels]
+        if slot is None or self._mode == "seed":
+            return slot
+        C = self._channels
+        return torch.where(slot[:, C : C + 1] > 0, slot[:, :C], torch.nan)
+
+    @property
+    def history_guides(self) -> tuple[Tensor, Tensor] | None:
+        """Moving mode: the previous depth ``(B, 1, H, W)`` (NaN without geometry) and unit normals
+        ``(B, 3, H, W)`` the next frame tests its taps against, else None."""
+        slot = self._read_slot
+        if slot is None or self._mode != "moving":
+            return None
+        C = self._channels
+        return slot[:, C + 1 : C + 2], slot[:, C + 2 :]
 
     @property
     def history_length(self) -> Tensor | None:
