@@ -898,26 +898,46 @@ def findings(results: dict) -> list[str]:
         r = at.get(f"fused k5 {dt}")
         if f32 and r:
             out.append(
-                f"fused k5 {dt} at {size}: {r['median_ms']:.0f} ms vs {f32['median_ms']:.0f} ms float32 "
+                f"fused k5 {dt} at {size}: {r['median_ms']:.3g} ms vs {f32['median_ms']:.3g} ms float32 "
                 f"({r['median_ms'] / f32['median_ms']:.2f}x the time), relative L2 error "
                 f"{r['rel_l2_err']:.1e} vs "
-                f"{f32['rel_l2_err']:.1e} ({r['rel_l2_err'] / max(f32['rel_l2_err'], 1e-30):.0f}x)"
+                f"{f32['rel_l2_err']:.1e} ({r['rel_l2_err'] / max(f32['rel_l2_err'], 1e-30):.3g}x)"
             )
     for s in ("compiled", "unfold"):
         r = at.get(f"{s} k5")
         if f32 and r:
             extra = f" (+ {r['compile_ms'] / 1e3:.1f} s compile)" if r.get("compile_ms") else ""
             out.append(
-                f"{s} k5 at {size}: {r['median_ms']:.0f} ms, {f32['median_ms'] / r['median_ms']:.2f}x the "
+                f"{s} k5 at {size}: {r['median_ms']:.3g} ms, {f32['median_ms'] / r['median_ms']:.2f}x the "
                 f"speed of fused{extra}"
             )
     for peer in ("kornia joint_bilateral k5", "opencv jointBilateral k5", "wgpu k5"):
         r = at.get(peer)
         if f32 and r:
             out.append(
-                f"{peer} at {size}: {r['median_ms']:.0f} ms "
+                f"{peer} at {size}: {r['median_ms']:.3g} ms "
                 f"({r['median_ms'] / f32['median_ms']:.2f}x fused k5)"
             )
+    temporal = {r["config"]: r for r in results["temporal"] if r["pixels"] == big}
+    seed, full = temporal.get("seed b0.1"), temporal.get("+ clamping b0.1")
+    if seed and full:
+        out.append(
+            f"temporal at {size}: seed blend {seed['median_ms']:.3g} ms, full moving mode "
+            f"(reprojection + history length + clamping) {full['median_ms']:.3g} ms "
+            f"({full['median_ms'] / seed['median_ms']:.3g}x)"
+        )
+    times = frame_times(results)
+    for scene in dict.fromkeys(r["scene"] for r in results["quality"]):
+        rows = [r for r in results["quality"] if r["scene"] == scene and r["psnr"] is not None]
+        best = max(rows, key=lambda r: r["psnr"])
+        blur5 = next((r for r in rows if r["config"] == "fused k5"), None)
+        noisy = next((r for r in rows if r["config"] == "noisy input"), None)
+        text = f"{scene}: best mean PSNR {best['psnr']:.2f} dB with {best['config']}"
+        if best["config"] in times:
+            text += f" ({times[best['config']]:.3g} ms per frame at {size})"
+        if blur5 and noisy:
+            text += f"; noisy {noisy['psnr']:.2f} dB, fused k5 alone {blur5['psnr']:.2f} dB"
+        out.append(text)
     if f32:
         out.append(
             f"fused k5 at {size} is {f32['x_mem_floor']:.0f}x its memory floor and "
@@ -1141,7 +1161,8 @@ def write_plots(results: dict, out: Path, suffix: str) -> list[str]:
         for t, e, name in front:
             ax.annotate(name, (t, e), textcoords="offset points", xytext=(5, 4), fontsize=8)
         for r in rows:
-            if r["group"] in ("dtype", "backend", "peer") and r["kernel"] == 5:
+            on_front = any(name == r["config"] for _, _, name in front)
+            if r["group"] in ("dtype", "backend", "peer", "atrous") and r["kernel"] == 5 and not on_front:
                 ax.annotate(
                     r["config"],
                     (r["median_ms"], max(r["rel_l2_err"], 1e-12)),
@@ -1203,7 +1224,7 @@ def write_plots(results: dict, out: Path, suffix: str) -> list[str]:
                 ]
                 if not pts:
                     continue
-                color = f"C{i + 4}"
+                color = ("tab:cyan", "navy", "magenta", "black")[i % 4]
                 ax.scatter(
                     [times[r["config"]] for r in pts],
                     [r["psnr"] for r in pts],
@@ -1212,7 +1233,7 @@ def write_plots(results: dict, out: Path, suffix: str) -> list[str]:
                     alpha=0.8,
                     facecolors=face or color,
                     edgecolors=color,
-                    label=f"k5 + {mode}" + (" (wgpu)" if backend == "wgpu" else ""),
+                    label=f"k5 -> {mode.lstrip('+ ')}" + (" (wgpu)" if backend == "wgpu" else ""),
                 )
         noisy = next((r["psnr"] for r in q if r["scene"] == scene and r["config"] == "noisy input"), None)
         if noisy is not None:
