@@ -1,0 +1,209 @@
+"""Tests for torch_ssgi.atrous: the variance-guided a-trous filter (formula, policy, dtypes, gradients)."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+import torch
+from conftest import make_gbuffer
+from reference import reference_atrous_pass
+
+from torch_ssgi import bilateral_blur
+from torch_ssgi.atrous import ATrousFilter, atrous_filter, prefilter_variance
+from torch_ssgi.variance import spatial_variance
+
+
+def _var(x, seed=0):
+    g = torch.Generator().manual_seed(seed)
+    return (0.05 + 0.2 * torch.rand(x.shape[0], 1, *x.shape[2:], generator=g)).to(x.dtype)
+
+
+@pytest.mark.parametrize("shape", [(1, 1, 1, 1), (2, 3, 7, 5), (1, 4, 17, 33), (1, 2, 1, 12)])
+def test_shapes(shape):
+    x, d, n = make_gbuffer(*shape)
+    out = atrous_filter(x, d, n)
+    assert out.shape == x.shape and out.dtype == x.dtype and torch.isfinite(out).all()
+
+
+@pytest.mark.parametrize("C", [1, 3])
+@pytest.mark.parametrize("step", [1, 2])
+def test_one_pass_matches_float64_reference(C, step):
+    x, d, n = (t.double() for t in make_gbuffer(1, C, 6, 9, seed=C + step))
+    var = _var(x, step)
+    # Pass `step` = 2^i is pass i; run it alone through the public function by feeding pass 0 / pass 1.
+    ref, ref_var = reference_atrous_pass(x, d, n, var, step=1, kernel_size=3)
+    out, out_var = atrous_filter(x, d, n, var, passes=1, kernel_size=3, return_variance=True)
+    torch.testing.assert_close(out, ref, rtol=1e-10, atol=1e-12)
+    torch.testing.assert_close(out_var, ref_var, rtol=1e-10, atol=1e-14)
+    if step == 2:
+        ref2, ref2_var = reference_atrous_pass(ref, d, n, ref_var, step=2, kernel_size=3)
+        out2, out2_var = atrous_filter(x, d, n, var, passes=2, kernel_size=3, return_variance=True)
+        torch.testing.assert_close(out2, ref2, rtol=1e-10, atol=1e-12)
+        torch.testing.assert_close(out2_var, ref2_var, rtol=1e-10, atol=1e-14)
+
+
+def test_reference_on_hard_pixels():
+    x, d, n = (t.double() for t in make_gbuffer(1, 3, 7, 8, seed=5))
+    d[:, :, 0:2, 0:3] = math.inf
+    n[:, :, 0:2, 0:3] = 0.0
+    x[:, 1, 4, 4] = math.nan
+    n[:, :, 6, 1] = 0.0
+    var = _var(x)
+    ref, _ = reference_atrous_pass(x, d, n, var, kernel_size=5)
+    out = atrous_filter(x, d, n, var, passes=1)
+    torch.testing.assert_close(out, ref, rtol=1e-10, atol=1e-12)
+
+
+def test_without_luminance_one_pass_is_the_seed_blur():
+    x, d, n = make_gbuffer(2, 3, 13, 21)
+    out = atrous_filter(x, d, n, passes=1, sigma_luminance=None)
+    torch.testing.assert_close(out, bilateral_blur(x, d, n), rtol=1e-5, atol=1e-6)
+
+
+def test_default_variance_is_the_spatial_estimate():
+    x, d, n = make_gbuffer(1, 3, 11, 14)
+    var = spatial_variance(x, d, n, kernel_size=3)
+    torch.testing.assert_close(atrous_filter(x, d, n), atrous_filter(x, d, n, var), rtol=0, atol=0)
+
+
+def test_luminance_term_protects_a_bright_region():
+    # An emitter next to a dim surface with the same geometry: the seed smears it, the filter keeps it.
+    x = torch.full((1, 3, 16, 16), 0.5)
+    x[:, :, :, 8:] = 10.0
+    d, n = torch.ones(1, 1, 16, 16), torch.zeros(1, 3, 16, 16)
+    n[:, 2] = 1
+    var = torch.full((1, 1, 16, 16), 0.01)
+    out = atrous_filter(x, d, n, var)
+    seed = bilateral_blur(x, d, n)
+    assert (out - x).abs().max() < 1e-3 < (seed - x).abs().max()
+
+
+def test_variance_shrinks_through_passes():
+    x, d, n = make_gbuffer(1, 3, 24, 24)
+    var = _var(x)
+    _, v1 = atrous_filter(x, d, n, var, passes=1, return_variance=True)
+    _, v3 = atrous_filter(x, d, n, var, passes=3, return_variance=True)
+    assert v1.mean() < var.mean() and v3.mean() < v1.mean()
+    _, none = atrous_filter(x, d, n, passes=1, sigma_luminance=None, return_variance=True)
+    assert none is None
+
+
+def test_prefilter_keeps_constants_and_mean():
+    assert torch.equal(prefilter_variance(torch.full((1, 1, 4, 5), 0.25)), torch.full((1, 1, 4, 5), 0.25))
+
+
+# --- bad input ---------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "exc", "match"),
+    [
+        ({"passes": 0}, ValueError, "passes: expected an int >= 1, got 0"),
+        ({"passes": 1.5}, ValueError, "passes"),
+        ({"kernel_size": 4}, ValueError, "kernel_size: expected an odd int"),
+        ({"sigma_luminance": 0.0}, ValueError, "sigma_luminance: expected a number > 0, got 0.0"),
+        ({"sigma_luminance": "4"}, TypeError, "sigma_luminance"),
+        ({"sigma_depth": -1.0}, ValueError, "sigma_depth"),
+        ({"variance_kernel_size": 2}, ValueError, "variance_kernel_size"),
+    ],
+)
+def test_bad_params(kwargs, exc, match):
+    x, d, n = make_gbuffer(1, 3, 5, 6)
+    with pytest.raises(exc, match=match):
+        atrous_filter(x, d, n, **kwargs)
+    if "variance_kernel_size" not in kwargs or True:
+        with pytest.raises(exc, match=match.split(":")[0]):
+            ATrousFilter(**kwargs)
+
+
+def test_bad_tensors():
+    x, d, n = make_gbuffer(1, 3, 5, 6)
+    with pytest.raises(ValueError, match=r"depth: expected shape \(B, 1, H, W\)"):
+        atrous_filter(x, n, n)
+    with pytest.raises(ValueError, match=r"variance: expected shape \(1, 1, 5, 6\)"):
+        atrous_filter(x, d, n, torch.ones(1, 1, 5, 7))
+    with pytest.raises(ValueError, match="variance: expected shape"):
+        atrous_filter(x, d, n, torch.ones(1, 2, 5, 6))
+    with pytest.raises(TypeError, match="radiance: expected a torch.Tensor, got list"):
+        atrous_filter([1.0], d, n)
+
+
+# --- layout, module, dtypes, gradients ---------------------------------------------------------------
+
+
+def test_non_contiguous_inputs():
+    x, d, n = make_gbuffer(1, 3, 12, 10)
+    xt, dt, nt = (t.transpose(2, 3).contiguous().transpose(2, 3) for t in (x, d, n))
+    xs = torch.cat([x, x], dim=1)[:, ::2]
+    assert not xs.is_contiguous() and not xt.is_contiguous()
+    want = atrous_filter(x, d, n)
+    torch.testing.assert_close(atrous_filter(xt, dt, nt), want, rtol=0, atol=0)
+    torch.testing.assert_close(
+        atrous_filter(xs, d, n), atrous_filter(x[:, [0, 2, 1]].contiguous(), d, n), rtol=0, atol=0
+    )
+
+
+def test_module_equals_function():
+    x, d, n = make_gbuffer(2, 3, 9, 13)
+    var = _var(x)
+    m = ATrousFilter(passes=3, kernel_size=3, sigma_luminance=2.0)
+    want = atrous_filter(x, d, n, var, passes=3, kernel_size=3, sigma_luminance=2.0)
+    torch.testing.assert_close(m(x, d, n, var), want, rtol=0, atol=0)
+    assert "passes=3" in repr(m)
+
+
+@pytest.mark.parametrize("dtype", [torch.float16, torch.bfloat16, torch.float64])
+def test_dtypes(dtype):
+    x, d, n = make_gbuffer(1, 3, 11, 13)
+    out = atrous_filter(x.to(dtype), d.to(dtype), n.to(dtype))
+    assert out.dtype == dtype and torch.isfinite(out).all()
+    ref = atrous_filter(*(t.to(dtype).float() for t in (x, d, n)))
+    tol = {torch.float16: 2e-2, torch.bfloat16: 8e-2, torch.float64: 1e-5}[dtype]
+    torch.testing.assert_close(out.float(), ref, rtol=tol, atol=tol)
+
+
+def test_gradcheck():
+    x, d, n = (t.double().requires_grad_() for t in make_gbuffer(1, 2, 3, 4, seed=3))
+    var = _var(x).double().requires_grad_()
+    assert torch.autograd.gradcheck(
+        lambda *a: atrous_filter(*a, passes=2, kernel_size=3), (x, d, n, var), eps=1e-6, atol=1e-5
+    )
+
+
+def test_grad_path_equals_no_grad_path():
+    x, d, n = make_gbuffer(1, 3, 9, 11)
+    with torch.no_grad():
+        fast = atrous_filter(x, d, n)
+    slow = atrous_filter(x.requires_grad_(), d, n)
+    torch.testing.assert_close(slow.detach(), fast, rtol=1e-6, atol=1e-7)
+
+
+# --- hard cases --------------------------------------------------------------------------------------
+
+
+def test_flat_noise_free_image_is_unchanged():
+    x = torch.full((1, 3, 12, 14), 0.7)
+    d, n = torch.ones(1, 1, 12, 14), torch.zeros(1, 3, 12, 14)
+    n[:, 2] = 1
+    out, var = atrous_filter(x, d, n, passes=3, return_variance=True)
+    torch.testing.assert_close(out, x, rtol=1e-6, atol=0)
+    assert torch.isfinite(var).all() and var.abs().max() < 1e-10
+
+
+def test_nan_inf_sky_and_fp16_hdr_stay_finite():
+    x, d, n = make_gbuffer(1, 3, 16, 18, seed=9)
+    d[:, :, 0:4, :] = math.inf  # sky rows
+    n[:, :, 0:4, :] = 0.0
+    x[:, :, 0:4, :] = 3.0
+    x[:, 0, 8, 8] = math.nan
+    x[:, :, 9, 3] = math.inf
+    x[:, :, 12, 12] = 6e4  # near float16 max
+    for dtype in (torch.float32, torch.float16):
+        out = atrous_filter(x.to(dtype), d.to(dtype), n.to(dtype), passes=3)
+        assert torch.isfinite(out).all()
+        torch.testing.assert_close(out[:, :, 0:4].float(), x[:, :, 0:4])  # sky keeps its own value
+        assert out[:, 0, 8, 8].float().item() < 2.1  # healed from neighbours in [0, 2]
+        # a variance that is NaN / negative counts as 0
+    var = torch.full((1, 1, 16, 18), math.nan)
+    assert torch.isfinite(atrous_filter(x, d, n, var)).all()

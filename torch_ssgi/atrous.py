@@ -1,0 +1,345 @@
+"""Variance-guided edge-aware a-trous filter (SVGF-style): the seed's weight times a luminance term.
+
+Pass ``i`` (``i = 0 .. passes - 1``, step ``s = 2^i``) filters the previous pass's output ``x`` with the
+taps ``q = p + s * o`` for every offset ``o`` of the ``k x k`` window (coordinates clamped to the image):
+
+    w(p, q) = exp(-|o|^2 / (2 sigma_spatial^2))                       # the seed's Gaussian, in taps
+            * exp(-|d(q) - d(p)| / sigma_depth)                       # the seed's depth term
+            * max(dot(n(p), n(q)), 0) ^ sigma_normal                  # the seed's normal term
+            * exp(-|l(q) - l(p)| / (sigma_luminance * sqrt(g3(var)(p)) + LUMINANCE_EPS))
+    out(p)  = sum_q w(p, q) x(q) / sum_q w(p, q)
+    var'(p) = sum_q w(p, q)^2 var(q) / (sum_q w(p, q))^2               # the variance of out, for pass i+1
+
+``l`` is the luminance of ``x`` (:func:`torch_ssgi.variance.luminance`), ``var`` the variance of ``l``
+going into the pass (pass 0: the given estimate, by default :func:`torch_ssgi.variance.spatial_variance`
+of the input; later passes: ``var'`` of the previous pass, as SVGF propagates it) and ``g3`` a 3x3
+``[1, 2, 1]^2 / 16`` blur of it (clamped coordinates), which steadies the estimate as SVGF does. With
+``sigma_luminance=None`` the luminance term is 1 and one pass is the seed's :func:`bilateral_blur`.
+
+The luminance term depends on ``var(p)``, so ``w`` is not symmetric in ``(p, q)``: every offset is
+accumulated on its own (shifted accumulation in row tiles, like the seed's fused path, minus the pair
+symmetry).
+
+Hard cases: the policy of :mod:`torch_ssgi.bilateral` holds in every pass (its helpers are reused):
+zero-length normals take and give no weight, a pixel without geometry keeps its own value, non-finite
+radiance never spreads and is healed from its neighbours, a weight sum that underflows falls back to the
+centre value, float16/bfloat16 are accumulated (and carried between passes) in float32. The luminance
+term is 1 at the centre (``l(q) = l(p)``), so a pixel with geometry and a finite value always keeps at
+least its own weight. Zero variance (a flat, noise-free region) makes the denominator ``LUMINANCE_EPS``:
+neighbours with the same luminance keep full weight, any other luminance takes ~none, so a flat
+noise-free image passes through unchanged.
+
+Parameters (defaults are the quality preset's, see :data:`torch_ssgi.pipeline.PRESETS`):
+``passes`` (2: steps 1, 2), ``kernel_size`` (5), the seed's sigmas, ``sigma_luminance`` (4.0, SVGF's
+value: ``|dl|`` of 4 standard deviations costs a factor ``e``), ``variance_kernel_size`` (3: the window of
+the spatial estimate when no variance is given).
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+from ._checks import check_image, check_odd_size, check_positive, check_same_layout
+from .bilateral import (
+    FUSED_TILE_PIXELS,
+    _finish,
+    _normal_term,
+    _padded_rows,
+    _prepare,
+    accumulation_dtype,
+    check_blur_inputs,
+    check_blur_params,
+    gaussian_weights,
+)
+from .variance import luminance, spatial_variance
+
+__all__ = ["ATrousFilter", "LUMINANCE_EPS", "atrous_filter", "prefilter_variance"]
+
+#: Added to ``sigma_luminance * std`` so that zero variance never divides by zero.
+LUMINANCE_EPS = 1e-6
+#: Weights of the 3x3 variance prefilter, row-major (``[1, 2, 1] x [1, 2, 1] / 16``).
+PREFILTER_WEIGHTS = (1 / 16, 2 / 16, 1 / 16, 2 / 16, 4 / 16, 2 / 16, 1 / 16, 2 / 16, 1 / 16)
+
+
+def prefilter_variance(var: Tensor) -> Tensor:
+    """The 3x3 ``[1, 2, 1]^2 / 16`` blur of ``var`` ``(B, 1, H, W)`` with clamped coordinates.
+
+    Example:
+        >>> import torch
+        >>> prefilter_variance(torch.ones(1, 1, 3, 4)).unique().tolist()
+        [1.0]
+    """
+    H, W = var.shape[2], var.shape[3]
+    p = F.pad(var, (1, 1, 1, 1), mode="replicate")
+    out = None
+    for dy in range(3):
+        for dx in range(3):
+            term = p[:, :, dy : dy + H, dx : dx + W] * PREFILTER_WEIGHTS[dy * 3 + dx]
+            out = term if out is None else out + term
+    return out
+
+
+def _check_params(passes, kernel_size, sigma_spatial, sigma_depth, sigma_normal, sigma_luminance, vks):
+    if isinstance(passes, bool) or not isinstance(passes, int) or passes < 1:
+        raise ValueError(f"passes: expected an int >= 1, got {passes!r}")
+    check_blur_params(kernel_size, sigma_spatial, sigma_depth, sigma_normal)
+    if sigma_luminance is not None:
+        check_positive("sigma_luminance", sigma_luminance)
+    check_odd_size("variance_kernel_size", vks)
+
+
+def _pass(x, depth, normal, var, step, spatial, kernel_size, sigma_depth, sigma_normal, sigma_luminance):
+    """One a-trous pass in the accumulation dtype. Returns ``(out, var_out)`` (``var_out`` None if unused)."""
+    B, C, H, W = x.shape
+    acc = accumulation_dtype(x.dtype)
+    k, r = kernel_size, kernel_size // 2
+    R = r * step
+    rows_per_tile = max(1, FUSED_TILE_PIXELS // (W * B))
+    use_lum = sigma_luminance is not None
+    if use_lum:
+        g = prefilter_variance(var)
+        std = torch.where(g > 0, g.clamp_min(torch.finfo(g.dtype).tiny).sqrt(), 0.0)
+        inv_scale = 1.0 / (sigma_luminance * std + LUMINANCE_EPS)
+    out = x.new_empty((B, C, H, W), dtype=acc)
+    var_out = var.new_empty((B, 1, H, W)) if var is not None else None
+    for y0 in range(0, H, rows_per_tile):
+        y1 = min(H, y0 + rows_per_tile)
+        h = y1 - y0
+        xa, x0, d, n, geom = _prepare(
+            *(_padded_rows(t, y0, y1, R, acc) for t in (x, depth, normal)), sigma_depth
+        )
+        centre = (slice(None), slice(None), slice(R, R + h), slice(R, R + W))
+        dc, nc = d[centre], n[centre]
+        if use_lum:
+            lum = luminance(x0)
+            lc = lum[centre]
+            inv = inv_scale[:, :, y0:y1]
+        if var is not None:
+            va = _padded_rows(var, y0, y1, R, acc) * xa[:, C : C + 1]
+            vacc = None
+        # In-place updates of fresh temporaries when no graph is recorded (about 1.5x faster on CPU).
+        inplace = not (
+            torch.is_grad_enabled() and any(t.requires_grad for t in (x, depth, normal, var) if t is not None)
+        )
+        total = torch.zeros_like(xa[centre])
+        if var is not None:
+            vacc = torch.zeros_like(dc)
+        for dy in range(k):
+            ys = slice(dy * step, dy * step + h)
+            for dx in range(k):
+                xs = slice(dx * step, dx * step + W)
+                if inplace:
+                    logw = torch.sub(d[:, :, ys, xs], dc).abs_().neg_()
+                    if use_lum:
+                        logw.addcmul_(torch.sub(lum[:, :, ys, xs], lc).abs_(), inv, value=-1.0)
+                    w = logw.exp_().mul_(spatial[dy * k + dx])
+                    if sigma_normal > 0:
+                        w.mul_(_normal_term((n[:, :, ys, xs] * nc).sum(dim=1, keepdim=True), sigma_normal))
+                    total.addcmul_(xa[:, :, ys, xs], w)
+                    if var is not None:
+                        vacc.addcmul_(va[:, :, ys, xs], w.square())
+                    continue
+                logw = -(d[:, :, ys, xs] - dc).abs()
+                if use_lum:
+                    logw = logw - (lum[:, :, ys, xs] - lc).abs() * inv
+                w = torch.exp(logw) * spatial[dy * k + dx]
+                if sigma_normal > 0:
+                    w = w * _normal_term((n[:, :, ys, xs] * nc).sum(dim=1, keepdim=True), sigma_normal)
+                total = total + xa[:, :, ys, xs] * w
+                if var is not None:
+                    vacc = vacc + va[:, :, ys, xs] * (w * w)
+        out[:, :, y0:y1] = _finish(total, x0[centre], geom[centre], acc)
+        if var is not None:
+            den = total[:, C:]
+            ok = geom[centre] & (den >= torch.finfo(den.dtype).tiny)
+            safe = torch.where(ok, den, 1.0)
+            var_out[:, :, y0:y1] = torch.where(ok, vacc / (safe * safe), var[:, :, y0:y1].to(acc))
+    return out, var_out
+
+
+def _core(
+    radiance,
+    depth,
+    normal,
+    variance,
+    passes,
+    kernel_size,
+    sigma_spatial,
+    sigma_depth,
+    sigma_normal,
+    sigma_luminance,
+    variance_kernel_size,
+):
+    acc = accumulation_dtype(radiance.dtype)
+    spatial = gaussian_weights(kernel_size, sigma_spatial)
+    var = None
+    if sigma_luminance is not None:
+        if variance is None:
+            variance = spatial_variance(
+                radiance,
+                depth,
+                normal,
+                kernel_size=variance_kernel_size,
+                sigma_spatial=sigma_spatial,
+                sigma_depth=sigma_depth,
+                sigma_normal=sigma_normal,
+            )
+        var = variance.to(acc)
+        var = torch.where(torch.isfinite(var), var, 0.0).clamp_min(0.0)
+    x = radiance
+    for i in range(passes):
+        x, var = _pass(
+            x, depth, normal, var, 1 << i, spatial, kernel_size, sigma_depth, sigma_normal, sigma_luminance
+        )
+    return x.to(radiance.dtype), var
+
+
+def atrous_filter(
+    radiance: Tensor,
+    depth: Tensor,
+    normal: Tensor,
+    variance: Tensor | None = None,
+    *,
+    passes: int = 2,
+    kernel_size: int = 5,
+    sigma_spatial: float = 2.0,
+    sigma_depth: float = 0.1,
+    sigma_normal: float = 16.0,
+    sigma_luminance: float | None = 4.0,
+    variance_kernel_size: int = 3,
+    return_variance: bool = False,
+) -> Tensor | tuple[Tensor, Tensor | None]:
+    """Variance-guided edge-aware a-trous filter (see the module docstring for the formula and policy).
+
+    Args:
+        radiance: noisy SSGI ``(B, C, H, W)``, any ``C >= 1``, float16/bfloat16/float32/float64.
+        depth: linear view depth ``(B, 1, H, W)``, same dtype and device.
+        normal: normals ``(B, 3, H, W)`` (normalised internally), same dtype and device.
+        variance: the luminance variance of ``radiance`` ``(B, 1, H, W)`` (any float dtype, same device;
+            non-finite or negative values count as 0), e.g. temporal moments; default: the spatial
+            estimate :func:`torch_ssgi.variance.spatial_variance` with ``variance_kernel_size``.
+        passes: number of passes, >= 1 (steps 1, 2, 4, ...).
+        kernel_size: odd taps per axis of each pass, >= 1.
+        sigma_spatial: Gaussian of the tap offset (in taps, not pixels), > 0.
+        sigma_depth: depth scale, > 0.
+        sigma_normal: normal exponent, >= 0.
+        sigma_luminance: luminance scale in standard deviations, > 0; None switches the term off.
+        variance_kernel_size: odd window of the default spatial variance estimate.
+        return_variance: also return the variance of the output (propagated through the passes).
+
+    Returns:
+        The filtered radiance ``(B, C, H, W)`` in the dtype of ``radiance``; with ``return_variance``, the
+        pair ``(filtered, variance)`` where ``variance`` is ``(B, 1, H, W)`` float32 (float64 for float64
+        input), or None when ``sigma_luminance`` is None.
+
+    Example:
+        >>> import torch
+        >>> x = torch.rand(1, 3, 32, 48)
+        >>> d = torch.ones(1, 1, 32, 48)
+        >>> n = torch.zeros(1, 3, 32, 48); n[:, 2] = 1
+        >>> atrous_filter(x, d, n).shape
+        torch.Size([1, 3, 32, 48])
+        >>> out, var = atrous_filter(x, d, n, passes=3, return_variance=True)
+        >>> var.shape
+        torch.Size([1, 1, 32, 48])
+    """
+    check_blur_inputs(radiance, depth, normal)
+    _check_params(
+        passes, kernel_size, sigma_spatial, sigma_depth, sigma_normal, sigma_luminance, variance_kernel_size
+    )
+    if variance is not None:
+        check_image("variance", variance, channels=1)
+        check_same_layout("variance", variance, "radiance", radiance, channels=1, same_dtype=False)
+    out, var = _core(
+        radiance,
+        depth,
+        normal,
+        variance,
+        passes,
+        kernel_size,
+        float(sigma_spatial),
+        float(sigma_depth),
+        float(sigma_normal),
+        None if sigma_luminance is None else float(sigma_luminance),
+        variance_kernel_size,
+    )
+    return (out, var) if return_variance else out
+
+
+class ATrousFilter(nn.Module):
+    """Module form of :func:`atrous_filter`: holds the passes, the window and the sigmas.
+
+    Args:
+        passes: number of passes (default 2: steps 1, 2).
+        kernel_size: odd taps per axis (default 5).
+        sigma_spatial, sigma_depth, sigma_normal: the seed's weight (defaults 2.0, 0.1, 16.0).
+        sigma_luminance: luminance scale in standard deviations (default 4.0; None: off).
+        variance_kernel_size: window of the default spatial variance estimate (default 3).
+
+    Shape:
+        - radiance ``(B, C, H, W)``, depth ``(B, 1, H, W)``, normal ``(B, 3, H, W)``, optional variance
+          ``(B, 1, H, W)``
+        - output ``(B, C, H, W)``, dtype of radiance
+
+    Example:
+        >>> import torch
+        >>> f = ATrousFilter(passes=3)
+        >>> x, d = torch.rand(2, 3, 17, 33), torch.rand(2, 1, 17, 33)
+        >>> n = torch.nn.functional.normalize(torch.randn(2, 3, 17, 33), dim=1)
+        >>> f(x, d, n).shape
+        torch.Size([2, 3, 17, 33])
+    """
+
+    def __init__(
+        self,
+        passes: int = 2,
+        kernel_size: int = 5,
+        sigma_spatial: float = 2.0,
+        sigma_depth: float = 0.1,
+        sigma_normal: float = 16.0,
+        sigma_luminance: float | None = 4.0,
+        variance_kernel_size: int = 3,
+    ) -> None:
+        super().__init__()
+        _check_params(
+            passes,
+            kernel_size,
+            sigma_spatial,
+            sigma_depth,
+            sigma_normal,
+            sigma_luminance,
+            variance_kernel_size,
+        )
+        self.passes = passes
+        self.kernel_size = kernel_size
+        self.sigma_spatial = float(sigma_spatial)
+        self.sigma_depth = float(sigma_depth)
+        self.sigma_normal = float(sigma_normal)
+        self.sigma_luminance = None if sigma_luminance is None else float(sigma_luminance)
+        self.variance_kernel_size = variance_kernel_size
+
+    def forward(
+        self, radiance: Tensor, depth: Tensor, normal: Tensor, variance: Tensor | None = None
+    ) -> Tensor:
+        return atrous_filter(
+            radiance,
+            depth,
+            normal,
+            variance,
+            passes=self.passes,
+            kernel_size=self.kernel_size,
+            sigma_spatial=self.sigma_spatial,
+            sigma_depth=self.sigma_depth,
+            sigma_normal=self.sigma_normal,
+            sigma_luminance=self.sigma_luminance,
+            variance_kernel_size=self.variance_kernel_size,
+        )
+
+    def extra_repr(self) -> str:
+        return (
+            f"passes={self.passes}, kernel_size={self.kernel_size}, sigma_spatial={self.sigma_spatial}, "
+            f"sigma_depth={self.sigma_depth}, sigma_normal={self.sigma_normal}, "
+            f"sigma_luminance={self.sigma_luminance}, variance_kernel_size={self.variance_kernel_size}"
+        )

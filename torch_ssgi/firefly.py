@@ -1,0 +1,146 @@
+"""Firefly suppression before filtering: clamp a pixel's luminance to its neighbours' mean + k std.
+
+For pixel ``p`` with luminance ``l(p)`` (:func:`torch_ssgi.variance.luminance`), over the *other* valid
+pixels ``q`` of the ``k x k`` window (coordinates clamped to the image, as everywhere; the centre itself is
+left out, so a spike cannot widen its own bound):
+
+    mu(p), sd(p) = mean and (population) std of l(q)
+    t(p)         = mu(p) + k_sigma * sd(p)
+    out(p)       = x(p) * min(1, t(p) / l(p))        when l(p) > t(p), else x(p)
+
+The colour is scaled as a whole, so the chromaticity of a clamped pixel is kept.
+
+Policy (the WGSL twin ``shaders/firefly_clamp.wgsl`` implements the same rules):
+
+* **Valid samples**: finite radiance in every channel and geometry (finite depth and normal, as in
+  :mod:`torch_ssgi.bilateral`). Only valid neighbours enter ``mu`` and ``sd``; a pixel that is not valid
+  itself is returned unchanged (NaN stays NaN for the blur to heal; sky is never clamped).
+* **Too few neighbours**: with fewer than ``MIN_NEIGHBOURS`` valid neighbours the pixel is unchanged.
+* **No bias on noise-free input**: the clamp only lowers a pixel that stands ``k_sigma`` standard deviations
+  above *all* of its neighbours. On a smooth or piecewise-smooth image (flat regions, gradients, edges
+  between regions) no pixel does: a pixel on the bright side of an edge has bright neighbours, which widen
+  ``sd``. Only an isolated one-pixel peak is lowered; ``tests/test_firefly.py`` bounds what that costs on
+  the noise-free built-in scenes.
+* **Precision**: float16/bfloat16 are computed in float32 and returned in their dtype. Gradients are
+  finite everywhere (``sqrt`` is guarded at 0).
+
+``k_sigma`` (default 3.0): lower clamps more noise but also more signal. With 5x5 windows on 2-spp
+multiplicative noise (std = 0.71 x mean), ``k_sigma = 3`` lowers ~1% of pixels, the tail that the seed
+blur smears into blotches.
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+from ._checks import check_odd_size, check_positive
+from .bilateral import accumulation_dtype, check_blur_inputs
+from .variance import luminance
+
+__all__ = ["FireflyClamp", "MIN_NEIGHBOURS", "firefly_clamp"]
+
+#: A pixel with fewer valid neighbours than this is never clamped (its statistics mean nothing).
+MIN_NEIGHBOURS = 3
+#: Variance floor under the square root (finite gradients on flat neighbourhoods).
+_VAR_TINY = 1e-30
+
+
+def _check_params(k_sigma: float, kernel_size: int) -> tuple[float, int]:
+    k_sigma = check_positive("k_sigma", k_sigma)
+    kernel_size = check_odd_size("kernel_size", kernel_size)
+    if kernel_size < 3:
+        raise ValueError(
+            f"kernel_size: expected an odd int >= 3 (the centre needs neighbours), got {kernel_size}"
+        )
+    return k_sigma, kernel_size
+
+
+def _core(radiance: Tensor, depth: Tensor, normal: Tensor, k_sigma: float, kernel_size: int) -> Tensor:
+    acc = accumulation_dtype(radiance.dtype)
+    x = radiance.to(acc)
+    x_ok = torch.isfinite(x).all(dim=1, keepdim=True)
+    geom = torch.isfinite(depth).all(dim=1, keepdim=True) & torch.isfinite(normal).all(dim=1, keepdim=True)
+    valid = x_ok & geom
+    v = valid.to(acc)
+    lum = torch.where(valid, luminance(torch.where(x_ok, x, 0.0)), 0.0)
+    r = kernel_size // 2
+    H, W = x.shape[2], x.shape[3]
+    padded = F.pad(torch.cat([v, lum, lum * lum], dim=1), (r, r, r, r), mode="replicate")
+    sums = None
+    for dy in range(kernel_size):
+        for dx in range(kernel_size):
+            if dy == r and dx == r:
+                continue  # the centre is left out (summed, not subtracted: a spike would cancel badly)
+            tap = padded[:, :, dy : dy + H, dx : dx + W]
+            sums = tap if sums is None else sums + tap
+    count = sums[:, 0:1]
+    safe = count.clamp_min(1.0)
+    mean = sums[:, 1:2] / safe
+    var = (sums[:, 2:3] / safe - mean * mean).clamp_min(0.0)
+    sd = torch.where(var > 0, var.clamp_min(_VAR_TINY).sqrt(), 0.0)
+    bound = mean + k_sigma * sd
+    clamp = valid & (count >= MIN_NEIGHBOURS) & (lum > bound) & (lum > 0)
+    scale = torch.where(clamp, bound.clamp_min(0.0) / torch.where(clamp, lum, 1.0), 1.0)
+    out = torch.where(clamp, x * scale, x)
+    # Invalid pixels keep their own values exactly (including NaN / Inf).
+    return torch.where(valid, out, x).to(radiance.dtype)
+
+
+def firefly_clamp(
+    radiance: Tensor, depth: Tensor, normal: Tensor, *, k_sigma: float = 3.0, kernel_size: int = 5
+) -> Tensor:
+    """Lowers pixels whose luminance exceeds their neighbours' mean + ``k_sigma`` std (module docstring).
+
+    Args:
+        radiance: noisy SSGI ``(B, C, H, W)``, any float dtype.
+        depth: ``(B, 1, H, W)``, same dtype and device (only its finiteness is used: geometry).
+        normal: ``(B, 3, H, W)``, same dtype and device (only its finiteness is used).
+        k_sigma: bound in standard deviations above the neighbours' mean, > 0.
+        kernel_size: odd window size >= 3 (the neighbours are the other ``k * k - 1`` pixels).
+
+    Returns:
+        ``(B, C, H, W)`` in the dtype of ``radiance``; unchanged wherever nothing stands out.
+
+    Example:
+        >>> import torch
+        >>> x = torch.ones(1, 3, 9, 9); x[:, :, 4, 4] = 100.0            # one firefly on a flat image
+        >>> d = torch.ones(1, 1, 9, 9); n = torch.zeros(1, 3, 9, 9); n[:, 2] = 1
+        >>> out = firefly_clamp(x, d, n)
+        >>> out[0, 0, 4, 4].item(), bool((out[:, :, :4] == 1).all())
+        (1.0, True)
+    """
+    check_blur_inputs(radiance, depth, normal)
+    k_sigma, kernel_size = _check_params(k_sigma, kernel_size)
+    return _core(radiance, depth, normal, k_sigma, kernel_size)
+
+
+class FireflyClamp(nn.Module):
+    """Module form of :func:`firefly_clamp`.
+
+    Args:
+        k_sigma: bound in standard deviations above the neighbours' mean (default 3.0).
+        kernel_size: odd window size >= 3 (default 5).
+
+    Shape:
+        - radiance ``(B, C, H, W)``, depth ``(B, 1, H, W)``, normal ``(B, 3, H, W)``
+        - output ``(B, C, H, W)``, dtype of radiance
+
+    Example:
+        >>> import torch
+        >>> x, d = torch.rand(1, 3, 8, 10), torch.ones(1, 1, 8, 10)
+        >>> n = torch.zeros(1, 3, 8, 10); n[:, 2] = 1
+        >>> FireflyClamp(k_sigma=2.5)(x, d, n).shape
+        torch.Size([1, 3, 8, 10])
+    """
+
+    def __init__(self, k_sigma: float = 3.0, kernel_size: int = 5) -> None:
+        super().__init__()
+        self.k_sigma, self.kernel_size = _check_params(k_sigma, kernel_size)
+
+    def forward(self, radiance: Tensor, depth: Tensor, normal: Tensor) -> Tensor:
+        return firefly_clamp(radiance, depth, normal, k_sigma=self.k_sigma, kernel_size=self.kernel_size)
+
+    def extra_repr(self) -> str:
+        return f"k_sigma={self.k_sigma}, kernel_size={self.kernel_size}"
