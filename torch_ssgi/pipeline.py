@@ -13,6 +13,18 @@ moving camera, noisy        blur + temporal (moving)    pass ``motion`` to ``for
                                                         and clamping (the seed blend would smear)
 ==========================  ==========================  ====================================================
 
+Presets (``preset=``, :data:`PRESETS`): ``"seed"`` (the default) is exactly the seed's pipeline above.
+``"quality"`` replaces the bilateral blur by the variance-guided a-trous filter of :mod:`torch_ssgi.atrous`
+(4 passes of 3x3 taps, steps 1, 2, 4, 8, ``sigma_luminance`` 4; variance: the 5x5 spatial estimate of
+:mod:`torch_ssgi.variance`, and, once a pixel's history holds ``MIN_TEMPORAL_FRAMES`` frames, the temporal
+moments of the luminance accumulated by a second :class:`TemporalAccumulation` in the same mode as the
+radiance's). The firefly clamp (:mod:`torch_ssgi.firefly`) is available (``firefly=True``) but off in the
+preset: on the built-in scenes' noise model fireflies carry part of the expected energy, and clamping them
+cost up to 1.2 dB (benchmarks/results/quality.md). With ``albedo`` passed to ``forward``, the spatial filter
+runs on ``radiance / albedo`` (where albedo > ``ALBEDO_EPS``; elsewhere, e.g. emitters, on the radiance
+itself) and the result is multiplied back. The blur settings (``kernel_size`` ...) configure ``blur``; the
+quality filter takes the depth and normal sigmas from them too.
+
 Per-pass cost: with ``time_passes=True`` every call records ``timings`` (milliseconds of the last call per
 enabled pass; CUDA is synchronised around each pass so the numbers are real, which costs a little).
 """
@@ -25,17 +37,36 @@ from typing import TYPE_CHECKING
 import torch
 from torch import Tensor, nn
 
-from ._checks import check_image, check_same_layout
+from ._checks import check_choice, check_image, check_same_layout
+from .atrous import ATrousFilter
 from .bilateral import BilateralBlur, Strategy
+from .firefly import FireflyClamp
 from .temporal import TemporalAccumulation
+from .variance import MIN_TEMPORAL_FRAMES, luminance_moments, moments_variance, spatial_variance
 
 if TYPE_CHECKING:
     from .scenes import Scene
 
-__all__ = ["SSGIDenoiser", "PASS_NAMES"]
+__all__ = ["SSGIDenoiser", "PASS_NAMES", "PRESETS", "ALBEDO_EPS"]
 
-#: Names of the passes, in the order they run.
+#: Names of the passes, in the order they run (with ``preset="quality"``, "blur" is the a-trous filter).
 PASS_NAMES: tuple[str, ...] = ("blur", "temporal")
+
+#: The presets' spatial filter settings (``"seed"``: the bilateral blur, configured by the constructor).
+PRESETS: dict[str, dict] = {
+    "seed": {},
+    "quality": {
+        "passes": 4,
+        "kernel_size": 3,
+        "sigma_spatial": 2.0,
+        "sigma_luminance": 4.0,
+        "variance_kernel_size": 5,
+        "temporal_variance": True,
+        "firefly": False,
+    },
+}
+#: Albedo at or below this is not divided out (emitters, sky, black surfaces).
+ALBEDO_EPS = 1e-3
 
 
 def _check_flag(name: str, value: object) -> bool:
@@ -53,6 +84,8 @@ class SSGIDenoiser(nn.Module):
         enable_blur: run the bilateral blur (default True).
         enable_temporal: run the temporal accumulation (default True).
         time_passes: record :attr:`timings` on every call (default False: no synchronisation overhead).
+        preset: ``"seed"`` (default, exactly the seed's pipeline) or ``"quality"`` (see the module docstring).
+        firefly: override the preset's firefly clamp (None: the preset's choice, off in both).
 
     Attributes:
         blur: the :class:`BilateralBlur` stage (kept even when disabled, so its settings stay visible).
@@ -91,9 +124,30 @@ class SSGIDenoiser(nn.Module):
         enable_blur: bool = True,
         enable_temporal: bool = True,
         time_passes: bool = False,
+        preset: str = "seed",
+        firefly: bool | None = None,
     ) -> None:
         super().__init__()
+        self.preset = check_choice("preset", preset, tuple(PRESETS))
         self.blur = BilateralBlur(kernel_size, sigma_spatial, sigma_depth, sigma_normal, strategy=strategy)
+        cfg = PRESETS[preset]
+        self.atrous = self.moments = self.firefly = None
+        self.temporal_variance = False
+        if preset == "quality":
+            self.atrous = ATrousFilter(
+                cfg["passes"],
+                cfg["kernel_size"],
+                cfg["sigma_spatial"],
+                sigma_depth,
+                sigma_normal,
+                cfg["sigma_luminance"],
+                cfg["variance_kernel_size"],
+            )
+            self.temporal_variance = cfg["temporal_variance"]
+            self.moments = TemporalAccumulation(blend_factor)
+        use_firefly = cfg.get("firefly", False) if firefly is None else _check_flag("firefly", firefly)
+        if use_firefly:
+            self.firefly = FireflyClamp()
         self.temporal = TemporalAccumulation(blend_factor)
         self.enable_blur = _check_flag("enable_blur", enable_blur)
         self.enable_temporal = _check_flag("enable_temporal", enable_temporal)
@@ -106,7 +160,7 @@ class SSGIDenoiser(nn.Module):
 
         Args:
             scene: a :class:`torch_ssgi.scenes.Scene`.
-            **kwargs: any other constructor argument (sigmas, ``blend_factor``, ``strategy``,
+            **kwargs: any other constructor argument (sigmas, ``blend_factor``, ``strategy``, ``preset``,
                 ``time_passes``); ``enable_blur`` / ``enable_temporal`` are decided by the scene.
 
         Example:
@@ -145,7 +199,13 @@ class SSGIDenoiser(nn.Module):
         return out
 
     def forward(
-        self, radiance: Tensor, depth: Tensor, normal: Tensor, motion: Tensor | None = None
+        self,
+        radiance: Tensor,
+        depth: Tensor,
+        normal: Tensor,
+        motion: Tensor | None = None,
+        *,
+        albedo: Tensor | None = None,
     ) -> Tensor:
         """Denoises one frame.
 
@@ -153,6 +213,8 @@ class SSGIDenoiser(nn.Module):
             radiance: noisy SSGI ``(B, C, H, W)``; depth ``(B, 1, H, W)``; normal ``(B, 3, H, W)``.
             motion: optional backward motion in pixels ``(B, 2, H, W)``: the temporal pass then runs its
                 moving mode (reprojection, disocclusion, history length, clamping); without it, the seed's.
+            albedo: optional diffuse albedo ``(B, C, H, W)``, same layout as radiance: the spatial filter
+                then runs on the demodulated signal (see the module docstring).
 
         Returns:
             The denoised frame ``(B, C, H, W)`` in the dtype of ``radiance``.
@@ -164,9 +226,15 @@ class SSGIDenoiser(nn.Module):
             check_image("normal", normal, channels=3)
             check_same_layout("depth", depth, "radiance", radiance, channels=1)
             check_same_layout("normal", normal, "radiance", radiance, channels=3)
+        if albedo is not None:
+            check_image("albedo", albedo)
+            check_same_layout("albedo", albedo, "radiance", radiance)
         out = radiance
         if self.enable_blur:
-            out = self._timed("blur", self.blur, out, depth, normal)
+            if self.atrous is None and self.firefly is None and albedo is None:
+                out = self._timed("blur", self.blur, out, depth, normal)
+            else:
+                out = self._timed("blur", self._spatial, out, depth, normal, motion, albedo)
         if self.enable_temporal:
             if motion is None:
                 out = self._timed("temporal", self.temporal, out)
@@ -174,12 +242,56 @@ class SSGIDenoiser(nn.Module):
                 out = self._timed("temporal", self._moving_temporal, out, depth, normal, motion)
         return out
 
+    def _spatial(self, x: Tensor, depth: Tensor, normal: Tensor, motion, albedo) -> Tensor:
+        """The spatial stage beyond the seed: demodulation, firefly clamp, variance, a-trous."""
+        if albedo is not None:
+            keep = albedo > ALBEDO_EPS
+            x = torch.where(keep, x / torch.where(keep, albedo, 1.0), x)
+        if self.firefly is not None:
+            x = self.firefly(x, depth, normal)
+        if self.atrous is None:
+            out = self.blur(x, depth, normal)
+        else:
+            out = self.atrous(x, depth, normal, self._variance(x, depth, normal, motion))
+        if albedo is not None:
+            out = torch.where(keep, out * albedo, out)
+        return out
+
+    def _variance(self, x: Tensor, depth: Tensor, normal: Tensor, motion) -> Tensor:
+        """Luminance variance for the a-trous filter: temporal moments where the history is long enough."""
+        f = self.atrous
+
+        def spatial():
+            return spatial_variance(
+                x,
+                depth,
+                normal,
+                kernel_size=f.variance_kernel_size,
+                sigma_spatial=f.sigma_spatial,
+                sigma_depth=f.sigma_depth,
+                sigma_normal=f.sigma_normal,
+            )
+
+        if not (self.temporal_variance and self.enable_temporal):
+            return spatial()
+        moments = luminance_moments(x).detach()
+        if motion is None:
+            m = self.moments(moments)
+            if self.moments.frames_accumulated >= MIN_TEMPORAL_FRAMES:
+                return moments_variance(m)
+            return spatial()
+        m = self.moments(moments, motion=motion, depth=depth, normal=normal)
+        trusted = self.moments.history_length >= MIN_TEMPORAL_FRAMES
+        return torch.where(trusted, moments_variance(m), spatial())
+
     def _moving_temporal(self, current: Tensor, depth: Tensor, normal: Tensor, motion: Tensor) -> Tensor:
         return self.temporal(current, motion=motion, depth=depth, normal=normal)
 
     def reset(self) -> None:
         """Forgets the temporal history (the next frame is a first frame)."""
         self.temporal.reset()
+        if self.moments is not None:
+            self.moments.reset()
 
     def extra_repr(self) -> str:
-        return f"passes={self.passes}, time_passes={self.time_passes}"
+        return f"preset={self.preset!r}, passes={self.passes}, time_passes={self.time_passes}"

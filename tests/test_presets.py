@@ -1,0 +1,122 @@
+"""Tests for SSGIDenoiser(preset=...): "seed" is the seed's pipeline, "quality" the variance-guided filter."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import kornia
+import pytest
+import torch
+from conftest import make_gbuffer
+
+from torch_ssgi import SSGIDenoiser, TemporalAccumulation, bilateral_blur
+from torch_ssgi.atrous import atrous_filter
+from torch_ssgi.pipeline import PRESETS
+from torch_ssgi.scenes import builtin_scene, simulate
+from torch_ssgi.scenes.metrics import display, exposure_for
+from torch_ssgi.variance import luminance_moments, moments_variance, spatial_variance
+
+
+def test_seed_preset_is_the_default_and_exact():
+    frames = [make_gbuffer(1, 3, 12, 16, seed=s) for s in range(3)]
+    a, b = SSGIDenoiser(), SSGIDenoiser(preset="seed")
+    manual = TemporalAccumulation(0.1)
+    assert a.preset == "seed"
+    for x, d, n in frames:
+        want = manual(bilateral_blur(x, d, n))
+        torch.testing.assert_close(a(x, d, n), want, rtol=0, atol=0)
+        torch.testing.assert_close(b(x, d, n), want, rtol=0, atol=0)
+
+
+def test_quality_preset_is_firefly_off_atrous_then_temporal():
+    cfg = PRESETS["quality"]
+    frames = [make_gbuffer(1, 3, 12, 16, seed=s) for s in range(6)]
+    den = SSGIDenoiser(preset="quality")
+    manual, moments = TemporalAccumulation(0.1), TemporalAccumulation(0.1)
+    kw = dict(passes=cfg["passes"], kernel_size=cfg["kernel_size"], sigma_luminance=cfg["sigma_luminance"])
+    for i, (x, d, n) in enumerate(frames):
+        m = moments(luminance_moments(x))
+        var = moments_variance(m) if i + 1 >= 4 else spatial_variance(x, d, n, kernel_size=5)
+        want = manual(atrous_filter(x, d, n, var, **kw))
+        torch.testing.assert_close(den(x, d, n), want, rtol=0, atol=0)
+    den.reset()
+    assert den.moments.history is None and den.temporal.history is None
+
+
+def test_quality_moving_mode_and_gradients():
+    x, d, n = (t.double() for t in make_gbuffer(1, 3, 10, 12))
+    motion = torch.zeros(1, 2, 10, 12, dtype=torch.double)
+    den = SSGIDenoiser(preset="quality")
+    for _ in range(5):
+        out = den(x, d, n, motion)
+    assert torch.isfinite(out).all() and den.moments.history_length.min() == 5
+    xg = x.clone().requires_grad_()
+    den(xg, d, n, motion).sum().backward()
+    assert torch.isfinite(xg.grad).all() and xg.grad.abs().sum() > 0
+
+
+def test_albedo_demodulation():
+    x, d, n = make_gbuffer(1, 3, 12, 16)
+    albedo = torch.rand(1, 3, 12, 16) * 0.8 + 0.1
+    albedo[:, :, 0:3] = 0.0  # emitter rows: not divided out
+    den = SSGIDenoiser(preset="quality", enable_temporal=False)
+    out = den(x * albedo.clamp_min(1e-3).where(albedo > 1e-3, 1.0), d, n, albedo=albedo)
+    assert torch.isfinite(out).all()
+    seed = SSGIDenoiser(enable_temporal=False)
+    base = x.where(albedo <= 1e-3, x * albedo)
+    want = bilateral_blur(x, d, n).where(albedo > 1e-3, bilateral_blur(base, d, n)) * albedo.where(
+        albedo > 1e-3, 1.0
+    )
+    torch.testing.assert_close(
+        seed(base, d, n, albedo=albedo)[:, :, 3:], want[:, :, 3:], rtol=1e-5, atol=1e-6
+    )
+    with pytest.raises(ValueError, match="albedo: expected shape"):
+        den(x, d, n, albedo=albedo[:, :, :5])
+
+
+def test_bad_preset():
+    with pytest.raises(ValueError, match="preset: expected one of 'seed', 'quality', got 'best'"):
+        SSGIDenoiser(preset="best")
+    with pytest.raises(TypeError, match="firefly: expected a bool"):
+        SSGIDenoiser(firefly=1)
+
+
+def test_firefly_option():
+    x, d, n = make_gbuffer(1, 3, 12, 16)
+    x[:, :, 6, 6] = 500.0
+    plain = SSGIDenoiser(preset="quality", enable_temporal=False)(x, d, n)
+    clamped = SSGIDenoiser(preset="quality", enable_temporal=False, firefly=True)(x, d, n)
+    assert clamped.max() < plain.max()
+
+
+def _psnr(a, b, e):
+    return float(kornia.metrics.psnr(display(a, e), display(b, e), 1.0))
+
+
+@pytest.mark.parametrize("name", ["cornell", "hard-cases"])
+def test_noise_free_image_is_barely_changed(name):
+    # The bound: on a noise-free frame the quality filter's output stays above 34 dB PSNR (display space)
+    # against its input and closer to it than the seed blur (which blurs noise-free images too).
+    # Measured at 128x96: cornell 34.9 dB (seed 32.9), see the README.
+    scene = builtin_scene(name)
+    scene = dataclasses.replace(scene, frames=1, width=128, height=96)
+    f = simulate(scene)[0]
+    e = exposure_for(f.clean, f.geometry)
+    q = SSGIDenoiser(preset="quality", enable_temporal=False)(f.clean, f.depth, f.normal)
+    s = SSGIDenoiser(enable_temporal=False)(f.clean, f.depth, f.normal)
+    assert torch.isfinite(q).all()
+    pq, ps = _psnr(q, f.clean, e), _psnr(s, f.clean, e)
+    assert pq > 34.0 and pq > ps, (pq, ps)
+
+
+def test_hard_cases_fp16_sky_nan():
+    x, d, n = make_gbuffer(1, 3, 16, 18)
+    d[:, :, :3] = math.inf
+    n[:, :, :3] = 0
+    x[:, 0, 8, 8] = math.nan
+    for dtype in (torch.float16, torch.float32):
+        den = SSGIDenoiser(preset="quality")
+        for _ in range(5):
+            out = den(x.to(dtype), d.to(dtype), n.to(dtype))
+        assert out.dtype == dtype and torch.isfinite(out).all()
