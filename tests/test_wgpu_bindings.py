@@ -15,6 +15,8 @@ PASSES = {
     "bilateral_blur": (_bindings.BILATERAL_BINDINGS, _bindings.BLUR_PARAMS),
     "temporal_accum": (_bindings.TEMPORAL_BINDINGS, _bindings.TEMPORAL_PARAMS),
     "temporal_reproject": (_bindings.REPROJECT_BINDINGS, _bindings.REPROJECT_PARAMS),
+    "atrous_blur": (_bindings.ATROUS_BINDINGS, _bindings.ATROUS_PARAMS),
+    "firefly_clamp": (_bindings.FIREFLY_BINDINGS, _bindings.FIREFLY_PARAMS),
 }
 
 
@@ -128,7 +130,16 @@ def test_naga_rejects_a_broken_shader(wgpu_device, name):
 
 @pytest.mark.parametrize(
     "module",
-    ["_device", "bilateral", "temporal", "tensor_blur", "tensor_temporal", "reproject", "tensor_reproject"],
+    [
+        "_device",
+        "bilateral",
+        "temporal",
+        "tensor_blur",
+        "tensor_temporal",
+        "reproject",
+        "tensor_reproject",
+        "atrous",
+    ],
 )
 def test_docstring_examples_run(wgpu_device, module):
     import doctest

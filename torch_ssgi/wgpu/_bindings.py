@@ -14,8 +14,12 @@ from dataclasses import dataclass
 import numpy as np
 
 __all__ = [
+    "ATROUS_BINDINGS",
+    "ATROUS_PARAMS",
     "BILATERAL_BINDINGS",
     "BLUR_PARAMS",
+    "FIREFLY_BINDINGS",
+    "FIREFLY_PARAMS",
     "GROUP",
     "REPROJECT_BINDINGS",
     "REPROJECT_PARAMS",
@@ -180,5 +184,55 @@ REPROJECT_PARAMS = ParamsLayout(
         ("depth_threshold", "f32"),
         ("normal_threshold", "f32"),
         ("channels", "u32"),
+    ),
+)
+
+#: One a-trous pass (shaders/atrous_blur.wgsl): float32 in and out, so passes chain at full precision.
+ATROUS_BINDINGS: tuple[Binding, ...] = (
+    Binding(0, "input_tex", "texture_2d<f32>"),
+    Binding(1, "depth_tex", "texture_2d<f32>"),
+    Binding(2, "normal_tex", "texture_2d<f32>"),
+    Binding(3, "variance_tex", "texture_2d<f32>"),
+    Binding(4, "output_tex", "texture_storage_2d<rgba32float, write>"),
+    Binding(5, "variance_out", "texture_storage_2d<r32float, write>"),
+    Binding(6, "params", "AtrousParams", "uniform"),
+)
+
+ATROUS_PARAMS = ParamsLayout(
+    "AtrousParams",
+    (
+        ("size", "vec2<u32>"),
+        ("radius", "u32"),
+        ("step", "u32"),
+        ("sigma_spatial", "f32"),
+        ("inv_sigma_depth", "f32"),
+        ("sigma_normal", "f32"),
+        ("sigma_luminance", "f32"),
+        ("channels", "u32"),
+        ("use_luminance", "u32"),
+        ("_pad0", "u32"),
+        ("_pad1", "u32"),
+    ),
+)
+
+#: The firefly clamp (shaders/firefly_clamp.wgsl).
+FIREFLY_BINDINGS: tuple[Binding, ...] = (
+    Binding(0, "input_tex", "texture_2d<f32>"),
+    Binding(1, "depth_tex", "texture_2d<f32>"),
+    Binding(2, "normal_tex", "texture_2d<f32>"),
+    Binding(3, "output_tex", "texture_storage_2d<rgba32float, write>"),
+    Binding(4, "params", "FireflyParams", "uniform"),
+)
+
+FIREFLY_PARAMS = ParamsLayout(
+    "FireflyParams",
+    (
+        ("size", "vec2<u32>"),
+        ("radius", "u32"),
+        ("channels", "u32"),
+        ("k_sigma", "f32"),
+        ("_pad0", "u32"),
+        ("_pad1", "u32"),
+        ("_pad2", "u32"),
     ),
 )

@@ -24,6 +24,8 @@ PASSES = {
     "bilateral_blur": "bilateral_blur.wgsl",
     "temporal_accum": "temporal_accum.wgsl",
     "temporal_reproject": "temporal_reproject.wgsl",
+    "atrous_blur": "atrous_blur.wgsl",
+    "firefly_clamp": "firefly_clamp.wgsl",
 }
 ENTRY_POINT = "main"
 
