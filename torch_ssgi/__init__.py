@@ -4,17 +4,27 @@
 """
 
 from ._version import __version__
+from .atrous import ATrousFilter, atrous_filter
 from .bilateral import STRATEGIES, BilateralBlur, bilateral_blur, gaussian_weights
+from .firefly import FireflyClamp, firefly_clamp
 from .pipeline import SSGIDenoiser
 from .temporal import TemporalAccumulation, temporal_blend
+from .variance import SpatialVariance, luminance, spatial_variance
 
 __all__ = [
     "__version__",
     "STRATEGIES",
+    "ATrousFilter",
     "BilateralBlur",
+    "FireflyClamp",
+    "SpatialVariance",
     "SSGIDenoiser",
     "TemporalAccumulation",
+    "atrous_filter",
     "bilateral_blur",
+    "firefly_clamp",
+    "luminance",
+    "spatial_variance",
     "gaussian_weights",
     "temporal_blend",
 ]
