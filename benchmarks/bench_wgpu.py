@@ -146,7 +146,7 @@ def bench_blur(device, timer: PassTimer, W: int, H: int, runs: int) -> dict:
         encoder = device.create_command_encoder()
         frames.read_outputs(encoder)
         device.queue.submit([encoder.finish()])
-        frames.result(3).to(torch.float32)
+        frames.result(3, torch.float32)
 
     return {
         "dispatch": timer.median_ms(record, runs),
@@ -176,7 +176,7 @@ def bench_temporal(device, timer: PassTimer, W: int, H: int, runs: int) -> dict:
         encoder = device.create_command_encoder()
         frames.read_outputs(encoder)
         device.queue.submit([encoder.finish()])
-        frames.result(3).to(torch.float32)
+        frames.result(3, torch.float32)
 
     ref = torch_ssgi.TemporalAccumulation(0.1)
     ref(x)

@@ -65,8 +65,17 @@ class RGBAFrames:
         """Records the output copies into the readback buffer."""
         self.readback.copy(encoder, [t for t, _ in self.outputs])
 
-    def result(self, channels: int) -> Tensor:
-        """Waits for the work and returns the outputs as float16 ``(B, C, H, W)``."""
+    def result(self, channels: int, dtype: torch.dtype = torch.float16) -> Tensor:
+        """Waits for the work and returns the outputs as a new contiguous ``(B, C, H, W)`` CPU tensor of
+        ``dtype``, copied and converted straight out of the mapped readback (one pass)."""
         B, _, H, W = self.shape
-        texels = self.readback.read().view(B, self.groups, H, W, 4)
-        return texels.permute(0, 1, 4, 2, 3).reshape(B, self.groups * 4, H, W)[:, :channels]
+        out = torch.empty((B, channels, H, W), dtype=dtype)
+
+        def consume(texels: Tensor) -> Tensor:
+            planes = texels.view(B, self.groups, H, W, 4).permute(0, 1, 4, 2, 3)  # (B, G, 4, H, W)
+            for g in range(self.groups):
+                c0, c1 = 4 * g, min(channels, 4 * g + 4)
+                out[:, c0:c1].copy_(planes[:, g, : c1 - c0])
+            return out
+
+        return self.readback.read_into(consume)

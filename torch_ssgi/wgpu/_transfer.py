@@ -15,6 +15,9 @@ Layout rules that bite:
 from __future__ import annotations
 
 import math
+import warnings
+from collections.abc import Callable
+from typing import TypeVar
 
 import numpy as np
 import torch
@@ -33,9 +36,12 @@ __all__ = [
     "upload",
 ]
 
+T = TypeVar("T")
+
 COPY_BYTES_PER_ROW_ALIGNMENT = 256
 _BYTES_PER_TEXEL = {"r32float": 4, "rgba16float": 8, "rgba32float": 16}
 _NUMPY = {"r32float": np.float32, "rgba16float": np.float16, "rgba32float": np.float32}
+_NUMPY_DTYPES = (torch.float16, torch.float32, torch.float64)
 
 
 def padded_bytes_per_row(width: int, texture_format: str) -> int:
@@ -98,6 +104,13 @@ def pack_rgba(x: Tensor, out: Tensor | None = None) -> Tensor:
     G = math.ceil(C / 4)
     if out is None:
         out = x.new_zeros((B, G, H, W, 4))
+    if x.dtype in _NUMPY_DTYPES and out.dtype == x.dtype:
+        # One strided numpy copy per channel: about twice as fast here as torch's permuted copy into the
+        # 4-texel interleave (1920x1080x3 float32: ~4 ms against ~8 ms).
+        src, dst = x.numpy(), out.numpy()
+        for c in range(C):
+            dst[:, c // 4, :, :, c % 4] = src[:, c]
+        return out
     for g in range(G):
         c0, c1 = 4 * g, min(C, 4 * g + 4)
         out[:, g, :, :, : c1 - c0].copy_(x[:, c0:c1].permute(0, 2, 3, 1))
@@ -151,12 +164,26 @@ class Readback:
 
         Mapping the buffer is the wait: it returns once the submitted work that writes it has finished.
         """
+        return self.read_into(lambda texels: texels.clone())  # a copy: the mapped memory goes at unmap
+
+    def read_into(self, consume: Callable[[Tensor], T]) -> T:
+        """Waits for the copies and returns ``consume(texels)``, ``texels`` a ``(count, H, W, texels)``
+        view of the mapped memory (row padding stripped by strides, nothing copied).
+
+        ``consume`` must copy what it keeps and never write to the view: the memory goes at unmap. Copying
+        straight from it into the caller's layout and dtype saves the intermediate copies of
+        :meth:`read` (at 1920x1080 a readback to float32 planes went from ~40 ms to ~8 ms here).
+        """
         self.buffer.map_sync(wgpu.MapMode.READ)
         try:
             raw = np.frombuffer(self.buffer.read_mapped(copy=False), dtype=_NUMPY[self.format])
             texels = _BYTES_PER_TEXEL[self.format] // raw.itemsize
             rows = raw.reshape(self.count, self.height, self.bytes_per_row // raw.itemsize)
             tight = rows[:, :, : self.width * texels].reshape(self.count, self.height, self.width, texels)
-            return torch.from_numpy(tight.copy())  # a copy: the mapped memory goes at unmap
+            with warnings.catch_warnings():
+                # The mapped memory is read-only; consume only reads it.
+                warnings.filterwarnings("ignore", message="The given NumPy array is not writable")
+                view = torch.from_numpy(tight)
+            return consume(view)
         finally:
             self.buffer.unmap()

@@ -9,7 +9,7 @@ from torch import Tensor
 from ..bilateral import check_blur_inputs
 from ._device import get_device
 from ._frames import RGBAFrames, check_texture_size, radiance_format
-from ._transfer import create_texture, upload
+from ._transfer import create_texture, pack_rgba, upload
 from .bilateral import BilateralBlur
 
 __all__ = ["TensorBilateralBlur", "bilateral_blur"]
@@ -32,7 +32,8 @@ class _GuideTextures:
 
     def upload(self, queue: wgpu.GPUQueue, depth: Tensor, normal: Tensor) -> None:
         d = depth.detach().to(device="cpu", dtype=torch.float32)
-        self._normal_staging[..., :3].copy_(normal.detach().permute(0, 2, 3, 1))
+        n = normal.detach().to(device="cpu", dtype=torch.float32)
+        pack_rgba(n, out=self._normal_staging.unsqueeze(1))  # w stays 0
         for b in range(len(self.depth)):
             upload(queue, self.depth[b][0], d[b, 0].contiguous().numpy())
             upload(queue, self.normal[b][0], self._normal_staging[b].numpy())
@@ -112,7 +113,7 @@ class TensorBilateralBlur:
             blur.dispatch(encoder, in_view, guides.depth[b][1], guides.normal[b][1], out_view, W, H)
         frames.read_outputs(encoder)
         self.device.queue.submit([encoder.finish()])
-        return frames.result(C).to(device=radiance.device, dtype=radiance.dtype)
+        return frames.result(C, radiance.dtype).to(radiance.device)
 
 
 _runners: dict[int, tuple[wgpu.GPUDevice, TensorBilateralBlur]] = {}

@@ -163,7 +163,7 @@ class TensorReprojectingTemporalAccumulation(nn.Module):
         for p in state.passes:
             p.swap_history()
         self._mode = "moving"
-        return frames.result(C).to(device=current.device, dtype=current.dtype)
+        return frames.result(C, current.dtype).to(current.device)
 
     def read_history(self) -> tuple[Tensor, Tensor, Tensor]:
         """Moving mode: the float32 history the next frame reads, copied back (for tests and debugging).

@@ -84,7 +84,7 @@ class TensorTemporalAccumulation(nn.Module):
         self.device.queue.submit([encoder.finish()])
         for p in self._passes:
             p.swap_history()
-        return frames.result(C).to(device=current.device, dtype=current.dtype)
+        return frames.result(C, current.dtype).to(current.device)
 
     def extra_repr(self) -> str:
         return f"blend_factor={self.blend_factor}"
