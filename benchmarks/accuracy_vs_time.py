@@ -19,6 +19,7 @@ from torch_ssgi.study import (  # noqa: F401 - re-exported for importers of this
     full_options,
     measure_floors,
     quick_options,
+    render,
     run_blur,
     run_quality,
     run_scaling,
@@ -37,7 +38,14 @@ def main(
         bool, typer.Option("--smoke", help="the tests' tiny configuration (seconds; no timing value)")
     ] = False,
     out: Annotated[Path | None, typer.Option("--out", help="output folder")] = None,
+    replot: Annotated[
+        Path | None, typer.Option("--replot", help="re-render md + plots from a run's .json; no measuring")
+    ] = None,
 ) -> None:
+    if replot is not None:
+        for path in render(replot, out):
+            print(f"wrote {path}")
+        return
     opts = smoke_options() if smoke else quick_options() if quick else full_options()
     flag = " --smoke" if smoke else " --quick" if quick else ""
     run_study(opts, out, command=f".venv/bin/python benchmarks/accuracy_vs_time.py{flag}")

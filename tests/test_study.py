@@ -80,3 +80,10 @@ def test_bench_command_is_registered():
     result = CliRunner().invoke(app, ["bench", "--help"])
     assert result.exit_code == 0
     assert "--quick" in result.output and "--out" in result.output
+
+
+def test_render_rewrites_from_json(smoke, tmp_path):
+    results, out = smoke
+    files = study.render(out / "accuracy_vs_time_smoke.json", tmp_path)
+    assert files[0].read_text().startswith("# Accuracy vs time")
+    assert all(f.is_file() for f in files)

@@ -52,6 +52,7 @@ __all__ = [
     "full_options",
     "smoke_options",
     "run_study",
+    "render",
     "default_out_dir",
     "TEMPORAL_MODES",
 ]
@@ -886,6 +887,40 @@ def pareto(points: list[tuple[float, float, str]]) -> list[tuple[float, float, s
     return front
 
 
+def quality_rows(results: dict) -> list[dict]:
+    """The measured quality rows plus, for each torch strategy other than fused, the quality of the fused
+    row of the same kernel and dtype (the same formula: the error columns show they agree to rounding), marked
+    ``"same_as"``, so that the fastest implementation of a formula stands on the PSNR-vs-time plot."""
+    rows = list(results["quality"])
+    measured = {(r["config"], r["scene"]): r for r in rows}
+    for b in results["blur"]:
+        if b["backend"] != "torch" or b["strategy"] == "fused" or b["passes"] != 1:
+            continue
+        fused = b["config"].replace(b["strategy"], "fused", 1)
+        for scene in dict.fromkeys(r["scene"] for r in rows):
+            src = measured.get((fused, scene))
+            if src is not None and (b["config"], scene) not in measured:
+                measured[(b["config"], scene)] = {**src, "config": b["config"], "same_as": fused}
+                rows.append(measured[(b["config"], scene)])
+    return rows
+
+
+def psnr_front(results: dict, scene: str) -> list[tuple[float, float, str]]:
+    """Settings no other beats on both time per frame and mean PSNR on ``scene`` (faster and better)."""
+    times = frame_times(results)
+    pts = sorted(
+        (times[r["config"]], r["psnr"], r["config"])
+        for r in quality_rows(results)
+        if r["scene"] == scene and r["config"] in times and r["psnr"] is not None
+    )
+    front, best = [], -math.inf
+    for t, p, name in pts:
+        if p > best:
+            front.append((t, p, name))
+            best = p
+    return front
+
+
 def findings(results: dict) -> list[str]:
     """Plain statements the data supports, computed from the rows (the README's recommendations)."""
     out = []
@@ -901,7 +936,7 @@ def findings(results: dict) -> list[str]:
                 f"fused k5 {dt} at {size}: {r['median_ms']:.3g} ms vs {f32['median_ms']:.3g} ms float32 "
                 f"({r['median_ms'] / f32['median_ms']:.2f}x the time), relative L2 error "
                 f"{r['rel_l2_err']:.1e} vs "
-                f"{f32['rel_l2_err']:.1e} ({r['rel_l2_err'] / max(f32['rel_l2_err'], 1e-30):.3g}x)"
+                f"{f32['rel_l2_err']:.1e} ({r['rel_l2_err'] / max(f32['rel_l2_err'], 1e-30):.0f}x)"
             )
     for s in ("compiled", "unfold"):
         r = at.get(f"{s} k5")
@@ -928,7 +963,7 @@ def findings(results: dict) -> list[str]:
         )
     times = frame_times(results)
     for scene in dict.fromkeys(r["scene"] for r in results["quality"]):
-        rows = [r for r in results["quality"] if r["scene"] == scene and r["psnr"] is not None]
+        rows = [r for r in quality_rows(results) if r["scene"] == scene and r["psnr"] is not None]
         best = max(rows, key=lambda r: r["psnr"])
         blur5 = next((r for r in rows if r["config"] == "fused k5"), None)
         noisy = next((r for r in rows if r["config"] == "noisy input"), None)
@@ -951,7 +986,7 @@ def write_markdown(results: dict, path: Path, command: str) -> None:
     lines = [
         "# Accuracy vs time: what each setting costs and buys",
         "",
-        machine_header(results.get("extra_header")),
+        results.get("header") or machine_header(results.get("extra_header")),
         "",
         f"Command: `{command}` ({results['options']['label']} run, {results['wall_s'] / 60:.1f} min). "
         f"Seed sigmas (spatial {SIGMA_SPATIAL}, depth {SIGMA_DEPTH}, normal {SIGMA_NORMAL}); B = 1, "
@@ -1008,7 +1043,7 @@ def write_markdown(results: dict, path: Path, command: str) -> None:
             )
         lines.append("")
     # quality
-    q = results["quality"]
+    q = quality_rows(results)
     scenes = list(dict.fromkeys(r["scene"] for r in q))
     big = max((r["pixels"] for r in results["blur"]), default=0)
     big_size = next((r["size"] for r in results["blur"] if r["pixels"] == big), "?")
@@ -1020,7 +1055,8 @@ def write_markdown(results: dict, path: Path, command: str) -> None:
         "(mean |change "
         "of output - change of truth|, lower is better). Blur rows: the blur alone, frame by frame "
         "(strategies "
-        "of the same formula are left out: their error columns above show they agree). Temporal "
+        "of the same formula (unfold, compiled) repeat the fused row's quality: their error columns "
+        "above show they agree to rounding). Temporal "
         "rows: fused k5 "
         "then the temporal setting; static scenes get zero motion in the moving modes. "
         f"`ms @ {big_size}`: blur + temporal time per frame at that size.",
@@ -1084,13 +1120,19 @@ def write_markdown(results: dict, path: Path, command: str) -> None:
         [
             (r["median_ms"], max(r["rel_l2_err"], 1e-12), r["config"])
             for r in results["blur"]
-            if r["pixels"] == big and r["rel_l2_err"] is not None and r["kernel"] == 5 and r["passes"] == 1
+            if r["pixels"] == big and r["rel_l2_err"] is not None
         ]
     )
     lines.append(
-        f"- Pareto front (time vs error, {big_size}, kernel 5, one pass: strategy, dtype, backend, peers): "
-        + ", ".join(f"{n} ({t:.0f} ms, {e:.1e})" for t, e, n in front)
+        f"- Pareto front of error vs time ({big_size}, every blur setting against its own formula): "
+        + ", ".join(f"{n} ({t:.3g} ms, {e:.1e})" for t, e, n in front)
     )
+    for scene in dict.fromkeys(r["scene"] for r in q):
+        qfront = psnr_front(results, scene)
+        lines.append(
+            f"- Pareto front of PSNR vs time, {scene} ({big_size} time per frame): "
+            + ", ".join(f"{n} ({t:.3g} ms, {p:.2f} dB)" for t, p, n in qfront)
+        )
     if results.get("plots"):
         lines += ["", "## Plots", ""] + [f"![{p}]({p})" for p in results["plots"]]
     path.write_text("\n".join(lines) + "\n", encoding="utf-8")
@@ -1148,15 +1190,15 @@ def write_plots(results: dict, out: Path, suffix: str) -> list[str]:
                     label=group,
                     alpha=0.85,
                 )
-        front = pareto(
-            [
-                (r["median_ms"], max(r["rel_l2_err"], 1e-12), r["config"])
-                for r in rows
-                if r["kernel"] == 5 and r["passes"] == 1
-            ]
-        )
+        front = pareto([(r["median_ms"], max(r["rel_l2_err"], 1e-12), r["config"]) for r in rows])
         ax.plot(
-            [t for t, _, _ in front], [e for _, e, _ in front], "k--", lw=1, label="Pareto front (k5, 1 pass)"
+            [t for t, _, _ in front],
+            [e for _, e, _ in front],
+            "k--o",
+            lw=1,
+            ms=13,
+            mfc="none",
+            label="Pareto front",
         )
         for t, e, name in front:
             ax.annotate(name, (t, e), textcoords="offset points", xytext=(5, 4), fontsize=8)
@@ -1184,7 +1226,7 @@ def write_plots(results: dict, out: Path, suffix: str) -> list[str]:
     plt.close(fig)
     names.append(name)
     # 2. PSNR vs time per scene
-    q = results["quality"]
+    q = quality_rows(results)
     times = frame_times(results)
     scenes = list(dict.fromkeys(r["scene"] for r in q))
     fig, axes = plt.subplots(1, len(scenes), figsize=(7 * len(scenes), 6.5), squeeze=False)
@@ -1235,6 +1277,18 @@ def write_plots(results: dict, out: Path, suffix: str) -> list[str]:
                     edgecolors=color,
                     label=f"k5 -> {mode.lstrip('+ ')}" + (" (wgpu)" if backend == "wgpu" else ""),
                 )
+        qfront = psnr_front(results, scene)
+        ax.step(
+            [t for t, _, _ in qfront],
+            [p for _, p, _ in qfront],
+            "k--",
+            where="post",
+            lw=1,
+            label="Pareto front",
+        )
+        ax.scatter(
+            [t for t, _, _ in qfront], [p for _, p, _ in qfront], s=170, facecolors="none", edgecolors="k"
+        )
         noisy = next((r["psnr"] for r in q if r["scene"] == scene and r["config"] == "noisy input"), None)
         if noisy is not None:
             ax.axhline(noisy, color="k", ls=":", lw=1, label="noisy input")
@@ -1260,17 +1314,16 @@ def write_plots(results: dict, out: Path, suffix: str) -> list[str]:
             [t for _, t in pts],
             "o",
             color=color,
-            label=f"{case}: {fit['slope'] * 1e6:.0f} ns/px, exponent {fit['loglog_exponent']:.2f}",
+            label=f"{case}: fit {fit['slope'] * 1e6:.0f} ns/px, log-log exp. {fit['loglog_exponent']:.2f}",
         )
+        ref_p, ref_t = min(pts, key=lambda pt: abs(pt[0] - 1920 * 1080))
         xs = [pts[0][0], pts[-1][0]]
-        ax1.plot(
-            [p / 1e6 for p in xs], [fit["intercept"] + fit["slope"] * p for p in xs], "-", color=color, lw=1
-        )
+        ax1.plot([p / 1e6 for p in xs], [ref_t * p / ref_p for p in xs], ":", color=color, lw=1)
     ax1.set_xscale("log")
     ax1.set_yscale("log")
     ax1.set_xlabel("megapixels (log)")
     ax1.set_ylabel("median ms (log)")
-    ax1.set_title("time vs pixel count (lines: linear fit t = a + b*pixels)")
+    ax1.set_title("time vs pixel count (dotted: proportional to pixels, through 1920x1080)")
     ax1.grid(True, which="both", alpha=0.3)
     ax1.legend(fontsize=8)
     for i, (case, fit) in enumerate(fits["kernel"].items()):
@@ -1301,6 +1354,26 @@ def write_plots(results: dict, out: Path, suffix: str) -> list[str]:
 # ------------------------------------------------------------------------------------------------- run
 
 
+#: Recompiles allowed per compiled function in this study (torch's default is 8).
+RECOMPILE_LIMIT = 64
+
+
+def _raise_recompile_limit(notes: list[str]) -> None:
+    """The study compiles the blur for every (size, kernel, dtype): more than dynamo's default of 8
+    variants per function, after which torch silently falls back to eager (seconds per 1080p call)."""
+    try:
+        import torch._dynamo.config as dynamo_config
+    except ImportError:  # pragma: no cover
+        return
+    for name in ("recompile_limit", "cache_size_limit"):
+        if getattr(dynamo_config, name, RECOMPILE_LIMIT) < RECOMPILE_LIMIT:
+            setattr(dynamo_config, name, RECOMPILE_LIMIT)
+    notes.append(
+        f"torch._dynamo recompile limit raised to {RECOMPILE_LIMIT} for this study: with the default 8, the "
+        "`compiled` strategy falls back to eager (seconds per call) after 8 (size, kernel, dtype) variants"
+    )
+
+
 def _have_atrous() -> bool:
     try:
         from .atrous import atrous_filter  # noqa: F401 - issue 7's filter, built beside this study
@@ -1324,6 +1397,25 @@ def _wgpu_runner(opts: StudyOptions, notes: list[str]):
     except ImportError:
         notes.append("wgpu: the wgpu package is not installed; the wgpu backend was skipped")
         return None, None, None
+
+
+def render(json_path: Path, out_dir: Path | None = None) -> list[Path]:
+    """Rewrites the markdown and the plots of a finished run from its ``.json`` (no measuring)."""
+    json_path = Path(json_path)
+    results = json.loads(json_path.read_text(encoding="utf-8"))
+    out = Path(out_dir) if out_dir is not None else json_path.parent
+    out.mkdir(parents=True, exist_ok=True)
+    label = results["options"]["label"]
+    suffix = "" if label == "full" else f"_{label}"
+    results["plots"] = []
+    if results["options"].get("plots", True):
+        try:
+            results["plots"] = write_plots(results, out, suffix)
+        except ImportError:
+            _say("note: plots skipped: matplotlib is not installed (pip install 'torch-ssgi[bench]')")
+    md = out / f"accuracy_vs_time{suffix}.md"
+    write_markdown(results, md, results.get("command") or "torch-ssgi bench")
+    return [md] + [out / p for p in results["plots"]]
 
 
 def run_study(
@@ -1359,6 +1451,7 @@ def run_study(
         "peers: non-finite depth (sky) is given as far depth 1e4 and non-finite normals as 0, since "
         "they have no 'no geometry' policy; radiance is passed as is"
     )
+    _raise_recompile_limit(notes)
     load0 = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     extra = {}
     if cv2 is not None:
@@ -1403,13 +1496,14 @@ def run_study(
     load1 = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     extra["load average (1 min)"] = (
         f"{load0:.2f} at the start, {load1:.2f} at the end (on {os.cpu_count()} CPUs; above the CPU "
-        "count other "
-        "processes shared the machine and times are inflated)"
+        "count other processes shared the machine and times are inflated)"
     )
+    results["header"] = machine_header(extra)
     md = out / f"accuracy_vs_time{suffix}.md"
     js = out / f"accuracy_vs_time{suffix}.json"
     flag = "" if opts.label == "full" else f" --{opts.label}"
-    write_markdown(results, md, command or f"torch-ssgi bench{flag}")
+    results["command"] = command or f"torch-ssgi bench{flag}"
+    write_markdown(results, md, results["command"])
     js.write_text(json.dumps(results, indent=1, default=str) + "\n", encoding="utf-8")
     results["files"] = [md, js] + [out / p for p in results["plots"]]
     _say(f"wrote {', '.join(str(p) for p in results['files'])} ({results['wall_s'] / 60:.1f} min)")
