@@ -41,7 +41,6 @@ T = TypeVar("T")
 COPY_BYTES_PER_ROW_ALIGNMENT = 256
 _BYTES_PER_TEXEL = {"r32float": 4, "rgba16float": 8, "rgba32float": 16}
 _NUMPY = {"r32float": np.float32, "rgba16float": np.float16, "rgba32float": np.float32}
-_NUMPY_DTYPES = (torch.float16, torch.float32, torch.float64)
 
 
 def padded_bytes_per_row(width: int, texture_format: str) -> int:
@@ -104,13 +103,6 @@ def pack_rgba(x: Tensor, out: Tensor | None = None) -> Tensor:
     G = math.ceil(C / 4)
     if out is None:
         out = x.new_zeros((B, G, H, W, 4))
-    if x.dtype in _NUMPY_DTYPES and out.dtype == x.dtype:
-        # One strided numpy copy per channel: about twice as fast here as torch's permuted copy into the
-        # 4-texel interleave (1920x1080x3 float32: ~4 ms against ~8 ms).
-        src, dst = x.numpy(), out.numpy()
-        for c in range(C):
-            dst[:, c // 4, :, :, c % 4] = src[:, c]
-        return out
     for g in range(G):
         c0, c1 = 4 * g, min(C, 4 * g + 4)
         out[:, g, :, :, : c1 - c0].copy_(x[:, c0:c1].permute(0, 2, 3, 1))

@@ -9,7 +9,7 @@ from torch import Tensor
 from ..bilateral import check_blur_inputs
 from ._device import get_device
 from ._frames import RGBAFrames, check_texture_size, radiance_format
-from ._transfer import create_texture, pack_rgba, upload
+from ._transfer import create_texture, upload
 from .bilateral import BilateralBlur
 
 __all__ = ["TensorBilateralBlur", "bilateral_blur"]
@@ -32,8 +32,7 @@ class _GuideTextures:
 
     def upload(self, queue: wgpu.GPUQueue, depth: Tensor, normal: Tensor) -> None:
         d = depth.detach().to(device="cpu", dtype=torch.float32)
-        n = normal.detach().to(device="cpu", dtype=torch.float32)
-        pack_rgba(n, out=self._normal_staging.unsqueeze(1))  # w stays 0
+        self._normal_staging[..., :3].copy_(normal.detach().permute(0, 2, 3, 1))
         for b in range(len(self.depth)):
             upload(queue, self.depth[b][0], d[b, 0].contiguous().numpy())
             upload(queue, self.normal[b][0], self._normal_staging[b].numpy())
