@@ -1004,6 +1004,12 @@ def write_markdown(results: dict, path: Path, command: str) -> None:
     ]
     for note in results.get("notes", []):
         lines.append(f"- note: {note}")
+    lines.append(
+        "- note: temporal error: 3 frames of the same synthetic sequence (random motion) in the setting vs "
+        "a float64 torch module. The moving modes' disocclusion and clamp tests are thresholds, so float32 "
+        "and float64 take different branches at a few pixels (34 of 2.07 M at 1920x1080 for reprojection; "
+        "median error 6e-7): that, not drift, is the max abs error of ~0.5 there"
+    )
     lines += [
         "",
         "## Floors",
