@@ -888,13 +888,13 @@ def pareto(points: list[tuple[float, float, str]]) -> list[tuple[float, float, s
 
 
 def quality_rows(results: dict) -> list[dict]:
-    """The measured quality rows plus, for each torch strategy other than fused, the quality of the fused
+    """The measured quality rows plus, for each ``compiled`` setting, the quality of the fused
     row of the same kernel and dtype (the same formula: the error columns show they agree to rounding), marked
     ``"same_as"``, so that the fastest implementation of a formula stands on the PSNR-vs-time plot."""
     rows = list(results["quality"])
     measured = {(r["config"], r["scene"]): r for r in rows}
     for b in results["blur"]:
-        if b["backend"] != "torch" or b["strategy"] == "fused" or b["passes"] != 1:
+        if b["backend"] != "torch" or b["strategy"] != "compiled" or b["passes"] != 1:
             continue
         fused = b["config"].replace(b["strategy"], "fused", 1)
         for scene in dict.fromkeys(r["scene"] for r in rows):
@@ -1060,9 +1060,8 @@ def write_markdown(results: dict, path: Path, command: str) -> None:
         "Mean over the scene's frames of PSNR (dB) / SSIM on the display transform, and flicker "
         "(mean |change "
         "of output - change of truth|, lower is better). Blur rows: the blur alone, frame by frame "
-        "(strategies "
-        "of the same formula (unfold, compiled) repeat the fused row's quality: their error columns "
-        "above show they agree to rounding). Temporal "
+        "(other strategies compute the same formula, as their error columns above show: compiled rows "
+        "repeat the fused row's quality; unfold, always slower, is left out). Temporal "
         "rows: fused k5 "
         "then the temporal setting; static scenes get zero motion in the moving modes. "
         f"`ms @ {big_size}`: blur + temporal time per frame at that size.",
@@ -1252,13 +1251,16 @@ def write_plots(results: dict, out: Path, suffix: str) -> list[str]:
                     label=group,
                     alpha=0.85,
                 )
+            on_front = {name for _, _, name in psnr_front(results, scene)}
             for r in pts:
+                front_pt = r["config"] in on_front
                 ax.annotate(
                     r["config"],
                     (times[r["config"]], r["psnr"]),
                     textcoords="offset points",
                     xytext=(4, 3),
-                    fontsize=6.5,
+                    fontsize=7 if front_pt else 5.5,
+                    color="black" if front_pt else "dimgray",
                 )
         # temporal settings (after fused k5): colour = mode, size = blend factor, hollow = wgpu, no text
         for i, mode in enumerate(TEMPORAL_MODES):
