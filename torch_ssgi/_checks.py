@@ -99,3 +99,26 @@ def check_choice(name: str, value: object, choices: Sequence[str]) -> str:
     if value not in choices:
         raise ValueError(f"{name}: expected one of {', '.join(map(repr, choices))}, got {value!r}")
     return value  # type: ignore[return-value]
+
+
+def check_moving_inputs(
+    current: torch.Tensor,
+    motion: torch.Tensor | None,
+    depth: torch.Tensor | None,
+    normal: torch.Tensor | None,
+) -> bool:
+    """False in the temporal seed mode (none given); True in the moving mode, after checking all three.
+
+    ``motion`` ``(B, 2, H, W)``, ``depth`` ``(B, 1, H, W)`` and ``normal`` ``(B, 3, H, W)`` must come
+    together and match ``current`` in batch, spatial size and device (any float dtype).
+    """
+    if motion is None and depth is None and normal is None:
+        return False
+    for name, t, ch in (("motion", motion, 2), ("depth", depth, 1), ("normal", normal, 3)):
+        if t is None:
+            raise ValueError(
+                f"{name}: required in the moving mode (motion, depth and normal together), got None"
+            )
+        check_image(name, t, channels=ch)
+        check_same_layout(name, t, "current", current, channels=ch, same_dtype=False)
+    return True

@@ -43,40 +43,52 @@ def _from_space(x: Tensor, space: str) -> Tensor:
     return ycocg_to_rgb(x) if space == "ycocg" and x.shape[1] == 3 else x
 
 
-def clip_box(current: Tensor, valid: Tensor, gamma: float, space: str = "ycocg") -> tuple[Tensor, Tensor]:
-    """The clip box of each pixel in the clipping space: ``(low, high)``, each ``(B, C, H, W)``.
+def clip_box(
+    current: Tensor,
+    valid: Tensor,
+    gamma: float,
+    space: str = "ycocg",
+    rows: tuple[int, int] | None = None,
+) -> tuple[Tensor, Tensor]:
+    """The clip box of each pixel in the clipping space: ``(low, high)``, each ``(B, C, h, W)``.
 
     Args:
         current: this frame ``(B, C, H, W)``, non-finite samples already replaced (any finite value).
         valid: ``(B, 1, H, W)`` bool, the samples that count.
         gamma: half-width of the box in standard deviations, > 0.
         space: ``"ycocg"`` (3 channels only; others fall back to ``"rgb"``) or ``"rgb"``.
+        rows: only the rows ``[y0, y1)`` (a row tile, ``h = y1 - y0``); default all.
 
     Returns:
         ``mean -+ gamma * std`` of the valid 3x3 neighbourhood, widened to contain the pixel's own sample.
     """
-    x = _to_space(current, space)
+    H = current.shape[2]
+    y0, y1 = rows if rows is not None else (0, H)
+    a, b = max(0, y0 - 1), min(H, y1 + 1)  # the tile and its one-row halo, clamped to the image
+    x = _to_space(current[:, :, a:b], space)
     C = x.shape[1]
-    v = valid.to(x.dtype)
+    v = valid[:, :, a:b].to(x.dtype)
     xv = x * v
     # One 3x3 mean over [v, x v, x^2 v] with replicate borders (clamped coordinates, as in the shaders):
     # nine shifted slices summed in row-major order, then / 9, the WGSL twin's order exactly (E[x^2] -
     # mean^2 cancels catastrophically on flat neighbourhoods, so the order must match for parity). 2x
     # faster here than avg_pool2d.
-    p = F.pad(torch.cat([v, xv, x * xv], dim=1), (1, 1, 1, 1), mode="replicate")
-    H, W = x.shape[2], x.shape[3]
-    total = p[..., 0:H, 0:W]
+    pads = (1, 1, 1 - (y0 - a), 1 - (b - y1))
+    p = F.pad(torch.cat([v, xv, x * xv], dim=1), pads, mode="replicate")
+    h, W = y1 - y0, x.shape[3]
+    total = p[..., 0:h, 0:W]
     for dy in range(3):
         for dx in range(3):
             if dy or dx:
-                total = total + p[..., dy : dy + H, dx : dx + W]
+                total = total + p[..., dy : dy + h, dx : dx + W]
     sums = total / 9.0
     safe = sums[:, :1].clamp_min(1e-6)
     mean = sums[:, 1 : 1 + C] / safe
     second = sums[:, 1 + C :] / safe
     std = torch.sqrt((second - mean * mean).clamp_min(0.0) + VARIANCE_EPS)
     low, high = mean - gamma * std, mean + gamma * std
-    own = torch.where(valid, x, mean)
+    inner = slice(y0 - a, y0 - a + h)
+    own = torch.where(valid[:, :, y0:y1], x[:, :, inner], mean)
     return torch.minimum(low, own), torch.maximum(high, own)
 
 

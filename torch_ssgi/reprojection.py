@@ -51,6 +51,7 @@ def reproject(
     *,
     depth_threshold: float,
     normal_threshold: float,
+    row0: int = 0,
 ) -> tuple[Tensor, Tensor, Tensor]:
     """Fetches the previous frame's history at ``pixel + motion`` with tested bilinear taps.
 
@@ -64,19 +65,22 @@ def reproject(
         unit_normal: current normals from :func:`unit_normals` ``(B, 3, H, W)``.
         depth_threshold: relative depth tolerance, > 0.
         normal_threshold: minimum cosine between normals, in [-1, 1].
+        row0: ``motion``, ``depth`` and ``unit_normal`` may cover only the rows ``[row0, row0 + h)`` of the
+            frame (a row tile); the slot is always the whole previous frame.
 
     Returns:
         ``(history, length, accepted)``: reprojected radiance ``(B, C, H, W)`` (NaN where disoccluded),
         history length ``(B, 1, H, W)`` (0 where disoccluded), accepted weight ``(B, 1, H, W)``.
     """
     B, K, H, W = slot.shape
+    h = motion.shape[2]
     C = channels
     dev, dt = slot.device, slot.dtype
     motion = motion.to(dt)
     finite_motion = finite_pixels(motion)
     motion = torch.where(finite_motion, motion, 0.0)
     xs = torch.arange(W, device=dev, dtype=dt).view(1, 1, 1, W)
-    ys = torch.arange(H, device=dev, dtype=dt).view(1, 1, H, 1)
+    ys = torch.arange(row0, row0 + h, device=dev, dtype=dt).view(1, 1, h, 1)
     # Texel space of the previous frame: centre at +0.5, so the sample point is (x + motion_x).
     u = xs + motion[:, 0:1]
     v = ys + motion[:, 1:2]
@@ -97,7 +101,7 @@ def reproject(
             w = (fx if ox else 1 - fx) * (fy if oy else 1 - fy)
             inside = (tx >= 0) & (tx <= W - 1) & (ty >= 0) & (ty <= H - 1) & finite_motion
             index = (ty.clamp(0, H - 1) * W + tx.clamp(0, W - 1)).long() + batch
-            tap = rows.index_select(0, index.view(-1)).view(B, H, W, K).permute(0, 3, 1, 2)
+            tap = rows.index_select(0, index.view(-1)).view(B, h, W, K).permute(0, 3, 1, 2)
             prev_vals, prev_len = tap[:, : C + 1], tap[:, C : C + 1]
             prev_d, prev_n = tap[:, C + 1 : C + 2], tap[:, C + 2 :]
             filled = prev_len > 0  # an empty history pixel has length 0 (and radiance 0) in the slot

@@ -33,11 +33,13 @@ from torch import Tensor, nn
 from ._checks import (
     check_choice,
     check_image,
+    check_moving_inputs,
     check_positive,
     check_same_layout,
     check_unit_interval,
 )
 from ._finite import finite_pixels
+from .bilateral import FUSED_TILE_PIXELS
 from .clamping import clip_box, clip_history
 from .reprojection import geometry_mask, reproject, unit_normals
 
@@ -102,7 +104,8 @@ def _accumulate_moving(
     blend_factor: float,
     cfg: dict,
 ) -> tuple[Tensor, Tensor]:
-    """One frame of the moving mode.
+    """One frame of the moving mode, in row tiles of about 64k pixels (reprojection gathers from the
+    whole previous slot; the clip box reads a one-row halo), so temporaries stay tile-sized.
 
     ``slot`` is ``(B, C + 5, H, W)`` in ``channels_last`` memory format: radiance (0 where empty), history
     length (0 = empty), depth (NaN without geometry), unit normal. See :func:`reproject`.
@@ -112,37 +115,59 @@ def _accumulate_moving(
     cur = current.to(acc)
     valid = finite_pixels(cur)
     cur = torch.where(valid, cur, 0.0)
-    unit = unit_normals(normal.to(acc))
-    d = depth.to(acc)
+    rows_per_tile = max(1, FUSED_TILE_PIXELS // (W * B))
+    output = torch.empty((B, C, H, W), device=cur.device, dtype=acc)
+    new_slot = torch.empty((B, C + 5, H, W), device=cur.device, dtype=acc).contiguous(
+        memory_format=torch.channels_last
+    )
+    for y0 in range(0, H, rows_per_tile):
+        y1 = min(H, y0 + rows_per_tile)
+        out_t, slot_t = _moving_rows(slot, cur, valid, motion, depth, normal, blend_factor, cfg, y0, y1)
+        if rows_per_tile >= H:
+            output, new_slot = out_t, slot_t.contiguous(memory_format=torch.channels_last)
+        else:
+            output[:, :, y0:y1] = out_t
+            new_slot[:, :, y0:y1] = slot_t
+    return output.to(current.dtype), new_slot.detach()
+
+
+def _moving_rows(slot, cur, valid, motion, depth, normal, blend_factor, cfg, y0, y1):
+    """Rows ``[y0, y1)`` of the moving mode: ``(output, new slot rows)``; ``cur`` is sanitised, whole."""
+    acc = cur.dtype
+    C = cur.shape[1]
+    rows = (slice(None), slice(None), slice(y0, y1))
+    cur_t, valid_t = cur[rows], valid[rows]
+    unit = unit_normals(normal[rows].to(acc))
+    d = depth[rows].to(acc)
     if slot is None:
-        history = torch.full_like(cur, torch.nan)
+        history = torch.full_like(cur_t, torch.nan)
         length = torch.zeros_like(d)
     else:
         history, length, _ = reproject(
             slot,
             C,
-            motion,
+            motion[rows],
             d,
             unit,
             depth_threshold=cfg["depth_threshold"],
             normal_threshold=cfg["normal_threshold"],
+            row0=y0,
         )
     has_history = ~torch.isnan(history[:, :1])
-    start = torch.where(has_history, history, cur)
+    start = torch.where(has_history, history, cur_t)
     if cfg["clamp"]:
-        low, high = clip_box(cur, valid, cfg["clamp_gamma"], cfg["clamp_space"])
+        low, high = clip_box(cur, valid, cfg["clamp_gamma"], cfg["clamp_space"], rows=(y0, y1))
         start = clip_history(start, low, high, cfg["clamp_space"])
     if cfg["history_length"]:
         alpha = torch.clamp_min(1.0 / (length + 1.0), blend_factor)
     else:
         alpha = torch.full_like(length, blend_factor)
-    blended = torch.lerp(start, cur, alpha)
-    new_radiance = torch.where(valid, blended, history)
-    new_length = torch.where(valid, (length + 1.0).clamp_max(cfg["max_history"]), length)
+    blended = torch.lerp(start, cur_t, alpha)
+    new_radiance = torch.where(valid_t, blended, history)
+    new_length = torch.where(valid_t, (length + 1.0).clamp_max(cfg["max_history"]), length)
     stored_depth = torch.where(geometry_mask(d, unit), d, torch.nan)
     output = torch.nan_to_num(new_radiance, nan=0.0)  # empty pixels: 0 out, and 0 with length 0 in the slot
-    new_slot = torch.cat([output, new_length, stored_depth, unit], dim=1).detach()
-    return output.to(current.dtype), new_slot.contiguous(memory_format=torch.channels_last)
+    return output, torch.cat([output, new_length, stored_depth, unit], dim=1)
 
 
 class TemporalAccumulation(nn.Module):
@@ -316,16 +341,7 @@ class TemporalAccumulation(nn.Module):
         """
         check_image("current", current)
         blend = check_unit_interval("blend_factor", self.blend_factor)
-        mode = "seed"
-        if motion is not None or depth is not None or normal is not None:
-            mode = "moving"
-            for name, t, ch in (("motion", motion, 2), ("depth", depth, 1), ("normal", normal, 3)):
-                if t is None:
-                    raise ValueError(
-                        f"{name}: required in the moving mode (motion, depth and normal together), got None"
-                    )
-                check_image(name, t, channels=ch)
-                check_same_layout(name, t, "current", current, channels=ch, same_dtype=False)
+        mode = "moving" if check_moving_inputs(current, motion, depth, normal) else "seed"
         if not self._matches(current, mode):
             self.reset()
         if mode == "seed":

@@ -6,7 +6,7 @@ import torch
 import wgpu
 from torch import Tensor, nn
 
-from .._checks import check_image, check_same_layout
+from .._checks import check_image, check_moving_inputs
 from ._device import get_device
 from ._frames import RGBAFrames, check_texture_size, radiance_format
 from ._transfer import Readback, create_texture, pack_rgba, upload
@@ -118,19 +118,12 @@ class TensorReprojectingTemporalAccumulation(nn.Module):
             ``(B, C, H, W)`` in the dtype and on the device of ``current``.
         """
         check_image("current", current)
-        if motion is None and depth is None and normal is None:
+        if not check_moving_inputs(current, motion, depth, normal):
             if self._mode != "seed":
                 self.reset()
             self._mode = "seed"
             self._seed.blend_factor = self.blend_factor
             return self._seed(current)
-        for name, t, ch in (("motion", motion, 2), ("depth", depth, 1), ("normal", normal, 3)):
-            if t is None:
-                raise ValueError(
-                    f"{name}: required in the moving mode (motion, depth and normal together), got None"
-                )
-            check_image(name, t, channels=ch)
-            check_same_layout(name, t, "current", current, channels=ch, same_dtype=False)
         B, C, H, W = current.shape
         check_channels("current channels", C)
         check_texture_size(self.device, "current", current)
