@@ -36,7 +36,8 @@ Strategies (selectable with ``strategy=``; all agree within float32 rounding, cr
   fastest that needs no compilation.
 * ``"compiled"``: the same symmetric accumulation over the whole frame through ``torch.compile`` (two
   graphs: the padded guides, then accumulate + finish); fastest at steady state, pays a one-off compile
-  per input shape and parameter set (seconds).
+  per input shape, dtype and parameter set (seconds). Past ``torch._dynamo.config.recompile_limit``
+  (8 variants by default) torch runs new variants eagerly; raise that limit for sweeps.
 * ``"unfold"``: neighbourhoods from ``F.unfold``, in row tiles so that the unfolded neighbourhoods of one
   tile stay within ``tile_bytes`` (64 MiB default). Peak extra memory <= ``tile_bytes`` plus the prepared
   full-frame guides, ``(C + 6) x 4 B`` per padded pixel (float32 accumulation).

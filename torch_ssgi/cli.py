@@ -1,8 +1,10 @@
-"""The ``torch-ssgi`` console script: ``demo``, ``denoise``, ``simulate``, ``scenes``.
+"""The ``torch-ssgi`` console script: ``demo``, ``denoise``, ``simulate``, ``scenes``, ``bench``.
 
 ``torch-ssgi demo`` simulates a scene with known ground truth, denoises it with the passes the scene needs
 (:meth:`SSGIDenoiser.for_scene`), and writes a PNG grid and a metrics table. ``torch-ssgi denoise`` runs the
-denoiser on your own frames in the ``.npz`` layout of :mod:`torch_ssgi.scenes.frames_npz`.
+denoiser on your own frames in the ``.npz`` layout of :mod:`torch_ssgi.scenes.frames_npz` (reprojecting
+when they carry motion). ``torch-ssgi simulate`` writes a scene in that layout, ``torch-ssgi scenes`` lists
+the built-in scenes, and ``torch-ssgi bench`` runs the accuracy-vs-time study (:mod:`torch_ssgi.study`).
 
 User errors (missing files or keys, mismatched shapes, unknown scenes, bad options) print one line
 ``torch-ssgi: error: ...`` on stderr and exit with status 2; no traceback.
