@@ -58,6 +58,23 @@ def median_ms(fn: Callable[[], object], repeats: int = 7, warmup: int = 2) -> tu
     return statistics.median(times), min(times), max(times)
 
 
+def interleaved_ms(
+    fns: dict[str, Callable[[], object]], repeats: int = 7, warmup: int = 1
+) -> dict[str, tuple[float, float, float]]:
+    """``{name: (median, min, max)}`` ms, the calls taken round-robin so that a change of machine load
+    during the run hits every case alike (this machine is shared and noisy)."""
+    for fn in fns.values():
+        for _ in range(warmup):
+            fn()
+    times: dict[str, list[float]] = {name: [] for name in fns}
+    for _ in range(repeats):
+        for name, fn in fns.items():
+            t0 = time.perf_counter()
+            fn()
+            times[name].append((time.perf_counter() - t0) * 1e3)
+    return {name: (statistics.median(t), min(t), max(t)) for name, t in times.items()}
+
+
 def peak_extra_bytes(fn: Callable[[], object]) -> int:
     """Peak of live torch CPU allocations made during one call of ``fn`` (its output included)."""
     with torch.profiler.profile(

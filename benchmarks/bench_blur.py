@@ -1,4 +1,4 @@
-"""CPU benchmark of the bilateral blur strategies against kornia's joint bilateral blur, same inputs, same run.
+"""CPU benchmark of the bilateral blur strategies against kornia's joint bilateral blur, same inputs and run.
 
 Run: ``.venv/bin/python benchmarks/bench_blur.py`` (``--quick`` for 512x512 only). Prints a table and writes
 ``benchmarks/results/blur_cpu.md``. Targets (issue 2, 1920x1080 fp32, 2 cores): fused <= 150 ms eager,
@@ -12,7 +12,7 @@ import time
 import kornia
 import torch
 import typer
-from _common import RESULTS, machine_header, median_ms, peak_extra_bytes
+from _common import RESULTS, interleaved_ms, machine_header, peak_extra_bytes
 from rich.console import Console
 from rich.table import Table
 
@@ -52,13 +52,12 @@ def main(quick: bool = typer.Option(False, help="512x512 only, fewer repeats"), 
                 x, guide, 5, 0.1, (2.0, 2.0), border_type="replicate"
             ),
         }
-        results = {}
         with torch.no_grad():
-            for name, fn in cases.items():
-                reps = repeats if name != "kornia joint_bilateral_blur" else max(3, repeats // 2)
-                med, lo, hi = median_ms(fn, repeats=reps, warmup=1)
-                mem = peak_extra_bytes(fn) if name != "compiled" else float("nan")
-                results[name] = (med, lo, hi, mem)
+            timed = interleaved_ms(cases, repeats=repeats, warmup=1)
+            results = {
+                name: (*timed[name], peak_extra_bytes(fn) if name != "compiled" else float("nan"))
+                for name, fn in cases.items()
+            }
         kornia_ms = results["kornia joint_bilateral_blur"][0]
         for name, (med, lo, hi, mem) in results.items():
             rows.append((f"{W}x{H}", name, med, lo, hi, mem, kornia_ms / med))
@@ -92,7 +91,8 @@ def main(quick: bool = typer.Option(False, help="512x512 only, fewer repeats"), 
             + machine_header(
                 {"kornia peer": "joint_bilateral_blur(x, cat(depth, normal), 5, 0.1, (2, 2), replicate)"}
             )
-            + "\n\nCommand: `.venv/bin/python benchmarks/bench_blur.py`. Peak extra memory: torch CPU allocations "
+            + "\n\nCommand: `.venv/bin/python benchmarks/bench_blur.py`. The paths are timed round-robin (one "
+            "call of each in turn, repeated), so load changes on this shared machine hit all alike. Peak extra memory: torch CPU allocations "
             "during one call (output included), from the profiler; not measured for the compiled path, whose "
             "buffers inductor allocates outside the profiler's view.\n\n" + "\n".join(md) + "\n"
         )
