@@ -306,11 +306,13 @@ class TemporalAccumulation(nn.Module):
         self.frames_accumulated += 1
 
     def _matches(self, current: Tensor, mode: str) -> bool:
-        h = self.history
+        h = self._read_slot  # the slot itself: ``history`` would build a masked copy in the moving mode
+        B, C, H, W = current.shape
         return (
             h is not None
             and self._mode == mode
-            and h.shape == current.shape
+            and self._channels == C
+            and (h.shape[0], h.shape[2], h.shape[3]) == (B, H, W)
             and h.device == current.device
             and self._input_dtype == current.dtype
             and h.dtype == history_dtype(current.dtype)
