@@ -37,7 +37,7 @@ def test_quality_preset_is_firefly_off_atrous_then_temporal():
     kw = dict(passes=cfg["passes"], kernel_size=cfg["kernel_size"], sigma_luminance=cfg["sigma_luminance"])
     for i, (x, d, n) in enumerate(frames):
         m = moments(luminance_moments(x))
-        var = moments_variance(m) if i + 1 >= 4 else spatial_variance(x, d, n, kernel_size=5)
+        var = moments_variance(m) if i + 1 >= 4 else spatial_variance(x, d, n, kernel_size=cfg["variance_kernel_size"])
         want = manual(atrous_filter(x, d, n, var, **kw))
         torch.testing.assert_close(den(x, d, n), want, rtol=0, atol=0)
     den.reset()

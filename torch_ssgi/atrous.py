@@ -29,8 +29,8 @@ least its own weight. Zero variance (a flat, noise-free region) makes the denomi
 neighbours with the same luminance keep full weight, any other luminance takes ~none, so a flat
 noise-free image passes through unchanged.
 
-Parameters (defaults are the quality preset's, see :data:`torch_ssgi.pipeline.PRESETS`):
-``passes`` (2: steps 1, 2), ``kernel_size`` (5), the seed's sigmas, ``sigma_luminance`` (4.0, SVGF's
+Parameters (the quality preset's choice is in :data:`torch_ssgi.pipeline.PRESETS`: 3 passes of 3x3):
+``passes`` (default 2: steps 1, 2), ``kernel_size`` (5), the seed's sigmas, ``sigma_luminance`` (4.0, SVGF's
 value: ``|dl|`` of 4 standard deviations costs a factor ``e``), ``variance_kernel_size`` (3: the window of
 the spatial estimate when no variance is given).
 """
