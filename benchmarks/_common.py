@@ -1,94 +1,11 @@
-"""Shared benchmark helpers: machine description, median timing, peak extra memory (torch allocations)."""
+"""Benchmark helpers for the scripts in this folder (one definition, in :mod:`torch_ssgi.benchtools`)."""
 
 from __future__ import annotations
 
-import datetime as _dt
-import os
-import platform
-import statistics
-import time
-from collections.abc import Callable
 from pathlib import Path
 
-import torch
+from torch_ssgi.benchtools import cpu_name, interleaved_ms, machine_header, median_ms, peak_extra_bytes
 
 RESULTS = Path(__file__).resolve().parent / "results"
 
-
-def cpu_name() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
-
-
-def machine_header(extra: dict[str, str] | None = None) -> str:
-    """Markdown lines naming the machine, the versions and the date of a run."""
-    import kornia
-    import numpy
-
-    import torch_ssgi
-
-    rows = {
-        "date": _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
-        "machine": f"{platform.system()} {platform.machine()}, {cpu_name()}, {os.cpu_count()} logical CPUs",
-        "torch threads": str(torch.get_num_threads()),
-        "python": platform.python_version(),
-        "torch": torch.__version__,
-        "kornia": kornia.__version__,
-        "numpy": numpy.__version__,
-        "torch_ssgi": torch_ssgi.__version__,
-    }
-    rows.update(extra or {})
-    return "\n".join(f"- {k}: {v}" for k, v in rows.items())
-
-
-def median_ms(fn: Callable[[], object], repeats: int = 7, warmup: int = 2) -> tuple[float, float, float]:
-    """(median, min, max) wall time in ms over ``repeats`` runs after ``warmup`` runs."""
-    for _ in range(warmup):
-        fn()
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append((time.perf_counter() - t0) * 1e3)
-    return statistics.median(times), min(times), max(times)
-
-
-def interleaved_ms(
-    fns: dict[str, Callable[[], object]], repeats: int = 7, warmup: int = 1
-) -> dict[str, tuple[float, float, float]]:
-    """``{name: (median, min, max)}`` ms, the calls taken round-robin so that a change of machine load
-    during the run hits every case alike (this machine is shared and noisy)."""
-    for fn in fns.values():
-        for _ in range(warmup):
-            fn()
-    times: dict[str, list[float]] = {name: [] for name in fns}
-    for _ in range(repeats):
-        for name, fn in fns.items():
-            t0 = time.perf_counter()
-            fn()
-            times[name].append((time.perf_counter() - t0) * 1e3)
-    return {name: (statistics.median(t), min(t), max(t)) for name, t in times.items()}
-
-
-def peak_extra_bytes(fn: Callable[[], object]) -> int:
-    """Peak of live torch CPU allocations made during one call of ``fn`` (its output included)."""
-    with torch.profiler.profile(
-        activities=[torch.profiler.ProfilerActivity.CPU], profile_memory=True
-    ) as prof:
-        out = fn()
-    del out
-    # Allocations are attributed to the op that made them (its self memory); frees appear as "[memory]".
-    events = sorted(
-        (e.time_range.start, e.cpu_memory_usage if e.name == "[memory]" else e.self_cpu_memory_usage)
-        for e in prof.events()
-    )
-    live = peak = 0
-    for _, delta in events:
-        live += delta
-        peak = max(peak, live)
-    return peak
+__all__ = ["RESULTS", "cpu_name", "interleaved_ms", "machine_header", "median_ms", "peak_extra_bytes"]

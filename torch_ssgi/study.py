@@ -17,20 +17,18 @@ Peers run beside them: ``kornia.filters.joint_bilateral_blur`` (guided by depth 
 Scaling: time against pixel count (256x256 to 3840x2160, fitted ``t = a + b * pixels``) and kernel size.
 
 The core is here, in the package, so that an installed ``torch-ssgi bench`` can run it; the timing and
-machine helpers are those of ``benchmarks/_common.py`` when the source checkout is present (a copy of the
-same code otherwise). Outputs: ``accuracy_vs_time.md`` (tables), ``accuracy_vs_time.json`` (every row) and
-three PNG plots (matplotlib, Agg) in the output folder; ``--quick`` writes ``*_quick.*`` names so that it
-never overwrites the committed full-run figures.
+machine helpers are :mod:`torch_ssgi.benchtools`, shared with ``benchmarks/``. Outputs:
+``accuracy_vs_time.md`` (tables), ``accuracy_vs_time.json`` (every row) and three PNG plots (matplotlib,
+Agg) in the output folder; ``--quick`` writes ``*_quick.*`` names so that it never overwrites the
+committed full-run figures.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import importlib.util
 import json
 import math
 import os
-import statistics
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -41,6 +39,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor
 
+from .benchtools import machine_header, median_ms, peak_extra_bytes
 from .bilateral import bilateral_blur
 from .scenes import BUILTIN_SCENES, builtin_scene, simulate
 from .scenes.metrics import SequenceMetrics
@@ -58,79 +57,6 @@ __all__ = [
 ]
 
 _CHECKOUT = Path(__file__).resolve().parents[1]
-_COMMON = _CHECKOUT / "benchmarks" / "_common.py"
-
-
-def _load_common():
-    """``benchmarks/_common.py`` of the source checkout (one definition of the timing helpers)."""
-    if _COMMON.is_file():
-        spec = importlib.util.spec_from_file_location("_torch_ssgi_bench_common", _COMMON)
-        module = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(module)
-        return module
-    return None
-
-
-_common = _load_common()
-if _common is not None:
-    machine_header, median_ms, peak_extra_bytes = (
-        _common.machine_header,
-        _common.median_ms,
-        _common.peak_extra_bytes,
-    )
-else:  # pragma: no cover - installed wheel without the benchmarks folder: the same code, copied
-
-    def median_ms(fn, repeats: int = 7, warmup: int = 2):
-        for _ in range(warmup):
-            fn()
-        times = []
-        for _ in range(repeats):
-            t0 = time.perf_counter()
-            fn()
-            times.append((time.perf_counter() - t0) * 1e3)
-        return statistics.median(times), min(times), max(times)
-
-    def peak_extra_bytes(fn) -> int:
-        with torch.profiler.profile(
-            activities=[torch.profiler.ProfilerActivity.CPU], profile_memory=True
-        ) as prof:
-            out = fn()
-        del out
-        events = sorted(
-            (e.time_range.start, e.cpu_memory_usage if e.name == "[memory]" else e.self_cpu_memory_usage)
-            for e in prof.events()
-        )
-        live = peak = 0
-        for _, delta in events:
-            live += delta
-            peak = max(peak, live)
-        return peak
-
-    def machine_header(extra=None) -> str:
-        import datetime as _dt
-        import os
-        import platform
-
-        import kornia
-        import numpy
-
-        from . import __version__
-
-        rows = {
-            "date": _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
-            "machine": f"{platform.system()} {platform.machine()}, {platform.processor()}, "
-            f"{os.cpu_count()} logical CPUs",
-            "torch threads": str(torch.get_num_threads()),
-            "python": platform.python_version(),
-            "torch": torch.__version__,
-            "kornia": kornia.__version__,
-            "numpy": numpy.__version__,
-            "torch_ssgi": __version__,
-        }
-        rows.update(extra or {})
-        return "\n".join(f"- {k}: {v}" for k, v in rows.items())
-
-
 DTYPES = {"float32": torch.float32, "float16": torch.float16, "bfloat16": torch.bfloat16}
 SIGMA_SPATIAL, SIGMA_DEPTH, SIGMA_NORMAL = 2.0, 0.1, 16.0
 #: Temporal modes: None is the seed blend (no motion passed); dicts are the moving mode's options.
