@@ -113,10 +113,54 @@ def test_strategies_agree_float32_multi_tile(monkeypatch):
 
 
 @pytest.mark.slow
-def test_compiled_strategy_agrees():
-    x, d, n = make_gbuffer(1, 3, 19, 23, seed=7)
-    compiled = bilateral_blur(x, d, n, strategy="compiled")
-    torch.testing.assert_close(compiled, bilateral_blur(x, d, n), rtol=1e-6, atol=1e-6)
+@pytest.mark.parametrize("kernel_size", [1, 3, 5, 7])
+def test_compiled_matches_reference_across_tiles(monkeypatch, kernel_size):
+    # Tiles of 8 rows over 2 x 29 rows: several tiles, an overlapping last tile and the eager edge strips.
+    import torch_ssgi.bilateral as bilateral
+
+    monkeypatch.setattr(bilateral, "COMPILED_TILE_PIXELS", 8 * 2 * 23)
+    x, d, n = make_gbuffer(2, 3, 29, 23, seed=7)
+    compiled = bilateral_blur(x, d, n, kernel_size=kernel_size, strategy="compiled")
+    ref = reference_bilateral_blur(x, d, n, kernel_size=kernel_size).float()
+    torch.testing.assert_close(compiled, ref, rtol=2e-6, atol=2e-6)
+    torch.testing.assert_close(compiled, bilateral_blur(x, d, n, kernel_size=kernel_size), rtol=1e-6, atol=1e-6)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("size", [(1, 9), (5, 5), (6, 31), (13, 1)])
+def test_compiled_small_images(size):
+    # Fewer interior rows than the window radius fall back to the eager path; 6 rows has 2 interior rows.
+    x, d, n = make_gbuffer(1, 2, *size, seed=3)
+    out = bilateral_blur(x, d, n, strategy="compiled")
+    torch.testing.assert_close(out.double(), reference_bilateral_blur(x, d, n), rtol=2e-6, atol=2e-6)
+
+
+@pytest.mark.slow
+def test_compiled_hard_cases_half_precision_and_channels_last():
+    x, d, n = _hard_gbuffer()
+    out = bilateral_blur(x, d, n, strategy="compiled")
+    assert torch.isfinite(out).all()
+    torch.testing.assert_close(out.double(), reference_bilateral_blur(x, d, n), rtol=2e-6, atol=2e-6)
+    h = [t.half() for t in make_gbuffer(1, 3, 16, 21, seed=4)]
+    torch.testing.assert_close(
+        bilateral_blur(*h, strategy="compiled"), bilateral_blur(*h), rtol=1e-3, atol=1e-3
+    )
+    assert bilateral_blur(*h, strategy="compiled").dtype == torch.float16
+    cl = [t.contiguous(memory_format=torch.channels_last) for t in make_gbuffer(1, 3, 16, 21, seed=5)]
+    torch.testing.assert_close(bilateral_blur(*cl, strategy="compiled"), bilateral_blur(*cl), rtol=1e-6, atol=1e-6)
+
+
+@pytest.mark.slow
+def test_compiled_gradients_match_fused():
+    x, d, n = (t.double().requires_grad_() for t in make_gbuffer(1, 2, 11, 9, seed=6))
+    for strategy in ("compiled", "fused"):
+        out = bilateral_blur(x, d, n, kernel_size=3, strategy=strategy)
+        grads = torch.autograd.grad((out * out).sum(), (x, d, n))
+        if strategy == "compiled":
+            compiled_grads = grads
+    for a, b in zip(compiled_grads, grads):
+        assert torch.isfinite(a).all()
+        torch.testing.assert_close(a, b, rtol=1e-10, atol=1e-10)
 
 
 @pytest.mark.slow

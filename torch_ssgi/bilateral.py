@@ -34,10 +34,11 @@ Strategies (selectable with ``strategy=``; all agree within float32 rounding, cr
   64k pixels, each symmetric pair weight computed once for +o and -o; no neighbourhood tensor. Peak extra
   memory: the output plus one tile's temporaries (34 MiB at 1920x1080, C = 3, output included). The
   fastest that needs no compilation.
-* ``"compiled"``: the same symmetric accumulation over the whole frame through ``torch.compile`` (two
-  graphs: the padded guides, then accumulate + finish); fastest at steady state, pays a one-off compile
-  per input shape, dtype and parameter set (seconds). Past ``torch._dynamo.config.recompile_limit``
-  (8 variants by default) torch runs new variants eagerly; raise that limit for sweeps.
+* ``"compiled"``: the same symmetric accumulation through ``torch.compile``, one fused graph per row
+  tile of about 96k pixels (guides, weights and finish stay in cache; no full-frame temporaries), the
+  first and last ``r`` rows through ``"fused"``. Fastest at steady state; pays a one-off compile per tile
+  shape, dtype and parameter set (seconds). Past ``torch._dynamo.config.recompile_limit`` (8 variants by
+  default) torch runs new variants eagerly; raise that limit for sweeps.
 * ``"unfold"``: neighbourhoods from ``F.unfold``, in row tiles so that the unfolded neighbourhoods of one
   tile stay within ``tile_bytes`` (64 MiB default). Peak extra memory <= ``tile_bytes`` plus the prepared
   full-frame guides, ``(C + 6) x 4 B`` per padded pixel (float32 accumulation).
@@ -178,11 +179,50 @@ def _normal_term(cos: Tensor, sigma_normal: float) -> Tensor:
     return torch.where(cos > 0, cos.clamp_min(tiny).pow(sigma_normal), 0.0)
 
 
-def _pair_weight(d_a: Tensor, n_a: Tensor, d_b: Tensor, n_b: Tensor, sigma_normal: float) -> Tensor:
-    """Range weight between pixels a and b (depth already divided by sigma_depth): symmetric in a, b."""
-    w = torch.exp(-(d_b - d_a).abs())
+def _dot3(a: Tensor, b: Tensor) -> Tensor:
+    """Per-pixel dot product of two ``(B, 3, H, W)`` tensors: one multiply and two in-place multiply-adds.
+
+    Cheaper than ``(a * b).sum(dim=1)`` in eager mode (no 3-channel temporary, no reduction kernel); safe
+    under autograd, since ``addcmul_`` never needs the value it overwrites.
+    """
+    return (a[:, 0:1] * b[:, 0:1]).addcmul_(a[:, 1:2], b[:, 1:2]).addcmul_(a[:, 2:3], b[:, 2:3])
+
+
+def _normal_term_(cos: Tensor, sigma_normal: float) -> Tensor:
+    """:func:`_normal_term` overwriting ``cos`` (a temporary) where that is exact: integer exponents."""
+    if not (sigma_normal >= 1.0 and sigma_normal.is_integer() and sigma_normal <= 1024):
+        return _normal_term(cos, sigma_normal)
+    e = int(sigma_normal)
+    base = cos.clamp_min_(0.0)
+    result = None
+    while e:
+        if e & 1:
+            if result is not None:
+                result = result.mul_(base)
+            else:  # base is squared in place below unless this is the last bit
+                result = base if e == 1 else base.clone()
+        e >>= 1
+        if e:
+            base = base.mul_(base)
+    return result
+
+
+def _pair_weight(
+    d_a: Tensor, n_a: Tensor, d_b: Tensor, n_b: Tensor, sigma_normal: float, *, inplace: bool = False
+) -> Tensor:
+    """Range weight between pixels a and b (depth already divided by sigma_depth): symmetric in a, b.
+
+    ``inplace`` (only without autograd) computes the same values in place on the temporaries, which saves
+    about a tenth of the eager blur's time in allocation and memory traffic.
+    """
+    if not inplace:
+        w = torch.exp(-(d_b - d_a).abs())
+        if sigma_normal > 0:
+            w = w * _normal_term(_dot3(n_a, n_b), sigma_normal)
+        return w
+    w = (d_b - d_a).abs_().neg_().exp_()
     if sigma_normal > 0:
-        w = w * _normal_term((n_a * n_b).sum(dim=1, keepdim=True), sigma_normal)
+        w = w.mul_(_normal_term_(_dot3(n_a, n_b), sigma_normal))
     return w
 
 
@@ -238,6 +278,9 @@ def _symmetric_accumulate(
     kernel_size: int,
     sigma_normal: float,
     rows: tuple[int, int],
+    *,
+    fold_spatial: bool = False,
+    inplace: bool = False,
 ) -> Tensor:
     """Sum over window offsets of ``w * xa(q)`` for output rows ``rows``, inputs padded by ``r``.
 
@@ -246,13 +289,17 @@ def _symmetric_accumulate(
     ``w(p, p + o)`` and ``w(p, p - o)`` are the same symmetric pair weight ``g_o(u) = w(u, u + o)`` on the
     padded grid, read at ``u = p`` and ``u = p - o``; replicate padding makes the padded grid an ordinary
     image, so this is exact (bit for bit the same weights), and it halves the exp/dot/pow work.
+
+    ``fold_spatial`` multiplies the spatial weight into each pair weight once (one multiply per offset
+    instead of one per channel and tap): what inductor needs, while eager mode is faster with
+    ``addcmul(..., value=s)``, a single kernel. ``inplace``: see :func:`_pair_weight`.
     """
     k, r = kernel_size, kernel_size // 2
     W = d.shape[3] - 2 * r
     y0, y1 = rows
     h = y1 - y0
     centre = (slice(None), slice(None), slice(y0 + r, y1 + r), slice(r, r + W))
-    acc = xa[centre] * _pair_weight(d[centre], n[centre], d[centre], n[centre], sigma_normal)
+    acc = xa[centre] * _pair_weight(d[centre], n[centre], d[centre], n[centre], sigma_normal, inplace=inplace)
     for oy in range(0, r + 1):
         for ox in range(-r, r + 1):
             if oy == 0 and ox <= 0:
@@ -266,21 +313,34 @@ def _symmetric_accumulate(
                 d[:, :, r0 + oy : r1 + oy, c0 + ox : c1 + ox],
                 n[:, :, r0 + oy : r1 + oy, c0 + ox : c1 + ox],
                 sigma_normal,
+                inplace=inplace,
             )
+            if fold_spatial:
+                g = g * s
             fwd = g[:, :, oy : oy + h, max(ox, 0) : max(ox, 0) + W]
             bwd = g[:, :, 0:h, max(-ox, 0) : max(-ox, 0) + W]
-            acc = acc.addcmul(xa[:, :, y0 + r + oy : y1 + r + oy, r + ox : r + ox + W], fwd, value=s)
-            acc = acc.addcmul(xa[:, :, y0 + r - oy : y1 + r - oy, r - ox : r - ox + W], bwd, value=s)
+            x_fwd = xa[:, :, y0 + r + oy : y1 + r + oy, r + ox : r + ox + W]
+            x_bwd = xa[:, :, y0 + r - oy : y1 + r - oy, r - ox : r - ox + W]
+            if fold_spatial:
+                acc = acc + x_fwd * fwd + x_bwd * bwd
+            else:
+                # In place on the accumulator: addcmul's backward never needs the value it overwrites.
+                acc = acc.addcmul_(x_fwd, fwd, value=s).addcmul_(x_bwd, bwd, value=s)
     return acc
+
+
+def _needs_grad(*tensors: Tensor) -> bool:
+    return torch.is_grad_enabled() and any(t.requires_grad for t in tensors)
 
 
 def _core_fused(radiance, depth, normal, kernel_size, sigma_spatial, sigma_depth, sigma_normal):
     spatial = gaussian_weights(kernel_size, sigma_spatial)
     B, W = radiance.shape[0], radiance.shape[3]
     rows_per_tile = max(1, FUSED_TILE_PIXELS // (W * B))
+    inplace = not _needs_grad(radiance, depth, normal)
 
     def accumulate(xa, d, n, h):
-        return _symmetric_accumulate(xa, d, n, spatial, kernel_size, sigma_normal, (0, h))
+        return _symmetric_accumulate(xa, d, n, spatial, kernel_size, sigma_normal, (0, h), inplace=inplace)
 
     return _run_tiled(radiance, depth, normal, kernel_size, sigma_depth, rows_per_tile, accumulate)
 
@@ -308,39 +368,87 @@ def _core_unfold(radiance, depth, normal, kernel_size, sigma_spatial, sigma_dept
     return _run_tiled(radiance, depth, normal, kernel_size, sigma_depth, rows_per_tile, accumulate)
 
 
-_compiled_stages: tuple[Callable, Callable] | None = None
+#: Pixels per row tile of the compiled path: the tile's guides and pair weights stay in the L2/L3 cache.
+COMPILED_TILE_PIXELS = 96 * 1024
+
+_compiled_tile: Callable | None = None
 
 
-def _compiled_guides(radiance, depth, normal, r, sigma_depth):
-    xa, _, d, n, _ = _prepared_tile(radiance, depth, normal, 0, radiance.shape[2], r, sigma_depth)
-    return xa, d, n
+def _pad_columns(t: Tensor, r: int) -> Tensor:
+    """``t`` with its first and last column repeated ``r`` times (clamped coordinates along W).
+
+    Written as a concatenation rather than ``F.pad(mode="replicate")``: inductor turns a replicate pad into
+    clamped (scalar) loads, but a concatenation into masked vector loads.
+    """
+    return torch.cat([t[..., :1].expand(-1, -1, -1, r), t, t[..., -1:].expand(-1, -1, -1, r)], dim=3)
 
 
-def _compiled_accumulate(xa, d, n, radiance, depth, normal, spatial, kernel_size, sigma_normal):
-    acc_dtype = xa.dtype
-    x, dd, nn_ = radiance.to(acc_dtype), depth.to(acc_dtype), normal.to(acc_dtype)
-    acc = _symmetric_accumulate(xa, d, n, spatial, kernel_size, sigma_normal, (0, radiance.shape[2]))
-    x_ok, _, _, geom = _sample_masks(x, dd, nn_)
-    return _finish(acc, torch.where(x_ok, x, 0.0), geom, radiance.dtype)
+def _compiled_rows(radiance, depth, normal, r, sigma_depth, spatial, kernel_size, sigma_normal):
+    """Output rows ``[r, h - r)`` of input rows ``[0, h)``: guides, accumulation and finish in one graph.
+
+    The rows above and below come from the image itself (interior tiles), so only columns need clamping.
+    """
+    acc_dtype = accumulation_dtype(radiance.dtype)
+    x, d, n = radiance.to(acc_dtype), depth.to(acc_dtype), normal.to(acc_dtype)
+    xa, _, dg, ng, _ = _prepare(x, d, n, sigma_depth)
+    xa, dg, ng = (_pad_columns(t, r) for t in (xa, dg, ng))
+    h = x.shape[2] - 2 * r
+    acc = _symmetric_accumulate(
+        xa,
+        dg,
+        ng,
+        spatial,
+        kernel_size,
+        sigma_normal,
+        (0, h),
+        fold_spatial=True,
+    )
+    inner = (slice(None), slice(None), slice(r, r + h))
+    x_ok, _, _, geom = _sample_masks(x[inner], d[inner], n[inner])
+    return _finish(acc, torch.where(x_ok, x[inner], 0.0), geom, radiance.dtype)
 
 
 def _core_compiled(radiance, depth, normal, kernel_size, sigma_spatial, sigma_depth, sigma_normal):
-    """The whole-frame symmetric accumulation through ``torch.compile``, as two graphs.
+    """The symmetric accumulation through ``torch.compile``, one graph per row tile.
 
-    Compiled as one function, inductor inlines the per-pixel preparation (sanitising, normalising) into
-    every window offset and recomputes it k*k times; a first graph writes the padded guides once, the
-    second accumulates and finishes (the fallback masks it needs at the centre come from the raw inputs).
+    Each tile reads its rows plus an ``r``-row halo straight from the inputs and prepares, accumulates
+    and finishes them in one fused graph, so no full-frame guide or weight buffer is ever written: at
+    1920x1080 that traffic (and the page faults of fresh full-frame buffers) was half the time of the
+    two-graph version. Tiles all have the same height (the last one overlaps its neighbour and rewrites
+    identical values), so one input size compiles one graph. The ``r`` rows at the top and bottom, which
+    need clamped rows, go through the eager ``"fused"`` path on ``2r``-row strips.
     """
-    global _compiled_stages
-    if _compiled_stages is None:
-        _compiled_stages = tuple(
-            torch.compile(f, dynamic=False) for f in (_compiled_guides, _compiled_accumulate)
-        )
-    guides, accumulate = _compiled_stages
+    global _compiled_tile
+    B, C, H, W = radiance.shape
     r = kernel_size // 2
-    xa, d, n = guides(radiance, depth, normal, r, sigma_depth)
+    interior = H - 2 * r
+    if interior < max(1, r):
+        return _core_fused(radiance, depth, normal, kernel_size, sigma_spatial, sigma_depth, sigma_normal)
+    if _compiled_tile is None:
+        _compiled_tile = torch.compile(_compiled_rows, dynamic=False)
     spatial = gaussian_weights(kernel_size, sigma_spatial)
-    return accumulate(xa, d, n, radiance, depth, normal, spatial, kernel_size, sigma_normal)
+    rows = min(interior, max(8, COMPILED_TILE_PIXELS // (W * B)))
+    out = radiance.new_empty((B, C, H, W))
+    starts = list(range(r, H - r - rows, rows)) + [H - r - rows]
+    for y0 in starts:
+        window = slice(y0 - r, y0 + rows + r)
+        out[:, :, y0 : y0 + rows] = _compiled_tile(
+            radiance[:, :, window],
+            depth[:, :, window],
+            normal[:, :, window],
+            r,
+            sigma_depth,
+            spatial,
+            kernel_size,
+            sigma_normal,
+        )
+    if r:  # the first and last r rows, from 2r-row strips whose own clamping matches the image's
+        fused = (kernel_size, sigma_spatial, sigma_depth, sigma_normal)
+        top = _core_fused(radiance[:, :, : 2 * r], depth[:, :, : 2 * r], normal[:, :, : 2 * r], *fused)
+        bottom = _core_fused(radiance[:, :, -2 * r :], depth[:, :, -2 * r :], normal[:, :, -2 * r :], *fused)
+        out[:, :, :r] = top[:, :, :r]
+        out[:, :, H - r :] = bottom[:, :, r:]
+    return out
 
 
 def bilateral_blur(
