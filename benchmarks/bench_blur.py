@@ -53,7 +53,7 @@ def main(quick: bool = typer.Option(False, help="512x512 only, fewer repeats"), 
             ),
         }
         with torch.no_grad():
-            timed = interleaved_ms(cases, repeats=repeats, warmup=1)
+            timed = interleaved_ms(cases, repeats=repeats, warmup=1, block=3)
             results = {
                 name: (*timed[name], peak_extra_bytes(fn) if name != "compiled" else float("nan"))
                 for name, fn in cases.items()
@@ -91,8 +91,10 @@ def main(quick: bool = typer.Option(False, help="512x512 only, fewer repeats"), 
             + machine_header(
                 {"kornia peer": "joint_bilateral_blur(x, cat(depth, normal), 5, 0.1, (2, 2), replicate)"}
             )
-            + "\n\nCommand: `.venv/bin/python benchmarks/bench_blur.py`. The paths are timed round-robin (one "
-            "call of each in turn, repeated), so load changes on this shared machine hit all alike. Peak extra memory: torch CPU allocations "
+            + "\n\nCommand: `.venv/bin/python benchmarks/bench_blur.py`. The paths are timed round-robin, "
+            "so load changes on this shared machine hit all alike: each round runs every path as a block of "
+            "one untimed and 3 timed calls (medians over all rounds), so each is timed in its own steady "
+            "state, as in a render loop, not in the allocator state the previous path left. Peak extra memory: torch CPU allocations "
             "during one call (output included), from the profiler; not measured for the compiled path, whose "
             "buffers inductor allocates outside the profiler's view.\n\n" + "\n".join(md) + "\n"
         )

@@ -58,19 +58,28 @@ def median_ms(fn: Callable[[], object], repeats: int = 7, warmup: int = 2) -> tu
 
 
 def interleaved_ms(
-    fns: dict[str, Callable[[], object]], repeats: int = 7, warmup: int = 1
+    fns: dict[str, Callable[[], object]], repeats: int = 7, warmup: int = 1, block: int = 1
 ) -> dict[str, tuple[float, float, float]]:
-    """``{name: (median, min, max)}`` ms, the calls taken round-robin so that a change of machine load
-    during the run hits every case alike (this machine is shared and noisy)."""
+    """``{name: (median, min, max)}`` ms, the cases taken round-robin so that a change of machine load
+    during the run hits every case alike (this machine is shared and noisy).
+
+    ``repeats`` rounds; in each round every case runs ``block`` timed calls. With ``block > 1`` each block
+    starts with one untimed call, so a case is timed in its own steady state (allocator, caches), as in a
+    render loop, not in the state the previous case left (a case that frees gigabytes makes the next one
+    page-fault its buffers back in).
+    """
     for fn in fns.values():
         for _ in range(warmup):
             fn()
     times: dict[str, list[float]] = {name: [] for name in fns}
     for _ in range(repeats):
         for name, fn in fns.items():
-            t0 = time.perf_counter()
-            fn()
-            times[name].append((time.perf_counter() - t0) * 1e3)
+            if block > 1:
+                fn()
+            for _ in range(block):
+                t0 = time.perf_counter()
+                fn()
+                times[name].append((time.perf_counter() - t0) * 1e3)
     return {name: (statistics.median(t), min(t), max(t)) for name, t in times.items()}
 
 

@@ -40,7 +40,9 @@ Strategies (selectable with ``strategy=``; all agree within float32 rounding, cr
   shape, dtype and parameter set (seconds). Past ``torch._dynamo.config.recompile_limit`` (8 variants by
   default) torch runs new variants eagerly; raise that limit for sweeps.
 * ``"unfold"``: neighbourhoods from ``F.unfold``, in row tiles so that the unfolded neighbourhoods of one
-  tile stay within ``tile_bytes`` (64 MiB default). Peak extra memory <= ``tile_bytes`` plus the prepared
+  tile stay within ``tile_bytes`` (32 MiB default: every temporary then stays under glibc's 32 MiB mmap
+  threshold and is reused from the heap; at 64 MiB each tile page-faulted fresh memory, 410k faults and
+  1 s of kernel time per 1920x1080 call). Peak extra memory <= ``tile_bytes`` plus the prepared
   full-frame guides, ``(C + 6) x 4 B`` per padded pixel (float32 accumulation).
 """
 
@@ -78,8 +80,8 @@ STRATEGIES: tuple[str, ...] = ("fused", "unfold", "compiled")
 
 #: Normals shorter than this are treated as zero-length (no geometry), see the module docstring.
 NORMAL_EPS = 1e-6
-#: Default budget for one tile's unfolded neighbourhoods (``strategy="unfold"``).
-DEFAULT_TILE_BYTES = 64 * 2**20
+#: Default budget for one tile's unfolded neighbourhoods (``strategy="unfold"``), see the module docstring.
+DEFAULT_TILE_BYTES = 32 * 2**20
 #: Rows per tile of the eager fused path: keeps per-offset temporaries small enough to stay in cache.
 FUSED_TILE_PIXELS = 1 << 16
 
