@@ -94,8 +94,8 @@ def main(quick: bool = typer.Option(False, help="512x512 only, fewer repeats"), 
             + "\n\nCommand: `.venv/bin/python benchmarks/bench_blur.py`. The paths are timed round-robin, "
             "so load changes on this shared machine hit all alike: each round runs every path as a block of "
             "one untimed and 3 timed calls (medians over all rounds), so each is timed in its own steady "
-            "state, as in a render loop, not in the allocator state the previous path left. Peak extra memory: torch CPU allocations "
-            "during one call (output included), from the profiler; not measured for the compiled path, whose "
+            "state, as in a render loop, not in the allocator state the previous path left. Peak extra "
+            "memory: torch CPU allocations during one call (output included), from the profiler; not measured for the compiled path, whose "
             "buffers inductor allocates outside the profiler's view.\n\n" + "\n".join(md) + "\n"
         )
         (RESULTS / "blur_cpu.md").write_text(text)

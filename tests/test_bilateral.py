@@ -123,7 +123,8 @@ def test_compiled_matches_reference_across_tiles(monkeypatch, kernel_size):
     compiled = bilateral_blur(x, d, n, kernel_size=kernel_size, strategy="compiled")
     ref = reference_bilateral_blur(x, d, n, kernel_size=kernel_size).float()
     torch.testing.assert_close(compiled, ref, rtol=2e-6, atol=2e-6)
-    torch.testing.assert_close(compiled, bilateral_blur(x, d, n, kernel_size=kernel_size), rtol=1e-6, atol=1e-6)
+    fused = bilateral_blur(x, d, n, kernel_size=kernel_size)
+    torch.testing.assert_close(compiled, fused, rtol=1e-6, atol=1e-6)
 
 
 @pytest.mark.slow
@@ -147,7 +148,8 @@ def test_compiled_hard_cases_half_precision_and_channels_last():
     )
     assert bilateral_blur(*h, strategy="compiled").dtype == torch.float16
     cl = [t.contiguous(memory_format=torch.channels_last) for t in make_gbuffer(1, 3, 16, 21, seed=5)]
-    torch.testing.assert_close(bilateral_blur(*cl, strategy="compiled"), bilateral_blur(*cl), rtol=1e-6, atol=1e-6)
+    compiled = bilateral_blur(*cl, strategy="compiled")
+    torch.testing.assert_close(compiled, bilateral_blur(*cl), rtol=1e-6, atol=1e-6)
 
 
 @pytest.mark.slow
@@ -158,7 +160,7 @@ def test_compiled_gradients_match_fused():
         grads = torch.autograd.grad((out * out).sum(), (x, d, n))
         if strategy == "compiled":
             compiled_grads = grads
-    for a, b in zip(compiled_grads, grads):
+    for a, b in zip(compiled_grads, grads, strict=True):
         assert torch.isfinite(a).all()
         torch.testing.assert_close(a, b, rtol=1e-10, atol=1e-10)
 

@@ -292,3 +292,23 @@ def test_seed_dispatch_validates(tw, wgpu_device):
         blur.dispatch(encoder, small, small, small, small, 4, 4)
     with pytest.raises(TypeError, match="device: expected a wgpu.GPUDevice"):
         tw.BilateralBlur("cpu")
+
+
+@pytest.mark.parametrize("mapped_range", [True, False])
+def test_staged_uploads_keep_padding_zero_across_calls(
+    tw, wgpu_device, wgpu_assert_fp16_close, monkeypatch, mapped_range
+):
+    # Uploads fill a persistent mapped buffer in place (or, without wgpu-py's mapped-range view, a host
+    # copy that write_mapped sends); RGBA packing of 3 or 5 channels never writes the padding channels, so
+    # they must stay 0 from call to call or a NaN/garbage texel would mark valid pixels invalid.
+    import torch_ssgi.wgpu._transfer as transfer
+
+    monkeypatch.setattr(transfer, "USE_MAPPED_RANGE", mapped_range)
+    runner = tw.TensorBilateralBlur(wgpu_device)
+    for seed, channels in [(1, 3), (2, 3), (3, 3), (4, 5), (5, 5)]:
+        x, d, n = make_gbuffer(2, channels, 9, 70, seed=seed)
+        frames, _ = runner._resources(x)
+        assert frames.staged._direct is (
+            mapped_range and hasattr(frames.staged.buffer, "_experimental_get_mapped_range")
+        )
+        wgpu_assert_fp16_close(*_both(runner, x, d, n))

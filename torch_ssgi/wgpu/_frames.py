@@ -8,7 +8,7 @@ import torch
 import wgpu
 from torch import Tensor
 
-from ._transfer import Readback, create_texture, mark_invalid_pixels, pack_rgba, to_host_float32, upload
+from ._transfer import Readback, StagedUpload, create_texture, mark_invalid_pixels, pack_rgba, to_host_float32
 
 __all__ = ["RGBAFrames", "check_texture_size", "radiance_format"]
 
@@ -48,18 +48,20 @@ class RGBAFrames:
             create_texture(device, W, H, "rgba16float", _OUTPUT, f"{label} out") for _ in range(n)
         ]
         self.readback = Readback(device, W, H, n)
-        dtype = torch.float16 if input_format == "rgba16float" else torch.float32
-        self._staging = torch.zeros((B, self.groups, H, W, 4), dtype=dtype)
+        self.staged = StagedUpload(device, W, H, n, input_format)
 
     def matches(self, shape: tuple[int, ...], input_format: str) -> bool:
         return self.shape == tuple(shape) and self.input_format == input_format
 
     def upload(self, x: Tensor) -> None:
         """Packs ``x`` ``(B, C, H, W)`` (non-finite pixels marked in every group) and writes the inputs."""
-        packed = pack_rgba(mark_invalid_pixels(to_host_float32(x)), out=self._staging)
-        queue = self.device.queue
-        for i, (texture, _) in enumerate(self.inputs):
-            upload(queue, texture, packed.view(-1, *packed.shape[2:])[i].numpy())
+        x = mark_invalid_pixels(to_host_float32(x))
+        B = self.shape[0]
+
+        def fill(texels: Tensor) -> None:
+            pack_rgba(x, out=texels.unflatten(0, (B, self.groups)))
+
+        self.staged.upload(self.device, [t for t, _ in self.inputs], fill)
 
     def read_outputs(self, encoder: wgpu.GPUCommandEncoder) -> None:
         """Records the output copies into the readback buffer."""

@@ -5,7 +5,11 @@ Layout rules that bite:
 * ``copy_texture_to_buffer`` needs ``bytes_per_row`` to be a multiple of 256
   (``COPY_BYTES_PER_ROW_ALIGNMENT``), so readback rows are padded and the padding is stripped on the host
   (any width works).
-* ``queue.write_texture`` has no such rule: uploads use tight rows.
+* ``queue.write_texture`` has no such rule, but it copies the data into a staging buffer of its own on
+  every call. The runners' uploads go through :class:`StagedUpload` instead: a persistent ``MAP_WRITE``
+  buffer (rows padded like readback rows) that the packing writes straight into, then
+  ``copy_buffer_to_texture``. That saves one full copy of every input per call (at 1920x1080 the blur's
+  74 MB of inputs, ~9 ms here).
 * Textures hold 1 or 4 channels; a ``(B, C, H, W)`` tensor becomes ``B * ceil(C / 4)`` RGBA slices, channel
   ``c`` in slice ``(b, c // 4)``, channel ``c % 4``, the missing channels of the last group zero. To keep the
   torch per-*pixel* policy (a pixel is invalid when any of its channels is not finite), a pixel with a
@@ -27,6 +31,7 @@ from torch import Tensor
 __all__ = [
     "COPY_BYTES_PER_ROW_ALIGNMENT",
     "Readback",
+    "StagedUpload",
     "create_texture",
     "mark_invalid_pixels",
     "pack_rgba",
@@ -41,6 +46,9 @@ T = TypeVar("T")
 COPY_BYTES_PER_ROW_ALIGNMENT = 256
 _BYTES_PER_TEXEL = {"r32float": 4, "rgba16float": 8, "rgba32float": 16}
 _NUMPY = {"r32float": np.float32, "rgba16float": np.float16, "rgba32float": np.float32}
+#: Fill uploads straight into the mapped memory where wgpu-py exposes it (tests switch it off to cover
+#: the ``write_mapped`` fallback).
+USE_MAPPED_RANGE = True
 
 
 def padded_bytes_per_row(width: int, texture_format: str) -> int:
@@ -113,6 +121,85 @@ def unpack_rgba(packed: Tensor, channels: int) -> Tensor:
     """Inverse of :func:`pack_rgba`: ``(B, G, H, W, 4)`` -> ``(B, channels, H, W)`` (a new tensor)."""
     B, G, H, W, _ = packed.shape
     return packed.permute(0, 1, 4, 2, 3).reshape(B, G * 4, H, W)[:, :channels].contiguous()
+
+
+class StagedUpload:
+    """A mappable buffer that feeds ``count`` same-size textures, filled in place from torch.
+
+    Args:
+        device: the wgpu device.
+        width, height: the texture size.
+        count: how many textures one upload fills.
+        texture_format: their format (``"r32float"``, ``"rgba16float"`` or ``"rgba32float"``).
+
+    The buffer is created mapped (zero-filled) and keeps its contents between maps (WebGPU maps a
+    ``MAP_WRITE`` buffer with its current contents), so channels that a fill never writes, such as the
+    zero padding channels of RGBA packing, stay zero. Where wgpu-py exposes the mapped memory
+    (``_experimental_get_mapped_range``, wgpu-py 0.2x-0.3x) the fill writes into it directly; otherwise
+    into a host tensor of the same layout that ``write_mapped`` copies over.
+    """
+
+    def __init__(self, device: wgpu.GPUDevice, width: int, height: int, count: int, texture_format: str):
+        self.width, self.height, self.count, self.format = width, height, count, texture_format
+        self.bytes_per_row = padded_bytes_per_row(width, texture_format)
+        self.slice_bytes = self.bytes_per_row * height
+        self.buffer = device.create_buffer(
+            label="torch_ssgi upload",
+            size=self.slice_bytes * count,
+            usage=wgpu.BufferUsage.MAP_WRITE | wgpu.BufferUsage.COPY_SRC,
+            mapped_at_creation=True,
+        )
+        self.buffer.unmap()
+        self._dtype = torch.float16 if _NUMPY[texture_format] is np.float16 else torch.float32
+        self._item = 2 if self._dtype == torch.float16 else 4
+        self._direct = USE_MAPPED_RANGE and hasattr(self.buffer, "_experimental_get_mapped_range")
+        self._host = (
+            None if self._direct else torch.zeros(self.slice_bytes * count // self._item, dtype=self._dtype)
+        )
+
+    def _texels(self, flat: Tensor) -> Tensor:
+        """``(count, H, W, texels)`` view of a flat tensor in the buffer's padded-row layout."""
+        texels = _BYTES_PER_TEXEL[self.format] // self._item
+        rows = flat.view(self.count, self.height, self.bytes_per_row // self._item)
+        return rows[:, :, : self.width * texels].unflatten(2, (self.width, texels))
+
+    def write(self, fill: Callable[[Tensor], None]) -> None:
+        """Maps the buffer, calls ``fill(texels)`` with a writable ``(count, H, W, texels)`` view, unmaps.
+
+        The view is only valid inside ``fill``: the memory goes at unmap.
+        """
+        self.buffer.map_sync(wgpu.MapMode.WRITE)
+        try:
+            if self._direct:
+                memory = self.buffer._experimental_get_mapped_range(0, self.buffer.size)
+                fill(self._texels(torch.frombuffer(memory, dtype=self._dtype)))
+                del memory
+            else:
+                fill(self._texels(self._host))
+                self.buffer.write_mapped(self._host.numpy())
+        finally:
+            self.buffer.unmap()
+
+    def copy(self, encoder: wgpu.GPUCommandEncoder, textures) -> None:
+        """Records the copies of the buffer into ``textures`` (``count`` of them)."""
+        for i, texture in enumerate(textures):
+            encoder.copy_buffer_to_texture(
+                {
+                    "buffer": self.buffer,
+                    "offset": i * self.slice_bytes,
+                    "bytes_per_row": self.bytes_per_row,
+                    "rows_per_image": self.height,
+                },
+                {"texture": texture, "mip_level": 0, "origin": (0, 0, 0)},
+                (self.width, self.height, 1),
+            )
+
+    def upload(self, device: wgpu.GPUDevice, textures, fill: Callable[[Tensor], None]) -> None:
+        """:meth:`write` then submit the copies into ``textures`` (ordered before later submits)."""
+        self.write(fill)
+        encoder = device.create_command_encoder(label="torch_ssgi upload")
+        self.copy(encoder, textures)
+        device.queue.submit([encoder.finish()])
 
 
 class Readback:

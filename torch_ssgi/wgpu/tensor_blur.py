@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-import torch
 import wgpu
 from torch import Tensor
 
 from ..bilateral import check_blur_inputs
 from ._device import get_device
 from ._frames import RGBAFrames, check_texture_size, radiance_format
-from ._transfer import create_texture, upload
+from ._transfer import StagedUpload, create_texture
 from .bilateral import BilateralBlur
 
 __all__ = ["TensorBilateralBlur", "bilateral_blur"]
@@ -28,14 +27,22 @@ class _GuideTextures:
         self.normal = [
             create_texture(device, width, height, "rgba32float", _GUIDE_USAGE, "normal") for _ in range(batch)
         ]
-        self._normal_staging = torch.zeros((batch, height, width, 4), dtype=torch.float32)
+        self._device = device
+        self._depth_staged = StagedUpload(device, width, height, batch, "r32float")
+        self._normal_staged = StagedUpload(device, width, height, batch, "rgba32float")
 
     def upload(self, queue: wgpu.GPUQueue, depth: Tensor, normal: Tensor) -> None:
-        d = depth.detach().to(device="cpu", dtype=torch.float32)
-        self._normal_staging[..., :3].copy_(normal.detach().permute(0, 2, 3, 1))
-        for b in range(len(self.depth)):
-            upload(queue, self.depth[b][0], d[b, 0].contiguous().numpy())
-            upload(queue, self.normal[b][0], self._normal_staging[b].numpy())
+        """Writes ``depth`` ``(B, 1, H, W)`` and ``normal`` ``(B, 3, H, W)`` (any float dtype, CPU or not)."""
+        device = self._device
+
+        def fill_depth(texels: Tensor) -> None:
+            texels[..., 0].copy_(depth.detach()[:, 0])
+
+        def fill_normal(texels: Tensor) -> None:  # w stays 0
+            texels[..., :3].copy_(normal.detach().permute(0, 2, 3, 1))
+
+        self._depth_staged.upload(device, [t for t, _ in self.depth], fill_depth)
+        self._normal_staged.upload(device, [t for t, _ in self.normal], fill_normal)
 
 
 class TensorBilateralBlur:
