@@ -16,7 +16,7 @@ from __future__ import annotations
 import kornia
 import torch
 import typer
-from _common import RESULTS, machine_header, median_ms
+from _common import RESULTS, interleaved_ms, machine_header
 from rich.console import Console
 from rich.table import Table
 
@@ -66,7 +66,13 @@ def run_quality(frames_n: int):
     return scene, table, noisy_psnr
 
 
+#: Timed beside MODES: the full mode with its reprojection through torch.compile (same outputs as the full
+#: mode, so no quality row of its own).
+COMPILED_FULL = "+ clamping (full), compiled=True"
+
+
 def run_timing(H: int, W: int, repeats: int):
+    """ms per frame of each mode, taken round-robin in blocks of 3 after an untimed call (interleaved_ms)."""
     g = torch.Generator().manual_seed(0)
     x = torch.rand(1, 3, H, W, generator=g)
     d = 1.0 + torch.rand(1, 1, H, W, generator=g)
@@ -74,21 +80,18 @@ def run_timing(H: int, W: int, repeats: int):
         torch.randn(1, 3, H, W, generator=g) * 0.1 + torch.tensor([0.0, 0, 1]).view(1, 3, 1, 1), dim=1
     )
     motion = torch.randn(1, 2, H, W, generator=g)
-    times = {}
+    configs = {m: c for m, c in MODES.items() if c is not None}
+    configs[COMPILED_FULL] = {**MODES["+ clamping (full)"], "compiled": True}
+    cases = {}
+    for mode, cfg in configs.items():
+        t = TemporalAccumulation(0.1, **cfg)
+        if mode == "blur + seed accumulation":
+            cases[mode] = lambda t=t: t(x)
+        else:
+            cases[mode] = lambda t=t: t(x, motion=motion, depth=d, normal=n)
     with torch.no_grad():
-        for mode, cfg in MODES.items():
-            if cfg is None:
-                continue
-            t = TemporalAccumulation(0.1, **cfg)
-            if mode == "blur + seed accumulation":
-                t(x)
-                times[mode] = median_ms(lambda t=t: t(x), repeats=repeats)[0]
-            else:
-                t(x, motion=motion, depth=d, normal=n)
-                times[mode] = median_ms(lambda t=t: t(x, motion=motion, depth=d, normal=n), repeats=repeats)[
-                    0
-                ]
-    return times
+        timed = interleaved_ms(cases, repeats=repeats, warmup=2, block=3)
+    return {mode: med for mode, (med, _, _) in timed.items()}
 
 
 @app.command()
@@ -124,7 +127,8 @@ def main(
         "| mode | mean PSNR | last PSNR | mean SSIM | flicker | ms/frame | x seed blend |",
         "|---|---|---|---|---|---|---|",
     ]
-    for mode, (psnr, ssim, flick) in table.items():
+    quality_rows = list(table.items()) + [(COMPILED_FULL, table["+ clamping (full)"])]
+    for mode, (psnr, ssim, flick) in quality_rows:
         ms = times.get(mode)
         cells = [
             mode,
@@ -146,8 +150,12 @@ def main(
             full_psnr[k] - blur_psnr[k] >= 2.0,
         ),
         (
-            f"full mode <= 10x seed blend ({times['+ clamping (full)'] / seed_ms:.1f}x)",
+            f"full mode <= 10x seed blend, eager ({times['+ clamping (full)'] / seed_ms:.1f}x)",
             times["+ clamping (full)"] <= 10 * seed_ms,
+        ),
+        (
+            f"full mode <= 10x seed blend, compiled=True ({times[COMPILED_FULL] / seed_ms:.1f}x)",
+            times[COMPILED_FULL] <= 10 * seed_ms,
         ),
     ]
     for text, ok in checks:
@@ -158,7 +166,10 @@ def main(
         "# Temporal modes on the moving-camera scene\n\n"
         + machine_header()
         + f"\n\nCommand: `.venv/bin/python benchmarks/bench_temporal.py{' --quick' if quick else ''}`. Blur: seed "
-        "defaults. Quality on the tone-mapped display image (the demo's), against the scene's clean signal.\n\n"
+        "defaults. Quality on the tone-mapped display image (the demo's), against the scene's clean signal. "
+        "Times: the temporal pass alone, modes taken round-robin, each as a block of one untimed and 3 timed "
+        "calls (medians over all rounds). The compiled row runs the same computation as the full mode (its "
+        "quality columns repeat the full mode's).\n\n"
         "## PSNR per frame (dB)\n\n"
         + "\n".join(md)
         + "\n\n## Summary\n\n"

@@ -246,3 +246,35 @@ def test_switching_modes_restarts_history():
     temporal(torch.ones(1, 3, 4, 4))
     out = temporal(torch.zeros(1, 3, 4, 4), motion=torch.zeros(1, 2, 4, 4), depth=d, normal=n)
     assert (out == 0).all() and temporal.frames_accumulated == 1
+
+
+@pytest.mark.slow
+def test_compiled_moving_mode_equals_eager_frame_by_frame(monkeypatch):
+    # Tiles of 5 rows over 23 rows (an overlapping last tile), B = 2, random motion with NaN vectors,
+    # NaN radiance, sky pixels and a depth step (disocclusion): the compiled reprojection must give the
+    # eager results on every frame.
+    import torch_ssgi.temporal as temporal_module
+
+    monkeypatch.setattr(temporal_module, "FUSED_TILE_PIXELS", 5 * 2 * 17)
+    g = torch.Generator().manual_seed(11)
+    B, H, W = 2, 23, 17
+    d = (
+        1.0
+        + 0.5 * (torch.arange(W) >= 9).float().expand(B, 1, H, W)
+        + 0.01 * torch.rand(B, 1, H, W, generator=g)
+    )
+    n = torch.nn.functional.normalize(
+        torch.randn(B, 3, H, W, generator=g) + torch.tensor([0, 0, 3.0]).view(1, 3, 1, 1), dim=1
+    )
+    n[:, :, :3, :4] = 0.0  # sky
+    eager, compiled = TemporalAccumulation(0.1), TemporalAccumulation(0.1, compiled=True)
+    assert "compiled=True" in repr(compiled)
+    for frame in range(6):
+        x = torch.rand(B, 3, H, W, generator=g)
+        x[0, 1, frame, frame] = math.nan
+        motion = torch.randn(B, 2, H, W, generator=g) * 1.5
+        motion[1, :, 4, 5] = math.nan
+        want = eager(x, motion=motion, depth=d, normal=n)
+        got = compiled(x, motion=motion, depth=d, normal=n)
+        torch.testing.assert_close(got, want, rtol=1e-6, atol=1e-6)
+        torch.testing.assert_close(compiled.history_length, eager.history_length, rtol=0, atol=1e-6)

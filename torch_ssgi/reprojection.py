@@ -66,7 +66,8 @@ def reproject(
         depth_threshold: relative depth tolerance, > 0.
         normal_threshold: minimum cosine between normals, in [-1, 1].
         row0: ``motion``, ``depth`` and ``unit_normal`` may cover only the rows ``[row0, row0 + h)`` of the
-            frame (a row tile); the slot is always the whole previous frame.
+            frame (a row tile); the slot is always the whole previous frame. An int, or a 0-dim tensor
+            of the slot's dtype (under ``torch.compile`` one graph then serves every tile).
 
     Returns:
         ``(history, length, accepted)``: reprojected radiance ``(B, C, H, W)`` (NaN where disoccluded),
@@ -80,7 +81,7 @@ def reproject(
     finite_motion = finite_pixels(motion)
     motion = torch.where(finite_motion, motion, 0.0)
     xs = torch.arange(W, device=dev, dtype=dt).view(1, 1, 1, W)
-    ys = torch.arange(row0, row0 + h, device=dev, dtype=dt).view(1, 1, h, 1)
+    ys = (torch.arange(h, device=dev, dtype=dt) + row0).view(1, 1, h, 1)
     # Texel space of the previous frame: centre at +0.5, so the sample point is (x + motion_x).
     u = xs + motion[:, 0:1]
     v = ys + motion[:, 1:2]

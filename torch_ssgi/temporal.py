@@ -27,6 +27,8 @@ about 5 float16 ulp, a steady-state bias of up to ~0.5% at 1.0. Outputs are retu
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import torch
 from torch import Tensor, nn
 
@@ -115,12 +117,15 @@ def _accumulate_moving(
     cur = current.to(acc)
     valid = finite_pixels(cur)
     cur = torch.where(valid, cur, 0.0)
-    rows_per_tile = max(1, FUSED_TILE_PIXELS // (W * B))
+    rows_per_tile = min(H, max(1, FUSED_TILE_PIXELS // (W * B)))
     output = torch.empty((B, C, H, W), device=cur.device, dtype=acc)
     new_slot = torch.empty((B, C + 5, H, W), device=cur.device, dtype=acc).contiguous(
         memory_format=torch.channels_last
     )
-    for y0 in range(0, H, rows_per_tile):
+    starts = list(range(0, H, rows_per_tile))
+    if cfg["compiled"]:  # equal tiles, the last one overlapping its neighbour: one compiled graph
+        starts = list(range(0, H - rows_per_tile, rows_per_tile)) + [H - rows_per_tile]
+    for y0 in starts:
         y1 = min(H, y0 + rows_per_tile)
         out_t, slot_t = _moving_rows(slot, cur, valid, motion, depth, normal, blend_factor, cfg, y0, y1)
         if rows_per_tile >= H:
@@ -129,6 +134,18 @@ def _accumulate_moving(
             output[:, :, y0:y1] = out_t
             new_slot[:, :, y0:y1] = slot_t
     return output.to(current.dtype), new_slot.detach()
+
+
+_compiled_reproject_fn: Callable | None = None
+
+
+def _compiled_reproject() -> Callable:
+    """:func:`reproject` through ``torch.compile`` (built on first use): its ~40 elementwise ops and four
+    row gathers per tile fuse into a few loops, about 3x less CPU time than eager here."""
+    global _compiled_reproject_fn
+    if _compiled_reproject_fn is None:
+        _compiled_reproject_fn = torch.compile(reproject, dynamic=False)
+    return _compiled_reproject_fn
 
 
 def _moving_rows(slot, cur, valid, motion, depth, normal, blend_factor, cfg, y0, y1):
@@ -143,7 +160,11 @@ def _moving_rows(slot, cur, valid, motion, depth, normal, blend_factor, cfg, y0,
         history = torch.full_like(cur_t, torch.nan)
         length = torch.zeros_like(d)
     else:
-        history, length, _ = reproject(
+        if cfg["compiled"]:
+            fetch, row0 = _compiled_reproject(), torch.tensor(float(y0), dtype=acc, device=cur.device)
+        else:
+            fetch, row0 = reproject, y0
+        history, length, _ = fetch(
             slot,
             C,
             motion[rows],
@@ -151,7 +172,7 @@ def _moving_rows(slot, cur, valid, motion, depth, normal, blend_factor, cfg, y0,
             unit,
             depth_threshold=cfg["depth_threshold"],
             normal_threshold=cfg["normal_threshold"],
-            row0=y0,
+            row0=row0,
         )
     has_history = ~torch.isnan(history[:, :1])
     start = torch.where(has_history, history, cur_t)
@@ -202,6 +223,9 @@ class TemporalAccumulation(nn.Module):
         clamp_space: ``"ycocg"`` (3-channel input; others use their own channels) or ``"rgb"``.
         depth_threshold: moving mode: relative depth difference beyond which a tap is rejected, > 0.
         normal_threshold: moving mode: minimum cosine between previous and current normals, in [-1, 1].
+        compiled: moving mode: run the reprojection of each row tile through ``torch.compile`` (same
+            results; the first frame of each size pays a one-off compile of seconds, later frames run
+            the reprojection about 3x faster). Off by default: no compile on first use.
 
     Shape:
         - current: ``(B, C, H, W)``, any float dtype
@@ -230,6 +254,7 @@ class TemporalAccumulation(nn.Module):
         clamp_space: str = "ycocg",
         depth_threshold: float = 0.1,
         normal_threshold: float = 0.9,
+        compiled: bool = False,
     ) -> None:
         super().__init__()
         self.blend_factor = check_unit_interval("blend_factor", blend_factor)
@@ -245,6 +270,7 @@ class TemporalAccumulation(nn.Module):
             "clamp_space": check_choice("clamp_space", clamp_space, ("ycocg", "rgb")),
             "depth_threshold": check_positive("depth_threshold", depth_threshold),
             "normal_threshold": float(normal_threshold),
+            "compiled": bool(compiled),
         }
         self._mode: str | None = None
         self._channels = 0
@@ -368,4 +394,5 @@ class TemporalAccumulation(nn.Module):
         return (
             f"blend_factor={self.blend_factor}, history_length={m['history_length']}, "
             f"max_history={m['max_history']}, clamp={m['clamp']}, clamp_gamma={m['clamp_gamma']}"
+            + (", compiled=True" if m["compiled"] else "")
         )
