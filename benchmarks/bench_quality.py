@@ -7,13 +7,17 @@ For every built-in scene with noise and spp in {2, 16} (``dataclasses.replace`` 
 * **pipeline**: the whole sequence through ``SSGIDenoiser()`` vs ``SSGIDenoiser(preset="quality")`` (motion
   passed on moving scenes), mean PSNR / SSIM over the frames.
 
-PSNR / SSIM are kornia.metrics on the display transform of ``torch_ssgi.scenes.metrics``. Time: the spatial
-stage alone on a 960x540 frame, seed blur and quality filter interleaved, median (and fastest) of runs.
+PSNR in two spaces: **display** (kornia.metrics PSNR / SSIM on the display transform of
+``torch_ssgi.scenes.metrics``: exposure, Reinhard, gamma) and **linear** HDR radiance, what the denoiser
+outputs (``torch_ssgi.scenes.metrics.linear_psnr``: peak = the ground truth's largest value). Time: the
+spatial stage alone on a 960x540 frame, seed blur and quality filter interleaved, median (and fastest) of
+runs.
 
 Run: ``.venv/bin/python benchmarks/bench_quality.py`` (``--frames``, ``--repeats``). Writes
-``benchmarks/results/quality.md``. Targets (issue 7): >= 4 dB over the seed blur on a scene with a visible
-emitter at 2 spp; never more than 0.2 dB below the seed blur on any built-in scene at any spp; <= 4x the seed
-blur's time.
+``benchmarks/results/quality.md``. Targets (issue 7), each checked from the measured values in both spaces:
+>= 4 dB over the seed blur on a scene with a visible emitter at 2 spp (the ``emitter`` scene: a visible area
+light coplanar with the ceiling, as in the issue's real renders); never more than 0.2 dB below the seed blur
+on any built-in scene at any spp; <= 4x the seed blur's time.
 """
 
 from __future__ import annotations
@@ -29,27 +33,41 @@ from _common import RESULTS, machine_header
 
 from torch_ssgi import SSGIDenoiser
 from torch_ssgi.scenes import BUILTIN_SCENES, builtin_scene, simulate
-from torch_ssgi.scenes.metrics import display, exposure_for
+from torch_ssgi.scenes.metrics import display, exposure_for, linear_psnr
 
 app = typer.Typer(add_completion=False)
 SPPS = (2, 16)
+#: The scene with a visible emitter of the first target (see torch_ssgi/scenes/builtin/emitter.toml).
+EMITTER_SCENE = "emitter"
+EMITTER_SPP = 2
+SPACES = ("linear", "display")
 
 
 def _metrics(out, f, e):
+    """(display PSNR, display SSIM, linear PSNR) of ``out`` against frame ``f``'s ground truth."""
     a, b = display(out, e), display(f.clean, e)
-    return float(kornia.metrics.psnr(a, b, 1.0)), float(kornia.metrics.ssim(a, b, 11).mean())
+    return (
+        float(kornia.metrics.psnr(a, b, 1.0)),
+        float(kornia.metrics.ssim(a, b, 11).mean()),
+        linear_psnr(out, f.clean),
+    )
 
 
 def _sequence(frames, denoiser):
-    ps, ss = [], []
     e = exposure_for(frames[0].clean, frames[0].geometry)
+    values = []
     with torch.no_grad():
         for f in frames:
-            out = denoiser(f.noisy, f.depth, f.normal, f.motion)
-            p, s = _metrics(out, f, e)
-            ps.append(p)
-            ss.append(s)
-    return sum(ps) / len(ps), sum(ss) / len(ss)
+            values.append(_metrics(denoiser(f.noisy, f.depth, f.normal, f.motion), f, e))
+    return tuple(sum(v) / len(v) for v in zip(*values, strict=True))
+
+
+def _psnr(m, space):
+    return m[2] if space == "linear" else m[0]
+
+
+def _verdict(ok: bool) -> str:
+    return "met" if ok else "NOT met"
 
 
 def run_quality(n_frames: int):
@@ -82,7 +100,9 @@ def run_quality(n_frames: int):
             print(
                 name,
                 spp,
-                f"spatial {seed[0]:.2f} -> {qual[0]:.2f}  pipeline {seq_seed[0]:.2f} -> {seq_qual[0]:.2f}",
+                f"spatial display {seed[0]:.2f} -> {qual[0]:.2f}, linear {seed[2]:.2f} -> {qual[2]:.2f};",
+                f"pipeline display {seq_seed[0]:.2f} -> {seq_qual[0]:.2f},",
+                f"linear {seq_seed[2]:.2f} -> {seq_qual[2]:.2f}",
             )
     return rows
 
@@ -120,37 +140,68 @@ def main(frames: int = 8, repeats: int = 7, height: int = 540, width: int = 960)
         "",
         machine_header(),
         "",
-        "Produced by `.venv/bin/python benchmarks/bench_quality.py`. PSNR (dB) / SSIM in display space against",
-        "the ground truth. *spatial*: frame 0, seed blur vs the quality preset's spatial filter (no temporal).",
-        f'*pipeline*: mean over the first {frames} frames of `SSGIDenoiser()` vs `SSGIDenoiser(preset="quality")`.',
+        "Produced by `.venv/bin/python benchmarks/bench_quality.py`. Each cell: PSNR (dB) / SSIM in",
+        "**display** space (exposure, Reinhard, gamma: `torch_ssgi.scenes.metrics.display`), then PSNR (dB)",
+        "in **linear** HDR radiance, the denoiser's output (`linear_psnr`: peak = the ground truth's largest",
+        "value).",
+        "*spatial*: frame 0, seed blur vs the quality preset's spatial filter (no temporal).",
+        f"*pipeline*: mean over the first {frames} frames of `SSGIDenoiser()` vs "
+        '`SSGIDenoiser(preset="quality")`.',
         "",
-        "| scene | spp | noisy | seed blur | quality filter | gain | seed pipeline | quality pipeline | gain |",
+        "| scene | spp | noisy | seed blur | quality filter | gain display / linear | seed pipeline | "
+        "quality pipeline | gain display / linear |",
         "|---|---|---|---|---|---|---|---|---|",
     ]
-    for name, spp, nf, noisy, seed, qual, sseed, squal in rows:
+
+    def cell(m):
+        return f"{m[0]:.2f} / {m[1]:.3f}; {m[2]:.2f}"
+
+    def gain(q, s):
+        return f"{q[0] - s[0]:+.2f} / {q[2] - s[2]:+.2f} dB"
+
+    for name, spp, _nf, noisy, seed, qual, sseed, squal in rows:
         lines.append(
-            f"| {name} | {spp} | {noisy[0]:.2f} / {noisy[1]:.3f} | {seed[0]:.2f} / {seed[1]:.3f} | "
-            f"{qual[0]:.2f} / {qual[1]:.3f} | {qual[0] - seed[0]:+.2f} dB | {sseed[0]:.2f} / {sseed[1]:.3f} | "
-            f"{squal[0]:.2f} / {squal[1]:.3f} | {squal[0] - sseed[0]:+.2f} dB |"
+            f"| {name} | {spp} | {cell(noisy)} | {cell(seed)} | {cell(qual)} | {gain(qual, seed)} | "
+            f"{cell(sseed)} | {cell(squal)} | {gain(squal, sseed)} |"
         )
-    gains = [q[0] - s[0] for *_, s, q, _, _ in rows]
-    pgains = [q[0] - s[0] for *_, s, q in rows]
-    emitter = [r[5][0] - r[4][0] for r in rows if r[0] == "cornell" and r[1] == 2]
+    emitter_rows = [r for r in rows if r[0] == EMITTER_SCENE and r[1] == EMITTER_SPP]
+    if len(emitter_rows) != 1:
+        raise RuntimeError(f"no {EMITTER_SCENE!r} row at {EMITTER_SPP} spp: is the scene still built in?")
+    _, _, _, _, eseed, equal, _, _ = emitter_rows[0]
     lines += [
         "",
-        f"Time of the spatial stage at {width}x{height} (float32, no_grad, {repeats} interleaved runs): seed blur "
+        f"Time of the spatial stage at {width}x{height} (float32, no_grad, {repeats} interleaved runs): "
+        "seed blur "
         f"{timing['seed'][0]:.0f} ms median ({timing['seed'][1]:.0f} fastest), quality filter "
         f"{timing['quality'][0]:.0f} ms median ({timing['quality'][1]:.0f} fastest): "
         f"**{ratio_med:.2f}x** median, {ratio_min:.2f}x fastest-to-fastest.",
         "",
         "## Targets",
         "",
-        f"- >= 4 dB over the seed blur on a scene with a visible emitter (cornell) at 2 spp: "
-        f"{emitter[0]:+.2f} dB -> **{'met' if emitter[0] >= 4 else 'not met'}**.",
-        f"- never worse than the seed blur by more than 0.2 dB (spatial, every scene and spp): worst "
-        f"{min(gains):+.2f} dB -> **{'met' if min(gains) >= -0.2 else 'not met'}**; pipelines: worst "
-        f"{min(pgains):+.2f} dB -> **{'met' if min(pgains) >= -0.2 else 'not met'}**.",
-        f"- <= 4x the seed blur's time: {ratio_med:.2f}x -> **{'met' if ratio_med <= 4 else 'not met'}**.",
+        "Each PSNR target is checked in both spaces; the verdict names its space.",
+        "",
+        "1. >= 4 dB over the seed blur on a scene with a visible emitter "
+        f"({EMITTER_SCENE}, spatial, frame 0) "
+        f"at {EMITTER_SPP} spp:",
+    ]
+    for space in SPACES:
+        g = _psnr(equal, space) - _psnr(eseed, space)
+        lines.append(
+            f"   - {space}: {_psnr(eseed, space):.2f} -> {_psnr(equal, space):.2f} dB, "
+            f"{g:+.2f} dB -> **{_verdict(g >= 4)}**"
+        )
+    lines.append("2. never worse than the seed blur by more than 0.2 dB on any built-in scene at any spp:")
+    for space in SPACES:
+        spatial = min(_psnr(q, space) - _psnr(s, space) for *_, s, q, _, _ in rows)
+        pipeline = min(_psnr(q, space) - _psnr(s, space) for *_, s, q in rows)
+        lines.append(
+            f"   - {space}: worst spatial {spatial:+.2f} dB -> **{_verdict(spatial >= -0.2)}**; "
+            "worst pipeline "
+            f"{pipeline:+.2f} dB -> **{_verdict(pipeline >= -0.2)}**"
+        )
+    lines += [
+        f"3. <= 4x the seed blur's time (median of interleaved runs): {ratio_med:.2f}x -> "
+        f"**{_verdict(ratio_med <= 4)}**.",
         "",
     ]
     RESULTS.mkdir(exist_ok=True)

@@ -113,9 +113,11 @@ def test_builtin_scenes_load_with_their_documented_effects():
         "cornell": ("noise",),
         "moving-camera": ("noise", "motion"),
         "hard-cases": ("noise", "sky", "hdr", "thin"),
+        "emitter": ("noise",),
     }
     assert builtin_scene("moving-camera").is_moving and not builtin_scene("cornell").is_moving
     assert builtin_scene("hard-cases").effects.noise.has_fireflies
+    assert builtin_scene("emitter").effects.noise.has_fireflies and builtin_scene("emitter").effects.noise.spp == 2
     for name in BUILTIN_SCENES:  # small enough for the 60 s demo budget
         s = builtin_scene(name)
         assert s.width * s.height * s.frames <= 256 * 192 * 16
@@ -511,6 +513,52 @@ def test_hdr_goes_beyond_float16_only_with_the_effect():
     base = small("hard-cases", frames=1)
     without = SceneSimulator(dataclasses.replace(base, effects=dataclasses.replace(base.effects, hdr=None)))
     assert float(without.render(0).clean.max()) < FLOAT16_MAX
+
+
+def _emitter_and_ceiling_ring(frame):
+    """Masks (H, W) of the visible emitter pixels and of the ceiling pixels within 3 pixels of them."""
+    emitter = (frame.albedo.sum(1) == 0)[0] & (frame.clean.sum(1) > 0)[0]
+    near = torch.nn.functional.max_pool2d(emitter[None, None].double(), 7, 1, 3)[0, 0] > 0
+    ceiling = (frame.normal[0, 1] < -0.999) & ~emitter
+    return emitter, near & ceiling
+
+
+def test_emitter_scene_has_a_visible_light_coplanar_with_a_much_darker_ceiling():
+    # What the issue's real renders have and cornell does not: the panel is lit by nothing but itself, so the
+    # ceiling beside it (coplanar: the same normal, the same depth to within the seed's sigma_depth) gets
+    # only indirect light; cornell's point light under the ceiling lights it to ~60% of the panel.
+    frame = SceneSimulator(small("emitter", width=256, height=192, frames=1), dtype=torch.float64).render(0)
+    emitter, ring = _emitter_and_ceiling_ring(frame)
+    share = float(emitter.double().mean())
+    assert 0.003 < share < 0.02  # ~1% of the pixels, like the issue's light
+    assert int(ring.sum()) > 100
+    lum = frame.clean.mean(1)[0]
+    assert float(lum[emitter].min()) > 40 * float(lum[ring].max())
+    assert float(lum[emitter].min()) > 100 * float(lum[ring].mean())
+    ys, xs = torch.nonzero(emitter, as_tuple=True)
+    row = int(ys.float().median())  # a row through the panel: the ceiling on both sides of it
+    left, right = int(xs[ys == row].min()) - 2, int(xs[ys == row].max()) + 2
+    for col in (left, right):
+        assert ring[row, col]
+        assert abs(float(frame.depth[0, 0, row, col] - frame.depth[0, 0, row, (left + right) // 2])) < 0.1
+        assert torch.allclose(frame.normal[0, :, row, col], frame.normal[0, :, row, (left + right) // 2])
+    cornell = SceneSimulator(small("cornell", width=256, height=192, frames=1), dtype=torch.float64).render(0)
+    c_emitter, c_ring = _emitter_and_ceiling_ring(cornell)
+    c_lum = cornell.clean.mean(1)[0]
+    assert float(c_lum[c_ring].max()) > 0.3 * float(c_lum[c_emitter].min())  # why the new scene exists
+
+
+def test_emitter_scene_noise_is_on_the_surfaces_not_on_the_light():
+    frame = SceneSimulator(small("emitter", width=128, height=96, frames=1), dtype=torch.float64).render(0)
+    emitter, ring = _emitter_and_ceiling_ring(frame)
+    assert torch.equal(frame.noisy[..., emitter], frame.clean[..., emitter])  # a camera ray hits the light
+    ratio = (frame.noisy / frame.clean)[:, 0][0][ring]
+    assert float(ratio.std()) > 0.4  # 2 spp with fireflies: noisy right next to the light
+    surfaces = (frame.albedo.sum(1) > 0)[0]
+    rel = (frame.noisy / frame.clean)[:, 0][0][surfaces]
+    assert float(rel.mean()) == pytest.approx(1.0, abs=0.05)
+    config = builtin_scene("emitter").effects.noise
+    assert float(rel.var()) == pytest.approx(config.variance_factor, rel=0.25)
 
 
 def test_thin_wires_are_exactly_one_pixel_wide():

@@ -392,7 +392,7 @@ def _compiled_rows(radiance, depth, normal, r, sigma_depth, spatial, kernel_size
     """
     acc_dtype = accumulation_dtype(radiance.dtype)
     x, d, n = radiance.to(acc_dtype), depth.to(acc_dtype), normal.to(acc_dtype)
-    xa, _, dg, ng, _ = _prepare(x, d, n, sigma_depth)
+    xa, x0, dg, ng, geom = _prepare(x, d, n, sigma_depth)
     xa, dg, ng = (_pad_columns(t, r) for t in (xa, dg, ng))
     h = x.shape[2] - 2 * r
     acc = _symmetric_accumulate(
@@ -406,8 +406,7 @@ def _compiled_rows(radiance, depth, normal, r, sigma_depth, spatial, kernel_size
         fold_spatial=True,
     )
     inner = (slice(None), slice(None), slice(r, r + h))
-    x_ok, _, _, geom = _sample_masks(x[inner], d[inner], n[inner])
-    return _finish(acc, torch.where(x_ok, x[inner], 0.0), geom, radiance.dtype)
+    return _finish(acc, x0[inner], geom[inner], radiance.dtype)
 
 
 def _core_compiled(radiance, depth, normal, kernel_size, sigma_spatial, sigma_depth, sigma_normal):

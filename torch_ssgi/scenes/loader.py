@@ -64,7 +64,7 @@ __all__ = [
 ]
 
 #: Names of the scenes shipped in ``torch_ssgi/scenes/builtin/`` (file stem = name).
-BUILTIN_SCENES: tuple[str, ...] = ("cornell", "moving-camera", "hard-cases")
+BUILTIN_SCENES: tuple[str, ...] = ("cornell", "moving-camera", "hard-cases", "emitter")
 DEFAULT_SCENE = "cornell"
 
 _SCENE_KEYS = (

@@ -1,4 +1,4 @@
-"""Image-quality metrics of a denoised sequence against its ground truth, in display space.
+"""Image-quality metrics of a denoised sequence against its ground truth, in display space (and linear HDR).
 
 HDR radiance is compared after the same display transform the preview PNGs use: an exposure fixed for the
 whole sequence (``0.5 / median luminance`` of the first clean frame's geometry), Reinhard ``x / (1 + x)``,
@@ -7,6 +7,11 @@ then gamma 1/2.2, giving values in [0, 1]. PSNR and SSIM are ``kornia.metrics`` 
 Temporal flicker is the mean absolute frame-to-frame change that the ground truth does not have:
 ``mean_t mean_p |(y_t - y_{t-1}) - (g_t - g_{t-1})|`` in display space (0 for a perfectly stable result;
 with a static camera ``g_t = g_{t-1}``, so it is the plain frame-to-frame change).
+
+:func:`linear_psnr` compares the radiance itself (what the denoiser outputs, before any tone mapping):
+``10 log10(peak^2 / MSE)`` with ``peak`` the largest finite value of the ground truth. The display transform
+compresses bright values (an emitter and a ceiling lit at a tenth of its radiance both map near 1), so an
+error around a bright light weighs far more in linear PSNR than in display PSNR.
 """
 
 from __future__ import annotations
@@ -18,7 +23,7 @@ import kornia.metrics
 import torch
 from torch import Tensor
 
-__all__ = ["SequenceMetrics", "display", "exposure_for"]
+__all__ = ["SequenceMetrics", "display", "exposure_for", "linear_psnr"]
 
 SSIM_WINDOW = 11
 GAMMA = 2.2
@@ -51,6 +56,29 @@ def display(radiance: Tensor, exposure: float) -> Tensor:
     x = torch.nan_to_num(radiance.float(), nan=0.0, posinf=math.inf, neginf=0.0).clamp_min(0.0) * exposure
     mapped = torch.where(torch.isinf(x), torch.ones_like(x), x / (1.0 + x))
     return mapped.clamp(0.0, 1.0).pow(1.0 / GAMMA)
+
+
+def linear_psnr(radiance: Tensor, clean: Tensor) -> float:
+    """PSNR (dB) of ``radiance`` against ``clean`` in linear HDR, peak = the largest finite ``clean`` value.
+
+    Non-finite pixels of ``clean`` are left out; non-finite values of ``radiance`` count as 0 (as in
+    :func:`display`). Identical images give ``inf``.
+
+    Example:
+        >>> clean = torch.tensor([[[[10.0, 0.0]]]])
+        >>> round(linear_psnr(clean + torch.tensor([[[[0.0, 1.0]]]]), clean), 2)  # 10 log10(100 / 0.5)
+        23.01
+    """
+    truth = clean.double()
+    finite = torch.isfinite(truth)
+    x = torch.nan_to_num(radiance.double(), nan=0.0, posinf=0.0, neginf=0.0)
+    if not bool(finite.any()):
+        raise ValueError("clean: no finite value")
+    peak = float(truth[finite].abs().max())
+    mse = float(((x - truth)[finite] ** 2).mean())
+    if mse == 0.0:
+        return math.inf
+    return 10.0 * math.log10(max(peak, 1e-30) ** 2 / mse)
 
 
 def _psnr(a: Tensor, b: Tensor) -> float:
