@@ -204,6 +204,14 @@ def main(frames: int = 8, repeats: int = 7, height: int = 540, width: int = 960)
         f"**{_verdict(ratio_med <= 4)}**.",
         "",
     ]
+    beaten = [f"{r[0]} {r[1]} spp" for r in rows if r[3][2] > r[5][2]]
+    lines += [
+        "Notes: the linear PSNR's peak is the ground truth's brightest value, so on `hard-cases` (HDR emitter",
+        "at 2e5) the linear numbers say little. The noisy input beats the quality filter in linear PSNR on: "
+        + (", ".join(beaten) or "none")
+        + " (there the error left is the light smeared into its surroundings, not noise).",
+        "",
+    ]
     RESULTS.mkdir(exist_ok=True)
     (RESULTS / "quality.md").write_text("\n".join(lines))
     print("\n".join(lines))
