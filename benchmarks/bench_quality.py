@@ -206,8 +206,9 @@ def main(frames: int = 8, repeats: int = 7, height: int = 540, width: int = 960)
     ]
     beaten = [f"{r[0]} {r[1]} spp" for r in rows if r[3][2] > r[5][2]]
     lines += [
-        "Notes: the linear PSNR's peak is the ground truth's brightest value, so on `hard-cases` (HDR emitter",
-        "at 2e5) the linear numbers say little. The noisy input beats the quality filter in linear PSNR on: "
+        "Notes: the linear PSNR's peak is the ground truth's brightest value, so on `hard-cases` (HDR",
+        "emitter at 2e5) the linear numbers say little. The noisy input beats the quality filter in linear "
+        "PSNR on: "
         + (", ".join(beaten) or "none")
         + " (there the error left is the light smeared into its surroundings, not noise).",
         "",

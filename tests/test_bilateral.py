@@ -435,3 +435,19 @@ def test_import_does_not_import_wgpu():
     code = "import sys, torch_ssgi; assert 'wgpu' not in sys.modules, 'wgpu imported'; print(torch_ssgi.__version__)"
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert res.stdout.strip() == torch_ssgi.__version__
+
+
+@pytest.mark.parametrize("sigma_normal", [16.0, 5.0, 0.5, 0.0])
+def test_in_place_eager_path_equals_autograd_path(sigma_normal):
+    # Without autograd the fused path computes its weights in place; with inputs that need gradients it
+    # must not (autograd needs the overwritten values). Both must give the same values, bit for bit.
+    x, d, n = make_gbuffer(2, 3, 13, 29, seed=21)
+    with torch.no_grad():
+        in_place = bilateral_blur(x, d, n, sigma_normal=sigma_normal)
+    xg, dg, ng = (t.clone().requires_grad_() for t in (x, d, n))
+    tracked = bilateral_blur(xg, dg, ng, sigma_normal=sigma_normal)
+    assert tracked.requires_grad
+    torch.testing.assert_close(tracked.detach(), in_place, rtol=0, atol=0)
+    tracked.sum().backward()
+    assert torch.isfinite(xg.grad).all() and torch.isfinite(dg.grad).all()
+    assert (ng.grad is None) if sigma_normal == 0 else torch.isfinite(ng.grad).all()

@@ -117,7 +117,10 @@ def test_builtin_scenes_load_with_their_documented_effects():
     }
     assert builtin_scene("moving-camera").is_moving and not builtin_scene("cornell").is_moving
     assert builtin_scene("hard-cases").effects.noise.has_fireflies
-    assert builtin_scene("emitter").effects.noise.has_fireflies and builtin_scene("emitter").effects.noise.spp == 2
+    assert (
+        builtin_scene("emitter").effects.noise.has_fireflies
+        and builtin_scene("emitter").effects.noise.spp == 2
+    )
     for name in BUILTIN_SCENES:  # small enough for the 60 s demo budget
         s = builtin_scene(name)
         assert s.width * s.height * s.frames <= 256 * 192 * 16
