@@ -14,7 +14,6 @@ pass of shifted sums over replicate-padded ``[v, x v, x^2 v]`` (6x faster here t
 from __future__ import annotations
 
 import torch
-import torch.nn.functional as F
 from torch import Tensor
 
 __all__ = ["clip_box", "clip_history", "rgb_to_ycocg", "ycocg_to_rgb"]
@@ -41,6 +40,16 @@ def _to_space(x: Tensor, space: str) -> Tensor:
 
 def _from_space(x: Tensor, space: str) -> Tensor:
     return ycocg_to_rgb(x) if space == "ycocg" and x.shape[1] == 3 else x
+
+
+def _replicate_pad(t: Tensor, top: int, bottom: int) -> Tensor:
+    """``t`` with one replicated column on each side and ``top`` / ``bottom`` replicated rows.
+
+    The same values as ``F.pad(mode="replicate")``, written as concatenations so that under
+    ``torch.compile`` they become vector loads instead of clamped scalar ones.
+    """
+    t = torch.cat([t[..., :1]] + [t] + [t[..., -1:]], dim=3)
+    return torch.cat([t[:, :, :1]] * top + [t] + [t[:, :, -1:]] * bottom, dim=2)
 
 
 def clip_box(
@@ -73,8 +82,7 @@ def clip_box(
     # nine shifted slices summed in row-major order, then / 9, the WGSL twin's order exactly (E[x^2] -
     # mean^2 cancels catastrophically on flat neighbourhoods, so the order must match for parity). 2x
     # faster here than avg_pool2d.
-    pads = (1, 1, 1 - (y0 - a), 1 - (b - y1))
-    p = F.pad(torch.cat([v, xv, x * xv], dim=1), pads, mode="replicate")
+    p = _replicate_pad(torch.cat([v, xv, x * xv], dim=1), 1 - (y0 - a), 1 - (b - y1))
     h, W = y1 - y0, x.shape[3]
     total = p[..., 0:h, 0:W]
     for dy in range(3):

@@ -115,6 +115,8 @@ def reproject(
             wsum = w if wsum is None else wsum + w
     kept = wsum >= MIN_ACCEPTED_WEIGHT
     mean = acc / torch.where(kept, wsum, 1.0)
-    history = torch.where(kept, mean[:, :C], torch.nan)
-    length = torch.where(kept, mean[:, C:], 0.0)
+    # The taps are channels_last views of the slot; the results go back to the frame's contiguous layout
+    # (under torch.compile mixed layouts downstream turn into strided scalar loops).
+    history = torch.where(kept, mean[:, :C], torch.nan).contiguous()
+    length = torch.where(kept, mean[:, C:], 0.0).contiguous()
     return history, length, wsum

@@ -136,38 +136,65 @@ def _accumulate_moving(
     return output.to(current.dtype), new_slot.detach()
 
 
-_compiled_reproject_fn: Callable | None = None
+_compiled_tile_fn: Callable | None = None
 
 
-def _compiled_reproject() -> Callable:
-    """:func:`reproject` through ``torch.compile`` (built on first use): its ~40 elementwise ops and four
-    row gathers per tile fuse into a few loops, about 3x less CPU time than eager here."""
-    global _compiled_reproject_fn
-    if _compiled_reproject_fn is None:
-        _compiled_reproject_fn = torch.compile(reproject, dynamic=False)
-    return _compiled_reproject_fn
+def _compiled_tile() -> Callable:
+    """:func:`_moving_tile` through ``torch.compile`` (built on first use): its few hundred elementwise
+    ops and four row gathers per tile fuse into a handful of loops."""
+    global _compiled_tile_fn
+    if _compiled_tile_fn is None:
+        _compiled_tile_fn = torch.compile(_moving_tile, dynamic=False)
+    return _compiled_tile_fn
+
+
+def _halo_rows(t: Tensor, y0: int, y1: int) -> Tensor:
+    """Rows ``[y0 - 1, y1 + 1)`` of ``t``, the rows outside the image replicated (a view inside it)."""
+    H = t.shape[2]
+    if y0 >= 1 and y1 < H:
+        return t[:, :, y0 - 1 : y1 + 1]
+    top = [t[:, :, :1]] if y0 == 0 else []
+    bottom = [t[:, :, -1:]] if y1 == H else []
+    return torch.cat(top + [t[:, :, max(0, y0 - 1) : min(H, y1 + 1)]] + bottom, dim=2)
 
 
 def _moving_rows(slot, cur, valid, motion, depth, normal, blend_factor, cfg, y0, y1):
-    """Rows ``[y0, y1)`` of the moving mode: ``(output, new slot rows)``; ``cur`` is sanitised, whole."""
-    acc = cur.dtype
-    C = cur.shape[1]
+    """Rows ``[y0, y1)`` of the moving mode: ``(output, new slot rows)``; ``cur`` is sanitised, whole.
+
+    Slices the tile (and the one-row halo the clip box reads) and runs :func:`_moving_tile` on it,
+    eagerly or, with ``cfg["compiled"]``, through ``torch.compile``: the tile's inputs then have the
+    same shapes and strides wherever it sits (the halo rows are copied), so one graph serves the frame.
+    """
     rows = (slice(None), slice(None), slice(y0, y1))
-    cur_t, valid_t = cur[rows], valid[rows]
-    unit = unit_normals(normal[rows].to(acc))
-    d = depth[rows].to(acc)
+    halo = tuple(_halo_rows(t, y0, y1).clone(memory_format=torch.contiguous_format) for t in (cur, valid))
+    args = (slot, *halo, motion[rows], depth[rows], normal[rows])
+    if cfg["compiled"] and slot is not None:  # the first frame (no history) runs eagerly: one graph
+        row0 = torch.tensor(float(y0), dtype=cur.dtype, device=cur.device)
+        return _compiled_tile()(*args, row0, blend_factor, cfg)
+    return _moving_tile(*args, y0, blend_factor, cfg)
+
+
+def _moving_tile(slot, cur_halo, valid_halo, motion, depth, normal, row0, blend_factor, cfg):
+    """One row tile of the moving mode: ``(output, new slot rows)``.
+
+    ``cur_halo``/``valid_halo`` hold the tile's rows plus one row above and below (replicated at the
+    image border); ``motion``, ``depth``, ``normal`` the tile's rows; ``row0`` the tile's first row in the
+    frame (an int, or a 0-dim tensor under ``torch.compile``); ``slot`` the whole previous slot.
+    """
+    acc = cur_halo.dtype
+    C = cur_halo.shape[1]
+    h = cur_halo.shape[2] - 2
+    cur_t, valid_t = cur_halo[:, :, 1 : h + 1], valid_halo[:, :, 1 : h + 1]
+    unit = unit_normals(normal.to(acc))
+    d = depth.to(acc)
     if slot is None:
         history = torch.full_like(cur_t, torch.nan)
         length = torch.zeros_like(d)
     else:
-        if cfg["compiled"]:
-            fetch, row0 = _compiled_reproject(), torch.tensor(float(y0), dtype=acc, device=cur.device)
-        else:
-            fetch, row0 = reproject, y0
-        history, length, _ = fetch(
+        history, length, _ = reproject(
             slot,
             C,
-            motion[rows],
+            motion,
             d,
             unit,
             depth_threshold=cfg["depth_threshold"],
@@ -177,7 +204,7 @@ def _moving_rows(slot, cur, valid, motion, depth, normal, blend_factor, cfg, y0,
     has_history = ~torch.isnan(history[:, :1])
     start = torch.where(has_history, history, cur_t)
     if cfg["clamp"]:
-        low, high = clip_box(cur, valid, cfg["clamp_gamma"], cfg["clamp_space"], rows=(y0, y1))
+        low, high = clip_box(cur_halo, valid_halo, cfg["clamp_gamma"], cfg["clamp_space"], rows=(1, h + 1))
         start = clip_history(start, low, high, cfg["clamp_space"])
     if cfg["history_length"]:
         alpha = torch.clamp_min(1.0 / (length + 1.0), blend_factor)
@@ -223,9 +250,9 @@ class TemporalAccumulation(nn.Module):
         clamp_space: ``"ycocg"`` (3-channel input; others use their own channels) or ``"rgb"``.
         depth_threshold: moving mode: relative depth difference beyond which a tap is rejected, > 0.
         normal_threshold: moving mode: minimum cosine between previous and current normals, in [-1, 1].
-        compiled: moving mode: run the reprojection of each row tile through ``torch.compile`` (same
-            results; the first frame of each size pays a one-off compile of seconds, later frames run
-            the reprojection about 3x faster). Off by default: no compile on first use.
+        compiled: moving mode: run each row tile (reprojection, clip box, blend) through
+            ``torch.compile`` as one graph (same results; the first frame of each size pays a one-off
+            compile of seconds). Off by default: no compile on first use.
 
     Shape:
         - current: ``(B, C, H, W)``, any float dtype
