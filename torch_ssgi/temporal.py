@@ -105,12 +105,15 @@ def _accumulate_moving(
     normal: Tensor,
     blend_factor: float,
     cfg: dict,
+    out_slot: Tensor | None = None,
 ) -> tuple[Tensor, Tensor]:
     """One frame of the moving mode, in row tiles of about 64k pixels (reprojection gathers from the
     whole previous slot; the clip box reads a one-row halo), so temporaries stay tile-sized.
 
     ``slot`` is ``(B, C + 5, H, W)`` in ``channels_last`` memory format: radiance (0 where empty), history
-    length (0 = empty), depth (NaN without geometry), unit normal. See :func:`reproject`.
+    length (0 = empty), depth (NaN without geometry), unit normal. See :func:`reproject`. ``out_slot``,
+    the ping-pong's other buffer, is overwritten with the new slot when its layout fits (at 1920x1080 a
+    fresh 66 MB slot per frame cost ~16k page faults).
     """
     acc = history_dtype(current.dtype)
     B, C, H, W = current.shape
@@ -119,9 +122,20 @@ def _accumulate_moving(
     cur = torch.where(valid, cur, 0.0)
     rows_per_tile = min(H, max(1, FUSED_TILE_PIXELS // (W * B)))
     output = torch.empty((B, C, H, W), device=cur.device, dtype=acc)
-    new_slot = torch.empty((B, C + 5, H, W), device=cur.device, dtype=acc).contiguous(
-        memory_format=torch.channels_last
-    )
+    shape = (B, C + 5, H, W)
+    if (
+        out_slot is not None
+        and out_slot is not slot
+        and out_slot.shape == shape
+        and out_slot.dtype == acc
+        and out_slot.device == cur.device
+        and out_slot.is_contiguous(memory_format=torch.channels_last)
+    ):
+        new_slot = out_slot  # the ping-pong's write buffer, reused: no fresh 8-channel frame to fault in
+    else:
+        new_slot = torch.empty(shape, device=cur.device, dtype=acc).contiguous(
+            memory_format=torch.channels_last
+        )
     starts = list(range(0, H, rows_per_tile))
     if cfg["compiled"]:  # equal tiles, the last one overlapping its neighbour: one compiled graph
         starts = list(range(0, H - rows_per_tile, rows_per_tile)) + [H - rows_per_tile]
@@ -323,7 +337,8 @@ class TemporalAccumulation(nn.Module):
     @property
     def history_guides(self) -> tuple[Tensor, Tensor] | None:
         """Moving mode: the previous depth ``(B, 1, H, W)`` (NaN without geometry) and unit normals
-        ``(B, 3, H, W)`` the next frame tests its taps against, else None."""
+        ``(B, 3, H, W)`` the next frame tests its taps against, else None. Views of the module's
+        ping-pong buffer, which the frame after next overwrites: clone them to keep them."""
         slot = self._read_slot
         if slot is None or self._mode != "moving":
             return None
@@ -332,7 +347,9 @@ class TemporalAccumulation(nn.Module):
 
     @property
     def history_length(self) -> Tensor | None:
-        """Moving mode: the per-pixel history length ``(B, 1, H, W)`` the next frame reads, else None."""
+        """Moving mode: the per-pixel history length ``(B, 1, H, W)`` the next frame reads, else None.
+        A view of the module's ping-pong buffer, which the frame after next overwrites: clone it to
+        keep it."""
         slot = self._read_slot
         return (
             None if slot is None or self._mode != "moving" else slot[:, self._channels : self._channels + 1]
@@ -402,8 +419,9 @@ class TemporalAccumulation(nn.Module):
         if mode == "seed":
             output, new_history = _accumulate(self._read_slot, current, blend)
         else:
+            write = self.history_a if self._read_b else self.history_b
             output, new_history = _accumulate_moving(
-                self._read_slot, current, motion, depth, normal, blend, self.moving
+                self._read_slot, current, motion, depth, normal, blend, self.moving, out_slot=write
             )
         self._mode = mode
         self._channels = current.shape[1]
