@@ -33,3 +33,11 @@ def test_gradients_flow_to_the_current_frame():
     denoiser(x.detach(), d.detach(), n.detach())
     denoiser(x, d, n).sum().backward()
     assert all(torch.isfinite(t.grad).all() and t.grad.abs().sum() > 0 for t in (x, d, n))
+
+
+def test_compiled_strategy_compiles_the_moving_temporal_mode_too():
+    eager, compiled = SSGIDenoiser(), SSGIDenoiser(strategy="compiled", preset="quality")
+    assert not eager.temporal.moving["compiled"]
+    assert compiled.blur.strategy == "compiled"
+    assert compiled.temporal.moving["compiled"] and compiled.moments.moving["compiled"]
+    assert "compiled=True" in repr(compiled.temporal)

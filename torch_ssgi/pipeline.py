@@ -80,6 +80,8 @@ class SSGIDenoiser(nn.Module):
 
     Args:
         kernel_size, sigma_spatial, sigma_depth, sigma_normal, strategy: see :class:`BilateralBlur`.
+            ``strategy="compiled"`` also compiles the temporal stage's moving mode
+            (``TemporalAccumulation(compiled=True)``).
         blend_factor: see :class:`TemporalAccumulation`.
         enable_blur: run the bilateral blur (default True).
         enable_temporal: run the temporal accumulation (default True).
@@ -144,11 +146,11 @@ class SSGIDenoiser(nn.Module):
                 cfg["variance_kernel_size"],
             )
             self.temporal_variance = cfg["temporal_variance"]
-            self.moments = TemporalAccumulation(blend_factor)
+            self.moments = TemporalAccumulation(blend_factor, compiled=strategy == "compiled")
         use_firefly = cfg.get("firefly", False) if firefly is None else _check_flag("firefly", firefly)
         if use_firefly:
             self.firefly = FireflyClamp()
-        self.temporal = TemporalAccumulation(blend_factor)
+        self.temporal = TemporalAccumulation(blend_factor, compiled=strategy == "compiled")
         self.enable_blur = _check_flag("enable_blur", enable_blur)
         self.enable_temporal = _check_flag("enable_temporal", enable_temporal)
         self.time_passes = _check_flag("time_passes", time_passes)
