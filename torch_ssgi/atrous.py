@@ -44,8 +44,10 @@ from torch import Tensor, nn
 from ._checks import check_image, check_odd_size, check_positive, check_same_layout
 from .bilateral import (
     FUSED_TILE_PIXELS,
+    _dot3,
     _finish,
     _normal_term,
+    _normal_term_,
     _padded_rows,
     _prepare,
     accumulation_dtype,
@@ -136,7 +138,7 @@ def _pass(x, depth, normal, var, step, spatial, kernel_size, sigma_depth, sigma_
                         logw.addcmul_(torch.sub(lum[:, :, ys, xs], lc).abs_(), inv, value=-1.0)
                     w = logw.exp_().mul_(spatial[dy * k + dx])
                     if sigma_normal > 0:
-                        w.mul_(_normal_term((n[:, :, ys, xs] * nc).sum(dim=1, keepdim=True), sigma_normal))
+                        w.mul_(_normal_term_(_dot3(n[:, :, ys, xs], nc), sigma_normal))
                     total.addcmul_(xa[:, :, ys, xs], w)
                     if var is not None:
                         vacc.addcmul_(va[:, :, ys, xs], w.square())
