@@ -7,16 +7,18 @@ compiled <= 60 ms and >= 5x faster than kornia, unfold peak extra memory <= 256 
 
 from __future__ import annotations
 
+import statistics
 import time
 
 import kornia
 import torch
 import typer
-from _common import RESULTS, interleaved_ms, machine_header, peak_extra_bytes
+from _common import RESULTS, machine_header, peak_extra_bytes
 from rich.console import Console
 from rich.table import Table
 
 from torch_ssgi import bilateral_blur
+from torch_ssgi.benchtools import interleaved_rounds, paired_ratio
 
 app = typer.Typer(add_completion=False)
 
@@ -32,11 +34,31 @@ def gbuffer(H: int, W: int):
     return x, d, n
 
 
+def _targets(results: dict) -> list[str]:
+    """Issue 2's 1920x1080 targets, checked on the median and on the fastest run."""
+    fused, compiled = results["fused (eager)"], results["compiled"]
+    unfold_mib = results["unfold (tiled)"][3] / 2**20
+
+    def verdict(ok: bool) -> str:
+        return "met" if ok else "NOT met"
+
+    return [
+        f"- fused (eager) <= 150 ms: median {fused[0]:.1f} ms ({verdict(fused[0] <= 150)}), fastest "
+        f"{fused[1]:.1f} ms ({verdict(fused[1] <= 150)})",
+        f"- compiled <= 60 ms: median {compiled[0]:.1f} ms ({verdict(compiled[0] <= 60)}), fastest "
+        f"{compiled[1]:.1f} ms ({verdict(compiled[1] <= 60)})",
+        f"- compiled >= 5x faster than kornia (paired per round): {compiled[4]:.1f}x "
+        f"({verdict(compiled[4] >= 5)})",
+        f"- unfold peak extra memory <= 256 MiB: {unfold_mib:.0f} MiB ({verdict(unfold_mib <= 256)})",
+    ]
+
+
 @app.command()
 def main(quick: bool = typer.Option(False, help="512x512 only, fewer repeats"), repeats: int = 7) -> None:
     console = Console()
     sizes = [(512, 512)] if quick else [(512, 512), (1080, 1920)]
     rows = []
+    targets: list[str] = []
     for H, W in sizes:
         x, d, n = gbuffer(H, W)
         guide = torch.cat([d, n], dim=1)
@@ -53,17 +75,20 @@ def main(quick: bool = typer.Option(False, help="512x512 only, fewer repeats"), 
             ),
         }
         with torch.no_grad():
-            timed = interleaved_ms(cases, repeats=repeats, warmup=1, block=3)
-            results = {
-                name: (*timed[name], peak_extra_bytes(fn) if name != "compiled" else float("nan"))
-                for name, fn in cases.items()
-            }
-        kornia_ms = results["kornia joint_bilateral_blur"][0]
-        for name, (med, lo, hi, mem) in results.items():
-            rows.append((f"{W}x{H}", name, med, lo, hi, mem, kornia_ms / med))
+            rounds = interleaved_rounds(cases, repeats=repeats, warmup=1, block=3)
+            results = {}
+            for name, fn in cases.items():
+                flat = [t for r in rounds[name] for t in r]
+                mem = peak_extra_bytes(fn) if name != "compiled" else float("nan")
+                ratio = paired_ratio(rounds, "kornia joint_bilateral_blur", name)
+                results[name] = (statistics.median(flat), min(flat), max(flat), mem, ratio)
+        for name, (med, lo, hi, mem, ratio) in results.items():
+            rows.append((f"{W}x{H}", name, med, lo, hi, mem, ratio))
         rows.append(
             (f"{W}x{H}", "compile time of 'compiled' (one-off)", compile_s * 1e3, None, None, None, None)
         )
+        if (H, W) == (1080, 1920):
+            targets = _targets(results)
 
     table = Table(title="bilateral blur, fp32, 5x5, B=1, C=3 (median of runs)")
     for col in ("size", "path", "median ms", "min-max ms", "peak extra MiB", "speed-up vs kornia"):
@@ -84,6 +109,8 @@ def main(quick: bool = typer.Option(False, help="512x512 only, fewer repeats"), 
         table.add_row(*cells)
         md.append("| " + " | ".join(cells) + " |")
     console.print(table)
+    for line in targets:
+        console.print(line)
     if not quick:
         RESULTS.mkdir(exist_ok=True)
         text = (
@@ -94,9 +121,16 @@ def main(quick: bool = typer.Option(False, help="512x512 only, fewer repeats"), 
             + "\n\nCommand: `.venv/bin/python benchmarks/bench_blur.py`. The paths are timed round-robin, "
             "so load changes on this shared machine hit all alike: each round runs every path as a block of "
             "one untimed and 3 timed calls (medians over all rounds), so each is timed in its own steady "
-            "state, as in a render loop, not in the allocator state the previous path left. Peak extra "
-            "memory: torch CPU allocations during one call (output included), from the profiler; not measured for the compiled path, whose "
-            "buffers inductor allocates outside the profiler's view.\n\n" + "\n".join(md) + "\n"
+            "state, as in a render loop, not in the allocator state the previous path left. Speed-up vs "
+            "kornia: the median over rounds of kornia's block median / the path's block median in the same "
+            "round (this VM has phases of tens of seconds at half CPU speed, which whole-run medians mix; "
+            "the fastest run is the uncontended estimate). Peak extra memory: torch CPU allocations "
+            "during one call (output included), from the profiler; not measured for the compiled path, whose "
+            "buffers inductor allocates outside the profiler's view.\n\n"
+            + "\n".join(md)
+            + "\n\n## Targets (1920x1080)\n\n"
+            + "\n".join(targets)
+            + "\n"
         )
         (RESULTS / "blur_cpu.md").write_text(text)
         console.print(f"wrote {RESULTS / 'blur_cpu.md'}")

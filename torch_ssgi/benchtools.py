@@ -57,11 +57,11 @@ def median_ms(fn: Callable[[], object], repeats: int = 7, warmup: int = 2) -> tu
     return statistics.median(times), min(times), max(times)
 
 
-def interleaved_ms(
+def interleaved_rounds(
     fns: dict[str, Callable[[], object]], repeats: int = 7, warmup: int = 1, block: int = 1
-) -> dict[str, tuple[float, float, float]]:
-    """``{name: (median, min, max)}`` ms, the cases taken round-robin so that a change of machine load
-    during the run hits every case alike (this machine is shared and noisy).
+) -> dict[str, list[list[float]]]:
+    """``{name: [[ms of each timed call] per round]}``, the cases taken round-robin so that a change of
+    machine load during the run hits every case alike (this machine is shared and noisy).
 
     ``repeats`` rounds; in each round every case runs ``block`` timed calls. With ``block > 1`` each block
     starts with one untimed call, so a case is timed in its own steady state (allocator, caches), as in a
@@ -71,16 +71,38 @@ def interleaved_ms(
     for fn in fns.values():
         for _ in range(warmup):
             fn()
-    times: dict[str, list[float]] = {name: [] for name in fns}
+    rounds: dict[str, list[list[float]]] = {name: [] for name in fns}
     for _ in range(repeats):
         for name, fn in fns.items():
             if block > 1:
                 fn()
+            times = []
             for _ in range(block):
                 t0 = time.perf_counter()
                 fn()
-                times[name].append((time.perf_counter() - t0) * 1e3)
-    return {name: (statistics.median(t), min(t), max(t)) for name, t in times.items()}
+                times.append((time.perf_counter() - t0) * 1e3)
+            rounds[name].append(times)
+    return rounds
+
+
+def interleaved_ms(
+    fns: dict[str, Callable[[], object]], repeats: int = 7, warmup: int = 1, block: int = 1
+) -> dict[str, tuple[float, float, float]]:
+    """``{name: (median, min, max)}`` ms over every timed call of :func:`interleaved_rounds`."""
+    rounds = interleaved_rounds(fns, repeats, warmup, block)
+    flat = {name: [t for r in rs for t in r] for name, rs in rounds.items()}
+    return {name: (statistics.median(t), min(t), max(t)) for name, t in flat.items()}
+
+
+def paired_ratio(rounds: dict[str, list[list[float]]], num: str, den: str) -> float:
+    """Median over rounds of ``median(num's calls) / median(den's calls)`` within the same round.
+
+    The two cases of one round ran seconds apart, so a slow phase of this shared machine (it halves the
+    CPU speed for tens of seconds at a time) hits both; the ratio of whole-run medians mixes phases.
+    """
+    return statistics.median(
+        statistics.median(a) / statistics.median(b) for a, b in zip(rounds[num], rounds[den], strict=True)
+    )
 
 
 def peak_extra_bytes(fn: Callable[[], object]) -> int:
