@@ -5,7 +5,8 @@ Writes ``benchmarks/results/wgpu_<adapter>.md`` (``wgpu_lavapipe.md`` on Mesa's 
 
 * dispatch: GPU time of one compute pass from timestamp queries (nanoseconds, when the adapter has the
   ``timestamp-query`` feature), else the wall time of submit + wait.
-* upload: pack the tensors into RGBA + ``write_texture`` + the queue's copy (submit, then wait).
+* upload: pack the tensors into RGBA straight into a mapped staging buffer + the queue's
+  ``copy_buffer_to_texture`` (submit, then wait).
 * readback: ``copy_texture_to_buffer`` + map + strip the 256-byte row padding + back to a tensor.
 * full call: tensor in, tensor out (``TensorBilateralBlur`` / ``TensorTemporalAccumulation``).
 * torch: ``torch_ssgi.bilateral_blur(strategy="fused")`` and ``torch_ssgi.TemporalAccumulation`` on
@@ -247,8 +248,8 @@ def main() -> None:
         f"- upload + pack + readback <= {100 * TARGET_TRANSFER_SHARE:.0f}% of the full call: "
         f"{100 * blur_hd['share']:.1f}%, {'met' if met_share else 'NOT met'}",
         "",
-        "Upload is host packing + `write_texture` + the queue's copy (waited for); readback is "
-        "`copy_texture_to_buffer` + map + row-padding strip + tensor. The full call also creates the encoder "
+        "Upload is packing into the mapped staging buffer + the queue's copy to the textures (waited for); "
+        "readback is `copy_texture_to_buffer` + map + row-padding strip + tensor. The full call also creates the encoder "
         "and bind groups, so it is a little more than the sum of the parts.",
     ]
     tag = (
