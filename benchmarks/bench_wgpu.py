@@ -249,8 +249,8 @@ def main() -> None:
         f"{100 * blur_hd['share']:.1f}%, {'met' if met_share else 'NOT met'}",
         "",
         "Upload is packing into the mapped staging buffer + the queue's copy to the textures (waited for); "
-        "readback is `copy_texture_to_buffer` + map + row-padding strip + tensor. The full call also creates the encoder "
-        "and bind groups, so it is a little more than the sum of the parts.",
+        "readback is `copy_texture_to_buffer` + map + row-padding strip + tensor. The full call also "
+        "creates the encoder and bind groups, so it is a little more than the sum of the parts.",
     ]
     tag = (
         "lavapipe"
