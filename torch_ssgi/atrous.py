@@ -49,7 +49,8 @@ from .bilateral import (
     _normal_term,
     _normal_term_,
     _padded_rows,
-    _prepare,
+    _prepare_guides,
+    _prepare_radiance,
     accumulation_dtype,
     check_blur_inputs,
     check_blur_params,
@@ -92,8 +93,13 @@ def _check_params(passes, kernel_size, sigma_spatial, sigma_depth, sigma_normal,
     check_odd_size("variance_kernel_size", vks)
 
 
-def _pass(x, depth, normal, var, step, spatial, kernel_size, sigma_depth, sigma_normal, sigma_luminance):
-    """One a-trous pass in the accumulation dtype. Returns ``(out, var_out)`` (``var_out`` None if unused)."""
+def _pass(x, guides, var, step, spatial, kernel_size, sigma_normal, sigma_luminance):
+    """One a-trous pass in the accumulation dtype. Returns ``(out, var_out)`` (``var_out`` None if unused).
+
+    ``guides`` is ``(d, n, geom)`` of :func:`_prepare_guides` for the whole frame, prepared once for all
+    passes (``geom`` as 0/1 floats); replicate padding commutes with that per-pixel preparation.
+    """
+    depth, normal, geom_full = guides
     B, C, H, W = x.shape
     acc = accumulation_dtype(x.dtype)
     k, r = kernel_size, kernel_size // 2
@@ -109,9 +115,9 @@ def _pass(x, depth, normal, var, step, spatial, kernel_size, sigma_depth, sigma_
     for y0 in range(0, H, rows_per_tile):
         y1 = min(H, y0 + rows_per_tile)
         h = y1 - y0
-        xa, x0, d, n, geom = _prepare(
-            *(_padded_rows(t, y0, y1, R, acc) for t in (x, depth, normal)), sigma_depth
-        )
+        d, n, geom = (_padded_rows(t, y0, y1, R, acc) for t in (depth, normal, geom_full))
+        xa, x0 = _prepare_radiance(_padded_rows(x, y0, y1, R, acc), geom)
+        geom = geom > 0.5
         centre = (slice(None), slice(None), slice(R, R + h), slice(R, R + W))
         dc, nc = d[centre], n[centre]
         if use_lum:
@@ -123,7 +129,8 @@ def _pass(x, depth, normal, var, step, spatial, kernel_size, sigma_depth, sigma_
             vacc = None
         # In-place updates of fresh temporaries when no graph is recorded (about 1.5x faster on CPU).
         inplace = not (
-            torch.is_grad_enabled() and any(t.requires_grad for t in (x, depth, normal, var) if t is not None)
+            torch.is_grad_enabled()
+            and any(t.requires_grad for t in (x, depth, normal, geom_full, var) if t is not None)
         )
         total = torch.zeros_like(xa[centre])
         if var is not None:
@@ -190,11 +197,11 @@ def _core(
             )
         var = variance.to(acc)
         var = torch.where(torch.isfinite(var), var, 0.0).clamp_min(0.0)
+    d, n, geom = _prepare_guides(depth.to(acc), normal.to(acc), sigma_depth)
+    guides = (d, n, geom.to(acc))
     x = radiance
     for i in range(passes):
-        x, var = _pass(
-            x, depth, normal, var, 1 << i, spatial, kernel_size, sigma_depth, sigma_normal, sigma_luminance
-        )
+        x, var = _pass(x, guides, var, 1 << i, spatial, kernel_size, sigma_normal, sigma_luminance)
     return x.to(radiance.dtype), var
 
 

@@ -130,10 +130,22 @@ def check_blur_params(
     check_non_negative("sigma_normal", sigma_normal)
 
 
-def _sample_masks(x: Tensor, d: Tensor, n: Tensor) -> tuple[Tensor, Tensor, Tensor, Tensor]:
-    """``(x_ok, d_ok, n_ok, geom)``, each ``(B, 1, H, W)`` bool; ``geom = d_ok & n_ok``."""
-    x_ok, d_ok, n_ok = finite_pixels(x), finite_pixels(d), finite_pixels(n)
-    return x_ok, d_ok, n_ok, d_ok & n_ok
+def _prepare_guides(depth: Tensor, normal: Tensor, sigma_depth: float) -> tuple[Tensor, Tensor, Tensor]:
+    """``(d, n, geom)``: depth / sigma_depth (non-finite set to 0), normalised normals (non-finite set to 0)
+    and the ``(B, 1, H, W)`` bool "pixel has geometry" (finite depth and normal)."""
+    d_ok, n_ok = finite_pixels(depth), finite_pixels(normal)
+    d = torch.where(d_ok, depth, 0.0) * (1.0 / sigma_depth)
+    n = torch.where(n_ok, normal, 0.0)
+    n = n * torch.rsqrt((n * n).sum(dim=1, keepdim=True).clamp_min(NORMAL_EPS * NORMAL_EPS))
+    return d, n, d_ok & n_ok
+
+
+def _prepare_radiance(radiance: Tensor, geom: Tensor) -> tuple[Tensor, Tensor]:
+    """``(xa, x0)`` of :func:`_prepare` from the radiance and the geometry mask (bool, or 0/1 floats)."""
+    x_ok = finite_pixels(radiance)
+    gate = torch.where(x_ok, geom, False if geom.dtype == torch.bool else 0.0).to(radiance.dtype)
+    x0 = torch.where(x_ok, radiance, 0.0)
+    return torch.cat([x0 * gate, gate], dim=1), x0
 
 
 def _prepare(radiance: Tensor, depth: Tensor, normal: Tensor, sigma_depth: float):
@@ -144,14 +156,8 @@ def _prepare(radiance: Tensor, depth: Tensor, normal: Tensor, sigma_depth: float
     radiance with non-finite pixels set to 0 (the fallback); ``d`` is depth / sigma_depth with non-finite
     set to 0; ``n`` the normalised normals; ``geom`` the ``(B, 1, H, W)`` bool "pixel has geometry".
     """
-    x, d, n = radiance, depth, normal
-    x_ok, d_ok, n_ok, geom = _sample_masks(x, d, n)
-    gate = (geom & x_ok).to(x.dtype)
-    x0 = torch.where(x_ok, x, 0.0)
-    d = torch.where(d_ok, d, 0.0) * (1.0 / sigma_depth)
-    n = torch.where(n_ok, n, 0.0)
-    n = n * torch.rsqrt((n * n).sum(dim=1, keepdim=True).clamp_min(NORMAL_EPS * NORMAL_EPS))
-    xa = torch.cat([x0 * gate, gate], dim=1)
+    d, n, geom = _prepare_guides(depth, normal, sigma_depth)
+    xa, x0 = _prepare_radiance(radiance, geom)
     return xa, x0, d, n, geom
 
 
