@@ -93,8 +93,9 @@ def _check_params(passes, kernel_size, sigma_spatial, sigma_depth, sigma_normal,
     check_odd_size("variance_kernel_size", vks)
 
 
-def _pass(x, guides, var, step, spatial, kernel_size, sigma_normal, sigma_luminance):
-    """One a-trous pass in the accumulation dtype. Returns ``(out, var_out)`` (``var_out`` None if unused).
+def _pass(x, guides, var, step, spatial, kernel_size, sigma_normal, sigma_luminance, propagate=True):
+    """One a-trous pass in the accumulation dtype. Returns ``(out, var_out)`` (``var_out`` None if unused,
+    or when ``propagate`` is False: the last pass's variance is only needed with ``return_variance``).
 
     ``guides`` is ``(d, n, geom)`` of :func:`_prepare_guides` for the whole frame, prepared once for all
     passes (``geom`` as 0/1 floats); replicate padding commutes with that per-pixel preparation.
@@ -106,8 +107,9 @@ def _pass(x, guides, var, step, spatial, kernel_size, sigma_normal, sigma_lumina
     R = r * step
     rows_per_tile = max(1, FUSED_TILE_PIXELS // (W * B))
     use_lum = sigma_luminance is not None
+    var_in, var = var, (var if propagate else None)  # var_in feeds the luminance term
     if use_lum:
-        g = prefilter_variance(var)
+        g = prefilter_variance(var_in)
         std = torch.where(g > 0, g.clamp_min(torch.finfo(g.dtype).tiny).sqrt(), 0.0)
         inv_scale = 1.0 / (sigma_luminance * std + LUMINANCE_EPS)
     out = x.new_empty((B, C, H, W), dtype=acc)
@@ -139,6 +141,16 @@ def _pass(x, guides, var, step, spatial, kernel_size, sigma_normal, sigma_lumina
             ys = slice(dy * step, dy * step + h)
             for dx in range(k):
                 xs = slice(dx * step, dx * step + W)
+                if inplace and dy == r and dx == r:
+                    # The centre tap: its depth and luminance differences are exactly 0 and exp(-0) = 1,
+                    # so the weight is the spatial weight times the normal term, bit for bit.
+                    w = torch.full_like(dc, spatial[dy * k + dx])
+                    if sigma_normal > 0:
+                        w.mul_(_normal_term_(_dot3(nc, nc), sigma_normal))
+                    total.addcmul_(xa[:, :, ys, xs], w)
+                    if var is not None:
+                        vacc.addcmul_(va[:, :, ys, xs], w.square())
+                    continue
                 if inplace:
                     logw = torch.sub(d[:, :, ys, xs], dc).abs_().neg_()
                     if use_lum:
@@ -180,6 +192,7 @@ def _core(
     sigma_normal,
     sigma_luminance,
     variance_kernel_size,
+    return_variance=True,
 ):
     acc = accumulation_dtype(radiance.dtype)
     spatial = gaussian_weights(kernel_size, sigma_spatial)
@@ -201,7 +214,8 @@ def _core(
     guides = (d, n, geom.to(acc))
     x = radiance
     for i in range(passes):
-        x, var = _pass(x, guides, var, 1 << i, spatial, kernel_size, sigma_normal, sigma_luminance)
+        propagate = return_variance or i + 1 < passes
+        x, var = _pass(x, guides, var, 1 << i, spatial, kernel_size, sigma_normal, sigma_luminance, propagate)
     return x.to(radiance.dtype), var
 
 
@@ -273,6 +287,7 @@ def atrous_filter(
         float(sigma_normal),
         None if sigma_luminance is None else float(sigma_luminance),
         variance_kernel_size,
+        return_variance,
     )
     return (out, var) if return_variance else out
 
