@@ -29,7 +29,7 @@ least its own weight. Zero variance (a flat, noise-free region) makes the denomi
 neighbours with the same luminance keep full weight, any other luminance takes ~none, so a flat
 noise-free image passes through unchanged.
 
-Parameters (the quality preset's choice is in :data:`torch_ssgi.pipeline.PRESETS`: 3 passes of 3x3):
+Parameters (the quality preset's choice is in :data:`torch_ssgi.pipeline.PRESETS`: 4 passes of 3x3):
 ``passes`` (default 2: steps 1, 2), ``kernel_size`` (5), the seed's sigmas, ``sigma_luminance`` (4.0, SVGF's
 value: ``|dl|`` of 4 standard deviations costs a factor ``e``), ``variance_kernel_size`` (3: the window of
 the spatial estimate when no variance is given).
@@ -43,7 +43,6 @@ from torch import Tensor, nn
 
 from ._checks import check_image, check_odd_size, check_positive, check_same_layout
 from .bilateral import (
-    FUSED_TILE_PIXELS,
     _dot3,
     _finish,
     _normal_term,
@@ -60,6 +59,10 @@ from .variance import luminance, spatial_variance
 
 __all__ = ["ATrousFilter", "LUMINANCE_EPS", "atrous_filter", "prefilter_variance"]
 
+#: Pixels per row tile of a pass: twice the seed blur's tiles. A pass runs ~20 small ops per tap, and at
+#: 2 threads their per-op overhead outweighs the cache misses of larger tiles (measured 3.6x-4.0x vs
+#: 4.2x the seed blur for 4 passes at 960x540 against 64k-pixel tiles).
+ATROUS_TILE_PIXELS = 1 << 17
 #: Added to ``sigma_luminance * std`` so that zero variance never divides by zero.
 LUMINANCE_EPS = 1e-6
 #: Weights of the 3x3 variance prefilter, row-major (``[1, 2, 1] x [1, 2, 1] / 16``).
@@ -105,7 +108,7 @@ def _pass(x, guides, var, step, spatial, kernel_size, sigma_normal, sigma_lumina
     acc = accumulation_dtype(x.dtype)
     k, r = kernel_size, kernel_size // 2
     R = r * step
-    rows_per_tile = max(1, FUSED_TILE_PIXELS // (W * B))
+    rows_per_tile = max(1, ATROUS_TILE_PIXELS // (W * B))
     use_lum = sigma_luminance is not None
     var_in, var = var, (var if propagate else None)  # var_in feeds the luminance term
     if use_lum:

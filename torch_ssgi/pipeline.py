@@ -15,7 +15,7 @@ moving camera, noisy        blur + temporal (moving)    pass ``motion`` to ``for
 
 Presets (``preset=``, :data:`PRESETS`): ``"seed"`` (the default) is exactly the seed's pipeline above.
 ``"quality"`` replaces the bilateral blur by the variance-guided a-trous filter of :mod:`torch_ssgi.atrous`
-(3 passes of 3x3 taps, steps 1, 2, 4, ``sigma_luminance`` 4; variance: the 3x3 spatial estimate of
+(4 passes of 3x3 taps, steps 1, 2, 4, 8, ``sigma_luminance`` 4; variance: the 3x3 spatial estimate of
 :mod:`torch_ssgi.variance`, and, once a pixel's history holds ``MIN_TEMPORAL_FRAMES`` frames, the temporal
 moments of the luminance accumulated by a second :class:`TemporalAccumulation` in the same mode as the
 radiance's). The firefly clamp (:mod:`torch_ssgi.firefly`) is available (``firefly=True``) but off in the
@@ -56,7 +56,7 @@ PASS_NAMES: tuple[str, ...] = ("blur", "temporal")
 PRESETS: dict[str, dict] = {
     "seed": {},
     "quality": {
-        "passes": 3,
+        "passes": 4,
         "kernel_size": 3,
         "sigma_spatial": 2.0,
         "sigma_luminance": 4.0,
