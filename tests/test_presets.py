@@ -94,11 +94,13 @@ def _psnr(a, b, e):
     return float(kornia.metrics.psnr(display(a, e), display(b, e), 1.0))
 
 
-@pytest.mark.parametrize("name", ["cornell", "hard-cases"])
-def test_noise_free_image_is_barely_changed(name):
-    # The bound: on a noise-free frame the quality filter's output stays above 34 dB PSNR (display space)
-    # against its input and closer to it than the seed blur (which blurs noise-free images too).
-    # Measured at 128x96: cornell 34.9 dB (seed 32.9), see the README.
+@pytest.mark.parametrize("name,bound", [("cornell", 34.0), ("hard-cases", 34.0), ("emitter", 30.0)])
+def test_noise_free_image_is_barely_changed(name, bound):
+    # The bound: on a noise-free frame the quality filter's output stays above `bound` dB PSNR (display
+    # space) against its input and closer to it than the seed blur (which blurs noise-free images too).
+    # Measured at 128x96 with the 4-pass preset: cornell 35.5 dB (seed 32.9), hard-cases 41.6 (38.0),
+    # emitter 30.8 (29.2): at the light's edge the spatial variance of the signal itself is large, so the
+    # luminance term lets some of the light bleed, though less than the seed blur does.
     scene = builtin_scene(name)
     scene = dataclasses.replace(scene, frames=1, width=128, height=96)
     f = simulate(scene)[0]
@@ -107,7 +109,7 @@ def test_noise_free_image_is_barely_changed(name):
     s = SSGIDenoiser(enable_temporal=False)(f.clean, f.depth, f.normal)
     assert torch.isfinite(q).all()
     pq, ps = _psnr(q, f.clean, e), _psnr(s, f.clean, e)
-    assert pq > 34.0 and pq > ps, (pq, ps)
+    assert pq > bound and pq > ps, (pq, ps)
 
 
 def test_hard_cases_fp16_sky_nan():
