@@ -45,15 +45,21 @@ def machine_header(extra: dict[str, str] | None = None) -> str:
     return "\n".join(f"- {k}: {v}" for k, v in rows.items())
 
 
+def _timed_calls(fn: Callable[[], object], n: int) -> list[float]:
+    """Wall time in ms of each of ``n`` calls of ``fn``."""
+    times = []
+    for _ in range(n):
+        t0 = time.perf_counter()
+        fn()
+        times.append((time.perf_counter() - t0) * 1e3)
+    return times
+
+
 def median_ms(fn: Callable[[], object], repeats: int = 7, warmup: int = 2) -> tuple[float, float, float]:
     """(median, min, max) wall time in ms over ``repeats`` runs after ``warmup`` runs."""
     for _ in range(warmup):
         fn()
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append((time.perf_counter() - t0) * 1e3)
+    times = _timed_calls(fn, repeats)
     return statistics.median(times), min(times), max(times)
 
 
@@ -76,12 +82,7 @@ def interleaved_rounds(
         for name, fn in fns.items():
             if block > 1:
                 fn()
-            times = []
-            for _ in range(block):
-                t0 = time.perf_counter()
-                fn()
-                times.append((time.perf_counter() - t0) * 1e3)
-            rounds[name].append(times)
+            rounds[name].append(_timed_calls(fn, block))
     return rounds
 
 

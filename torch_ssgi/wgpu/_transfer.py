@@ -123,7 +123,36 @@ def unpack_rgba(packed: Tensor, channels: int) -> Tensor:
     return packed.permute(0, 1, 4, 2, 3).reshape(B, G * 4, H, W)[:, :channels].contiguous()
 
 
-class StagedUpload:
+class _SliceBuffer:
+    """A buffer holding ``count`` same-size texture slices with 256-byte-aligned rows (``slice(i)``)."""
+
+    def __init__(
+        self, device, width: int, height: int, count: int, texture_format: str, label: str, usage: int
+    ):
+        self.width, self.height, self.count, self.format = width, height, count, texture_format
+        self.bytes_per_row = padded_bytes_per_row(width, texture_format)
+        self.slice_bytes = self.bytes_per_row * height
+        self.buffer = device.create_buffer(
+            label=label,
+            size=self.slice_bytes * count,
+            usage=usage,
+            mapped_at_creation=bool(usage & wgpu.BufferUsage.MAP_WRITE),
+        )
+
+    def slice(self, i: int) -> dict:
+        """The buffer side of a texture copy for slice ``i``."""
+        return {
+            "buffer": self.buffer,
+            "offset": i * self.slice_bytes,
+            "bytes_per_row": self.bytes_per_row,
+            "rows_per_image": self.height,
+        }
+
+    def extent(self) -> tuple[int, int, int]:
+        return (self.width, self.height, 1)
+
+
+class StagedUpload(_SliceBuffer):
     """A mappable buffer that feeds ``count`` same-size textures, filled in place from torch.
 
     Args:
@@ -140,16 +169,9 @@ class StagedUpload:
     """
 
     def __init__(self, device: wgpu.GPUDevice, width: int, height: int, count: int, texture_format: str):
-        self.width, self.height, self.count, self.format = width, height, count, texture_format
-        self.bytes_per_row = padded_bytes_per_row(width, texture_format)
-        self.slice_bytes = self.bytes_per_row * height
-        self.buffer = device.create_buffer(
-            label="torch_ssgi upload",
-            size=self.slice_bytes * count,
-            usage=wgpu.BufferUsage.MAP_WRITE | wgpu.BufferUsage.COPY_SRC,
-            mapped_at_creation=True,
-        )
-        self.buffer.unmap()
+        usage = wgpu.BufferUsage.MAP_WRITE | wgpu.BufferUsage.COPY_SRC
+        super().__init__(device, width, height, count, texture_format, "torch_ssgi upload", usage)
+        self.buffer.unmap()  # created mapped, so zero-filled
         self._dtype = torch.float16 if _NUMPY[texture_format] is np.float16 else torch.float32
         self._item = 2 if self._dtype == torch.float16 else 4
         self._direct = USE_MAPPED_RANGE and hasattr(self.buffer, "_experimental_get_mapped_range")
@@ -184,14 +206,7 @@ class StagedUpload:
         """Records the copies of the buffer into ``textures`` (``count`` of them)."""
         for i, texture in enumerate(textures):
             encoder.copy_buffer_to_texture(
-                {
-                    "buffer": self.buffer,
-                    "offset": i * self.slice_bytes,
-                    "bytes_per_row": self.bytes_per_row,
-                    "rows_per_image": self.height,
-                },
-                {"texture": texture, "mip_level": 0, "origin": (0, 0, 0)},
-                (self.width, self.height, 1),
+                self.slice(i), {"texture": texture, "mip_level": 0, "origin": (0, 0, 0)}, self.extent()
             )
 
     def upload(self, device: wgpu.GPUDevice, textures, fill: Callable[[Tensor], None]) -> None:
@@ -202,7 +217,7 @@ class StagedUpload:
         device.queue.submit([encoder.finish()])
 
 
-class Readback:
+class Readback(_SliceBuffer):
     """A mappable buffer that receives ``count`` same-size textures, with padded rows.
 
     Args:
@@ -215,27 +230,14 @@ class Readback:
     def __init__(
         self, device: wgpu.GPUDevice, width: int, height: int, count: int, texture_format="rgba16float"
     ):
-        self.width, self.height, self.count, self.format = width, height, count, texture_format
-        self.bytes_per_row = padded_bytes_per_row(width, texture_format)
-        self.slice_bytes = self.bytes_per_row * height
-        self.buffer = device.create_buffer(
-            label="torch_ssgi readback",
-            size=self.slice_bytes * count,
-            usage=wgpu.BufferUsage.COPY_DST | wgpu.BufferUsage.MAP_READ,
-        )
+        usage = wgpu.BufferUsage.COPY_DST | wgpu.BufferUsage.MAP_READ
+        super().__init__(device, width, height, count, texture_format, "torch_ssgi readback", usage)
 
     def copy(self, encoder: wgpu.GPUCommandEncoder, textures) -> None:
         """Records the copies of ``textures`` (``count`` of them) into the buffer."""
         for i, texture in enumerate(textures):
             encoder.copy_texture_to_buffer(
-                {"texture": texture, "mip_level": 0, "origin": (0, 0, 0)},
-                {
-                    "buffer": self.buffer,
-                    "offset": i * self.slice_bytes,
-                    "bytes_per_row": self.bytes_per_row,
-                    "rows_per_image": self.height,
-                },
-                (self.width, self.height, 1),
+                {"texture": texture, "mip_level": 0, "origin": (0, 0, 0)}, self.slice(i), self.extent()
             )
 
     def read(self) -> Tensor:
