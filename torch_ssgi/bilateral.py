@@ -31,8 +31,8 @@ Hard-case policy (the WGSL twin ``shaders/bilateral_blur.wgsl`` implements the s
 Strategies (selectable with ``strategy=``; all agree within float32 rounding, cross-checked in tests):
 
 * ``"fused"`` (default): shifted accumulation, one window offset at a time over row tiles of about
-  64k pixels, each symmetric pair weight computed once for +o and -o; no neighbourhood tensor. Peak extra
-  memory: the output plus one tile's temporaries (34 MiB at 1920x1080, C = 3, output included). The
+  256k pixels, each symmetric pair weight computed once for +o and -o; no neighbourhood tensor. Peak extra
+  memory: the output plus one tile's temporaries (61 MiB at 1920x1080, C = 3, output included). The
   fastest that needs no compilation.
 * ``"compiled"``: the same symmetric accumulation through ``torch.compile``, one fused graph per row
   tile of about 96k pixels (guides, weights and finish stay in cache; no full-frame temporaries), the
@@ -82,8 +82,10 @@ STRATEGIES: tuple[str, ...] = ("fused", "unfold", "compiled")
 NORMAL_EPS = 1e-6
 #: Default budget for one tile's unfolded neighbourhoods (``strategy="unfold"``), see the module docstring.
 DEFAULT_TILE_BYTES = 32 * 2**20
-#: Rows per tile of the eager fused path: keeps per-offset temporaries small enough to stay in cache.
-FUSED_TILE_PIXELS = 1 << 16
+#: Pixels per row tile of the eager fused path (and the moving temporal mode): ~1 MB per channel, so the
+#: ~170 small ops of a tile stay in the L3 cache while their per-op overhead stays small at 2 threads
+#: (at 1920x1080: 128-170 ms against 150-227 ms with 64k-pixel tiles, interleaved runs).
+FUSED_TILE_PIXELS = 1 << 18
 
 
 def gaussian_weights(kernel_size: int, sigma_spatial: float) -> list[float]:

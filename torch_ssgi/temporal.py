@@ -107,7 +107,7 @@ def _accumulate_moving(
     cfg: dict,
     out_slot: Tensor | None = None,
 ) -> tuple[Tensor, Tensor]:
-    """One frame of the moving mode, in row tiles of about 64k pixels (reprojection gathers from the
+    """One frame of the moving mode, in row tiles of about 256k pixels (reprojection gathers from the
     whole previous slot; the clip box reads a one-row halo), so temporaries stay tile-sized.
 
     ``slot`` is ``(B, C + 5, H, W)`` in ``channels_last`` memory format: radiance (0 where empty), history
