@@ -255,7 +255,7 @@ def test_compiled_moving_mode_equals_eager_frame_by_frame(monkeypatch):
     # eager results on every frame.
     import torch_ssgi.temporal as temporal_module
 
-    monkeypatch.setattr(temporal_module, "FUSED_TILE_PIXELS", 5 * 2 * 17)
+    monkeypatch.setattr(temporal_module, "MOVING_TILE_PIXELS", 5 * 2 * 17)
     g = torch.Generator().manual_seed(11)
     B, H, W = 2, 23, 17
     d = (

@@ -82,7 +82,7 @@ STRATEGIES: tuple[str, ...] = ("fused", "unfold", "compiled")
 NORMAL_EPS = 1e-6
 #: Default budget for one tile's unfolded neighbourhoods (``strategy="unfold"``), see the module docstring.
 DEFAULT_TILE_BYTES = 32 * 2**20
-#: Pixels per row tile of the eager fused path (and the moving temporal mode): ~1 MB per channel, so the
+#: Pixels per row tile of the eager fused path: ~1 MB per channel, so the
 #: ~170 small ops of a tile stay in the L3 cache while their per-op overhead stays small at 2 threads
 #: (at 1920x1080: 128-170 ms against 150-227 ms with 64k-pixel tiles, interleaved runs).
 FUSED_TILE_PIXELS = 1 << 18

@@ -367,8 +367,10 @@ def denoise(
         npz = write_frames(out / "denoised.npz", denoised=result if frames.sequence else result[0])
         last = frames.frames - 1
         exposure = exposure_for(frames.radiance[last : last + 1])
+
         def rgb(x):
             return x[:, :3] if x.shape[1] >= 3 else x[:, :1].expand(-1, 3, -1, -1)
+
         panels = [
             ("input", radiance_panel(rgb(frames.radiance[last : last + 1]), exposure)),
             ("denoised", radiance_panel(rgb(result[last : last + 1]), exposure)),

@@ -41,11 +41,14 @@ from ._checks import (
     check_unit_interval,
 )
 from ._finite import finite_pixels
-from .bilateral import FUSED_TILE_PIXELS
 from .clamping import clip_box, clip_history
 from .reprojection import geometry_mask, reproject, unit_normals
 
 __all__ = ["TemporalAccumulation", "temporal_blend"]
+
+#: Pixels per row tile of the moving mode. Its four row gathers per tile read the whole previous slot;
+#: at 1920x1080 the compiled mode ran 145 ms with 64k-pixel tiles and 232 ms with 256k-pixel ones.
+MOVING_TILE_PIXELS = 1 << 16
 
 
 def history_dtype(dtype: torch.dtype) -> torch.dtype:
@@ -107,7 +110,7 @@ def _accumulate_moving(
     cfg: dict,
     out_slot: Tensor | None = None,
 ) -> tuple[Tensor, Tensor]:
-    """One frame of the moving mode, in row tiles of about 256k pixels (reprojection gathers from the
+    """One frame of the moving mode, in row tiles of about 64k pixels (reprojection gathers from the
     whole previous slot; the clip box reads a one-row halo), so temporaries stay tile-sized.
 
     ``slot`` is ``(B, C + 5, H, W)`` in ``channels_last`` memory format: radiance (0 where empty), history
@@ -120,7 +123,7 @@ def _accumulate_moving(
     cur = current.to(acc)
     valid = finite_pixels(cur)
     cur = torch.where(valid, cur, 0.0)
-    rows_per_tile = min(H, max(1, FUSED_TILE_PIXELS // (W * B)))
+    rows_per_tile = min(H, max(1, MOVING_TILE_PIXELS // (W * B)))
     output = torch.empty((B, C, H, W), device=cur.device, dtype=acc)
     shape = (B, C + 5, H, W)
     if (
