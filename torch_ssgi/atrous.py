@@ -65,8 +65,6 @@ __all__ = ["ATrousFilter", "LUMINANCE_EPS", "atrous_filter", "prefilter_variance
 ATROUS_TILE_PIXELS = 1 << 17
 #: Added to ``sigma_luminance * std`` so that zero variance never divides by zero.
 LUMINANCE_EPS = 1e-6
-#: Weights of the 3x3 variance prefilter, row-major (``[1, 2, 1] x [1, 2, 1] / 16``).
-PREFILTER_WEIGHTS = (1 / 16, 2 / 16, 1 / 16, 2 / 16, 4 / 16, 2 / 16, 1 / 16, 2 / 16, 1 / 16)
 
 
 def prefilter_variance(var: Tensor) -> Tensor:
@@ -79,12 +77,10 @@ def prefilter_variance(var: Tensor) -> Tensor:
     """
     H, W = var.shape[2], var.shape[3]
     p = F.pad(var, (1, 1, 1, 1), mode="replicate")
-    out = None
-    for dy in range(3):
-        for dx in range(3):
-            term = p[:, :, dy : dy + H, dx : dx + W] * PREFILTER_WEIGHTS[dy * 3 + dx]
-            out = term if out is None else out + term
-    return out
+    # Separable, [1, 2, 1] along rows then columns, / 16 at the end: 5 passes instead of the 17 of nine
+    # weighted taps (the WGSL twin sums the nine taps; the two agree to float32 rounding).
+    rows = (p[..., :W] + p[..., 2:]).add_(p[..., 1 : W + 1], alpha=2.0)
+    return (rows[:, :, :H] + rows[:, :, 2:]).add_(rows[:, :, 1 : H + 1], alpha=2.0).mul_(1.0 / 16.0)
 
 
 def _check_params(passes, kernel_size, sigma_spatial, sigma_depth, sigma_normal, sigma_luminance, vks):
