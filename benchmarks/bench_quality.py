@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import dataclasses
 import statistics
-import time
 
 import kornia
 import torch
@@ -32,6 +31,7 @@ import typer
 from _common import RESULTS, machine_header
 
 from torch_ssgi import SSGIDenoiser
+from torch_ssgi.benchtools import interleaved_rounds, paired_ratio
 from torch_ssgi.scenes import BUILTIN_SCENES, builtin_scene, simulate
 from torch_ssgi.scenes.metrics import display, exposure_for, linear_psnr
 
@@ -41,6 +41,8 @@ SPPS = (2, 16)
 EMITTER_SCENE = "emitter"
 EMITTER_SPP = 2
 SPACES = ("linear", "display")
+#: Timed calls per case and round (after one untimed call).
+BLOCK = 3
 
 
 def _metrics(out, f, e):
@@ -116,23 +118,22 @@ def run_timing(H: int, W: int, repeats: int):
     )
     seed = SSGIDenoiser(enable_temporal=False)
     qual = SSGIDenoiser(preset="quality", enable_temporal=False)
-    times = {"seed": [], "quality": []}
     with torch.no_grad():
-        seed(x, d, n)
-        qual(x, d, n)
-        for _ in range(repeats):  # interleaved, so load from other processes hits both alike
-            for key, fn in (("seed", seed), ("quality", qual)):
-                t0 = time.perf_counter()
-                fn(x, d, n)
-                times[key].append((time.perf_counter() - t0) * 1e3)
-    return {k: (statistics.median(v), min(v)) for k, v in times.items()}
+        # Round-robin blocks (one untimed call, then BLOCK timed ones), the ratio paired per round: this
+        # machine has phases of tens of seconds at half speed, which a ratio of whole-run medians mixes.
+        rounds = interleaved_rounds(
+            {"seed": lambda: seed(x, d, n), "quality": lambda: qual(x, d, n)}, repeats, block=BLOCK
+        )
+    flat = {k: [t for r in v for t in r] for k, v in rounds.items()}
+    timing = {k: (statistics.median(v), min(v)) for k, v in flat.items()}
+    return timing, paired_ratio(rounds, "quality", "seed")
 
 
 @app.command()
 def main(frames: int = 8, repeats: int = 7, height: int = 540, width: int = 960) -> None:
     torch.manual_seed(0)
     rows = run_quality(frames)
-    timing = run_timing(height, width, repeats)
+    timing, ratio_paired = run_timing(height, width, repeats)
     ratio_med = timing["quality"][0] / timing["seed"][0]
     ratio_min = timing["quality"][1] / timing["seed"][1]
     lines = [
@@ -170,11 +171,12 @@ def main(frames: int = 8, repeats: int = 7, height: int = 540, width: int = 960)
     _, _, _, _, eseed, equal, _, _ = emitter_rows[0]
     lines += [
         "",
-        f"Time of the spatial stage at {width}x{height} (float32, no_grad, {repeats} interleaved runs): "
-        "seed blur "
+        f"Time of the spatial stage at {width}x{height} (float32, no_grad, {repeats} round-robin rounds of "
+        f"1 untimed + {BLOCK} timed calls each): seed blur "
         f"{timing['seed'][0]:.0f} ms median ({timing['seed'][1]:.0f} fastest), quality filter "
         f"{timing['quality'][0]:.0f} ms median ({timing['quality'][1]:.0f} fastest): "
-        f"**{ratio_med:.2f}x** median, {ratio_min:.2f}x fastest-to-fastest.",
+        f"**{ratio_paired:.2f}x** paired per round (median over rounds of the ratio within a round); "
+        f"{ratio_med:.2f}x of the whole-run medians, {ratio_min:.2f}x fastest-to-fastest.",
         "",
         "## Targets",
         "",
@@ -200,8 +202,8 @@ def main(frames: int = 8, repeats: int = 7, height: int = 540, width: int = 960)
             f"{pipeline:+.2f} dB -> **{_verdict(pipeline >= -0.2)}**"
         )
     lines += [
-        f"3. <= 4x the seed blur's time (median of interleaved runs): {ratio_med:.2f}x -> "
-        f"**{_verdict(ratio_med <= 4)}**.",
+        f"3. <= 4x the seed blur's time (paired per round): {ratio_paired:.2f}x -> "
+        f"**{_verdict(ratio_paired <= 4)}**.",
         "",
     ]
     beaten = [f"{r[0]} {r[1]} spp" for r in rows if r[3][2] > r[5][2]]

@@ -61,10 +61,19 @@ def test_without_luminance_one_pass_is_the_seed_blur():
     torch.testing.assert_close(out, bilateral_blur(x, d, n), rtol=1e-5, atol=1e-6)
 
 
-def test_default_variance_is_the_spatial_estimate():
-    x, d, n = make_gbuffer(1, 3, 11, 14)
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+def test_default_variance_is_the_spatial_estimate(dtype):
+    # The default estimate is computed on the filter's own prepared guides (not by calling
+    # spatial_variance), so the two agree to rounding, not bit for bit.
+    x, d, n = (t.to(dtype) for t in make_gbuffer(2, 3, 11, 14))
+    x[0, :, 3, 4] = float("nan")
+    d[1, :, 5, 6] = float("inf")
     var = spatial_variance(x, d, n, kernel_size=3)
-    torch.testing.assert_close(atrous_filter(x, d, n), atrous_filter(x, d, n, var), rtol=0, atol=0)
+    tol = {"rtol": 1e-5, "atol": 1e-6} if dtype == torch.float32 else {"rtol": 1e-12, "atol": 1e-14}
+    own, own_var = atrous_filter(x, d, n, return_variance=True)
+    given, given_var = atrous_filter(x, d, n, var, return_variance=True)
+    torch.testing.assert_close(own, given, **tol)
+    torch.testing.assert_close(own_var, given_var, **tol)
 
 
 def test_luminance_term_protects_a_bright_region():
@@ -207,3 +216,18 @@ def test_nan_inf_sky_and_fp16_hdr_stay_finite():
         # a variance that is NaN / negative counts as 0
     var = torch.full((1, 1, 16, 18), math.nan)
     assert torch.isfinite(atrous_filter(x, d, n, var)).all()
+
+
+def test_variance_stays_finite_when_a_weight_sum_is_tiny():
+    # A NaN pixel on a steep depth ramp: its weight sum comes only from neighbours whose depth term is
+    # ~1e-22 (above float32's smallest normal, so the filtered value is kept), and den^2 underflows.
+    # The propagated variance (vacc / den / den) must stay finite, where vacc / den^2 gave 0/0.
+    g = torch.Generator().manual_seed(4)
+    x = torch.rand(1, 3, 5, 5, generator=g)
+    x[0, :, 2, 2] = math.nan
+    d = torch.arange(25.0).view(1, 1, 5, 5)
+    n = torch.zeros(1, 3, 5, 5)
+    n[:, 2] = 1
+    out, var = atrous_filter(x, d, n, passes=2, kernel_size=3, sigma_depth=0.02, return_variance=True)
+    assert torch.isfinite(out).all() and torch.isfinite(var).all()
+    assert (var >= 0).all()

@@ -15,7 +15,7 @@ from torch_ssgi.atrous import atrous_filter
 from torch_ssgi.pipeline import PRESETS
 from torch_ssgi.scenes import builtin_scene, simulate
 from torch_ssgi.scenes.metrics import display, exposure_for
-from torch_ssgi.variance import luminance_moments, moments_variance, spatial_variance
+from torch_ssgi.variance import luminance_moments, moments_variance
 
 
 def test_seed_preset_is_the_default_and_exact():
@@ -37,8 +37,9 @@ def test_quality_preset_is_firefly_off_atrous_then_temporal():
     kw = dict(passes=cfg["passes"], kernel_size=cfg["kernel_size"], sigma_luminance=cfg["sigma_luminance"])
     for i, (x, d, n) in enumerate(frames):
         m = moments(luminance_moments(x))
-        var = moments_variance(m) if i + 1 >= 4 else spatial_variance(x, d, n, kernel_size=cfg["variance_kernel_size"])
-        want = manual(atrous_filter(x, d, n, var, **kw))
+        # Before 4 frames: the filter's own spatial estimate (variance=None).
+        var = moments_variance(m) if i + 1 >= 4 else None
+        want = manual(atrous_filter(x, d, n, var, variance_kernel_size=cfg["variance_kernel_size"], **kw))
         torch.testing.assert_close(den(x, d, n), want, rtol=0, atol=0)
     den.reset()
     assert den.moments.history is None and den.temporal.history is None

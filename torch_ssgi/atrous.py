@@ -16,9 +16,9 @@ of the input; later passes: ``var'`` of the previous pass, as SVGF propagates it
 ``[1, 2, 1]^2 / 16`` blur of it (clamped coordinates), which steadies the estimate as SVGF does. With
 ``sigma_luminance=None`` the luminance term is 1 and one pass is the seed's :func:`bilateral_blur`.
 
-The luminance term depends on ``var(p)``, so ``w`` is not symmetric in ``(p, q)``: every offset is
-accumulated on its own (shifted accumulation in row tiles, like the seed's fused path, minus the pair
-symmetry).
+The luminance term depends on ``var(p)``, so ``w`` is not symmetric in ``(p, q)``; its parts that are
+(depth, normal, spatial weight, ``|l(q) - l(p)|``) are computed once per pair of offsets ``+o``, ``-o``
+(shifted accumulation in row tiles, like the seed's fused path), and each tap adds one exp.
 
 Hard cases: the policy of :mod:`torch_ssgi.bilateral` holds in every pass (its helpers are reused):
 zero-length normals take and give no weight, a pixel without geometry keeps its own value, non-finite
@@ -55,7 +55,7 @@ from .bilateral import (
     check_blur_params,
     gaussian_weights,
 )
-from .variance import luminance, spatial_variance
+from .variance import luminance, luminance_moments, moments_variance
 
 __all__ = ["ATrousFilter", "LUMINANCE_EPS", "atrous_filter", "prefilter_variance"]
 
@@ -92,14 +92,92 @@ def _check_params(passes, kernel_size, sigma_spatial, sigma_depth, sigma_normal,
     check_odd_size("variance_kernel_size", vks)
 
 
+def _taps(xa, d, n, lum, inv, va, spatial, k, step, sigma_normal, h, W):
+    """Sum over the taps of ``w * xa(q)`` (and of ``w^2 * va(q)`` when ``va`` is given), one tap at a time,
+    out of place (the autograd path). Inputs padded by ``R = r * step``; ``lum``/``inv`` None: no
+    luminance term. Returns ``(total, vacc)``."""
+    R = (k // 2) * step
+    centre = (slice(None), slice(None), slice(R, R + h), slice(R, R + W))
+    dc, nc = d[centre], n[centre]
+    lc = lum[centre] if lum is not None else None
+    total, vacc = 0.0, 0.0 if va is not None else None
+    for dy in range(k):
+        ys = slice(dy * step, dy * step + h)
+        for dx in range(k):
+            xs = slice(dx * step, dx * step + W)
+            logw = -(d[:, :, ys, xs] - dc).abs()
+            if lum is not None:
+                logw = logw - (lum[:, :, ys, xs] - lc).abs() * inv
+            w = torch.exp(logw) * spatial[dy * k + dx]
+            if sigma_normal > 0:
+                w = w * _normal_term((n[:, :, ys, xs] * nc).sum(dim=1, keepdim=True), sigma_normal)
+            total = total + xa[:, :, ys, xs] * w
+            if va is not None:
+                vacc = vacc + va[:, :, ys, xs] * (w * w)
+    return total, vacc
+
+
+def _symmetric_taps_(xa, d, n, lum, inv, va, spatial, k, step, sigma_normal, h, W):
+    """:func:`_taps` without autograd, in place, sharing the symmetric part of each pair's weight.
+
+    For the offsets ``+o`` and ``-o`` the depth difference, the normal term, the spatial weight and
+    ``|l(q) - l(p)|`` are the same pair quantity ``g_o(u)`` of ``(u, u + o)`` on the padded grid, read at
+    ``u = p`` and ``u = p - o`` (as in :func:`torch_ssgi.bilateral._symmetric_accumulate`): only the
+    luminance scale ``inv(p)`` differs, so each tap costs one exp and the pair work is done once.
+    """
+    r = k // 2
+    R = r * step
+    centre = (slice(None), slice(None), slice(R, R + h), slice(R, R + W))
+    dc, nc = d[centre], n[centre]
+    # The centre tap: depth and luminance differences are exactly 0 and exp(-0) = 1, so its weight is
+    # the spatial weight times the normal term, bit for bit.
+    w = torch.full_like(dc, spatial[r * k + r])
+    if sigma_normal > 0:
+        w.mul_(_normal_term_(_dot3(nc, nc), sigma_normal))
+    total = xa[centre] * w
+    vacc = va[centre] * w.square_() if va is not None else None
+    neg_inv = inv.neg() if inv is not None else None
+    for oy in range(0, r + 1):
+        for ox in range(-r, r + 1):
+            if oy == 0 and ox <= 0:
+                continue
+            sy, sx = oy * step, ox * step
+            # The pair grid: u and u + o for every centre p and every p - o of the tile.
+            r0, r1 = R - sy, R + h
+            c0, c1 = R - max(sx, 0), R + W + max(-sx, 0)
+            a = (slice(None), slice(None), slice(r0, r1), slice(c0, c1))
+            b = (slice(None), slice(None), slice(r0 + sy, r1 + sy), slice(c0 + sx, c1 + sx))
+            neg_dd = torch.sub(d[b], d[a]).abs_().neg_()
+            s = spatial[(oy + r) * k + (ox + r)]  # same for +o and -o
+            if sigma_normal > 0:
+                g = _normal_term_(_dot3(n[a], n[b]), sigma_normal).mul_(s)
+            else:
+                g = torch.full_like(neg_dd, s)
+            dl = torch.sub(lum[b], lum[a]).abs_() if lum is not None else None
+            fwd = (slice(None), slice(None), slice(sy, sy + h), slice(max(sx, 0), max(sx, 0) + W))
+            bwd = (slice(None), slice(None), slice(0, h), slice(max(-sx, 0), max(-sx, 0) + W))
+            for grid, q in ((fwd, (R + sy, R + sx)), (bwd, (R - sy, R - sx))):
+                qs = (slice(None), slice(None), slice(q[0], q[0] + h), slice(q[1], q[1] + W))
+                if dl is not None:
+                    w = torch.addcmul(neg_dd[grid], dl[grid], neg_inv).exp_().mul_(g[grid])
+                else:
+                    w = torch.exp(neg_dd[grid]).mul_(g[grid])
+                total.addcmul_(xa[qs], w)
+                if va is not None:
+                    vacc.addcmul_(va[qs], w.square_())
+    return total, vacc
+
+
 def _pass(x, guides, var, step, spatial, kernel_size, sigma_normal, sigma_luminance, propagate=True):
     """One a-trous pass in the accumulation dtype. Returns ``(out, var_out)`` (``var_out`` None if unused,
     or when ``propagate`` is False: the last pass's variance is only needed with ``return_variance``).
 
-    ``guides`` is ``(d, n, geom)`` of :func:`_prepare_guides` for the whole frame, prepared once for all
-    passes (``geom`` as 0/1 floats); replicate padding commutes with that per-pixel preparation.
+    ``guides`` is ``(d, n, geom, P)``: :func:`_prepare_guides` of the whole frame (``geom`` as 0/1 floats)
+    replicate-padded by ``P`` pixels, prepared and padded once for all passes. Replicate padding commutes
+    with that per-pixel preparation, and the centre ``R <= P`` border of a ``P`` replicate padding is the
+    ``R`` replicate padding, so each tile is a view.
     """
-    depth, normal, geom_full = guides
+    depth, normal, geom_full, P = guides
     B, C, H, W = x.shape
     acc = accumulation_dtype(x.dtype)
     k, r = kernel_size, kernel_size // 2
@@ -111,71 +189,36 @@ def _pass(x, guides, var, step, spatial, kernel_size, sigma_normal, sigma_lumina
         g = prefilter_variance(var_in)
         std = torch.where(g > 0, g.clamp_min(torch.finfo(g.dtype).tiny).sqrt(), 0.0)
         inv_scale = 1.0 / (sigma_luminance * std + LUMINANCE_EPS)
+    # In place, with shared pair work, when no graph is recorded (about 1.5x faster on CPU).
+    inplace = not (
+        torch.is_grad_enabled()
+        and any(t.requires_grad for t in (x, depth, normal, geom_full, var_in) if t is not None)
+    )
+    taps = _symmetric_taps_ if inplace else _taps
     out = x.new_empty((B, C, H, W), dtype=acc)
     var_out = var.new_empty((B, 1, H, W)) if var is not None else None
     for y0 in range(0, H, rows_per_tile):
         y1 = min(H, y0 + rows_per_tile)
         h = y1 - y0
-        d, n, geom = (_padded_rows(t, y0, y1, R, acc) for t in (depth, normal, geom_full))
+        d, n, geom = (t[:, :, P + y0 - R : P + y1 + R, P - R : P + W + R] for t in (depth, normal, geom_full))
         xa, x0 = _prepare_radiance(_padded_rows(x, y0, y1, R, acc), geom)
         geom = geom > 0.5
         centre = (slice(None), slice(None), slice(R, R + h), slice(R, R + W))
-        dc, nc = d[centre], n[centre]
-        if use_lum:
-            lum = luminance(x0)
-            lc = lum[centre]
-            inv = inv_scale[:, :, y0:y1]
+        lum = luminance(x0) if use_lum else None
+        inv = inv_scale[:, :, y0:y1] if use_lum else None
+        va = _padded_rows(var, y0, y1, R, acc) * xa[:, C : C + 1] if var is not None else None
+        total, vacc = taps(xa, d, n, lum, inv, va, spatial, k, step, sigma_normal, h, W)
+        if inplace:  # lerp(out=) straight into the frame, no copy
+            _finish(total, x0[centre], geom[centre], acc, out=out[:, :, y0:y1])
+        else:
+            out[:, :, y0:y1] = _finish(total, x0[centre], geom[centre], acc)
         if var is not None:
-            va = _padded_rows(var, y0, y1, R, acc) * xa[:, C : C + 1]
-            vacc = None
-        # In-place updates of fresh temporaries when no graph is recorded (about 1.5x faster on CPU).
-        inplace = not (
-            torch.is_grad_enabled()
-            and any(t.requires_grad for t in (x, depth, normal, geom_full, var) if t is not None)
-        )
-        total = torch.zeros_like(xa[centre])
-        if var is not None:
-            vacc = torch.zeros_like(dc)
-        for dy in range(k):
-            ys = slice(dy * step, dy * step + h)
-            for dx in range(k):
-                xs = slice(dx * step, dx * step + W)
-                if inplace and dy == r and dx == r:
-                    # The centre tap: its depth and luminance differences are exactly 0 and exp(-0) = 1,
-                    # so the weight is the spatial weight times the normal term, bit for bit.
-                    w = torch.full_like(dc, spatial[dy * k + dx])
-                    if sigma_normal > 0:
-                        w.mul_(_normal_term_(_dot3(nc, nc), sigma_normal))
-                    total.addcmul_(xa[:, :, ys, xs], w)
-                    if var is not None:
-                        vacc.addcmul_(va[:, :, ys, xs], w.square())
-                    continue
-                if inplace:
-                    logw = torch.sub(d[:, :, ys, xs], dc).abs_().neg_()
-                    if use_lum:
-                        logw.addcmul_(torch.sub(lum[:, :, ys, xs], lc).abs_(), inv, value=-1.0)
-                    w = logw.exp_().mul_(spatial[dy * k + dx])
-                    if sigma_normal > 0:
-                        w.mul_(_normal_term_(_dot3(n[:, :, ys, xs], nc), sigma_normal))
-                    total.addcmul_(xa[:, :, ys, xs], w)
-                    if var is not None:
-                        vacc.addcmul_(va[:, :, ys, xs], w.square())
-                    continue
-                logw = -(d[:, :, ys, xs] - dc).abs()
-                if use_lum:
-                    logw = logw - (lum[:, :, ys, xs] - lc).abs() * inv
-                w = torch.exp(logw) * spatial[dy * k + dx]
-                if sigma_normal > 0:
-                    w = w * _normal_term((n[:, :, ys, xs] * nc).sum(dim=1, keepdim=True), sigma_normal)
-                total = total + xa[:, :, ys, xs] * w
-                if var is not None:
-                    vacc = vacc + va[:, :, ys, xs] * (w * w)
-        out[:, :, y0:y1] = _finish(total, x0[centre], geom[centre], acc)
-        if var is not None:
-            den = total[:, C:]
-            ok = geom[centre] & (den >= torch.finfo(den.dtype).tiny)
-            safe = torch.where(ok, den, 1.0)
-            var_out[:, :, y0:y1] = torch.where(ok, vacc / (safe * safe), var[:, :, y0:y1].to(acc))
+            # Two divisions, not one by den^2: den^2 underflows to 0 for den < 1e-19 (a non-finite pixel
+            # among distant neighbours), which gave 0/0. vacc / den <= max(var) * den, so both are finite.
+            tiny = torch.finfo(acc).tiny
+            den = total[:, C:].clamp_min(tiny)
+            ok = (geom[centre] & (total[:, C:] >= tiny)).to(acc)
+            var_out[:, :, y0:y1] = torch.lerp(var[:, :, y0:y1].to(acc), vacc / den / den, ok)
     return out, var_out
 
 
@@ -195,22 +238,28 @@ def _core(
 ):
     acc = accumulation_dtype(radiance.dtype)
     spatial = gaussian_weights(kernel_size, sigma_spatial)
+    d, n, geom = _prepare_guides(depth.to(acc), normal.to(acc), sigma_depth)
+    P = max((kernel_size // 2) << (passes - 1), variance_kernel_size // 2)  # the widest reach
+    guides = (*(F.pad(t, (P, P, P, P), mode="replicate") for t in (d, n, geom.to(acc))), P)
     var = None
     if sigma_luminance is not None:
         if variance is None:
-            variance = spatial_variance(
-                radiance,
-                depth,
-                normal,
-                kernel_size=variance_kernel_size,
-                sigma_spatial=sigma_spatial,
-                sigma_depth=sigma_depth,
-                sigma_normal=sigma_normal,
+            # spatial_variance on the guides prepared above: its moments blur is the seed's bilateral
+            # blur, i.e. a pass without the luminance term (a third cheaper than preparing them again).
+            vks = variance_kernel_size
+            moments, _ = _pass(
+                luminance_moments(radiance),
+                guides,
+                None,
+                1,
+                gaussian_weights(vks, sigma_spatial),
+                vks,
+                sigma_normal,
+                None,
             )
+            variance = moments_variance(moments)
         var = variance.to(acc)
         var = torch.where(torch.isfinite(var), var, 0.0).clamp_min(0.0)
-    d, n, geom = _prepare_guides(depth.to(acc), normal.to(acc), sigma_depth)
-    guides = (d, n, geom.to(acc))
     x = radiance
     for i in range(passes):
         propagate = return_variance or i + 1 < passes

@@ -144,9 +144,11 @@ def _prepare_guides(depth: Tensor, normal: Tensor, sigma_depth: float) -> tuple[
 
 def _prepare_radiance(radiance: Tensor, geom: Tensor) -> tuple[Tensor, Tensor]:
     """``(xa, x0)`` of :func:`_prepare` from the radiance and the geometry mask (bool, or 0/1 floats)."""
-    x_ok = finite_pixels(radiance)
-    gate = torch.where(x_ok, geom, False if geom.dtype == torch.bool else 0.0).to(radiance.dtype)
-    x0 = torch.where(x_ok, radiance, 0.0)
+    ok = finite_pixels(radiance).to(radiance.dtype)
+    gate = ok * geom
+    # x * ok zeroes the finite channels of a non-finite pixel, nan_to_num its NaN/inf ones (3x cheaper
+    # than a broadcast torch.where).
+    x0 = torch.nan_to_num(radiance * ok, nan=0.0, posinf=0.0, neginf=0.0)
     return torch.cat([x0 * gate, gate], dim=1), x0
 
 
@@ -236,11 +238,23 @@ def _pair_weight(
     return w
 
 
-def _finish(acc: Tensor, x0: Tensor, geom: Tensor, out_dtype: torch.dtype) -> Tensor:
+def _finish(
+    acc: Tensor, x0: Tensor, geom: Tensor, out_dtype: torch.dtype, out: Tensor | None = None
+) -> Tensor:
+    """``num / den`` where the pixel has geometry and ``den`` does not underflow, else ``x0``.
+
+    ``lerp`` with a 0/1 weight selects exactly (``x0 + 0 * diff``, ``q - 0 * diff``) and costs less than half
+    of the two broadcast ``torch.where``; ``num`` is finite wherever the selection is 0 (no geometry: no
+    weight at all; an underflowed sum: ``num <= den * max|x|``), so ``diff`` is too. ``out``: a view of
+    ``out_dtype`` to write into (no autograd).
+    """
     num, den = acc[:, :-1], acc[:, -1:]
-    ok = geom & (den >= torch.finfo(den.dtype).tiny)
-    out = torch.where(ok, num / torch.where(ok, den, 1.0), x0)
-    return out.to(out_dtype)
+    tiny = torch.finfo(den.dtype).tiny
+    ok = (geom & (den >= tiny)).to(num.dtype)
+    if out is not None and out.dtype == num.dtype:
+        return torch.lerp(x0, num / den.clamp_min(tiny), ok, out=out)
+    res = torch.lerp(x0, num / den.clamp_min(tiny), ok).to(out_dtype)
+    return res if out is None else out.copy_(res)
 
 
 def _padded_rows(t: Tensor, y0: int, y1: int, r: int, dtype: torch.dtype) -> Tensor:

@@ -259,8 +259,12 @@ class SSGIDenoiser(nn.Module):
             out = torch.where(keep, out * albedo, out)
         return out
 
-    def _variance(self, x: Tensor, depth: Tensor, normal: Tensor, motion) -> Tensor:
-        """Luminance variance for the a-trous filter: temporal moments where the history is long enough."""
+    def _variance(self, x: Tensor, depth: Tensor, normal: Tensor, motion) -> Tensor | None:
+        """Luminance variance for the a-trous filter: temporal moments where the history is long enough.
+
+        None where every pixel takes the spatial estimate: the filter then computes it on its own prepared
+        guides (the same values, to rounding, and cheaper).
+        """
         f = self.atrous
 
         def spatial():
@@ -275,13 +279,13 @@ class SSGIDenoiser(nn.Module):
             )
 
         if not (self.temporal_variance and self.enable_temporal):
-            return spatial()
+            return None
         moments = luminance_moments(x).detach()
         if motion is None:
             m = self.moments(moments)
             if self.moments.frames_accumulated >= MIN_TEMPORAL_FRAMES:
                 return moments_variance(m)
-            return spatial()
+            return None
         m = self.moments(moments, motion=motion, depth=depth, normal=normal)
         trusted = self.moments.history_length >= MIN_TEMPORAL_FRAMES
         return torch.where(trusted, moments_variance(m), spatial())
