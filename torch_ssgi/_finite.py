@@ -1,7 +1,14 @@
-"""The per-pixel finiteness test every pass uses for its hard-case policy."""
+"""The per-pixel finiteness test every pass uses for its hard-case policy.
+
+On this CPU build ``torch.where`` and bool outputs cost 4-50x a float multiply of the same size (no
+vectorised kernel: 0.8 ms for a 3-channel 130k-pixel select at 2 threads, against 0.03 ms for a
+multiply), so hot paths take the mask as 0/1 floats (:func:`finite_weight`) and sanitise with
+``nan_to_num`` instead of selecting.
+"""
 
 from __future__ import annotations
 
+import torch
 from torch import Tensor
 
 
@@ -12,3 +19,14 @@ def finite_pixels(t: Tensor) -> Tensor:
     ``isfinite(t).all(1)``, which costs two comparisons and an abs per channel (a third of the eager blur).
     """
     return (t * 0.0).sum(dim=1, keepdim=True) == 0
+
+
+def finite_weight(t: Tensor) -> Tensor:
+    """:func:`finite_pixels` as 0/1 floats in ``t``'s dtype, without a bool intermediate.
+
+    ``sum(t * 0)`` is 0 or NaN, ``nan_to_num(nan=1)`` makes it 0 or 1, and ``1 - that`` is the mask; every
+    step is a float kernel, and the in-place ones act on fresh temporaries (safe under ``torch.compile``).
+    A mask carries no gradient: ``t`` is detached (``nan_to_num``'s backward multiplies by the finite
+    mask, which would turn the NaN ``grad * t`` of a NaN pixel into a NaN gradient).
+    """
+    return torch.nan_to_num((t.detach() * 0.0).sum(dim=1, keepdim=True), nan=1.0).neg_().add_(1.0)

@@ -44,7 +44,7 @@ from torch import Tensor, nn
 from ._checks import check_image, check_odd_size, check_positive, check_same_layout
 from .bilateral import (
     _dot3,
-    _finish,
+    _needs_grad,
     _normal_term,
     _normal_term_,
     _padded_rows,
@@ -92,10 +92,11 @@ def _check_params(passes, kernel_size, sigma_spatial, sigma_depth, sigma_normal,
     check_odd_size("variance_kernel_size", vks)
 
 
-def _taps(xa, d, n, lum, inv, va, spatial, k, step, sigma_normal, h, W):
+def _taps(xa, d, n, lum, inv, va, spatial, k, step, sigma_normal, h, W, self_n=None, pairs=None):
     """Sum over the taps of ``w * xa(q)`` (and of ``w^2 * va(q)`` when ``va`` is given), one tap at a time,
     out of place (the autograd path). Inputs padded by ``R = r * step``; ``lum``/``inv`` None: no
-    luminance term. Returns ``(total, vacc)``."""
+    luminance term. Returns ``(total, vacc)``. ``self_n`` and ``pairs`` (see :func:`_symmetric_taps_`)
+    are ignored: this path recomputes every weight from the guides, so gradients reach them."""
     R = (k // 2) * step
     centre = (slice(None), slice(None), slice(R, R + h), slice(R, R + W))
     dc, nc = d[centre], n[centre]
@@ -117,25 +118,28 @@ def _taps(xa, d, n, lum, inv, va, spatial, k, step, sigma_normal, h, W):
     return total, vacc
 
 
-def _symmetric_taps_(xa, d, n, lum, inv, va, spatial, k, step, sigma_normal, h, W):
+def _symmetric_taps_(xa, d, n, lum, inv, va, spatial, k, step, sigma_normal, h, W, self_n, pairs):
     """:func:`_taps` without autograd, in place, sharing the symmetric part of each pair's weight.
 
     For the offsets ``+o`` and ``-o`` the depth difference, the normal term, the spatial weight and
     ``|l(q) - l(p)|`` are the same pair quantity ``g_o(u)`` of ``(u, u + o)`` on the padded grid, read at
     ``u = p`` and ``u = p - o`` (as in :func:`torch_ssgi.bilateral._symmetric_accumulate`): only the
     luminance scale ``inv(p)`` differs, so each tap costs one exp and the pair work is done once.
+
+    ``self_n``: the centre tap's weight (its depth and luminance differences are exactly 0, so it is the
+    normal term of ``n(p)`` with itself, the same in every pass), or None for 1. ``pairs``: a dict that
+    carries the seed's pair weights ``exp(-|dd|) * normal * spatial`` of this tile from a pass without
+    the luminance term (which fills it) to a pass with it on the same grid (which reuses them), or None.
     """
     r = k // 2
     R = r * step
     centre = (slice(None), slice(None), slice(R, R + h), slice(R, R + W))
-    dc, nc = d[centre], n[centre]
-    # The centre tap: depth and luminance differences are exactly 0 and exp(-0) = 1, so its weight is
-    # the spatial weight times the normal term, bit for bit.
-    w = torch.full_like(dc, spatial[r * k + r])
-    if sigma_normal > 0:
-        w.mul_(_normal_term_(_dot3(nc, nc), sigma_normal))
-    total = xa[centre] * w
-    vacc = va[centre] * w.square_() if va is not None else None
+    if self_n is None:
+        total = xa[centre].clone()
+        vacc = va[centre].clone() if va is not None else None
+    else:
+        total = xa[centre] * self_n
+        vacc = va[centre] * self_n.square() if va is not None else None
     neg_inv = inv.neg() if inv is not None else None
     for oy in range(0, r + 1):
         for ox in range(-r, r + 1):
@@ -147,37 +151,50 @@ def _symmetric_taps_(xa, d, n, lum, inv, va, spatial, k, step, sigma_normal, h, 
             c0, c1 = R - max(sx, 0), R + W + max(-sx, 0)
             a = (slice(None), slice(None), slice(r0, r1), slice(c0, c1))
             b = (slice(None), slice(None), slice(r0 + sy, r1 + sy), slice(c0 + sx, c1 + sx))
-            neg_dd = torch.sub(d[b], d[a]).abs_().neg_()
-            s = spatial[(oy + r) * k + (ox + r)]  # same for +o and -o
-            if sigma_normal > 0:
-                g = _normal_term_(_dot3(n[a], n[b]), sigma_normal).mul_(s)
-            else:
-                g = torch.full_like(neg_dd, s)
+            seed_w = pairs.get((oy, ox)) if pairs is not None and lum is not None else None
+            if seed_w is None:
+                neg_dd = torch.sub(d[b], d[a]).abs_().neg_()
+                s = spatial[(oy + r) * k + (ox + r)]  # same for +o and -o
+                if sigma_normal > 0:
+                    g = _normal_term_(_dot3(n[a], n[b]), sigma_normal).mul_(s)
+                else:
+                    g = torch.full_like(neg_dd, s)
+                if lum is None:  # the whole weight is symmetric: one exp per pair
+                    seed_w = neg_dd.exp_().mul_(g)
+                    if pairs is not None:
+                        pairs[(oy, ox)] = seed_w
             dl = torch.sub(lum[b], lum[a]).abs_() if lum is not None else None
             fwd = (slice(None), slice(None), slice(sy, sy + h), slice(max(sx, 0), max(sx, 0) + W))
             bwd = (slice(None), slice(None), slice(0, h), slice(max(-sx, 0), max(-sx, 0) + W))
             for grid, q in ((fwd, (R + sy, R + sx)), (bwd, (R - sy, R - sx))):
                 qs = (slice(None), slice(None), slice(q[0], q[0] + h), slice(q[1], q[1] + W))
-                if dl is not None:
-                    w = torch.addcmul(neg_dd[grid], dl[grid], neg_inv).exp_().mul_(g[grid])
+                if dl is None:
+                    w = seed_w[grid]  # a view: squared out of place below
+                elif seed_w is not None:
+                    w = torch.mul(dl[grid], neg_inv).exp_().mul_(seed_w[grid])
                 else:
-                    w = torch.exp(neg_dd[grid]).mul_(g[grid])
+                    w = torch.addcmul(neg_dd[grid], dl[grid], neg_inv).exp_().mul_(g[grid])
                 total.addcmul_(xa[qs], w)
                 if va is not None:
-                    vacc.addcmul_(va[qs], w.square_())
+                    vacc.addcmul_(va[qs], w.square() if dl is None else w.square_())
     return total, vacc
 
 
-def _pass(x, guides, var, step, spatial, kernel_size, sigma_normal, sigma_luminance, propagate=True):
+def _pass(
+    x, guides, var, step, spatial, kernel_size, sigma_normal, sigma_luminance, propagate=True, pairs=None
+):
     """One a-trous pass in the accumulation dtype. Returns ``(out, var_out)`` (``var_out`` None if unused,
     or when ``propagate`` is False: the last pass's variance is only needed with ``return_variance``).
 
-    ``guides`` is ``(d, n, geom, P)``: :func:`_prepare_guides` of the whole frame (``geom`` as 0/1 floats)
-    replicate-padded by ``P`` pixels, prepared and padded once for all passes. Replicate padding commutes
-    with that per-pixel preparation, and the centre ``R <= P`` border of a ``P`` replicate padding is the
-    ``R`` replicate padding, so each tile is a view.
+    ``guides`` is ``(d, n, geom, P, self_n, has_geom)``: :func:`_prepare_guides` of the whole frame
+    (``geom`` as 0/1 floats) replicate-padded by ``P`` pixels, prepared and padded once for all passes,
+    the unpadded centre-tap normal term (or None) and the unpadded bool ``geom``. Replicate padding
+    commutes with that per-pixel preparation, and the centre ``R <= P`` border of a ``P`` replicate
+    padding is the ``R`` replicate padding, so each tile is a view. ``pairs``: ``{tile row: {offset:
+    seed pair weight}}`` shared by the variance pass and pass 0 when they run on the same grid (see
+    :func:`_symmetric_taps_`).
     """
-    depth, normal, geom_full, P = guides
+    depth, normal, geom_full, P, self_n, has_geom = guides
     B, C, H, W = x.shape
     acc = accumulation_dtype(x.dtype)
     k, r = kernel_size, kernel_size // 2
@@ -185,16 +202,20 @@ def _pass(x, guides, var, step, spatial, kernel_size, sigma_normal, sigma_lumina
     rows_per_tile = max(1, ATROUS_TILE_PIXELS // (W * B))
     use_lum = sigma_luminance is not None
     var_in, var = var, (var if propagate else None)  # var_in feeds the luminance term
-    if use_lum:
-        g = prefilter_variance(var_in)
-        std = torch.where(g > 0, g.clamp_min(torch.finfo(g.dtype).tiny).sqrt(), 0.0)
-        inv_scale = 1.0 / (sigma_luminance * std + LUMINANCE_EPS)
     # In place, with shared pair work, when no graph is recorded (about 1.5x faster on CPU).
     inplace = not (
         torch.is_grad_enabled()
         and any(t.requires_grad for t in (x, depth, normal, geom_full, var_in) if t is not None)
     )
+    if use_lum:
+        g = prefilter_variance(var_in)  # >= 0: var is sanitised in _core, the blur's weights are > 0
+        if inplace:
+            inv_scale = g.sqrt_().mul_(sigma_luminance).add_(LUMINANCE_EPS).reciprocal_()
+        else:  # sqrt's derivative is infinite at 0: select 0 there
+            std = torch.where(g > 0, g.clamp_min(torch.finfo(g.dtype).tiny).sqrt(), 0.0)
+            inv_scale = torch.reciprocal(sigma_luminance * std + LUMINANCE_EPS)
     taps = _symmetric_taps_ if inplace else _taps
+    tiny = torch.finfo(acc).tiny
     out = x.new_empty((B, C, H, W), dtype=acc)
     var_out = var.new_empty((B, 1, H, W)) if var is not None else None
     for y0 in range(0, H, rows_per_tile):
@@ -202,22 +223,26 @@ def _pass(x, guides, var, step, spatial, kernel_size, sigma_normal, sigma_lumina
         h = y1 - y0
         d, n, geom = (t[:, :, P + y0 - R : P + y1 + R, P - R : P + W + R] for t in (depth, normal, geom_full))
         xa, x0 = _prepare_radiance(_padded_rows(x, y0, y1, R, acc), geom)
-        geom = geom > 0.5
         centre = (slice(None), slice(None), slice(R, R + h), slice(R, R + W))
         lum = luminance(x0) if use_lum else None
         inv = inv_scale[:, :, y0:y1] if use_lum else None
         va = _padded_rows(var, y0, y1, R, acc) * xa[:, C : C + 1] if var is not None else None
-        total, vacc = taps(xa, d, n, lum, inv, va, spatial, k, step, sigma_normal, h, W)
+        tile_pairs = None
+        if pairs is not None:
+            tile_pairs = pairs.setdefault(y0, {}) if not use_lum else pairs.pop(y0, None)
+        sn = self_n[:, :, y0:y1] if self_n is not None else None
+        total, vacc = taps(xa, d, n, lum, inv, va, spatial, k, step, sigma_normal, h, W, sn, tile_pairs)
+        # bilateral._finish, with its selection shared by the variance.
+        den = total[:, C:]
+        ok = (den >= tiny).logical_and_(has_geom[:, :, y0:y1]).to(acc)
+        den = den.clamp_min(tiny)
         if inplace:  # lerp(out=) straight into the frame, no copy
-            _finish(total, x0[centre], geom[centre], acc, out=out[:, :, y0:y1])
+            torch.lerp(x0[centre], total[:, :C] / den, ok, out=out[:, :, y0:y1])
         else:
-            out[:, :, y0:y1] = _finish(total, x0[centre], geom[centre], acc)
+            out[:, :, y0:y1] = torch.lerp(x0[centre], total[:, :C] / den, ok)
         if var is not None:
             # Two divisions, not one by den^2: den^2 underflows to 0 for den < 1e-19 (a non-finite pixel
             # among distant neighbours), which gave 0/0. vacc / den <= max(var) * den, so both are finite.
-            tiny = torch.finfo(acc).tiny
-            den = total[:, C:].clamp_min(tiny)
-            ok = (geom[centre] & (total[:, C:] >= tiny)).to(acc)
             var_out[:, :, y0:y1] = torch.lerp(var[:, :, y0:y1].to(acc), vacc / den / den, ok)
     return out, var_out
 
@@ -240,13 +265,18 @@ def _core(
     spatial = gaussian_weights(kernel_size, sigma_spatial)
     d, n, geom = _prepare_guides(depth.to(acc), normal.to(acc), sigma_depth)
     P = max((kernel_size // 2) << (passes - 1), variance_kernel_size // 2)  # the widest reach
-    guides = (*(F.pad(t, (P, P, P, P), mode="replicate") for t in (d, n, geom.to(acc))), P)
+    self_n = _normal_term(_dot3(n, n), sigma_normal) if sigma_normal > 0 else None
+    guides = (*(F.pad(t, (P, P, P, P), mode="replicate") for t in (d, n, geom.to(acc))), P, self_n, geom)
+    # The variance pass and pass 0 share their pair weights when they run on the same grid.
+    vks = variance_kernel_size
+    pairs = None
+    if variance is None and sigma_luminance is not None and vks == kernel_size:
+        pairs = {} if not _needs_grad(radiance, depth, normal) else None
     var = None
     if sigma_luminance is not None:
         if variance is None:
             # spatial_variance on the guides prepared above: its moments blur is the seed's bilateral
             # blur, i.e. a pass without the luminance term (a third cheaper than preparing them again).
-            vks = variance_kernel_size
             moments, _ = _pass(
                 luminance_moments(radiance),
                 guides,
@@ -256,14 +286,26 @@ def _core(
                 vks,
                 sigma_normal,
                 None,
+                pairs=pairs,
             )
             variance = moments_variance(moments)
         var = variance.to(acc)
-        var = torch.where(torch.isfinite(var), var, 0.0).clamp_min(0.0)
+        var = torch.nan_to_num(var, nan=0.0, posinf=0.0, neginf=0.0).clamp_min_(0.0)
     x = radiance
     for i in range(passes):
         propagate = return_variance or i + 1 < passes
-        x, var = _pass(x, guides, var, 1 << i, spatial, kernel_size, sigma_normal, sigma_luminance, propagate)
+        x, var = _pass(
+            x,
+            guides,
+            var,
+            1 << i,
+            spatial,
+            kernel_size,
+            sigma_normal,
+            sigma_luminance,
+            propagate,
+            pairs if i == 0 else None,
+        )
     return x.to(radiance.dtype), var
 
 

@@ -64,7 +64,7 @@ from ._checks import (
     check_positive,
     check_same_layout,
 )
-from ._finite import finite_pixels
+from ._finite import finite_pixels, finite_weight
 
 __all__ = [
     "BilateralBlur",
@@ -136,15 +136,18 @@ def _prepare_guides(depth: Tensor, normal: Tensor, sigma_depth: float) -> tuple[
     """``(d, n, geom)``: depth / sigma_depth (non-finite set to 0), normalised normals (non-finite set to 0)
     and the ``(B, 1, H, W)`` bool "pixel has geometry" (finite depth and normal)."""
     d_ok, n_ok = finite_pixels(depth), finite_pixels(normal)
-    d = torch.where(d_ok, depth, 0.0) * (1.0 / sigma_depth)
-    n = torch.where(n_ok, normal, 0.0)
+    # nan_to_num, not torch.where (see torch_ssgi._finite): depth has one channel, so zeroing its
+    # non-finite values is zeroing its non-finite pixels; a normal with one non-finite channel has its
+    # finite ones zeroed by the multiply first.
+    d = torch.nan_to_num(depth, nan=0.0, posinf=0.0, neginf=0.0) * (1.0 / sigma_depth)
+    n = torch.nan_to_num(normal * n_ok.to(normal.dtype), nan=0.0, posinf=0.0, neginf=0.0)
     n = n * torch.rsqrt((n * n).sum(dim=1, keepdim=True).clamp_min(NORMAL_EPS * NORMAL_EPS))
     return d, n, d_ok & n_ok
 
 
 def _prepare_radiance(radiance: Tensor, geom: Tensor) -> tuple[Tensor, Tensor]:
     """``(xa, x0)`` of :func:`_prepare` from the radiance and the geometry mask (bool, or 0/1 floats)."""
-    ok = finite_pixels(radiance).to(radiance.dtype)
+    ok = finite_weight(radiance)
     gate = ok * geom
     # x * ok zeroes the finite channels of a non-finite pixel, nan_to_num its NaN/inf ones (3x cheaper
     # than a broadcast torch.where).

@@ -61,7 +61,8 @@ def luminance(x: Tensor) -> Tensor:
     """
     if x.shape[1] == 3:
         r, g, b = LUMA_WEIGHTS
-        return x[:, 0:1] * r + x[:, 1:2] * g + x[:, 2:3] * b
+        # 3 kernels instead of 5 (add_ on the fresh product is autograd-safe)
+        return torch.mul(x[:, 0:1], r).add_(x[:, 1:2], alpha=g).add_(x[:, 2:3], alpha=b)
     return x.mean(dim=1, keepdim=True)
 
 
@@ -91,7 +92,7 @@ def moments_variance(moments: Tensor) -> Tensor:
     check_image("moments", moments, channels=2)
     m1, m2 = moments[:, 0:1], moments[:, 1:2]
     var = (m2 - m1 * m1).clamp_min(0.0)
-    return torch.where(torch.isfinite(var), var, 0.0)
+    return torch.nan_to_num(var, nan=0.0, posinf=0.0, neginf=0.0)
 
 
 def spatial_variance(
