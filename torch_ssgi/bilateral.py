@@ -132,10 +132,22 @@ def check_blur_params(
     check_non_negative("sigma_normal", sigma_normal)
 
 
-def _prepare_guides(depth: Tensor, normal: Tensor, sigma_depth: float) -> tuple[Tensor, Tensor, Tensor]:
+def _prepare_guides(
+    depth: Tensor, normal: Tensor, sigma_depth: float, *, select: bool = False
+) -> tuple[Tensor, Tensor, Tensor]:
     """``(d, n, geom)``: depth / sigma_depth (non-finite set to 0), normalised normals (non-finite set to 0)
-    and the ``(B, 1, H, W)`` bool "pixel has geometry" (finite depth and normal)."""
+    and the ``(B, 1, H, W)`` bool "pixel has geometry" (finite depth and normal).
+
+    ``select``: the same values through ``torch.where``, for ``torch.compile`` graphs. Inductor fuses a
+    select for free, while the eager forms (``nan_to_num``, float masks) made the compiled blur's tile
+    graph 1.3-1.7x slower (measured 93-123 ms against 69-74 ms at 1920x1080).
+    """
     d_ok, n_ok = finite_pixels(depth), finite_pixels(normal)
+    if select:
+        d = torch.where(d_ok, depth, 0.0) * (1.0 / sigma_depth)
+        n = torch.where(n_ok, normal, 0.0)
+        n = n * torch.rsqrt((n * n).sum(dim=1, keepdim=True).clamp_min(NORMAL_EPS * NORMAL_EPS))
+        return d, n, d_ok & n_ok
     # nan_to_num, not torch.where (see torch_ssgi._finite): depth has one channel, so zeroing its
     # non-finite values is zeroing its non-finite pixels; a normal with one non-finite channel has its
     # finite ones zeroed by the multiply first.
@@ -145,8 +157,16 @@ def _prepare_guides(depth: Tensor, normal: Tensor, sigma_depth: float) -> tuple[
     return d, n, d_ok & n_ok
 
 
-def _prepare_radiance(radiance: Tensor, geom: Tensor) -> tuple[Tensor, Tensor]:
-    """``(xa, x0)`` of :func:`_prepare` from the radiance and the geometry mask (bool, or 0/1 floats)."""
+def _prepare_radiance(radiance: Tensor, geom: Tensor, *, select: bool = False) -> tuple[Tensor, Tensor]:
+    """``(xa, x0)`` of :func:`_prepare` from the radiance and the geometry mask (bool, or 0/1 floats).
+
+    ``select``: as in :func:`_prepare_guides`.
+    """
+    if select:
+        x_ok = finite_pixels(radiance)
+        gate = torch.where(x_ok, geom, False if geom.dtype == torch.bool else 0.0).to(radiance.dtype)
+        x0 = torch.where(x_ok, radiance, 0.0)
+        return torch.cat([x0 * gate, gate], dim=1), x0
     ok = finite_weight(radiance)
     gate = ok * geom
     # x * ok zeroes the finite channels of a non-finite pixel, nan_to_num its NaN/inf ones (3x cheaper
@@ -155,16 +175,17 @@ def _prepare_radiance(radiance: Tensor, geom: Tensor) -> tuple[Tensor, Tensor]:
     return torch.cat([x0 * gate, gate], dim=1), x0
 
 
-def _prepare(radiance: Tensor, depth: Tensor, normal: Tensor, sigma_depth: float):
+def _prepare(radiance: Tensor, depth: Tensor, normal: Tensor, sigma_depth: float, *, select: bool = False):
     """Sanitised guides in the accumulation dtype.
 
     Returns ``(xa, x0, d, n, geom)``: ``xa`` is ``(B, C + 1, H, W)``, the radiance times the sample gate
     followed by the gate itself (so one multiply-add accumulates numerator and denominator); ``x0`` is the
     radiance with non-finite pixels set to 0 (the fallback); ``d`` is depth / sigma_depth with non-finite
     set to 0; ``n`` the normalised normals; ``geom`` the ``(B, 1, H, W)`` bool "pixel has geometry".
+    ``select``: see :func:`_prepare_guides`.
     """
-    d, n, geom = _prepare_guides(depth, normal, sigma_depth)
-    xa, x0 = _prepare_radiance(radiance, geom)
+    d, n, geom = _prepare_guides(depth, normal, sigma_depth, select=select)
+    xa, x0 = _prepare_radiance(radiance, geom, select=select)
     return xa, x0, d, n, geom
 
 
@@ -242,17 +263,27 @@ def _pair_weight(
 
 
 def _finish(
-    acc: Tensor, x0: Tensor, geom: Tensor, out_dtype: torch.dtype, out: Tensor | None = None
+    acc: Tensor,
+    x0: Tensor,
+    geom: Tensor,
+    out_dtype: torch.dtype,
+    out: Tensor | None = None,
+    *,
+    select: bool = False,
 ) -> Tensor:
     """``num / den`` where the pixel has geometry and ``den`` does not underflow, else ``x0``.
 
     ``lerp`` with a 0/1 weight selects exactly (``x0 + 0 * diff``, ``q - 0 * diff``) and costs less than half
     of the two broadcast ``torch.where``; ``num`` is finite wherever the selection is 0 (no geometry: no
     weight at all; an underflowed sum: ``num <= den * max|x|``), so ``diff`` is too. ``out``: a view of
-    ``out_dtype`` to write into (no autograd).
+    ``out_dtype`` to write into (no autograd). ``select``: through ``torch.where`` (see
+    :func:`_prepare_guides`).
     """
     num, den = acc[:, :-1], acc[:, -1:]
     tiny = torch.finfo(den.dtype).tiny
+    if select:
+        keep = geom & (den >= tiny)
+        return torch.where(keep, num / torch.where(keep, den, 1.0), x0).to(out_dtype)
     ok = (geom & (den >= tiny)).to(num.dtype)
     if out is not None and out.dtype == num.dtype:
         return torch.lerp(x0, num / den.clamp_min(tiny), ok, out=out)
@@ -417,7 +448,7 @@ def _compiled_rows(radiance, depth, normal, r, sigma_depth, spatial, kernel_size
     """
     acc_dtype = accumulation_dtype(radiance.dtype)
     x, d, n = radiance.to(acc_dtype), depth.to(acc_dtype), normal.to(acc_dtype)
-    xa, x0, dg, ng, geom = _prepare(x, d, n, sigma_depth)
+    xa, x0, dg, ng, geom = _prepare(x, d, n, sigma_depth, select=True)
     xa, dg, ng = (_pad_columns(t, r) for t in (xa, dg, ng))
     h = x.shape[2] - 2 * r
     acc = _symmetric_accumulate(
@@ -431,7 +462,7 @@ def _compiled_rows(radiance, depth, normal, r, sigma_depth, spatial, kernel_size
         fold_spatial=True,
     )
     inner = (slice(None), slice(None), slice(r, r + h))
-    return _finish(acc, x0[inner], geom[inner], radiance.dtype)
+    return _finish(acc, x0[inner], geom[inner], radiance.dtype, select=True)
 
 
 def _core_compiled(radiance, depth, normal, kernel_size, sigma_spatial, sigma_depth, sigma_normal):
