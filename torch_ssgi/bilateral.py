@@ -441,7 +441,7 @@ def _pad_columns(t: Tensor, r: int) -> Tensor:
     return torch.cat([t[..., :1].expand(-1, -1, -1, r), t, t[..., -1:].expand(-1, -1, -1, r)], dim=3)
 
 
-def _compiled_rows(radiance, depth, normal, r, sigma_depth, spatial, kernel_size, sigma_normal):
+def _compiled_rows(radiance, depth, normal, r, sigma_depth, spatial, kernel_size, sigma_normal, out=None):
     """Output rows ``[r, h - r)`` of input rows ``[0, h)``: guides, accumulation and finish in one graph.
 
     The rows above and below come from the image itself (interior tiles), so only columns need clamping.
@@ -462,7 +462,11 @@ def _compiled_rows(radiance, depth, normal, r, sigma_depth, spatial, kernel_size
         fold_spatial=True,
     )
     inner = (slice(None), slice(None), slice(r, r + h))
-    return _finish(acc, x0[inner], geom[inner], radiance.dtype, select=True)
+    res = _finish(acc, x0[inner], geom[inner], radiance.dtype, select=True)
+    if out is None:
+        return res
+    out.copy_(res)  # inductor writes the tile straight into the frame (no graph output, no copy)
+    return None
 
 
 def _core_compiled(radiance, depth, normal, kernel_size, sigma_spatial, sigma_depth, sigma_normal):
@@ -489,7 +493,7 @@ def _core_compiled(radiance, depth, normal, kernel_size, sigma_spatial, sigma_de
     starts = list(range(r, H - r - rows, rows)) + [H - r - rows]
     for y0 in starts:
         window = slice(y0 - r, y0 + rows + r)
-        out[:, :, y0 : y0 + rows] = _compiled_tile(
+        _compiled_tile(
             radiance[:, :, window],
             depth[:, :, window],
             normal[:, :, window],
@@ -498,6 +502,7 @@ def _core_compiled(radiance, depth, normal, kernel_size, sigma_spatial, sigma_de
             spatial,
             kernel_size,
             sigma_normal,
+            out[:, :, y0 : y0 + rows],
         )
     if r:  # the first and last r rows, from 2r-row strips whose own clamping matches the image's
         fused = (kernel_size, sigma_spatial, sigma_depth, sigma_normal)
