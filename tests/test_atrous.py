@@ -231,3 +231,17 @@ def test_variance_stays_finite_when_a_weight_sum_is_tiny():
     out, var = atrous_filter(x, d, n, passes=2, kernel_size=3, sigma_depth=0.02, return_variance=True)
     assert torch.isfinite(out).all() and torch.isfinite(var).all()
     assert (var >= 0).all()
+
+
+def test_overflowing_pass_output_is_sanitised_by_the_next_pass():
+    # Two adjacent values near float32's max: pass 0's weighted sums overflow to inf around them. Later
+    # passes skip the non-finite sanitising only when a pass's output is checked finite, so these infs are
+    # healed from their finite neighbours instead of spreading.
+    x = make_gbuffer(1, 3, 12, 14, seed=5)[0]
+    d, n = torch.ones(1, 1, 12, 14), torch.zeros(1, 3, 12, 14)
+    n[:, 2] = 1  # one flat surface: every neighbour keeps its full weight
+    x[0, :, 6, 6:8] = 3e38
+    first = atrous_filter(x, d, n, passes=1, sigma_luminance=None)
+    assert not torch.isfinite(first).all()  # the case the check exists for
+    out = atrous_filter(x, d, n, passes=3, sigma_luminance=None)
+    assert torch.isfinite(out).all()  # without the check, inf * 0 in the next pass's select gives NaN

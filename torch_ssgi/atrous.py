@@ -181,20 +181,31 @@ def _symmetric_taps_(xa, d, n, lum, inv, va, spatial, k, step, sigma_normal, h, 
 
 
 def _pass(
-    x, guides, var, step, spatial, kernel_size, sigma_normal, sigma_luminance, propagate=True, pairs=None
+    x,
+    guides,
+    var,
+    step,
+    spatial,
+    kernel_size,
+    sigma_normal,
+    sigma_luminance,
+    propagate=True,
+    pairs=None,
+    finite=False,
 ):
     """One a-trous pass in the accumulation dtype. Returns ``(out, var_out)`` (``var_out`` None if unused,
     or when ``propagate`` is False: the last pass's variance is only needed with ``return_variance``).
 
-    ``guides`` is ``(d, n, geom, P, self_n, has_geom)``: :func:`_prepare_guides` of the whole frame
-    (``geom`` as 0/1 floats) replicate-padded by ``P`` pixels, prepared and padded once for all passes,
-    the unpadded centre-tap normal term (or None) and the unpadded bool ``geom``. Replicate padding
+    ``guides`` is ``(d, n, geom, P, self_n)``: :func:`_prepare_guides` of the whole frame (``geom`` as
+    0/1 floats) replicate-padded by ``P`` pixels, prepared and padded once for all passes, and the
+    unpadded centre-tap normal term (or None). Replicate padding
     commutes with that per-pixel preparation, and the centre ``R <= P`` border of a ``P`` replicate
     padding is the ``R`` replicate padding, so each tile is a view. ``pairs``: ``{tile row: {offset:
     seed pair weight}}`` shared by the variance pass and pass 0 when they run on the same grid (see
-    :func:`_symmetric_taps_`).
+    :func:`_symmetric_taps_`). ``finite``: ``x`` is known to be finite everywhere (the output of an
+    earlier pass, checked), so its tiles skip the non-finite sanitising and the gate is ``geom`` itself.
     """
-    depth, normal, geom_full, P, self_n, has_geom = guides
+    depth, normal, geom_full, P, self_n = guides
     B, C, H, W = x.shape
     acc = accumulation_dtype(x.dtype)
     k, r = kernel_size, kernel_size // 2
@@ -222,7 +233,11 @@ def _pass(
         y1 = min(H, y0 + rows_per_tile)
         h = y1 - y0
         d, n, geom = (t[:, :, P + y0 - R : P + y1 + R, P - R : P + W + R] for t in (depth, normal, geom_full))
-        xa, x0 = _prepare_radiance(_padded_rows(x, y0, y1, R, acc), geom)
+        if finite:  # what _prepare_radiance gives for finite input, in two kernels instead of ten
+            x0 = _padded_rows(x, y0, y1, R, acc)
+            xa = torch.cat([x0 * geom, geom], dim=1)
+        else:
+            xa, x0 = _prepare_radiance(_padded_rows(x, y0, y1, R, acc), geom)
         centre = (slice(None), slice(None), slice(R, R + h), slice(R, R + W))
         lum = luminance(x0) if use_lum else None
         inv = inv_scale[:, :, y0:y1] if use_lum else None
@@ -234,7 +249,11 @@ def _pass(
         total, vacc = taps(xa, d, n, lum, inv, va, spatial, k, step, sigma_normal, h, W, sn, tile_pairs)
         # bilateral._finish, with its selection shared by the variance.
         den = total[:, C:]
-        ok = (den >= tiny).logical_and_(has_geom[:, :, y0:y1]).to(acc)
+        geom_c = geom_full[:, :, P + y0 : P + y1, P : P + W]
+        if inplace:  # a float compare and a multiply: bool tensors cost ~4x on this CPU build
+            ok = torch.ge(den, tiny, out=torch.empty_like(den)).mul_(geom_c)
+        else:
+            ok = (den >= tiny).to(acc) * geom_c
         den = den.clamp_min(tiny)
         if inplace:  # lerp(out=) straight into the frame, no copy
             torch.lerp(x0[centre], total[:, :C] / den, ok, out=out[:, :, y0:y1])
@@ -266,7 +285,7 @@ def _core(
     d, n, geom = _prepare_guides(depth.to(acc), normal.to(acc), sigma_depth)
     P = max((kernel_size // 2) << (passes - 1), variance_kernel_size // 2)  # the widest reach
     self_n = _normal_term(_dot3(n, n), sigma_normal) if sigma_normal > 0 else None
-    guides = (*(F.pad(t, (P, P, P, P), mode="replicate") for t in (d, n, geom.to(acc))), P, self_n, geom)
+    guides = (*(F.pad(t, (P, P, P, P), mode="replicate") for t in (d, n, geom.to(acc))), P, self_n)
     # The variance pass and pass 0 share their pair weights when they run on the same grid.
     vks = variance_kernel_size
     pairs = None
@@ -292,6 +311,7 @@ def _core(
         var = variance.to(acc)
         var = torch.nan_to_num(var, nan=0.0, posinf=0.0, neginf=0.0).clamp_min_(0.0)
     x = radiance
+    finite = False
     for i in range(passes):
         propagate = return_variance or i + 1 < passes
         x, var = _pass(
@@ -305,7 +325,12 @@ def _core(
             sigma_luminance,
             propagate,
             pairs if i == 0 else None,
+            finite,
         )
+        # A pass's output is finite unless a weighted sum overflowed (|x| > ~1e37): one sum says which
+        # (any inf or NaN makes it non-finite), and the next pass skips the sanitising. Not on other
+        # devices, where the check would be a sync and the sanitising is cheap.
+        finite = i + 1 < passes and x.device.type == "cpu" and bool(torch.isfinite(x.sum()))
     return x.to(radiance.dtype), var
 
 
