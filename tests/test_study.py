@@ -87,3 +87,12 @@ def test_render_rewrites_from_json(smoke, tmp_path):
     files = study.render(out / "accuracy_vs_time_smoke.json", tmp_path)
     assert files[0].read_text().startswith("# Accuracy vs time")
     assert all(f.is_file() for f in files)
+
+
+@pytest.mark.parametrize("options", [study.full_options, study.quick_options])
+def test_study_measures_the_quality_preset(options):
+    # The README picks the quality preset from the study, so the study must time the preset's own filter.
+    from torch_ssgi.pipeline import PRESETS
+
+    q = PRESETS["quality"]
+    assert (q["kernel_size"], q["passes"], q["sigma_luminance"]) in options().atrous

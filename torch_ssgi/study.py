@@ -86,7 +86,13 @@ class StudyOptions:
     dtype_strategies: tuple[str, ...] = ("fused", "unfold", "compiled")
     passes: tuple[tuple[int, int], ...] = ((3, 2), (3, 3), (5, 2), (5, 3))  # (kernel, passes)
     # a-trous (torch_ssgi.atrous): (kernel, passes = steps 1, 2, 4 .., sigma_luminance or None = seed weights)
-    atrous: tuple[tuple[int, int, float | None], ...] = ((3, 3, None), (5, 3, None), (5, 2, 4.0), (5, 3, 4.0))
+    atrous: tuple[tuple[int, int, float | None], ...] = (
+        (3, 3, None),
+        (5, 3, None),
+        (5, 2, 4.0),
+        (5, 3, 4.0),
+        (3, 4, 4.0),  # the quality preset's filter (pipeline.PRESETS["quality"])
+    )
     peer_kernels: tuple[int, ...] = (3, 5, 7, 9)
     wgpu: bool = True
     wgpu_kernels: tuple[int, ...] = (3, 5, 7, 9)
@@ -128,7 +134,7 @@ def quick_options() -> StudyOptions:
         compiled_kernels=(5,),
         dtype_strategies=("fused",),
         passes=((5, 2),),
-        atrous=((3, 3, None), (5, 2, 4.0)),
+        atrous=((3, 3, None), (5, 2, 4.0), (3, 4, 4.0)),
         peer_kernels=(5,),
         wgpu_kernels=(5,),
         blends=(0.1,),
@@ -253,9 +259,13 @@ class BlurCase:
             return (11 + 4 + 2 * (C + 1)) * k * k + C
         if self.backend == "opencv":  # per tap: 1-channel distance, table lookup exp, product, C+1 FMAs
             return (5 + 2 * (C + 1)) * k * k + C
-        if self.backend == "atrous":  # no pair symmetry; + luminance term (5) and variance propagation (3)
-            lum = 8 if self.extra.get("luminance") is not None else 0
-            return ((17 + lum + 2 * C + 1) * k * k + C + 1) * self.passes
+        if self.backend == "atrous":
+            if self.extra.get("luminance") is None:  # the seed's weight: the blur's count per pass
+                return blur_ops_per_pixel(k, C) * self.passes
+            # Per symmetric pair once: |dd|, 3-term dot, max, 4 squarings, spatial factor, |dl| (15); per
+            # tap: dd + dl * inv, exp, times the pair part (3) and the variance propagation (w^2 var: 3).
+            taps = k * k - 1
+            return (15 * (taps // 2) + 6 * taps + (2 * C + 1) * k * k + C + 1) * self.passes
         return blur_ops_per_pixel(k, C) * self.passes
 
     def prepare(self, x: Tensor, d: Tensor, n: Tensor):
