@@ -124,7 +124,8 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
         }
         if (den >= F32_MIN_NORMAL) {
             result = num / den;
-            var_result = vacc / (den * den);
+            // Two divisions: den * den underflows to 0 for den < 1e-19, which gave 0 / 0.
+            var_result = vacc / den / den;
         }
     }
     textureStore(output_tex, p, result);
