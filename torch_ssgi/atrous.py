@@ -357,7 +357,9 @@ def atrous_filter(
         normal: normals ``(B, 3, H, W)`` (normalised internally), same dtype and device.
         variance: the luminance variance of ``radiance`` ``(B, 1, H, W)`` (any float dtype, same device;
             non-finite or negative values count as 0), e.g. temporal moments; default: the spatial
-            estimate :func:`torch_ssgi.variance.spatial_variance` with ``variance_kernel_size``.
+            estimate :func:`torch_ssgi.variance.spatial_variance` with ``variance_kernel_size``,
+            computed on the filter's own prepared guides (equal to it to float rounding, and cheaper
+            than passing it in).
         passes: number of passes, >= 1 (steps 1, 2, 4, ...).
         kernel_size: odd taps per axis of each pass, >= 1.
         sigma_spatial: Gaussian of the tap offset (in taps, not pixels), > 0.
