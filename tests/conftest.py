@@ -37,6 +37,22 @@ def make_gbuffer(
     return tuple(t.to(dtype=dtype, device=device) for t in (radiance, depth, normal))
 
 
+def tiny_weight_sum_gbuffer():
+    """A 5x5 frame whose centre pixel is NaN on a steep depth ramp (depth = 0, 1, ..., 24, row-major).
+
+    With ``sigma_depth=0.02`` and 3x3 taps the centre's weight sum comes only from neighbours whose depth
+    term is ~1e-22: above float32's smallest normal (so the filtered value is kept), while its square
+    underflows to 0 (the case of the a-trous variance propagation ``vacc / den / den``).
+    """
+    g = torch.Generator().manual_seed(4)
+    x = torch.rand(1, 3, 5, 5, generator=g)
+    x[0, :, 2, 2] = float("nan")
+    d = torch.arange(25.0).view(1, 1, 5, 5)
+    n = torch.zeros(1, 3, 5, 5)
+    n[:, 2] = 1
+    return x, d, n
+
+
 @pytest.fixture
 def gbuffer():
     return make_gbuffer()

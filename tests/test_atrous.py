@@ -6,7 +6,7 @@ import math
 
 import pytest
 import torch
-from conftest import make_gbuffer
+from conftest import make_gbuffer, tiny_weight_sum_gbuffer
 from reference import reference_atrous_pass
 
 from torch_ssgi import bilateral_blur
@@ -219,15 +219,8 @@ def test_nan_inf_sky_and_fp16_hdr_stay_finite():
 
 
 def test_variance_stays_finite_when_a_weight_sum_is_tiny():
-    # A NaN pixel on a steep depth ramp: its weight sum comes only from neighbours whose depth term is
-    # ~1e-22 (above float32's smallest normal, so the filtered value is kept), and den^2 underflows.
     # The propagated variance (vacc / den / den) must stay finite, where vacc / den^2 gave 0/0.
-    g = torch.Generator().manual_seed(4)
-    x = torch.rand(1, 3, 5, 5, generator=g)
-    x[0, :, 2, 2] = math.nan
-    d = torch.arange(25.0).view(1, 1, 5, 5)
-    n = torch.zeros(1, 3, 5, 5)
-    n[:, 2] = 1
+    x, d, n = tiny_weight_sum_gbuffer()
     out, var = atrous_filter(x, d, n, passes=2, kernel_size=3, sigma_depth=0.02, return_variance=True)
     assert torch.isfinite(out).all() and torch.isfinite(var).all()
     assert (var >= 0).all()

@@ -11,7 +11,7 @@ import math
 
 import pytest
 import torch
-from conftest import make_gbuffer
+from conftest import make_gbuffer, tiny_weight_sum_gbuffer
 
 from torch_ssgi.atrous import atrous_filter
 from torch_ssgi.firefly import firefly_clamp
@@ -81,15 +81,9 @@ def test_hard_cases(runners, wgpu_assert_fp16_close):
 
 
 def test_tiny_weight_sum_matches_torch(runners, wgpu_assert_fp16_close):
-    # As tests/test_atrous.py: a NaN pixel on a steep depth ramp has a weight sum of ~1e-22, whose square
-    # underflows. Both twins propagate vacc / den / den; the variance stays on the GPU, so this checks the
-    # output it steers in the later passes, against torch.
-    g = torch.Generator().manual_seed(4)
-    x = torch.rand(1, 3, 5, 5, generator=g)
-    x[0, :, 2, 2] = math.nan
-    d = torch.arange(25.0).view(1, 1, 5, 5)
-    n = torch.zeros(1, 3, 5, 5)
-    n[:, 2] = 1
+    # Both twins propagate vacc / den / den; the variance stays on the GPU, so this checks the output it
+    # steers in the later passes, against torch.
+    x, d, n = tiny_weight_sum_gbuffer()
     kw = dict(passes=3, kernel_size=3, sigma_depth=0.02)
     out = runners[0](x, d, n, **kw)
     assert torch.isfinite(out).all()
