@@ -198,12 +198,14 @@ def _pass(
 
     ``guides`` is ``(d, n, geom, P, self_n)``: :func:`_prepare_guides` of the whole frame (``geom`` as
     0/1 floats) replicate-padded by ``P`` pixels, prepared and padded once for all passes, and the
-    unpadded centre-tap normal term (or None). Replicate padding
-    commutes with that per-pixel preparation, and the centre ``R <= P`` border of a ``P`` replicate
-    padding is the ``R`` replicate padding, so each tile is a view. ``pairs``: ``{tile row: {offset:
-    seed pair weight}}`` shared by the variance pass and pass 0 when they run on the same grid (see
-    :func:`_symmetric_taps_`). ``finite``: ``x`` is known to be finite everywhere (the output of an
-    earlier pass, checked), so its tiles skip the non-finite sanitising and the gate is ``geom`` itself.
+    unpadded centre-tap normal term (or None). Replicate padding commutes with that per-pixel
+    preparation, and the centre ``R <= P`` border of a ``P`` replicate padding is the ``R`` replicate
+    padding, so each tile is a view.
+
+    ``pairs``: ``{tile row: {offset: seed pair weight}}`` shared by the variance pass and pass 0 when they
+    run on the same grid (see :func:`_symmetric_taps_`). ``finite``: ``x`` is known to be finite
+    everywhere (the output of an earlier pass, checked), so its tiles skip the non-finite sanitising and
+    the gate is ``geom`` itself.
     """
     depth, normal, geom_full, P, self_n = guides
     B, C, H, W = x.shape
