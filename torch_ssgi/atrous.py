@@ -50,6 +50,7 @@ from .bilateral import (
     _padded_rows,
     _prepare_guides,
     _prepare_radiance,
+    _selection,
     accumulation_dtype,
     check_blur_inputs,
     check_blur_params,
@@ -228,18 +229,13 @@ def _pass(
             std = torch.where(g > 0, g.clamp_min(torch.finfo(g.dtype).tiny).sqrt(), 0.0)
             inv_scale = torch.reciprocal(sigma_luminance * std + LUMINANCE_EPS)
     taps = _symmetric_taps_ if inplace else _taps
-    tiny = torch.finfo(acc).tiny
     out = x.new_empty((B, C, H, W), dtype=acc)
     var_out = var.new_empty((B, 1, H, W)) if var is not None else None
     for y0 in range(0, H, rows_per_tile):
         y1 = min(H, y0 + rows_per_tile)
         h = y1 - y0
         d, n, geom = (t[:, :, P + y0 - R : P + y1 + R, P - R : P + W + R] for t in (depth, normal, geom_full))
-        if finite:  # what _prepare_radiance gives for finite input, in two kernels instead of ten
-            x0 = _padded_rows(x, y0, y1, R, acc)
-            xa = torch.cat([x0 * geom, geom], dim=1)
-        else:
-            xa, x0 = _prepare_radiance(_padded_rows(x, y0, y1, R, acc), geom)
+        xa, x0 = _prepare_radiance(_padded_rows(x, y0, y1, R, acc), geom, finite=finite)
         centre = (slice(None), slice(None), slice(R, R + h), slice(R, R + W))
         lum = luminance(x0) if use_lum else None
         inv = inv_scale[:, :, y0:y1] if use_lum else None
@@ -250,13 +246,7 @@ def _pass(
         sn = self_n[:, :, y0:y1] if self_n is not None else None
         total, vacc = taps(xa, d, n, lum, inv, va, spatial, k, step, sigma_normal, h, W, sn, tile_pairs)
         # bilateral._finish, with its selection shared by the variance.
-        den = total[:, C:]
-        geom_c = geom_full[:, :, P + y0 : P + y1, P : P + W]
-        if inplace:  # a float compare and a multiply: bool tensors cost ~4x on this CPU build
-            ok = torch.ge(den, tiny, out=torch.empty_like(den)).mul_(geom_c)
-        else:
-            ok = (den >= tiny).to(acc) * geom_c
-        den = den.clamp_min(tiny)
+        ok, den = _selection(total[:, C:], geom_full[:, :, P + y0 : P + y1, P : P + W])
         if inplace:  # lerp(out=) straight into the frame, no copy
             torch.lerp(x0[centre], total[:, :C] / den, ok, out=out[:, :, y0:y1])
         else:

@@ -157,11 +157,18 @@ def _prepare_guides(
     return d, n, d_ok & n_ok
 
 
-def _prepare_radiance(radiance: Tensor, geom: Tensor, *, select: bool = False) -> tuple[Tensor, Tensor]:
+def _prepare_radiance(
+    radiance: Tensor, geom: Tensor, *, select: bool = False, finite: bool = False
+) -> tuple[Tensor, Tensor]:
     """``(xa, x0)`` of :func:`_prepare` from the radiance and the geometry mask (bool, or 0/1 floats).
 
-    ``select``: as in :func:`_prepare_guides`.
+    ``select``: as in :func:`_prepare_guides`. ``finite``: the caller knows ``radiance`` is finite
+    everywhere (e.g. the checked output of an earlier a-trous pass): the same values, without the
+    sanitising (two kernels instead of ten).
     """
+    if finite:
+        gate = geom.to(radiance.dtype)
+        return torch.cat([radiance * gate, gate], dim=1), radiance
     if select:
         x_ok = finite_pixels(radiance)
         gate = torch.where(x_ok, geom, False if geom.dtype == torch.bool else 0.0).to(radiance.dtype)
@@ -280,15 +287,29 @@ def _finish(
     :func:`_prepare_guides`).
     """
     num, den = acc[:, :-1], acc[:, -1:]
-    tiny = torch.finfo(den.dtype).tiny
     if select:
-        keep = geom & (den >= tiny)
+        keep = geom & (den >= torch.finfo(den.dtype).tiny)
         return torch.where(keep, num / torch.where(keep, den, 1.0), x0).to(out_dtype)
-    ok = (geom & (den >= tiny)).to(num.dtype)
+    ok, safe = _selection(den, geom)
     if out is not None and out.dtype == num.dtype:
-        return torch.lerp(x0, num / den.clamp_min(tiny), ok, out=out)
-    res = torch.lerp(x0, num / den.clamp_min(tiny), ok).to(out_dtype)
+        return torch.lerp(x0, num / safe, ok, out=out)
+    res = torch.lerp(x0, num / safe, ok).to(out_dtype)
     return res if out is None else out.copy_(res)
+
+
+def _selection(den: Tensor, geom: Tensor) -> tuple[Tensor, Tensor]:
+    """``(ok, safe)`` of :func:`_finish`: 0/1 floats "has geometry (``geom``, bool or 0/1 floats) and
+    ``den`` does not underflow", and ``den`` clamped to the smallest normal float.
+
+    Without autograd the comparison writes floats directly (``out=``: a bool result and its cast cost ~4x
+    on this CPU build).
+    """
+    tiny = torch.finfo(den.dtype).tiny
+    if den.requires_grad and torch.is_grad_enabled():
+        ok = (den >= tiny).to(den.dtype)
+    else:
+        ok = torch.ge(den, tiny, out=torch.empty_like(den))
+    return ok.mul_(geom), den.clamp_min(tiny)
 
 
 def _padded_rows(t: Tensor, y0: int, y1: int, r: int, dtype: torch.dtype) -> Tensor:
