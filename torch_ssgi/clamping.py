@@ -16,6 +16,8 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
+from .bilateral import _pad_columns
+
 __all__ = ["clip_box", "clip_history", "rgb_to_ycocg", "ycocg_to_rgb"]
 
 #: Variance floor so that ``sqrt`` keeps a finite gradient on flat neighbourhoods (std >= 1e-6).
@@ -48,7 +50,7 @@ def _replicate_pad(t: Tensor, top: int, bottom: int) -> Tensor:
     The same values as ``F.pad(mode="replicate")``, written as concatenations so that under
     ``torch.compile`` they become vector loads instead of clamped scalar ones.
     """
-    t = torch.cat([t[..., :1]] + [t] + [t[..., -1:]], dim=3)
+    t = _pad_columns(t, 1)
     return torch.cat([t[:, :, :1]] * top + [t] + [t[:, :, -1:]] * bottom, dim=2)
 
 
