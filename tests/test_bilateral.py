@@ -13,7 +13,8 @@ from reference import reference_bilateral_blur
 import torch_ssgi
 from torch_ssgi import BilateralBlur, bilateral_blur, gaussian_weights
 
-EAGER = ["fused", "unfold"]
+# Every strategy but "compiled", whose torch.compile builds take seconds (its own tests are marked slow).
+DIRECT = ["fused", "unfold", "native"]
 
 
 # --- the seed's tests -------------------------------------------------------------------------------
@@ -52,7 +53,7 @@ def test_weight_falls_as_depth_difference_grows():
 
 
 @pytest.mark.parametrize("shape", [(1, 1, 1, 1), (2, 3, 7, 5), (1, 4, 17, 33), (3, 7, 5, 9), (1, 2, 1, 12)])
-@pytest.mark.parametrize("strategy", EAGER)
+@pytest.mark.parametrize("strategy", DIRECT)
 def test_shapes(shape, strategy):
     B, C, H, W = shape
     x, d, n = make_gbuffer(B, C, H, W)
@@ -73,7 +74,7 @@ def test_module_equals_function(gbuffer):
 # --- the oracle --------------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("strategy", EAGER)
+@pytest.mark.parametrize("strategy", DIRECT)
 @pytest.mark.parametrize(
     "size,kernel_size", [((1, 1), 5), ((7, 5), 5), ((17, 33), 5), ((5, 9), 3), ((9, 4), 7), ((6, 6), 1)]
 )
@@ -89,7 +90,7 @@ def test_reference_other_sigmas(sigmas):
     s, sd, sn = sigmas
     x, d, n = make_gbuffer(1, 2, 9, 11, dtype=torch.float64, seed=3)
     ref = reference_bilateral_blur(x, d, n, 5, s, sd, sn, tiny=torch.finfo(torch.float64).tiny)
-    for strategy in EAGER:
+    for strategy in DIRECT:
         out = bilateral_blur(x, d, n, sigma_spatial=s, sigma_depth=sd, sigma_normal=sn, strategy=strategy)
         torch.testing.assert_close(out, ref, rtol=1e-12, atol=1e-12)
 
@@ -176,7 +177,7 @@ def test_module_under_torch_compile():
 # --- layouts, dtypes, devices ----------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("strategy", EAGER)
+@pytest.mark.parametrize("strategy", DIRECT)
 def test_non_contiguous_and_channels_last(strategy):
     x, d, n = make_gbuffer(2, 3, 13, 21)
     expected = bilateral_blur(x, d, n, strategy=strategy)
@@ -200,8 +201,10 @@ def test_non_contiguous_and_channels_last(strategy):
     "dtype,tol",
     [(torch.float64, 1e-12), (torch.float32, 2e-6), (torch.float16, 2**-10), (torch.bfloat16, 2**-7)],
 )
-@pytest.mark.parametrize("strategy", EAGER)
+@pytest.mark.parametrize("strategy", DIRECT)
 def test_dtypes(dtype, tol, strategy, device):
+    if strategy == "native" and torch.device(device).type != "cpu":
+        pytest.skip("strategy='native' is CPU only (its CUDA error is tested in test_native_bilateral)")
     x, d, n = make_gbuffer(2, 3, 9, 14, dtype=dtype, device=device, seed=11)
     out = bilateral_blur(x, d, n, strategy=strategy)
     assert out.dtype == dtype and out.device == x.device
@@ -213,7 +216,7 @@ def test_dtypes(dtype, tol, strategy, device):
 # --- gradients -----------------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("strategy", EAGER)
+@pytest.mark.parametrize("strategy", DIRECT)
 @pytest.mark.parametrize("sigma_normal", [16.0, 0.5, 0.0])
 def test_gradcheck(strategy, sigma_normal):
     x, d, n = (t.requires_grad_() for t in make_gbuffer(1, 2, 5, 6, dtype=torch.float64, seed=13))
@@ -242,7 +245,7 @@ def _hard_gbuffer(dtype=torch.float32):
     return tuple(t.to(dtype) for t in (x, d, n))
 
 
-@pytest.mark.parametrize("strategy", EAGER)
+@pytest.mark.parametrize("strategy", DIRECT)
 def test_hard_cases_match_reference(strategy):
     x, d, n = _hard_gbuffer()
     out = bilateral_blur(x, d, n, strategy=strategy)
@@ -250,31 +253,33 @@ def test_hard_cases_match_reference(strategy):
     torch.testing.assert_close(out.double(), reference_bilateral_blur(x, d, n), rtol=2e-6, atol=2e-6)
 
 
-def test_non_finite_radiance_does_not_spread_and_heals():
+@pytest.mark.parametrize("strategy", DIRECT)
+def test_non_finite_radiance_does_not_spread_and_heals(strategy):
     x, d, n = make_gbuffer(1, 3, 9, 9, seed=19)
-    clean = bilateral_blur(x, d, n)
+    clean = bilateral_blur(x, d, n, strategy=strategy)
     x_bad = x.clone()
     x_bad[0, :, 4, 4] = math.nan
-    out = bilateral_blur(x_bad, d, n)
+    out = bilateral_blur(x_bad, d, n, strategy=strategy)
     assert torch.isfinite(out).all()
     # The bad pixel is filtered from its neighbours: the same as excluding its sample.
     x_hole = x.clone()
     x_hole[0, :, 4, 4] = math.inf
-    torch.testing.assert_close(out, bilateral_blur(x_hole, d, n))
+    torch.testing.assert_close(out, bilateral_blur(x_hole, d, n, strategy=strategy))
     # Pixels outside its window are untouched by it.
     far = torch.ones(9, 9, dtype=torch.bool)
     far[2:7, 2:7] = False
     torch.testing.assert_close(out[..., far], clean[..., far], rtol=0, atol=0)
 
 
-def test_sky_pixels_keep_their_value_and_take_no_weight():
+@pytest.mark.parametrize("strategy", DIRECT)
+def test_sky_pixels_keep_their_value_and_take_no_weight(strategy):
     x, d, n = make_gbuffer(1, 3, 8, 10, seed=23)
     n[:, :, :, :5] = 0.0  # left half: no normal (sky)
-    out = bilateral_blur(x, d, n)
+    out = bilateral_blur(x, d, n, strategy=strategy)
     torch.testing.assert_close(out[..., :5], x[..., :5], rtol=0, atol=0)  # fallback: the centre value
     # The right half ignores the sky: same as blurring the right half alone with clamping at its edge,
     # except within r of the boundary, where clamping repeats the edge; compare interior columns.
-    alone = bilateral_blur(x[..., 5:], d[..., 5:], n[..., 5:])
+    alone = bilateral_blur(x[..., 5:], d[..., 5:], n[..., 5:], strategy=strategy)
     torch.testing.assert_close(out[..., 7:], alone[..., 2:], rtol=1e-6, atol=1e-6)
 
 
@@ -286,9 +291,10 @@ def test_unnormalised_normals_equal_unit_normals():
 
 
 @pytest.mark.parametrize("sigma_depth,sigma_normal", [(1e-6, 16.0), (1e6, 16.0), (0.1, 0.0), (0.1, 1000.0)])
-def test_extreme_sigmas(sigma_depth, sigma_normal):
+@pytest.mark.parametrize("strategy", DIRECT)
+def test_extreme_sigmas(sigma_depth, sigma_normal, strategy):
     x, d, n = make_gbuffer(1, 3, 10, 11, seed=31)
-    out = bilateral_blur(x, d, n, sigma_depth=sigma_depth, sigma_normal=sigma_normal)
+    out = bilateral_blur(x, d, n, sigma_depth=sigma_depth, sigma_normal=sigma_normal, strategy=strategy)
     assert torch.isfinite(out).all()
     ref = reference_bilateral_blur(x, d, n, 5, 2.0, sigma_depth, sigma_normal)
     # float32 rounding of cos (~6e-8) is amplified sigma_normal times in cos^sigma_normal.
@@ -296,48 +302,53 @@ def test_extreme_sigmas(sigma_depth, sigma_normal):
     torch.testing.assert_close(out.double(), ref, rtol=tol, atol=tol)
     if sigma_depth == 1e-6:  # depths 0.01 apart: every neighbour weight underflows, out = centre
         distinct = 1.0 + 0.01 * torch.arange(110.0).view(1, 1, 10, 11)
-        out = bilateral_blur(x, distinct, n, sigma_depth=sigma_depth, sigma_normal=sigma_normal)
+        out = bilateral_blur(
+            x, distinct, n, sigma_depth=sigma_depth, sigma_normal=sigma_normal, strategy=strategy
+        )
         torch.testing.assert_close(out, x, rtol=1e-6, atol=0)
 
 
-def test_all_weights_underflow_falls_back_to_centre():
+@pytest.mark.parametrize("strategy", DIRECT)
+def test_all_weights_underflow_falls_back_to_centre(strategy):
     # The centre has a valid normal but a NaN radiance, and every neighbour's weight underflows
     # (depth steps of 1 with sigma_depth 1e-3 -> exp(-1000) = 0): fallback is the centre, sanitised to 0.
     x = torch.rand(1, 2, 3, 3)
     d = torch.arange(9.0).view(1, 1, 3, 3)
     n = torch.tensor([0.0, 0.0, 1.0]).view(1, 3, 1, 1).expand(1, 3, 3, 3).contiguous()
     x[0, :, 1, 1] = math.nan
-    out = bilateral_blur(x, d, n, kernel_size=3, sigma_depth=1e-3)
+    out = bilateral_blur(x, d, n, kernel_size=3, sigma_depth=1e-3, strategy=strategy)
     assert out[0, :, 1, 1].tolist() == [0.0, 0.0]
     # And with a valid centre, the weight sum is the centre's weight 1: output equals input.
     x[0, :, 1, 1] = 0.25
     torch.testing.assert_close(
-        bilateral_blur(x, d, n, kernel_size=3, sigma_depth=1e-3), x, rtol=2.4e-7, atol=0
+        bilateral_blur(x, d, n, kernel_size=3, sigma_depth=1e-3, strategy=strategy), x, rtol=2.4e-7, atol=0
     )
 
 
 @pytest.mark.parametrize("size", [(1, 1), (1, 7), (7, 1), (2, 3)])
-def test_images_smaller_than_kernel(size):
+@pytest.mark.parametrize("strategy", DIRECT)
+def test_images_smaller_than_kernel(size, strategy):
     x, d, n = make_gbuffer(1, 3, *size, seed=37)
     for k in (5, 9):
-        out = bilateral_blur(x, d, n, kernel_size=k)
+        out = bilateral_blur(x, d, n, kernel_size=k, strategy=strategy)
         torch.testing.assert_close(out.double(), reference_bilateral_blur(x, d, n, k), rtol=2e-6, atol=2e-6)
     if size == (1, 1):
-        torch.testing.assert_close(bilateral_blur(x, d, n), x)
+        torch.testing.assert_close(bilateral_blur(x, d, n, strategy=strategy), x)
 
 
-def test_hdr_values_stay_finite():
+@pytest.mark.parametrize("strategy", DIRECT)
+def test_hdr_values_stay_finite(strategy):
     x, d, n = make_gbuffer(1, 3, 12, 12, seed=41)
     hdr16 = (x * 3e4).half()  # up to 6e4: float16's largest finite value is 65504
-    out16 = bilateral_blur(hdr16, d.half(), n.half())
+    out16 = bilateral_blur(hdr16, d.half(), n.half(), strategy=strategy)
     assert out16.dtype == torch.float16 and torch.isfinite(out16).all()
     assert out16.float().max() <= hdr16.float().max()
-    out32 = bilateral_blur(x * 5e5, d, n)  # up to 1e6
+    out32 = bilateral_blur(x * 5e5, d, n, strategy=strategy)  # up to 1e6
     assert torch.isfinite(out32).all()
-    torch.testing.assert_close(out32, bilateral_blur(x, d, n) * 5e5, rtol=1e-5, atol=1e-3)
+    torch.testing.assert_close(out32, bilateral_blur(x, d, n, strategy=strategy) * 5e5, rtol=1e-5, atol=1e-3)
 
 
-@pytest.mark.parametrize("strategy", EAGER)
+@pytest.mark.parametrize("strategy", DIRECT)
 def test_gradients_finite_on_hard_cases(strategy):
     for sigma_normal in (16.0, 0.5, 0.0):
         x, d, n = (t.requires_grad_() for t in _hard_gbuffer(torch.float64))
@@ -410,7 +421,7 @@ def test_tensors_on_different_devices_are_rejected():
         (
             {"strategy": "naive"},
             ValueError,
-            r"strategy: expected one of 'fused', 'unfold', 'compiled', got 'naive'",
+            r"strategy: expected one of 'fused', 'unfold', 'compiled', 'native', got 'naive'",
         ),
     ],
 )

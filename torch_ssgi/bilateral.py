@@ -39,6 +39,14 @@ Strategies (selectable with ``strategy=``; all agree within float32 rounding, cr
   first and last ``r`` rows through ``"fused"``. Fastest at steady state; pays a one-off compile per tile
   shape, dtype and parameter set (seconds). Past ``torch._dynamo.config.recompile_limit`` (8 variants by
   default) torch runs new variants eagerly; raise that limit for sweeps.
+* ``"native"`` (CPU only): a C++ kernel (``torch_ssgi/native/bilateral_blur.cpp``) built for the host CPU
+  at first use with the host compiler (``-O3 -march=native``, about 2 s, cached; see
+  :mod:`torch_ssgi.native.build`). It streams output rows: each thread prepares the ``k`` input rows around
+  its current row once, then runs one vectorised loop per window offset (weight, denominator and channels
+  together, an inline exp). Peak extra memory: the output plus ``k * (C + 6) * (W + 2r)`` values per thread.
+  The fastest strategy on CPU (about 4x ``"fused"``, 2x ``"compiled"`` at 1920x1080) with no per-shape
+  compile. Backward recomputes the blur through ``"fused"`` and differentiates that. A custom
+  ``torch.library`` operator, so it also runs inside ``torch.compile`` graphs.
 * ``"unfold"``: neighbourhoods from ``F.unfold``, in row tiles so that the unfolded neighbourhoods of one
   tile stay within ``tile_bytes`` (32 MiB default: every temporary then stays under glibc's 32 MiB mmap
   threshold and is reused from the heap; at 64 MiB each tile page-faulted fresh memory, 410k faults and
@@ -75,8 +83,8 @@ __all__ = [
     "STRATEGIES",
 ]
 
-Strategy = Literal["fused", "unfold", "compiled"]
-STRATEGIES: tuple[str, ...] = ("fused", "unfold", "compiled")
+Strategy = Literal["fused", "unfold", "compiled", "native"]
+STRATEGIES: tuple[str, ...] = ("fused", "unfold", "compiled", "native")
 
 #: Normals shorter than this are treated as zero-length (no geometry), see the module docstring.
 NORMAL_EPS = 1e-6
@@ -534,6 +542,19 @@ def _core_compiled(radiance, depth, normal, kernel_size, sigma_spatial, sigma_de
     return out
 
 
+def _core_native(radiance, depth, normal, kernel_size, sigma_spatial, sigma_depth, sigma_normal):
+    if radiance.device.type != "cpu":
+        raise ValueError(
+            f"radiance: strategy='native' runs on CPU tensors, got device {radiance.device}; "
+            "use strategy='compiled' or 'fused' there"
+        )
+    from .native.bilateral_op import bilateral_blur_native
+
+    return bilateral_blur_native(
+        radiance, depth, normal, kernel_size, sigma_spatial, sigma_depth, sigma_normal
+    )
+
+
 def bilateral_blur(
     radiance: Tensor,
     depth: Tensor,
@@ -558,7 +579,7 @@ def bilateral_blur(
         sigma_spatial: spatial standard deviation in pixels, > 0.
         sigma_depth: depth scale of ``exp(-|dd| / sigma_depth)``, > 0.
         sigma_normal: exponent of the normal term, >= 0 (0 ignores normals).
-        strategy: ``"fused"``, ``"compiled"`` or ``"unfold"``.
+        strategy: ``"fused"``, ``"compiled"``, ``"unfold"`` or ``"native"`` (CPU only).
         tile_bytes: memory budget of one tile's unfolded neighbourhoods (``"unfold"`` only), >= 1.
 
     Returns:
@@ -590,6 +611,8 @@ def bilateral_blur(
         return _core_unfold(*args, tile_bytes)
     if strategy == "compiled":
         return _core_compiled(*args)
+    if strategy == "native":
+        return _core_native(*args)
     return _core_fused(*args)
 
 
@@ -601,7 +624,7 @@ class BilateralBlur(nn.Module):
         sigma_spatial: spatial standard deviation in pixels (the seed: 2.0).
         sigma_depth: depth scale (the seed: 0.1).
         sigma_normal: normal exponent (the seed: 16.0).
-        strategy: ``"fused"`` (default), ``"compiled"`` or ``"unfold"``.
+        strategy: ``"fused"`` (default), ``"compiled"``, ``"unfold"`` or ``"native"`` (CPU only).
 
     Shape:
         - radiance: ``(B, C, H, W)``; depth: ``(B, 1, H, W)``; normal: ``(B, 3, H, W)``

@@ -1,0 +1,89 @@
+"""Tests for torch_ssgi.native.bilateral_op: the C++ kernel behind ``bilateral_blur(strategy="native")``.
+
+The strategy also runs through every strategy-parametrised test of test_bilateral.py (reference, hard cases,
+dtypes, layouts, gradcheck); these tests cover what is particular to the kernel: each of its specialised
+loops, its threading, the custom operator's registration and its CPU-only device rule.
+"""
+
+from __future__ import annotations
+
+import pytest
+import torch
+from conftest import make_gbuffer
+from reference import reference_bilateral_blur
+
+from torch_ssgi import BilateralBlur, bilateral_blur
+from torch_ssgi.native import build
+from torch_ssgi.native.bilateral_op import bilateral_blur_native
+
+pytestmark = pytest.mark.skipif(
+    build.find_compiler() is None, reason="strategy='native' needs a C++ compiler (install g++ or set CXX)"
+)
+
+
+# C = 1, 3, 4 with sigma_normal 0 or a power of two <= 64 take the fused loops; the rest the general ones.
+@pytest.mark.parametrize("channels", [1, 2, 3, 4, 5])
+@pytest.mark.parametrize("sigma_normal", [0.0, 1.0, 2.0, 16.0, 64.0, 3.0, 0.5, 128.0])
+def test_every_loop_matches_the_reference(channels, sigma_normal):
+    x, d, n = make_gbuffer(2, channels, 9, 13, seed=channels)
+    for k in (3, 7):
+        out = bilateral_blur(x, d, n, kernel_size=k, sigma_normal=sigma_normal, strategy="native")
+        ref = reference_bilateral_blur(x, d, n, k, 2.0, 0.1, sigma_normal)
+        tol = max(2e-6, sigma_normal * 1e-7)  # float32 rounding of cos, amplified sigma_normal times
+        torch.testing.assert_close(out.double(), ref, rtol=tol, atol=tol)
+
+
+@pytest.mark.parametrize("size", [(1, 1), (1, 9), (2, 5), (7, 3), (31, 17)])
+def test_result_does_not_depend_on_the_thread_count(size):
+    x, d, n = make_gbuffer(2, 3, *size, seed=3)
+    threads = torch.get_num_threads()
+    try:
+        outs = []
+        for t in (1, 2, 3, 8):  # more threads than rows for the small sizes
+            torch.set_num_threads(t)
+            outs.append(bilateral_blur(x, d, n, strategy="native"))
+    finally:
+        torch.set_num_threads(threads)
+    for out in outs[1:]:
+        assert torch.equal(out, outs[0])  # each row is computed the same way by whichever thread owns it
+
+
+def test_gradients_equal_the_fused_strategy():
+    x, d, n = (t.double().requires_grad_() for t in make_gbuffer(1, 3, 10, 12, seed=5))
+    grads = {}
+    for strategy in ("native", "fused"):
+        out = bilateral_blur(x, d, n, strategy=strategy)
+        grads[strategy] = torch.autograd.grad((out * out).sum(), (x, d, n))
+    for a, b in zip(grads["native"], grads["fused"], strict=True):
+        torch.testing.assert_close(a, b, rtol=1e-10, atol=1e-12)
+    # Only the inputs that ask for a gradient get one.
+    x2 = x.detach().requires_grad_()
+    (gx,) = torch.autograd.grad(bilateral_blur(x2, d.detach(), n.detach(), strategy="native").sum(), (x2,))
+    assert torch.isfinite(gx).all()
+
+
+def test_custom_op_registration_passes_opcheck():
+    x, d, n = make_gbuffer(1, 2, 6, 7, dtype=torch.float64, seed=9)
+    x.requires_grad_()
+    torch.library.opcheck(bilateral_blur_native, (x, d, n, 3, 2.0, 0.1, 16.0))
+
+
+def test_non_cpu_tensors_are_rejected_with_the_device():
+    x, d, n = (t.to("meta") for t in make_gbuffer(1, 3, 4, 4))
+    with pytest.raises(ValueError, match=r"radiance: strategy='native' runs on CPU tensors, got device meta"):
+        bilateral_blur(x, d, n, strategy="native")
+
+
+def test_module_with_native_strategy_equals_function():
+    x, d, n = make_gbuffer(2, 4, 11, 19, seed=13)
+    blur = BilateralBlur(kernel_size=3, sigma_normal=8.0, strategy="native")
+    assert "strategy='native'" in repr(blur)
+    torch.testing.assert_close(blur(x, d, n), bilateral_blur(x, d, n, kernel_size=3, sigma_normal=8.0))
+
+
+@pytest.mark.slow
+def test_runs_inside_a_full_torch_compile_graph():
+    x, d, n = make_gbuffer(1, 3, 12, 20, seed=8)
+    blur = BilateralBlur(strategy="native")
+    compiled = torch.compile(blur, fullgraph=True)  # fullgraph: the custom op must trace, no graph break
+    torch.testing.assert_close(compiled(x, d, n), blur(x, d, n), rtol=0, atol=0)

@@ -1,0 +1,66 @@
+"""Tests for torch_ssgi.native.build: building, caching and the errors when no kernel can be built."""
+
+from __future__ import annotations
+
+import pytest
+
+from torch_ssgi.native import build
+
+
+@pytest.fixture
+def fresh_cache(tmp_path, monkeypatch):
+    """An empty kernel cache and no library loaded in this process."""
+    monkeypatch.setenv("TORCH_SSGI_CACHE", str(tmp_path))
+    monkeypatch.setattr(build, "_loaded", {})
+    return tmp_path
+
+
+def test_builds_once_into_the_cache_and_reuses_it(fresh_cache, monkeypatch):
+    if build.find_compiler() is None:
+        pytest.skip("no C++ compiler on this machine (install g++ or set CXX)")
+    lib = build.load_kernel("bilateral_blur.cpp")
+    assert hasattr(lib, "ssgi_bilateral_blur_f32") and hasattr(lib, "ssgi_bilateral_blur_f64")
+    (built,) = fresh_cache.glob("bilateral_blur-*.so")
+    assert not list(fresh_cache.glob("*.tmp"))  # the temporary file was renamed, not left behind
+    assert build.load_kernel("bilateral_blur.cpp") is lib  # same process: no reload
+    # A new process (here: a cleared in-process table) loads the cached library instead of rebuilding.
+    mtime = built.stat().st_mtime_ns
+    monkeypatch.setattr(build, "_loaded", {})
+    monkeypatch.setattr(build, "_build", lambda *a: pytest.fail("rebuilt a cached kernel"))
+    build.load_kernel("bilateral_blur.cpp")
+    assert built.stat().st_mtime_ns == mtime
+
+
+def test_no_compiler_is_a_clear_error(fresh_cache, monkeypatch):
+    monkeypatch.setattr(build, "find_compiler", lambda: None)
+    with pytest.raises(build.NativeBuildError, match=r"needs a C\+\+ compiler .*set CXX.*strategy='fused'"):
+        build.load_kernel("bilateral_blur.cpp")
+
+
+def test_failed_compile_quotes_the_compiler(fresh_cache, monkeypatch, tmp_path):
+    fake = tmp_path / "fake-cxx"
+    fake.write_text("#!/bin/sh\necho 'fake-cxx: error: no such luck' >&2\nexit 1\n")
+    fake.chmod(0o755)
+    monkeypatch.setenv("CXX", str(fake))
+    with pytest.raises(build.NativeBuildError, match=r"building bilateral_blur.cpp with .*fake-cxx failed"):
+        build.load_kernel("bilateral_blur.cpp")
+    assert not list(fresh_cache.glob("*.so*"))  # nothing half-built left in the cache
+
+
+def test_unwritable_cache_is_a_clear_error(monkeypatch, tmp_path):
+    if build.find_compiler() is None:
+        pytest.skip("no C++ compiler on this machine (install g++ or set CXX)")
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    monkeypatch.setenv("TORCH_SSGI_CACHE", str(blocker / "cache"))  # a directory under a file
+    monkeypatch.setattr(build, "_loaded", {})
+    with pytest.raises(build.NativeBuildError, match=r"is not writable .*TORCH_SSGI_CACHE"):
+        build.load_kernel("bilateral_blur.cpp")
+
+
+def test_cache_dir_follows_the_environment(monkeypatch, tmp_path):
+    monkeypatch.setenv("TORCH_SSGI_CACHE", str(tmp_path / "a"))
+    assert build.cache_dir() == tmp_path / "a"
+    monkeypatch.delenv("TORCH_SSGI_CACHE")
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    assert build.cache_dir() == tmp_path / "xdg" / "torch_ssgi"
