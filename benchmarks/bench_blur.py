@@ -2,12 +2,15 @@
 
 Run: ``.venv/bin/python benchmarks/bench_blur.py`` (``--quick`` for 512x512 only). Prints a table and writes
 ``benchmarks/results/blur_cpu.md``. Targets (issue 2, 1920x1080 fp32, 2 cores): fused <= 150 ms eager,
-compiled <= 60 ms and >= 5x faster than kornia, unfold peak extra memory <= 256 MiB.
+the compiled fast path <= 60 ms and >= 5x faster than kornia (checked for both compiled kernels: the
+``torch.compile`` graph and the C++ ``native`` kernel), unfold peak extra memory <= 256 MiB.
 """
 
 from __future__ import annotations
 
+import os
 import statistics
+import tempfile
 import time
 
 import kornia
@@ -19,6 +22,7 @@ from rich.table import Table
 
 from torch_ssgi import bilateral_blur
 from torch_ssgi.benchtools import interleaved_rounds, paired_ratio
+from torch_ssgi.native import build
 
 app = typer.Typer(add_completion=False)
 
@@ -36,21 +40,44 @@ def gbuffer(H: int, W: int):
 
 def _targets(results: dict) -> list[str]:
     """Issue 2's 1920x1080 targets, checked on the median and on the fastest run."""
-    fused, compiled = results["fused (eager)"], results["compiled"]
+    fused = results["fused (eager)"]
     unfold_mib = results["unfold (tiled)"][3] / 2**20
 
     def verdict(ok: bool) -> str:
         return "met" if ok else "NOT met"
 
-    return [
+    lines = [
         f"- fused (eager) <= 150 ms: median {fused[0]:.1f} ms ({verdict(fused[0] <= 150)}), fastest "
         f"{fused[1]:.1f} ms ({verdict(fused[1] <= 150)})",
-        f"- compiled <= 60 ms: median {compiled[0]:.1f} ms ({verdict(compiled[0] <= 60)}), fastest "
-        f"{compiled[1]:.1f} ms ({verdict(compiled[1] <= 60)})",
-        f"- compiled >= 5x faster than kornia (paired per round): {compiled[4]:.1f}x "
-        f"({verdict(compiled[4] >= 5)})",
-        f"- unfold peak extra memory <= 256 MiB: {unfold_mib:.0f} MiB ({verdict(unfold_mib <= 256)})",
     ]
+    for name in ("native (C++ kernel)", "compiled"):
+        med, lo, ratio = results[name][0], results[name][1], results[name][4]
+        lines += [
+            f"- {name} <= 60 ms: median {med:.1f} ms ({verdict(med <= 60)}), fastest {lo:.1f} ms "
+            f"({verdict(lo <= 60)})",
+            f"- {name} >= 5x faster than kornia (paired per round): {ratio:.1f}x ({verdict(ratio >= 5)})",
+        ]
+    lines.append(
+        f"- unfold peak extra memory <= 256 MiB: {unfold_mib:.0f} MiB ({verdict(unfold_mib <= 256)})"
+    )
+    return lines
+
+
+def native_build_seconds() -> float:
+    """Time to build the native kernel from scratch (into a throw-away cache; the real cache is kept)."""
+    saved = os.environ.get("TORCH_SSGI_CACHE")
+    with tempfile.TemporaryDirectory() as tmp:
+        os.environ["TORCH_SSGI_CACHE"] = tmp
+        build._loaded.pop("bilateral_blur.cpp", None)
+        try:
+            t0 = time.perf_counter()
+            build.load_kernel("bilateral_blur.cpp")
+            return time.perf_counter() - t0
+        finally:
+            if saved is None:
+                del os.environ["TORCH_SSGI_CACHE"]
+            else:
+                os.environ["TORCH_SSGI_CACHE"] = saved
 
 
 @app.command()
@@ -59,6 +86,7 @@ def main(quick: bool = typer.Option(False, help="512x512 only, fewer repeats"), 
     sizes = [(512, 512)] if quick else [(512, 512), (1080, 1920)]
     rows = []
     targets: list[str] = []
+    build_s = native_build_seconds()
     for H, W in sizes:
         x, d, n = gbuffer(H, W)
         guide = torch.cat([d, n], dim=1)
@@ -69,6 +97,7 @@ def main(quick: bool = typer.Option(False, help="512x512 only, fewer repeats"), 
         cases = {
             "fused (eager)": lambda: bilateral_blur(x, d, n, strategy="fused"),
             "compiled": lambda: bilateral_blur(x, d, n, strategy="compiled"),
+            "native (C++ kernel)": lambda: bilateral_blur(x, d, n, strategy="native"),
             "unfold (tiled)": lambda: bilateral_blur(x, d, n, strategy="unfold"),
             "kornia joint_bilateral_blur": lambda: kornia.filters.joint_bilateral_blur(
                 x, guide, 5, 0.1, (2.0, 2.0), border_type="replicate"
@@ -86,6 +115,9 @@ def main(quick: bool = typer.Option(False, help="512x512 only, fewer repeats"), 
             rows.append((f"{W}x{H}", name, med, lo, hi, mem, ratio))
         rows.append(
             (f"{W}x{H}", "compile time of 'compiled' (one-off)", compile_s * 1e3, None, None, None, None)
+        )
+        rows.append(
+            (f"{W}x{H}", "build time of 'native' (one-off, any size)", build_s * 1e3, None, None, None, None)
         )
         if (H, W) == (1080, 1920):
             targets = _targets(results)
@@ -126,7 +158,9 @@ def main(quick: bool = typer.Option(False, help="512x512 only, fewer repeats"), 
             "round (this VM has phases of tens of seconds at half CPU speed, which whole-run medians mix; "
             "the fastest run is the uncontended estimate). Peak extra memory: torch CPU allocations "
             "during one call (output included), from the profiler; not measured for the compiled path, whose "
-            "buffers inductor allocates outside the profiler's view.\n\n"
+            "buffers inductor allocates outside the profiler's view, and for the native kernel only its "
+            "output: its C++ work buffers, k x (C + 6) x (W + 2r) floats per thread (0.35 MiB at 1920 "
+            "wide), are outside torch's allocator.\n\n"
             + "\n".join(md)
             + "\n\n## Targets (1920x1080)\n\n"
             + "\n".join(targets)

@@ -44,8 +44,8 @@ Strategies (selectable with ``strategy=``; all agree within float32 rounding, cr
   :mod:`torch_ssgi.native.build`). It streams output rows: each thread prepares the ``k`` input rows around
   its current row once, then runs one vectorised loop per window offset (weight, denominator and channels
   together, an inline exp). Peak extra memory: the output plus ``k * (C + 6) * (W + 2r)`` values per thread.
-  The fastest strategy on CPU (about 4x ``"fused"``, 2x ``"compiled"`` at 1920x1080) with no per-shape
-  compile. Backward recomputes the blur through ``"fused"`` and differentiates that. A custom
+  The fastest strategy on CPU (3.3x ``"fused"``, 1.7x ``"compiled"``, 7x kornia at 1920x1080) with no
+  per-shape compile. Backward recomputes the blur through ``"fused"`` and differentiates that. A custom
   ``torch.library`` operator, so it also runs inside ``torch.compile`` graphs.
 * ``"unfold"``: neighbourhoods from ``F.unfold``, in row tiles so that the unfolded neighbourhoods of one
   tile stay within ``tile_bytes`` (32 MiB default: every temporary then stays under glibc's 32 MiB mmap
