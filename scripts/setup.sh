@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Creates .venv with torch_ssgi and the extras named in $1 (default "test"), torch pinned by constraints.txt.
 # On a machine without a Vulkan driver, installs Mesa's software one (lavapipe) when run as root, so the
-# wgpu path can run without a GPU.
+# wgpu path can run without a GPU; likewise g++ where no C++ compiler exists (strategy="native").
 set -euo pipefail
 cd "$(dirname "$0")/.."
 extras="${1:-test}"
@@ -12,6 +12,16 @@ if ! ls /usr/share/vulkan/icd.d/lvp_icd*.json >/dev/null 2>&1 && ! ls /usr/share
     apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq mesa-vulkan-drivers >/dev/null
   else
     echo "== no Vulkan driver found: wgpu tests will skip (install mesa-vulkan-drivers to run them)"
+  fi
+fi
+
+# strategy="native" (and torch.compile on the CPU) build C++ with the host compiler.
+if ! command -v c++ >/dev/null && ! command -v g++ >/dev/null && ! command -v clang++ >/dev/null; then
+  if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
+    echo "== installing a C++ compiler (g++) for strategy='native' and torch.compile"
+    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq g++ >/dev/null
+  else
+    echo "== no C++ compiler found: strategy='native' and torch.compile tests will skip (install g++)"
   fi
 fi
 

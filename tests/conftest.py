@@ -58,6 +58,25 @@ def gbuffer():
     return make_gbuffer()
 
 
+# ---- the native kernel (strategy="native") needs a C++ compiler ----
+
+NATIVE_SKIP_HELP = "strategy='native' needs a C++ compiler: install one (`apt-get install g++`) or set CXX"
+
+
+def _skip_native() -> bool:
+    """No compiler on this machine, and not under CI=true (where the native tests must run, so they fail)."""
+    import os
+
+    from torch_ssgi.native.build import find_compiler
+
+    return find_compiler() is None and os.environ.get("CI") != "true"
+
+
+#: Marks a test (or a parameter) that runs the native kernel.
+needs_native = pytest.mark.skipif(_skip_native(), reason=NATIVE_SKIP_HELP)
+NATIVE = pytest.param("native", marks=needs_native)
+
+
 # ---- wgpu fixtures (namespaced wgpu_*; wgpu is imported only when one is used) ----
 
 WGPU_SKIP_HELP = (

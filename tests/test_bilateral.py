@@ -7,14 +7,14 @@ import math
 import pytest
 import torch
 import torch.nn.functional as F
-from conftest import make_gbuffer
+from conftest import NATIVE, make_gbuffer
 from reference import reference_bilateral_blur
 
 import torch_ssgi
 from torch_ssgi import BilateralBlur, bilateral_blur, gaussian_weights
 
 # Every strategy but "compiled", whose torch.compile builds take seconds (its own tests are marked slow).
-DIRECT = ["fused", "unfold", "native"]
+DIRECT = ["fused", "unfold", NATIVE]
 
 
 # --- the seed's tests -------------------------------------------------------------------------------
@@ -85,14 +85,14 @@ def test_matches_float64_reference(size, kernel_size, strategy):
     torch.testing.assert_close(out, ref, rtol=1e-12, atol=1e-12)
 
 
+@pytest.mark.parametrize("strategy", DIRECT)
 @pytest.mark.parametrize("sigmas", [(2.0, 0.1, 16.0), (0.7, 0.03, 0.5), (5.0, 1.0, 0.0), (1.0, 0.1, 3.3)])
-def test_reference_other_sigmas(sigmas):
+def test_reference_other_sigmas(sigmas, strategy):
     s, sd, sn = sigmas
     x, d, n = make_gbuffer(1, 2, 9, 11, dtype=torch.float64, seed=3)
     ref = reference_bilateral_blur(x, d, n, 5, s, sd, sn, tiny=torch.finfo(torch.float64).tiny)
-    for strategy in DIRECT:
-        out = bilateral_blur(x, d, n, sigma_spatial=s, sigma_depth=sd, sigma_normal=sn, strategy=strategy)
-        torch.testing.assert_close(out, ref, rtol=1e-12, atol=1e-12)
+    out = bilateral_blur(x, d, n, sigma_spatial=s, sigma_depth=sd, sigma_normal=sn, strategy=strategy)
+    torch.testing.assert_close(out, ref, rtol=1e-12, atol=1e-12)
 
 
 # --- strategies agree ----------------------------------------------------------------------------

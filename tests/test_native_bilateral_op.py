@@ -9,16 +9,13 @@ from __future__ import annotations
 
 import pytest
 import torch
-from conftest import make_gbuffer
+from conftest import make_gbuffer, needs_native
 from reference import reference_bilateral_blur
 
 from torch_ssgi import BilateralBlur, bilateral_blur
-from torch_ssgi.native import build
 from torch_ssgi.native.bilateral_op import bilateral_blur_native
 
-pytestmark = pytest.mark.skipif(
-    build.find_compiler() is None, reason="strategy='native' needs a C++ compiler (install g++ or set CXX)"
-)
+pytestmark = needs_native
 
 
 # C = 1, 3, 4 with sigma_normal 0 or a power of two <= 64 take the fused loops; the rest the general ones.

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import pytest
+from conftest import needs_native
 
 from torch_ssgi.native import build
 
@@ -15,9 +16,8 @@ def fresh_cache(tmp_path, monkeypatch):
     return tmp_path
 
 
+@needs_native
 def test_builds_once_into_the_cache_and_reuses_it(fresh_cache, monkeypatch):
-    if build.find_compiler() is None:
-        pytest.skip("no C++ compiler on this machine (install g++ or set CXX)")
     lib = build.load_kernel("bilateral_blur.cpp")
     assert hasattr(lib, "ssgi_bilateral_blur_f32") and hasattr(lib, "ssgi_bilateral_blur_f64")
     (built,) = fresh_cache.glob("bilateral_blur-*.so")
@@ -47,9 +47,8 @@ def test_failed_compile_quotes_the_compiler(fresh_cache, monkeypatch, tmp_path):
     assert not list(fresh_cache.glob("*.so*"))  # nothing half-built left in the cache
 
 
+@needs_native
 def test_unwritable_cache_is_a_clear_error(monkeypatch, tmp_path):
-    if build.find_compiler() is None:
-        pytest.skip("no C++ compiler on this machine (install g++ or set CXX)")
     blocker = tmp_path / "file"
     blocker.write_text("")
     monkeypatch.setenv("TORCH_SSGI_CACHE", str(blocker / "cache"))  # a directory under a file
