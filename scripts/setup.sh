@@ -21,7 +21,7 @@ if ! command -v c++ >/dev/null && ! command -v g++ >/dev/null && ! command -v cl
     echo "== installing a C++ compiler (g++) for strategy='native' and torch.compile"
     apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq g++ >/dev/null
   else
-    echo "== no C++ compiler found: strategy='native' and torch.compile tests will skip (install g++)"
+    echo "== no C++ compiler found: strategy='native' tests will skip and torch.compile cannot run on the CPU (install g++)"
   fi
 fi
 
