@@ -7,6 +7,8 @@ loops, its threading, the custom operator's registration and its CPU-only device
 
 from __future__ import annotations
 
+import math
+
 import pytest
 import torch
 from conftest import make_gbuffer, needs_native
@@ -28,6 +30,23 @@ def test_every_loop_matches_the_reference(channels, sigma_normal):
         ref = reference_bilateral_blur(x, d, n, k, 2.0, 0.1, sigma_normal)
         tol = max(2e-6, sigma_normal * 1e-7)  # float32 rounding of cos, amplified sigma_normal times
         torch.testing.assert_close(out.double(), ref, rtol=tol, atol=tol)
+
+
+@pytest.mark.parametrize("width", [15, 16, 17, 33, 47])
+@pytest.mark.parametrize("kernel_size", [1, 3, 5, 9])
+def test_pair_path_across_block_seams(width, kernel_size):
+    # The pair path sums blocks of one vector register (16 pixels with AVX-512, 8 with AVX, 4 otherwise;
+    # the last block overlaps its neighbour, narrower images are padded) and reads each pair weight back at a column shift: widths around multiples of 16, with
+    # hard pixels on the seams, against the float64 reference.
+    x, d, n = make_gbuffer(2, 3, 11, width, seed=width)
+    for col in {0, 14, 15, 16, 31, 32, width - 1} & set(range(width)):
+        x[0, 1, 3, col] = math.nan
+        d[1, 0, 5, col] = math.inf
+        n[0, :, 7, col] = 0.0
+    out = bilateral_blur(x, d, n, kernel_size=kernel_size, strategy="native")
+    assert torch.isfinite(out).all()
+    ref = reference_bilateral_blur(x, d, n, kernel_size)
+    torch.testing.assert_close(out.double(), ref, rtol=2e-6, atol=2e-6)
 
 
 @pytest.mark.parametrize("size", [(1, 1), (1, 9), (2, 5), (7, 3), (31, 17)])

@@ -2,13 +2,23 @@
 // torch_ssgi/bilateral.py (see its module docstring), streamed one output row at a time.
 //
 // Each thread owns a band of output rows. The k input rows around the current output row are prepared once
-// (sanitised, depth divided by sigma_depth, normals normalised, columns clamped by replication into rows of
-// W + 2r) in a ring of k slots, so every input row is prepared once per band. Each window offset then runs
-// one vectorisable loop over the output row (an inline exp, no library call) that computes the weight and
-// adds it to the denominator and every channel; accumulators and prepared rows stay in the L1/L2 cache.
+// (sanitised, depth divided by sigma_depth, normals normalised, columns clamped by replication into padded
+// rows) in a ring of k slots, so every input row is prepared once per band. Two paths then sum the window:
 //
-// Built by torch_ssgi/native/build.py with the host compiler (-O3 -march=native) and loaded with ctypes; the
-// C entry points at the end take contiguous NCHW arrays.
+// * the pair path (float; C = 1, 3 or 4; sigma_normal 0 or a power of two up to 64; the defaults are C = 3,
+//   sigma_normal = 16): w(p, p + o) = w(p + o, p), so each forward offset o = (dy, dx) (dy > 0, or dy = 0
+//   and dx > 0) has one pair weight row g_o(u) = w(u, u + o), spatial weight included, computed once and
+//   read twice: by output row u (tap +o) and by output row u + dy (tap -o, at column shift -dx). Replicated
+//   columns make g_o on the padded grid the exact clamped-coordinate weight. Each forward offset keeps its
+//   last r + 1 rows of g_o in a ring. The sums run on blocks of kLanes pixels, one vector register (16 with
+//   AVX-512, 8 with AVX, 4 otherwise; GCC/Clang vector extensions), all window offsets per block, so the
+//   accumulators never leave registers: the kernel is bound by the arithmetic of the weights, half of which
+//   the pairs save.
+// * the general path (any C, any sigma_normal, double): every tap computes its weight, one loop per sum.
+//
+// exp is an inline polynomial (no library call), so that both paths vectorise. Built by
+// torch_ssgi/native/build.py with the host compiler (-O3 -march=native) and loaded with ctypes; the C entry
+// points at the end take contiguous NCHW arrays.
 
 #include <algorithm>
 #include <cmath>
@@ -17,28 +27,37 @@
 #include <limits>
 #include <thread>
 #include <type_traits>
+#include <utility>
 #include <vector>
 
 namespace {
 
-// exp(x) for float, branch-free so that the loops calling it vectorise. Cody-Waite range reduction and the
-// Cephes polynomial (within ~2 ulp of expf in the normal range); 2^n is applied in two halves so that
-// results down to the denormals (x >= -103.9) fall off as gradually as expf's. NaN stays NaN.
+// ---- exp ------------------------------------------------------------------------------------------------
+// Cody-Waite range reduction and the Cephes polynomial (within ~2 ulp of expf in the normal range); 2^n is
+// applied in two halves so that results down to the denormals (x >= -103.9) fall off as gradually as expf's.
+// NaN stays NaN. The scalar and the vector forms run the same operations, so they give the same bits.
+
+constexpr float kExpLo = -104.0f, kExpHi = 88.0f, kRound = 12582912.0f;  // 1.5 * 2^23
+constexpr float kLog2e = 1.44269504088896341f, kLn2Hi = 0.693359375f, kLn2Lo = -2.12194440e-4f;
+constexpr float kP0 = 1.9875691500e-4f, kP1 = 1.3981999507e-3f, kP2 = 8.3334519073e-3f;
+constexpr float kP3 = 4.1665795894e-2f, kP4 = 1.6666665459e-1f, kP5 = 5.0000001201e-1f;
+constexpr int32_t kRoundBits = 0x4B400000;  // the bits of kRound
+
 inline float exp_approx(float x) {
-    x = x < -104.0f ? -104.0f : x;
-    x = x > 88.0f ? 88.0f : x;
-    const float shifted = x * 1.44269504088896341f + 12582912.0f;  // round(x / ln 2) in the low mantissa bits
-    const float n = shifted - 12582912.0f;
+    x = x < kExpLo ? kExpLo : x;
+    x = x > kExpHi ? kExpHi : x;
+    const float shifted = x * kLog2e + kRound;  // round(x / ln 2) in the low mantissa bits
+    const float n = shifted - kRound;
     int32_t bits;
     std::memcpy(&bits, &shifted, sizeof bits);
-    const int32_t ni = bits - 0x4B400000;
-    const float r = (x - n * 0.693359375f) - n * -2.12194440e-4f;
-    float p = 1.9875691500e-4f;
-    p = p * r + 1.3981999507e-3f;
-    p = p * r + 8.3334519073e-3f;
-    p = p * r + 4.1665795894e-2f;
-    p = p * r + 1.6666665459e-1f;
-    p = p * r + 5.0000001201e-1f;
+    const int32_t ni = bits - kRoundBits;
+    const float r = (x - n * kLn2Hi) - n * kLn2Lo;
+    float p = kP0;
+    p = p * r + kP1;
+    p = p * r + kP2;
+    p = p * r + kP3;
+    p = p * r + kP4;
+    p = p * r + kP5;
     p = p * r * r + r + 1.0f;
     const int32_t n1 = ni >> 1, n2 = ni - n1;
     const int32_t b1 = (n1 + 127) << 23, b2 = (n2 + 127) << 23;
@@ -51,10 +70,47 @@ inline float exp_approx(float x) {
 inline float exp_of(float x) { return exp_approx(x); }
 inline double exp_of(double x) { return std::exp(x); }
 
-template <typename T>
-inline bool is_finite(T v) {
-    return v - v == T(0);  // NaN and +-inf give NaN
+// One vector register of floats on the target: wider vector types would be split and spilled (16 lanes
+// without AVX-512 ran 6x slower than 8).
+#if defined(__AVX512F__)
+constexpr int kLanes = 16;
+#elif defined(__AVX__)
+constexpr int kLanes = 8;
+#else
+constexpr int kLanes = 4;  // SSE2, NEON
+#endif
+typedef float vf __attribute__((vector_size(kLanes * sizeof(float))));
+typedef int32_t vi __attribute__((vector_size(kLanes * sizeof(int32_t))));
+
+inline vf load(const float* p) {
+    vf v;
+    std::memcpy(&v, p, sizeof v);
+    return v;
 }
+inline void store(float* p, vf v) { std::memcpy(p, &v, sizeof v); }
+inline vf splat(float s) { return vf{} + s; }
+
+inline vf exp_approx(vf x) {
+    const vf lo = splat(kExpLo), hi = splat(kExpHi);
+    x = x < lo ? lo : x;
+    x = x > hi ? hi : x;
+    const vf shifted = x * kLog2e + kRound;
+    const vf n = shifted - kRound;
+    const vi ni = (vi)shifted - kRoundBits;  // vector casts reinterpret the bits
+    const vf r = (x - n * kLn2Hi) - n * kLn2Lo;
+    vf p = splat(kP0);
+    p = p * r + kP1;
+    p = p * r + kP2;
+    p = p * r + kP3;
+    p = p * r + kP4;
+    p = p * r + kP5;
+    p = p * r * r + r + 1.0f;
+    const vi n1 = ni >> 1, n2 = ni - n1;
+    const vi b1 = (n1 + 127) << 23, b2 = (n2 + 127) << 23;
+    return p * (vf)b1 * (vf)b2;
+}
+
+// ---- inputs and prepared rows ---------------------------------------------------------------------------
 
 template <typename T>
 struct Params {
@@ -69,77 +125,116 @@ struct Params {
     T sigma_normal;
 };
 
-// Field offsets (in units of Wp) inside one prepared row: depth / sigma_depth, the unit normal, the 0/1
-// sample gate (finite radiance and geometry), the 0/1 geometry flag, then the C sanitised radiance channels.
+// Field offsets (in units of the padded width Wp) inside one prepared row: depth / sigma_depth, the unit
+// normal, the 0/1 sample gate (finite radiance and geometry), the 0/1 geometry flag, the C sanitised radiance
+// channels (non-finite pixels set to 0: the fallback), then the C gated ones (radiance times the gate).
 enum Field : int64_t { kDepth = 0, kN0, kN1, kN2, kGate, kGeom, kRadiance };
 
+inline int64_t gated(int64_t C) { return kRadiance + C; }
+inline int64_t row_fields(int64_t C) { return kRadiance + 2 * C; }
+
+// The guides of one image row (restrict parameters: what lets the compiler vectorise the loop). On entry
+// ok[i] is 0 where every radiance channel is finite (NaN otherwise); on exit 1 there, else 0.
 template <typename T>
-void prepare_row(const Params<T>& p, int64_t b, int64_t y, T* row) {
-    const int64_t W = p.W, Wp = W + 2 * p.r, HW = p.H * W, C = p.C;
-    const T* dep = p.depth + b * HW + y * W;
-    const T* nor = p.normal + b * 3 * HW + y * W;
-    const T* rad = p.x + b * C * HW + y * W;
+void prepare_guides(T* __restrict d, T* __restrict n0, T* __restrict n1, T* __restrict n2, T* __restrict gate,
+                    T* __restrict geom, T* __restrict ok, const T* __restrict dep, const T* __restrict na,
+                    const T* __restrict nb, const T* __restrict nc, T inv_sd, int64_t W) {
     const T eps2 = T(1e-12);  // bilateral.NORMAL_EPS ** 2
-    for (int64_t i = 0; i < Wp; ++i) {
-        const int64_t c = std::min(std::max(i - p.r, int64_t(0)), W - 1);
-        const T dv = dep[c], a = nor[c], bb = nor[HW + c], cc = nor[2 * HW + c];
-        const bool d_ok = is_finite(dv), n_ok = is_finite(a) && is_finite(bb) && is_finite(cc);
-        bool x_ok = true;
-        for (int64_t ch = 0; ch < C; ++ch) x_ok = x_ok && is_finite(rad[ch * HW + c]);
+    for (int64_t i = 0; i < W; ++i) {
+        const T dv = dep[i], a = na[i], bb = nb[i], cc = nc[i];
+        const bool d_ok = dv - dv == T(0), n_ok = (a - a) + (bb - bb) + (cc - cc) == T(0);  // finite
         const T a0 = n_ok ? a : T(0), a1 = n_ok ? bb : T(0), a2 = n_ok ? cc : T(0);
-        const T inv = T(1) / std::sqrt(std::max(a0 * a0 + a1 * a1 + a2 * a2, eps2));
-        row[kDepth * Wp + i] = d_ok ? dv * p.inv_sigma_depth : T(0);
-        row[kN0 * Wp + i] = a0 * inv;
-        row[kN1 * Wp + i] = a1 * inv;
-        row[kN2 * Wp + i] = a2 * inv;
-        row[kGate * Wp + i] = d_ok && n_ok && x_ok ? T(1) : T(0);
-        row[kGeom * Wp + i] = d_ok && n_ok ? T(1) : T(0);
-        for (int64_t ch = 0; ch < C; ++ch) row[(kRadiance + ch) * Wp + i] = x_ok ? rad[ch * HW + c] : T(0);
+        const T len2 = a0 * a0 + a1 * a1 + a2 * a2;
+        const T inv = T(1) / std::sqrt(len2 > eps2 ? len2 : eps2);
+        d[i] = d_ok ? dv * inv_sd : T(0);
+        n0[i] = a0 * inv;
+        n1[i] = a1 * inv;
+        n2[i] = a2 * inv;
+        geom[i] = d_ok && n_ok ? T(1) : T(0);
+        const bool x_ok = ok[i] == T(0);
+        gate[i] = d_ok && n_ok && x_ok ? T(1) : T(0);
+        ok[i] = x_ok ? T(1) : T(0);
     }
 }
 
-// One window offset over an output row: q points at the neighbour row shifted by the offset, p at the centre
-// row; den and num (C rows of W) accumulate. w and cosv are scratch rows for the general tap.
+// Prepares image row y into `row`: padded columns [-r, Wp - r), each clamped into [0, W). The image columns
+// run in vectorisable loops (selects, no branches); the padding then repeats the first and last prepared
+// column, which is the same as preparing the clamped pixel. `ok` is a scratch row of W.
 template <typename T>
-struct Tap {
-    T* den;
-    T* num;
-    const T* q;
-    const T* p;
-    T s;
-    int64_t W, Wp, C;
-    T sigma_normal;
-    T* w;
-    T* cosv;
+void prepare_row(const Params<T>& p, int64_t b, int64_t y, T* __restrict row, int64_t Wp, T* __restrict ok) {
+    const int64_t W = p.W, HW = p.H * W, C = p.C, r = p.r;
+    const T* __restrict dep = p.depth + b * HW + y * W;
+    const T* __restrict nor = p.normal + b * 3 * HW + y * W;
+    const T* __restrict rad = p.x + b * C * HW + y * W;
+    // x * 0 is 0 for finite x and NaN otherwise, so the sum over channels is 0 exactly where all are finite.
+    for (int64_t i = 0; i < W; ++i) ok[i] = T(0);
+    for (int64_t ch = 0; ch < C; ++ch)
+        for (int64_t i = 0; i < W; ++i) ok[i] += rad[ch * HW + i] * T(0);
+    T* gate = row + kGate * Wp + r;
+    prepare_guides(row + kDepth * Wp + r, row + kN0 * Wp + r, row + kN1 * Wp + r, row + kN2 * Wp + r, gate,
+                   row + kGeom * Wp + r, ok, dep, nor, nor + HW, nor + 2 * HW, p.inv_sigma_depth, W);
+    for (int64_t ch = 0; ch < C; ++ch) {
+        const T* __restrict src = rad + ch * HW;
+        T *x0 = row + (kRadiance + ch) * Wp + r, *xg = row + (gated(C) + ch) * Wp + r;
+        for (int64_t i = 0; i < W; ++i) {
+            const T v = ok[i] > T(0) ? src[i] : T(0);
+            x0[i] = v;
+            xg[i] = gate[i] > T(0) ? v : T(0);
+        }
+    }
+    for (int64_t f = 0; f < row_fields(C); ++f) {
+        T* field = row + f * Wp;
+        std::fill(field, field + r, field[r]);
+        std::fill(field + r + W, field + Wp, field[r + W - 1]);
+    }
+}
+
+// Rows of image b stream through a ring of k slots: slot u mod k holds row u (clamped into the image).
+template <typename T>
+struct RowRing {
+    const Params<T>& p;
+    T* data;
+    int64_t b, k, Wp;
+    T* scratch;  // W values
+    T* slot(int64_t u) const { return data + ((u % k) + k) % k * row_fields(p.C) * Wp; }
+    void prepare(int64_t u) const {
+        prepare_row(p, b, std::min(std::max(u, int64_t(0)), p.H - 1), slot(u), Wp, scratch);
+    }
 };
 
-// The fused tap: weight, denominator and CC channels in one loop, the normal term max(cos, 0)^(2^SQ) by SQ
-// squarings (SQ = -1: sigma_normal = 0, no normal term). Restrict parameters let the compiler vectorise.
-template <typename T, int SQ, int CC>
-void fused_tap_loop(T* __restrict den, T* __restrict num, const T* __restrict qd, const T* __restrict qg,
-                    const T* __restrict qn0, const T* __restrict qn1, const T* __restrict qn2,
-                    const T* __restrict qx, const T* __restrict pd, const T* __restrict pn0,
-                    const T* __restrict pn1, const T* __restrict pn2, T s, int64_t W, int64_t Wp) {
-    for (int64_t i = 0; i < W; ++i) {
-        T w = s * qg[i] * exp_of(-std::fabs(qd[i] - pd[i]));
-        if constexpr (SQ >= 0) {
-            T c = pn0[i] * qn0[i] + pn1[i] * qn1[i] + pn2[i] * qn2[i];
-            c = c > T(0) ? c : T(0);
-            for (int j = 0; j < SQ; ++j) c *= c;
-            w *= c;
-        }
-        den[i] += w;
-        for (int ch = 0; ch < CC; ++ch) num[ch * W + i] += w * qx[ch * Wp + i];
-    }
+// Forward offsets of the pair path, in the order their g rings are stored.
+inline std::vector<std::pair<int, int>> forward_offsets(int r) {
+    std::vector<std::pair<int, int>> offsets;
+    for (int dy = 0; dy <= r; ++dy)
+        for (int dx = -r; dx <= r; ++dx)
+            if (dy > 0 || dx > 0) offsets.emplace_back(dy, dx);
+    return offsets;
 }
 
-template <typename T, int SQ, int CC>
-void fused_tap(const Tap<T>& t) {
-    const int64_t Wp = t.Wp;
-    fused_tap_loop<T, SQ, CC>(t.den, t.num, t.q + kDepth * Wp, t.q + kGate * Wp, t.q + kN0 * Wp, t.q + kN1 * Wp,
-                              t.q + kN2 * Wp, t.q + kRadiance * Wp, t.p + kDepth * Wp, t.p + kN0 * Wp,
-                              t.p + kN1 * Wp, t.p + kN2 * Wp, t.s, t.W, Wp);
-}
+// One thread's buffers, allocated before any thread starts (so that the threads never allocate or throw):
+// the ring of k prepared rows of padded width Wp, the general path's accumulator and scratch rows, the pair
+// path's g rings ((r + 1) rows of Wp per forward offset).
+template <typename T>
+struct Workspace {
+    int64_t Wp;
+    std::vector<T> ring, ok, den, num, w, cosv, g;
+    Workspace(const Params<T>& p, bool pairs)
+        // The pair path's blocks are kLanes wide: narrower images get replicated columns up to kLanes.
+        : Wp((pairs ? std::max<int64_t>(p.W, kLanes) : p.W) + 2 * p.r) {
+        ring.resize((2 * p.r + 1) * row_fields(p.C) * Wp);
+        ok.resize(p.W);
+        if (pairs) {
+            g.resize(forward_offsets(p.r).size() * (p.r + 1) * Wp);
+        } else {
+            den.resize(p.W);
+            num.resize(p.C * p.W);
+            w.resize(p.W);
+            cosv.resize(p.W);
+        }
+    }
+};
+
+// ---- the general path -----------------------------------------------------------------------------------
 
 template <typename T>
 void weight_loop(T* __restrict w, T* __restrict cosv, const T* __restrict qd, const T* __restrict qg,
@@ -180,110 +275,195 @@ void add_loop(T* __restrict acc, const T* __restrict w, int64_t W) {
     for (int64_t i = 0; i < W; ++i) acc[i] += w[i];
 }
 
-// The general tap (any C, any sigma_normal, double): the weights of the row first, then one loop per sum.
 template <typename T>
-void general_tap(const Tap<T>& t) {
-    const int64_t Wp = t.Wp, W = t.W;
-    weight_loop(t.w, t.cosv, t.q + kDepth * Wp, t.q + kGate * Wp, t.q + kN0 * Wp, t.q + kN1 * Wp, t.q + kN2 * Wp,
-                t.p + kDepth * Wp, t.p + kN0 * Wp, t.p + kN1 * Wp, t.p + kN2 * Wp, t.s, W);
-    if (t.sigma_normal > T(0)) normal_term_loops(t.w, t.cosv, W, t.sigma_normal);
-    add_loop(t.den, t.w, W);
-    for (int64_t ch = 0; ch < t.C; ++ch) add_loop(t.num + ch * W, t.w, t.q + (kRadiance + ch) * Wp, W);
-}
-
-template <typename T>
-using TapFn = void (*)(const Tap<T>&);
-
-template <typename T, int SQ>
-TapFn<T> fused_for_channels(int64_t C) {
-    switch (C) {
-        case 1: return fused_tap<T, SQ, 1>;
-        case 3: return fused_tap<T, SQ, 3>;
-        case 4: return fused_tap<T, SQ, 4>;
-        default: return general_tap<T>;
-    }
-}
-
-// The fused tap for float when C is 1, 3 or 4 and sigma_normal is 0 or a power of two up to 64 (the
-// defaults: C = 3, sigma_normal = 16), else the general one.
-template <typename T>
-TapFn<T> pick_tap(int64_t C, T sigma_normal) {
-    if constexpr (std::is_same_v<T, float>) {
-        if (sigma_normal == T(0)) return fused_for_channels<T, -1>(C);
-        switch (static_cast<int>(sigma_normal) == sigma_normal ? static_cast<int>(sigma_normal) : 0) {
-            case 1: return fused_for_channels<T, 0>(C);
-            case 2: return fused_for_channels<T, 1>(C);
-            case 4: return fused_for_channels<T, 2>(C);
-            case 8: return fused_for_channels<T, 3>(C);
-            case 16: return fused_for_channels<T, 4>(C);
-            case 32: return fused_for_channels<T, 5>(C);
-            case 64: return fused_for_channels<T, 6>(C);
-            default: break;
-        }
-    }
-    return general_tap<T>;
-}
-
-// One thread's buffers, allocated before any thread starts (so that the threads never allocate or throw):
-// the ring of k prepared rows and the row accumulators and scratch rows.
-template <typename T>
-struct Workspace {
-    std::vector<T> ring, den, num, w, cosv;
-    Workspace(const Params<T>& p) {
-        const int64_t Wp = p.W + 2 * p.r;
-        ring.resize((2 * p.r + 1) * (kRadiance + p.C) * Wp);
-        den.resize(p.W);
-        num.resize(p.C * p.W);
-        w.resize(p.W);
-        cosv.resize(p.W);
-    }
-};
-
-template <typename T>
-void run_band(const Params<T>& p, Workspace<T>& ws, int64_t b, int64_t y0, int64_t y1) {
+void general_band(const Params<T>& p, Workspace<T>& ws, int64_t b, int64_t y0, int64_t y1) {
     const int r = p.r, k = 2 * r + 1;
-    const int64_t W = p.W, Wp = W + 2 * r, C = p.C, H = p.H, HW = H * W, row_size = (kRadiance + C) * Wp;
-    std::vector<T> &ring = ws.ring, &den = ws.den, &num = ws.num, &w = ws.w, &cosv = ws.cosv;
-    auto slot = [&](int64_t u) { return ring.data() + ((u % k) + k) % k * row_size; };
-    auto clamp_row = [&](int64_t u) { return std::min(std::max(u, int64_t(0)), H - 1); };
-    const TapFn<T> tap = pick_tap<T>(C, p.sigma_normal);
+    const int64_t W = p.W, Wp = ws.Wp, C = p.C, HW = p.H * W;
+    const RowRing<T> rows{p, ws.ring.data(), b, k, Wp, ws.ok.data()};
+    T *den = ws.den.data(), *num = ws.num.data(), *w = ws.w.data(), *cosv = ws.cosv.data();
     const T tiny = std::numeric_limits<T>::min();
-    for (int64_t u = y0 - r; u < y0 + r; ++u) prepare_row(p, b, clamp_row(u), slot(u));
+    for (int64_t u = y0 - r; u < y0 + r; ++u) rows.prepare(u);
     for (int64_t y = y0; y < y1; ++y) {
-        prepare_row(p, b, clamp_row(y + r), slot(y + r));
-        const T* centre = slot(y);
-        std::fill(den.begin(), den.end(), T(0));
-        std::fill(num.begin(), num.end(), T(0));
+        rows.prepare(y + r);
+        const T* P = rows.slot(y) + r;
+        std::fill(ws.den.begin(), ws.den.end(), T(0));
+        std::fill(ws.num.begin(), ws.num.end(), T(0));
         for (int dy = -r; dy <= r; ++dy) {
-            const T* q = slot(y + dy);
+            const T* Q = rows.slot(y + dy) + r;
             for (int dx = -r; dx <= r; ++dx) {
-                const Tap<T> t{den.data(), num.data(), q + r + dx, centre + r, p.spatial[(dy + r) * k + dx + r],
-                               W, Wp, C, p.sigma_normal, w.data(), cosv.data()};
-                tap(t);
+                weight_loop(w, cosv, Q + kDepth * Wp + dx, Q + kGate * Wp + dx, Q + kN0 * Wp + dx,
+                            Q + kN1 * Wp + dx, Q + kN2 * Wp + dx, P + kDepth * Wp, P + kN0 * Wp, P + kN1 * Wp,
+                            P + kN2 * Wp, p.spatial[(dy + r) * k + dx + r], W);
+                if (p.sigma_normal > T(0)) normal_term_loops(w, cosv, W, p.sigma_normal);
+                add_loop(den, w, W);
+                for (int64_t ch = 0; ch < C; ++ch) add_loop(num + ch * W, w, Q + (kRadiance + ch) * Wp + dx, W);
             }
         }
         // num / den where the pixel has geometry and den does not underflow, else the centre value.
-        const T* geom = centre + kGeom * Wp + r;
         for (int64_t ch = 0; ch < C; ++ch) {
-            const T* x0 = centre + (kRadiance + ch) * Wp + r;
-            const T* nm = num.data() + ch * W;
+            const T *x0 = P + (kRadiance + ch) * Wp, *geom = P + kGeom * Wp, *nm = num + ch * W;
             T* o = p.out + (b * C + ch) * HW + y * W;
-            for (int64_t i = 0; i < W; ++i) {
-                const bool ok = geom[i] > T(0) && den[i] >= tiny;
-                o[i] = ok ? nm[i] / den[i] : x0[i];
+            for (int64_t i = 0; i < W; ++i) o[i] = geom[i] > T(0) && den[i] >= tiny ? nm[i] / den[i] : x0[i];
+        }
+    }
+}
+
+// ---- the pair path --------------------------------------------------------------------------------------
+
+// s * exp(-|d_a - d_b|) * max(n_a . n_b, 0)^(2^SQ) (SQ = -1: no normal term), for a float or a vf.
+template <int SQ, typename V>
+inline V pair_weight(V da, V a0, V a1, V a2, V db, V b0, V b1, V b2, float s) {
+    const V dd = db - da;
+    V w = s * exp_approx(-(dd < 0.0f ? -dd : dd));
+    if constexpr (SQ >= 0) {
+        V c = a0 * b0 + a1 * b1 + a2 * b2;
+        c = c > 0.0f ? c : V{};
+        for (int j = 0; j < SQ; ++j) c *= c;
+        w *= c;
+    }
+    return w;
+}
+
+// Pointers into one prepared row at a padded column.
+struct RowAt {
+    const float *d, *n0, *n1, *n2, *gate, *xg;
+    RowAt(const float* row, int64_t Wp, int64_t C, int64_t col)
+        : d(row + kDepth * Wp + col),
+          n0(row + kN0 * Wp + col),
+          n1(row + kN1 * Wp + col),
+          n2(row + kN2 * Wp + col),
+          gate(row + kGate * Wp + col),
+          xg(row + gated(C) * Wp + col) {}
+};
+
+template <int SQ>
+inline vf pair_weight_at(const RowAt& a, const RowAt& b, float s) {
+    return pair_weight<SQ>(load(a.d), load(a.n0), load(a.n1), load(a.n2), load(b.d), load(b.n0), load(b.n1),
+                           load(b.n2), s);
+}
+
+template <int SQ, int CC>
+void pair_band(const Params<float>& p, Workspace<float>& ws, int64_t b, int64_t y0, int64_t y1) {
+    const int r = p.r, k = 2 * r + 1;
+    const int64_t W = p.W, Wp = ws.Wp, Wv = Wp - 2 * r, C = p.C, HW = p.H * W;
+    const RowRing<float> rows{p, ws.ring.data(), b, k, Wp, ws.ok.data()};
+    const auto offsets = forward_offsets(r);
+    auto g_row = [&](size_t j, int64_t u) {  // column 0 of g_o(u) for forward offset j
+        return ws.g.data() + (j * (r + 1) + ((u % (r + 1)) + (r + 1)) % (r + 1)) * Wp + r;
+    };
+    const float tiny = std::numeric_limits<float>::min();
+    const size_t J = offsets.size();
+    // Per row: each forward offset's rows (neighbour u + dy, mirror u - dy), g rows (u, u - dy) and spatial
+    // weight, looked up once per row rather than once per block (the ring lookups divide).
+    std::vector<const float*> below(J), above(J), g_back(J);
+    std::vector<float*> g_here(J);
+    std::vector<float> s(J);
+    for (size_t j = 0; j < J; ++j) s[j] = p.spatial[(offsets[j].first + r) * k + offsets[j].second + r];
+    const int64_t u0 = y0 - r;  // iterations u < y0 only fill the g rows that output rows >= y0 read back
+    for (int64_t u = u0 - r; u < u0 + r; ++u) rows.prepare(u);
+    for (int64_t u = u0; u < y1; ++u) {
+        rows.prepare(u + r);
+        const float* centre = rows.slot(u);
+        for (size_t j = 0; j < J; ++j) {
+            const auto [dy, dx] = offsets[j];
+            below[j] = rows.slot(u + dy);
+            above[j] = rows.slot(u - dy);
+            g_here[j] = g_row(j, u);
+            g_back[j] = g_row(j, u - dy);
+            // The columns of g_o(u) outside [0, Wv) that tap -o reads: [-dx, 0) for dx > 0, [Wv, Wv - dx)
+            // for dx < 0, one pixel at a time with the same arithmetic as the blocks.
+            const int64_t c0 = dx > 0 ? -dx : Wv, c1 = dx > 0 ? 0 : Wv - dx;
+            for (int64_t c = c0; c < c1; ++c) {
+                const RowAt a(centre, Wp, C, r + c), bq(below[j], Wp, C, r + c + dx);
+                g_here[j][c] = pair_weight<SQ>(*a.d, *a.n0, *a.n1, *a.n2, *bq.d, *bq.n0, *bq.n1, *bq.n2, s[j]);
+            }
+        }
+        const bool output = u >= y0;
+        for (int64_t x0 = 0; x0 < Wv; x0 += kLanes) {
+            const int64_t xs = std::min<int64_t>(x0, Wv - kLanes);  // the last block overlaps its neighbour
+            const RowAt P(centre, Wp, C, r + xs);
+            vf den = splat(0.0f), num[CC];
+            for (int ch = 0; ch < CC; ++ch) num[ch] = splat(0.0f);
+            if (output) {  // the centre tap
+                const vf w = pair_weight_at<SQ>(P, P, p.spatial[r * k + r]);
+                den = w * load(P.gate);
+                for (int ch = 0; ch < CC; ++ch) num[ch] = w * load(P.xg + ch * Wp);
+            }
+            for (size_t j = 0; j < J; ++j) {
+                const int dx = offsets[j].second;
+                const RowAt Q(below[j], Wp, C, r + xs + dx);
+                const vf g = pair_weight_at<SQ>(P, Q, s[j]);
+                store(g_here[j] + xs, g);
+                if (!output) continue;
+                den += g * load(Q.gate);  // tap +o
+                for (int ch = 0; ch < CC; ++ch) num[ch] += g * load(Q.xg + ch * Wp);
+                // tap -o: g_o(u - dy) at column x - dx (for dy = 0 stored by this block or the ones before)
+                const RowAt R(above[j], Wp, C, r + xs - dx);
+                const vf gb = load(g_back[j] + xs - dx);
+                den += gb * load(R.gate);
+                for (int ch = 0; ch < CC; ++ch) num[ch] += gb * load(R.xg + ch * Wp);
+            }
+            if (!output) continue;
+            // num / den where the pixel has geometry and den does not underflow, else the centre value.
+            const vf geom = load(centre + kGeom * Wp + r + xs);
+            const auto ok = (geom > 0.0f) & (den >= tiny);
+            const vf safe = ok ? den : splat(1.0f);
+            const int64_t n = std::min<int64_t>(kLanes, W - xs);  // images narrower than kLanes
+            for (int ch = 0; ch < CC; ++ch) {
+                const vf o = ok ? num[ch] / safe : load(centre + (kRadiance + ch) * Wp + r + xs);
+                std::memcpy(p.out + (b * C + ch) * HW + u * W + xs, &o, n * sizeof(float));
             }
         }
     }
+}
+
+// ---- dispatch and threads -------------------------------------------------------------------------------
+
+template <typename T>
+using BandFn = void (*)(const Params<T>&, Workspace<T>&, int64_t, int64_t, int64_t);
+
+template <int SQ>
+BandFn<float> pair_for_channels(int64_t C) {
+    switch (C) {
+        case 1: return pair_band<SQ, 1>;
+        case 3: return pair_band<SQ, 3>;
+        case 4: return pair_band<SQ, 4>;
+        default: return nullptr;
+    }
+}
+
+// The pair path where it is specialised, else the general one.
+template <typename T>
+BandFn<T> pick_band(const Params<T>& p) {
+    if constexpr (std::is_same_v<T, float>) {
+        const float sn = p.sigma_normal;
+        const int e = std::floor(sn) == sn && sn <= 64.0f ? static_cast<int>(sn) : -1;
+        BandFn<float> band = nullptr;
+        switch (e) {
+            case 0: band = pair_for_channels<-1>(p.C); break;
+            case 1: band = pair_for_channels<0>(p.C); break;
+            case 2: band = pair_for_channels<1>(p.C); break;
+            case 4: band = pair_for_channels<2>(p.C); break;
+            case 8: band = pair_for_channels<3>(p.C); break;
+            case 16: band = pair_for_channels<4>(p.C); break;
+            case 32: band = pair_for_channels<5>(p.C); break;
+            case 64: band = pair_for_channels<6>(p.C); break;
+            default: break;
+        }
+        if (band) return band;
+    }
+    return general_band<T>;
 }
 
 template <typename T>
 void run(const Params<T>& p, int threads) {
     const int64_t bands = std::max<int64_t>(1, std::min<int64_t>(threads, p.H));
+    const BandFn<T> band = pick_band(p);
     std::vector<Workspace<T>> spaces;
-    for (int64_t t = 0; t < bands; ++t) spaces.emplace_back(p);
+    for (int64_t t = 0; t < bands; ++t) spaces.emplace_back(p, band != general_band<T>);
     auto work = [&](int64_t t) {
         const int64_t y0 = p.H * t / bands, y1 = p.H * (t + 1) / bands;
-        for (int64_t b = 0; b < p.B; ++b) run_band(p, spaces[t], b, y0, y1);
+        for (int64_t b = 0; b < p.B; ++b) band(p, spaces[t], b, y0, y1);
     };
     std::vector<std::thread> pool;
     try {

@@ -2,9 +2,9 @@
 
 The library is built once per (source, compiler, flags, CPU) and cached under ``$TORCH_SSGI_CACHE`` (default
 ``$XDG_CACHE_HOME/torch_ssgi`` or ``~/.cache/torch_ssgi``); later processes only load it. The compiler is
-``$CXX``, else the first of ``c++``, ``g++``, ``clang++`` on ``PATH``. Flags: ``-O3 -march=native`` (the
-kernels rely on the compiler vectorising their loops for the host's vector width), retried without
-``-march=native`` for compilers that lack it.
+``$CXX``, else the first of ``c++``, ``g++``, ``clang++`` on ``PATH``. Flags: ``-O3 -fno-math-errno
+-march=native`` (the kernels rely on the compiler vectorising their loops, ``sqrt`` included, for the host's
+vector width), retried without ``-march=native`` for compilers that lack it.
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ from pathlib import Path
 __all__ = ["NativeBuildError", "cache_dir", "find_compiler", "load_kernel"]
 
 SOURCE_DIR = Path(__file__).resolve().parent
-BASE_FLAGS = ("-std=c++17", "-O3", "-shared", "-fPIC", "-pthread")
+BASE_FLAGS = ("-std=c++17", "-O3", "-fno-math-errno", "-shared", "-fPIC", "-pthread")
 HOST_FLAGS = ("-march=native",)
 
 _lock = threading.Lock()
