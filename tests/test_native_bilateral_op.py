@@ -20,9 +20,10 @@ from torch_ssgi.native.bilateral_op import bilateral_blur_native
 pytestmark = needs_native
 
 
-# C = 1, 3, 4 with sigma_normal 0 or a power of two <= 64 take the fused loops; the rest the general ones.
+# float with C = 1, 3, 4 and sigma_normal 0 or a power of two <= 1024 takes the pair path; the rest the
+# general one.
 @pytest.mark.parametrize("channels", [1, 2, 3, 4, 5])
-@pytest.mark.parametrize("sigma_normal", [0.0, 1.0, 2.0, 16.0, 64.0, 3.0, 0.5, 128.0])
+@pytest.mark.parametrize("sigma_normal", [0.0, 1.0, 2.0, 16.0, 1024.0, 3.0, 0.5, 2048.0])
 def test_every_loop_matches_the_reference(channels, sigma_normal):
     x, d, n = make_gbuffer(2, channels, 9, 13, seed=channels)
     for k in (3, 7):

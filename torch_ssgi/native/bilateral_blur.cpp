@@ -5,8 +5,8 @@
 // (sanitised, depth divided by sigma_depth, normals normalised, columns clamped by replication into padded
 // rows) in a ring of k slots, so every input row is prepared once per band. Two paths then sum the window:
 //
-// * the pair path (float; C = 1, 3 or 4; sigma_normal 0 or a power of two up to 64; the defaults are C = 3,
-//   sigma_normal = 16): w(p, p + o) = w(p + o, p), so each forward offset o = (dy, dx) (dy > 0, or dy = 0
+// * the pair path (float; C = 1, 3 or 4; sigma_normal 0 or a power of two up to 1024; the defaults are
+//   C = 3, sigma_normal = 16): w(p, p + o) = w(p + o, p), so each forward offset o = (dy, dx) (dy > 0, or dy = 0
 //   and dx > 0) has one pair weight row g_o(u) = w(u, u + o), spatial weight included, computed once and
 //   read twice: by output row u (tap +o) and by output row u + dy (tap -o, at column shift -dx). Replicated
 //   columns make g_o on the padded grid the exact clamped-coordinate weight. Each forward offset keeps its
@@ -310,18 +310,29 @@ void general_band(const Params<T>& p, Workspace<T>& ws, int64_t b, int64_t y0, i
 
 // ---- the pair path --------------------------------------------------------------------------------------
 
-// s * exp(-|d_a - d_b|) * max(n_a . n_b, 0)^(2^SQ) (SQ = -1: no normal term), for a float or a vf.
-template <int SQ, typename V>
-inline V pair_weight(V da, V a0, V a1, V a2, V db, V b0, V b1, V b2, float s) {
+// s * exp(-|d_a - d_b|) * max(n_a . n_b, 0)^(2^sq) (sq = -1: no normal term), for a float or a vf. The
+// exponent is the same for every pixel, so the squaring loop costs no vector work (as fast as a
+// compile-time count, measured, with one instantiation instead of one per exponent).
+template <typename V>
+inline V pair_weight(V da, V a0, V a1, V a2, V db, V b0, V b1, V b2, float s, int sq) {
     const V dd = db - da;
     V w = s * exp_approx(-(dd < 0.0f ? -dd : dd));
-    if constexpr (SQ >= 0) {
+    if (sq >= 0) {
         V c = a0 * b0 + a1 * b1 + a2 * b2;
         c = c > 0.0f ? c : V{};
-        for (int j = 0; j < SQ; ++j) c *= c;
+        for (int j = 0; j < sq; ++j) c *= c;
         w *= c;
     }
     return w;
+}
+
+// The exponent of the pair path's normal term: sigma_normal = 2^sq (sq = -1 for sigma_normal = 0), or -2
+// where sigma_normal is not 0 or a power of two up to 1024.
+inline int squarings(float sigma_normal) {
+    if (sigma_normal == 0.0f) return -1;
+    for (int sq = 0; sq <= 10; ++sq)
+        if (sigma_normal == static_cast<float>(1 << sq)) return sq;
+    return -2;
 }
 
 // Pointers into one prepared row at a padded column.
@@ -336,13 +347,12 @@ struct RowAt {
           xg(row + gated(C) * Wp + col) {}
 };
 
-template <int SQ>
-inline vf pair_weight_at(const RowAt& a, const RowAt& b, float s) {
-    return pair_weight<SQ>(load(a.d), load(a.n0), load(a.n1), load(a.n2), load(b.d), load(b.n0), load(b.n1),
-                           load(b.n2), s);
+inline vf pair_weight_at(const RowAt& a, const RowAt& b, float s, int sq) {
+    return pair_weight(load(a.d), load(a.n0), load(a.n1), load(a.n2), load(b.d), load(b.n0), load(b.n1),
+                       load(b.n2), s, sq);
 }
 
-template <int SQ, int CC>
+template <int CC>
 void pair_band(const Params<float>& p, Workspace<float>& ws, int64_t b, int64_t y0, int64_t y1) {
     const int r = p.r, k = 2 * r + 1;
     const int64_t W = p.W, Wp = ws.Wp, Wv = Wp - 2 * r, C = p.C, HW = p.H * W;
@@ -352,6 +362,7 @@ void pair_band(const Params<float>& p, Workspace<float>& ws, int64_t b, int64_t 
         return ws.g.data() + (j * (r + 1) + ((u % (r + 1)) + (r + 1)) % (r + 1)) * Wp + r;
     };
     const float tiny = std::numeric_limits<float>::min();
+    const int sq = squarings(p.sigma_normal);
     const size_t J = offsets.size();
     // Per row: each forward offset's rows (neighbour u + dy, mirror u - dy), g rows (u, u - dy) and spatial
     // weight, looked up once per row rather than once per block (the ring lookups divide).
@@ -375,7 +386,7 @@ void pair_band(const Params<float>& p, Workspace<float>& ws, int64_t b, int64_t 
             const int64_t c0 = dx > 0 ? -dx : Wv, c1 = dx > 0 ? 0 : Wv - dx;
             for (int64_t c = c0; c < c1; ++c) {
                 const RowAt a(centre, Wp, C, r + c), bq(below[j], Wp, C, r + c + dx);
-                g_here[j][c] = pair_weight<SQ>(*a.d, *a.n0, *a.n1, *a.n2, *bq.d, *bq.n0, *bq.n1, *bq.n2, s[j]);
+                g_here[j][c] = pair_weight(*a.d, *a.n0, *a.n1, *a.n2, *bq.d, *bq.n0, *bq.n1, *bq.n2, s[j], sq);
             }
         }
         const bool output = u >= y0;
@@ -385,14 +396,14 @@ void pair_band(const Params<float>& p, Workspace<float>& ws, int64_t b, int64_t 
             vf den = splat(0.0f), num[CC];
             for (int ch = 0; ch < CC; ++ch) num[ch] = splat(0.0f);
             if (output) {  // the centre tap
-                const vf w = pair_weight_at<SQ>(P, P, p.spatial[r * k + r]);
+                const vf w = pair_weight_at(P, P, p.spatial[r * k + r], sq);
                 den = w * load(P.gate);
                 for (int ch = 0; ch < CC; ++ch) num[ch] = w * load(P.xg + ch * Wp);
             }
             for (size_t j = 0; j < J; ++j) {
                 const int dx = offsets[j].second;
                 const RowAt Q(below[j], Wp, C, r + xs + dx);
-                const vf g = pair_weight_at<SQ>(P, Q, s[j]);
+                const vf g = pair_weight_at(P, Q, s[j], sq);
                 store(g_here[j] + xs, g);
                 if (!output) continue;
                 den += g * load(Q.gate);  // tap +o
@@ -422,35 +433,19 @@ void pair_band(const Params<float>& p, Workspace<float>& ws, int64_t b, int64_t 
 template <typename T>
 using BandFn = void (*)(const Params<T>&, Workspace<T>&, int64_t, int64_t, int64_t);
 
-template <int SQ>
-BandFn<float> pair_for_channels(int64_t C) {
-    switch (C) {
-        case 1: return pair_band<SQ, 1>;
-        case 3: return pair_band<SQ, 3>;
-        case 4: return pair_band<SQ, 4>;
-        default: return nullptr;
-    }
-}
-
-// The pair path where it is specialised, else the general one.
+// The pair path where it is specialised (float; C = 1, 3 or 4; sigma_normal 0 or a power of two up to
+// 1024), else the general one.
 template <typename T>
 BandFn<T> pick_band(const Params<T>& p) {
     if constexpr (std::is_same_v<T, float>) {
-        const float sn = p.sigma_normal;
-        const int e = std::floor(sn) == sn && sn <= 64.0f ? static_cast<int>(sn) : -1;
-        BandFn<float> band = nullptr;
-        switch (e) {
-            case 0: band = pair_for_channels<-1>(p.C); break;
-            case 1: band = pair_for_channels<0>(p.C); break;
-            case 2: band = pair_for_channels<1>(p.C); break;
-            case 4: band = pair_for_channels<2>(p.C); break;
-            case 8: band = pair_for_channels<3>(p.C); break;
-            case 16: band = pair_for_channels<4>(p.C); break;
-            case 32: band = pair_for_channels<5>(p.C); break;
-            case 64: band = pair_for_channels<6>(p.C); break;
-            default: break;
+        if (squarings(p.sigma_normal) >= -1) {
+            switch (p.C) {
+                case 1: return pair_band<1>;
+                case 3: return pair_band<3>;
+                case 4: return pair_band<4>;
+                default: break;
+            }
         }
-        if (band) return band;
     }
     return general_band<T>;
 }
