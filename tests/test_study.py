@@ -54,6 +54,7 @@ def test_rows_are_sane(smoke):
         "fused k3",
         "fused k5",
         "unfold k5",
+        "native k5",
         "fused k5 float16",
         "fused k5 bfloat16",
         "kornia joint_bilateral k5",
@@ -65,7 +66,8 @@ def test_rows_are_sane(smoke):
         if r["backend"] != "opencv":
             assert math.isfinite(r["rel_l2_err"]) and r["rel_l2_err"] >= 0
     # float32 strategies agree with the float64 formula to float32 rounding; half precision does not
-    assert blur["fused k5"]["rel_l2_err"] < 1e-5 and blur["unfold k5"]["rel_l2_err"] < 1e-5
+    for name in ("fused k5", "unfold k5", "native k5"):
+        assert blur[name]["rel_l2_err"] < 1e-5, name
     assert blur["fused k5 bfloat16"]["rel_l2_err"] > blur["fused k5"]["rel_l2_err"]
     modes = {r["mode"] for r in data["temporal"]}
     assert modes == set(study.TEMPORAL_MODES)

@@ -80,10 +80,10 @@ class StudyOptions:
     label: str = "full"
     sizes: tuple[tuple[int, int], ...] = ((512, 512), (1080, 1920))  # (H, W)
     kernels: tuple[int, ...] = (3, 5, 7, 9)
-    strategies: tuple[str, ...] = ("fused", "unfold", "compiled")
+    strategies: tuple[str, ...] = ("fused", "unfold", "compiled", "native")
     compiled_kernels: tuple[int, ...] = (3, 5, 7, 9)
     dtypes: tuple[str, ...] = ("float16", "bfloat16")  # besides float32, at kernel 5
-    dtype_strategies: tuple[str, ...] = ("fused", "unfold", "compiled")
+    dtype_strategies: tuple[str, ...] = ("fused", "unfold", "compiled", "native")
     passes: tuple[tuple[int, int], ...] = ((3, 2), (3, 3), (5, 2), (5, 3))  # (kernel, passes)
     # a-trous (torch_ssgi.atrous): (kernel, passes = steps 1, 2, 4 .., sigma_luminance or None = seed weights)
     atrous: tuple[tuple[int, int, float | None], ...] = (
@@ -111,7 +111,7 @@ class StudyOptions:
         (1440, 2560),
         (2160, 3840),
     )
-    scaling_cases: tuple[str, ...] = ("fused", "compiled", "kornia", "temporal")
+    scaling_cases: tuple[str, ...] = ("fused", "compiled", "native", "kornia", "temporal")
     repeats: int = 5  # timed runs per number at <= 1 Mpixel (>= 5 at larger sizes)
     large_repeats: int = 5
     warmup: int = 1
@@ -154,7 +154,7 @@ def smoke_options() -> StudyOptions:
         label="smoke",
         sizes=((40, 48),),
         kernels=(3, 5),
-        strategies=("fused", "unfold"),
+        strategies=("fused", "unfold", "native"),
         compiled_kernels=(),
         dtype_strategies=("fused",),
         passes=((3, 2),),
@@ -240,6 +240,11 @@ class BlurCase:
     @property
     def compiled(self) -> bool:
         return self.backend == "torch" and self.strategy == "compiled"
+
+    @property
+    def builds(self) -> bool:
+        """Its first call in a process compiles a graph or builds (or loads) the native kernel."""
+        return self.backend == "torch" and self.strategy in ("compiled", "native")
 
     def bytes_per_pixel(self, C: int = 3) -> int:
         item = torch.finfo(DTYPES.get(self.dtype, torch.float32)).bits // 8
@@ -451,7 +456,9 @@ def _floor_cols(row: dict, floors: dict, pixels: int, bpp: float, ops: float) ->
     )
 
 
-def _timed(fn: Callable, opts: StudyOptions, H: int, W: int, compiled: bool) -> dict:
+def _timed(fn: Callable, opts: StudyOptions, H: int, W: int, builds: bool, *, memory: bool = True) -> dict:
+    """Median timings; ``builds``: also the first call's overhead (a compile or build) as ``compile_ms``;
+    ``memory``: also the peak extra torch memory."""
     t0 = time.perf_counter()
     fn()
     first_ms = (time.perf_counter() - t0) * 1e3
@@ -460,9 +467,9 @@ def _timed(fn: Callable, opts: StudyOptions, H: int, W: int, compiled: bool) -> 
         "median_ms": med,
         "min_ms": lo,
         "max_ms": hi,
-        "compile_ms": max(0.0, first_ms - med) if compiled else None,
+        "compile_ms": max(0.0, first_ms - med) if builds else None,
     }
-    row["peak_mib"] = peak_extra_bytes(fn) / 2**20 if opts.memory and not compiled else None
+    row["peak_mib"] = peak_extra_bytes(fn) / 2**20 if opts.memory and memory else None
     return row
 
 
@@ -481,7 +488,7 @@ def run_blur(opts: StudyOptions, cases: list[BlurCase], floors: dict, runner) ->
                 def fn(case=case, prepared=prepared):
                     return case.call(prepared, runner)
 
-                row = _timed(fn, opts, H, W, case.compiled)
+                row = _timed(fn, opts, H, W, case.builds, memory=not case.compiled)
                 out = case.to_tensor(fn())
                 own = case.backend if case.backend in ("kornia", "atrous") else "torch"
                 key = (case.kernel, case.passes, own, case.extra.get("luminance"))
@@ -741,6 +748,7 @@ def _scaling_fns(x: Tensor, d: Tensor, n: Tensor, current: Tensor, motion: Tenso
     return {
         "fused": lambda: bilateral_blur(x, d, n, strategy="fused"),
         "compiled": lambda: bilateral_blur(x, d, n, strategy="compiled"),
+        "native": lambda: bilateral_blur(x, d, n, strategy="native"),
         "kornia": lambda: kcase.call(kprep),
         "temporal": lambda: tmod(current, motion=motion, depth=d, normal=n),
     }
@@ -769,7 +777,7 @@ def run_scaling(opts: StudyOptions) -> list[dict]:
                         "median_ms": med,
                         "min_ms": lo,
                         "max_ms": hi,
-                        "compile_ms": max(0.0, first - med) if name == "compiled" else None,
+                        "compile_ms": max(0.0, first - med) if name in ("compiled", "native") else None,
                     }
                 )
                 _say(f"  scaling {name:10s} {W}x{H}: {med:8.1f} ms")
@@ -824,13 +832,13 @@ def pareto(points: list[tuple[float, float, str]]) -> list[tuple[float, float, s
 
 
 def quality_rows(results: dict) -> list[dict]:
-    """The measured quality rows plus, for each ``compiled`` setting, the quality of the fused
+    """The measured quality rows plus, for each ``compiled`` or ``native`` setting, the quality of the fused
     row of the same kernel and dtype (the same formula: the error columns show they agree to rounding), marked
     ``"same_as"``, so that the fastest implementation of a formula stands on the PSNR-vs-time plot."""
     rows = list(results["quality"])
     measured = {(r["config"], r["scene"]): r for r in rows}
     for b in results["blur"]:
-        if b["backend"] != "torch" or b["strategy"] != "compiled" or b["passes"] != 1:
+        if b["backend"] != "torch" or b["strategy"] not in ("compiled", "native") or b["passes"] != 1:
             continue
         fused = b["config"].replace(b["strategy"], "fused", 1)
         for scene in dict.fromkeys(r["scene"] for r in rows):
@@ -874,7 +882,7 @@ def findings(results: dict) -> list[str]:
                 f"{r['rel_l2_err']:.1e} vs "
                 f"{f32['rel_l2_err']:.1e} ({r['rel_l2_err'] / max(f32['rel_l2_err'], 1e-30):.0f}x)"
             )
-    for s in ("compiled", "unfold"):
+    for s in ("native", "compiled", "unfold"):
         r = at.get(f"{s} k5")
         if f32 and r:
             extra = f" (+ {r['compile_ms'] / 1e3:.1f} s compile)" if r.get("compile_ms") else ""
@@ -996,8 +1004,8 @@ def write_markdown(results: dict, path: Path, command: str) -> None:
         "Mean over the scene's frames of PSNR (dB) / SSIM on the display transform, and flicker "
         "(mean |change "
         "of output - change of truth|, lower is better). Blur rows: the blur alone, frame by frame "
-        "(other strategies compute the same formula, as their error columns above show: compiled rows "
-        "repeat the fused row's quality; unfold, always slower, is left out). Temporal "
+        "(other strategies compute the same formula, as their error columns above show: compiled and "
+        "native rows repeat the fused row's quality; unfold, always slower, is left out). Temporal "
         "rows: fused k5 "
         "then the temporal setting; static scenes get zero motion in the moving modes. "
         f"`ms @ {big_size}`: blur + temporal time per frame at that size.",
