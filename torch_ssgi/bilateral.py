@@ -40,13 +40,16 @@ Strategies (selectable with ``strategy=``; all agree within float32 rounding, cr
   shape, dtype and parameter set (seconds). Past ``torch._dynamo.config.recompile_limit`` (8 variants by
   default) torch runs new variants eagerly; raise that limit for sweeps.
 * ``"native"`` (CPU only): a C++ kernel (``torch_ssgi/native/bilateral_blur.cpp``) built for the host CPU
-  at first use with the host compiler (``-O3 -march=native``, about 2 s, cached; see
-  :mod:`torch_ssgi.native.build`). It streams output rows: each thread prepares the ``k`` input rows around
-  its current row once, then runs one vectorised loop per window offset (weight, denominator and channels
-  together, an inline exp). Peak extra memory: the output plus ``k * (C + 6) * (W + 2r)`` values per thread.
-  The fastest strategy on CPU (3.3x ``"fused"``, 1.7x ``"compiled"``, 7x kornia at 1920x1080) with no
-  per-shape compile. Backward recomputes the blur through ``"fused"`` and differentiates that. A custom
-  ``torch.library`` operator, so it also runs inside ``torch.compile`` graphs.
+  at first use with the host compiler (``-O3 -march=native``, 2-3 s, cached; see
+  :mod:`torch_ssgi.native.build`). Each thread streams a band of output rows through a ring of ``k``
+  prepared input rows (each row prepared once). For float32 with C = 1, 3, 4 and ``sigma_normal`` 0 or a
+  power of two (the defaults) each symmetric pair weight is computed once for +o and -o and the whole
+  window is summed per vector register of pixels, accumulators in registers; other cases run one loop per
+  window offset. Peak extra memory: the output plus ``(k (2C + 6) + (k^2 - 1) (r + 1) / 2) (W + 2r)``
+  floats per thread (0.7 MiB at 1920 wide). The fastest strategy on CPU (1920x1080: ~25 ms, ~5x
+  ``"fused"``, ~9x kornia in ``benchmarks/bench_blur.py``), with no per-shape compile. Backward recomputes
+  the blur through ``"fused"`` and differentiates that. A custom ``torch.library`` operator, so it also runs
+  inside ``torch.compile`` graphs.
 * ``"unfold"``: neighbourhoods from ``F.unfold``, in row tiles so that the unfolded neighbourhoods of one
   tile stay within ``tile_bytes`` (32 MiB default: every temporary then stays under glibc's 32 MiB mmap
   threshold and is reused from the heap; at 64 MiB each tile page-faulted fresh memory, 410k faults and

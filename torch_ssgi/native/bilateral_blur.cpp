@@ -218,13 +218,28 @@ template <typename T>
 struct Workspace {
     int64_t Wp;
     std::vector<T> ring, ok, den, num, w, cosv, g;
+    // The pair path's per-row lookups, one per forward offset: its (dy, dx) and spatial weight, the rows
+    // u + dy and u - dy, the g rows u and u - dy.
+    std::vector<std::pair<int, int>> offsets;
+    std::vector<T> spatial;
+    std::vector<const T*> below, above, g_back;
+    std::vector<T*> g_here;
     Workspace(const Params<T>& p, bool pairs)
         // The pair path's blocks are kLanes wide: narrower images get replicated columns up to kLanes.
         : Wp((pairs ? std::max<int64_t>(p.W, kLanes) : p.W) + 2 * p.r) {
         ring.resize((2 * p.r + 1) * row_fields(p.C) * Wp);
         ok.resize(p.W);
         if (pairs) {
-            g.resize(forward_offsets(p.r).size() * (p.r + 1) * Wp);
+            offsets = forward_offsets(p.r);
+            const size_t J = offsets.size();
+            g.resize(J * (p.r + 1) * Wp);
+            spatial.resize(J);
+            for (size_t j = 0; j < J; ++j)
+                spatial[j] = p.spatial[(offsets[j].first + p.r) * (2 * p.r + 1) + offsets[j].second + p.r];
+            below.resize(J);
+            above.resize(J);
+            g_back.resize(J);
+            g_here.resize(J);
         } else {
             den.resize(p.W);
             num.resize(p.C * p.W);
@@ -357,25 +372,24 @@ void pair_band(const Params<float>& p, Workspace<float>& ws, int64_t b, int64_t 
     const int r = p.r, k = 2 * r + 1;
     const int64_t W = p.W, Wp = ws.Wp, Wv = Wp - 2 * r, C = p.C, HW = p.H * W;
     const RowRing<float> rows{p, ws.ring.data(), b, k, Wp, ws.ok.data()};
-    const auto offsets = forward_offsets(r);
+    const auto& offsets = ws.offsets;
+    const float* s = ws.spatial.data();
+    const float** below = ws.below.data();
+    const float** above = ws.above.data();
+    const float** g_back = ws.g_back.data();
+    float** g_here = ws.g_here.data();
     auto g_row = [&](size_t j, int64_t u) {  // column 0 of g_o(u) for forward offset j
         return ws.g.data() + (j * (r + 1) + ((u % (r + 1)) + (r + 1)) % (r + 1)) * Wp + r;
     };
     const float tiny = std::numeric_limits<float>::min();
     const int sq = squarings(p.sigma_normal);
     const size_t J = offsets.size();
-    // Per row: each forward offset's rows (neighbour u + dy, mirror u - dy), g rows (u, u - dy) and spatial
-    // weight, looked up once per row rather than once per block (the ring lookups divide).
-    std::vector<const float*> below(J), above(J), g_back(J);
-    std::vector<float*> g_here(J);
-    std::vector<float> s(J);
-    for (size_t j = 0; j < J; ++j) s[j] = p.spatial[(offsets[j].first + r) * k + offsets[j].second + r];
     const int64_t u0 = y0 - r;  // iterations u < y0 only fill the g rows that output rows >= y0 read back
     for (int64_t u = u0 - r; u < u0 + r; ++u) rows.prepare(u);
     for (int64_t u = u0; u < y1; ++u) {
         rows.prepare(u + r);
         const float* centre = rows.slot(u);
-        for (size_t j = 0; j < J; ++j) {
+        for (size_t j = 0; j < J; ++j) {  // once per row, not per block: the ring lookups divide
             const auto [dy, dx] = offsets[j];
             below[j] = rows.slot(u + dy);
             above[j] = rows.slot(u - dy);
