@@ -159,8 +159,8 @@ def main(quick: bool = typer.Option(False, help="512x512 only, fewer repeats"), 
             "the fastest run is the uncontended estimate). Peak extra memory: torch CPU allocations "
             "during one call (output included), from the profiler; not measured for the compiled path, whose "
             "buffers inductor allocates outside the profiler's view, and for the native kernel only its "
-            "output: its C++ work buffers, (k (2C + 6) + (k^2 - 1) (r + 1) / 2) (W + 2r) floats per thread "
-            "(0.7 MiB at 1920 wide), are outside torch's allocator.\n\n"
+            "output: its C++ work buffers, (k (2C + 6) + (k^2 - 1) (r + 1) / 2) (S + 2r) floats per thread "
+            "for column strips of S <= 1024 (0.4 MiB), are outside torch's allocator.\n\n"
             + "\n".join(md)
             + "\n\n## Targets (1920x1080)\n\n"
             + "\n".join(targets)

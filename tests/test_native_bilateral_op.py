@@ -50,6 +50,20 @@ def test_pair_path_across_block_seams(width, kernel_size):
     torch.testing.assert_close(out.double(), ref, rtol=2e-6, atol=2e-6)
 
 
+@pytest.mark.parametrize("kernel_size", [3, 9])
+def test_column_strips_join_seamlessly(kernel_size):
+    # Images wider than 1024 columns run in strips, each with its neighbours' columns as halo (clamped only
+    # at the image border): the strips' seams must be invisible. The fused strategy is the reference here
+    # (it is tested against the float64 loop; that loop is too slow at this width).
+    x, d, n = make_gbuffer(1, 3, 6, 2100, seed=21)
+    x[0, 0, 2, 1049:1052] = math.nan  # hard pixels on the seam at column 1050
+    d[0, 0, 3, 1050] = math.inf
+    for channels in (3, 2):  # the pair path and the general one
+        out = bilateral_blur(x[:, :channels], d, n, kernel_size=kernel_size, strategy="native")
+        fused = bilateral_blur(x[:, :channels], d, n, kernel_size=kernel_size)
+        torch.testing.assert_close(out, fused, rtol=2e-6, atol=2e-6)
+
+
 @pytest.mark.parametrize("size", [(1, 1), (1, 9), (2, 5), (7, 3), (31, 17)])
 def test_result_does_not_depend_on_the_thread_count(size):
     x, d, n = make_gbuffer(2, 3, *size, seed=3)

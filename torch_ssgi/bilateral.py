@@ -45,8 +45,8 @@ Strategies (selectable with ``strategy=``; all agree within float32 rounding, cr
   prepared input rows (each row prepared once). For float32 with C = 1, 3, 4 and ``sigma_normal`` 0 or a
   power of two (the defaults) each symmetric pair weight is computed once for +o and -o and the whole
   window is summed per vector register of pixels, accumulators in registers; other cases run one loop per
-  window offset. Peak extra memory: the output plus ``(k (2C + 6) + (k^2 - 1) (r + 1) / 2) (W + 2r)``
-  floats per thread (0.7 MiB at 1920 wide). The fastest strategy on CPU (1920x1080: ~25 ms, ~5x
+  window offset. Peak extra memory: the output plus ``(k (2C + 6) + (k^2 - 1) (r + 1) / 2) (S + 2r)``
+  floats per thread, ``S <= 1024`` the column strip (0.4 MiB at the defaults). The fastest strategy on CPU (1920x1080: ~25 ms, ~5x
   ``"fused"``, ~9x kornia in ``benchmarks/bench_blur.py``), with no per-shape compile. Backward recomputes
   the blur through ``"fused"`` and differentiates that. A custom ``torch.library`` operator, so it also runs
   inside ``torch.compile`` graphs.

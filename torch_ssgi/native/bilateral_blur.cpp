@@ -1,9 +1,11 @@
 // CPU kernel of torch_ssgi.bilateral_blur(strategy="native"): the seed's formula with the hard-case policy of
 // torch_ssgi/bilateral.py (see its module docstring), streamed one output row at a time.
 //
-// Each thread owns a band of output rows. The k input rows around the current output row are prepared once
-// (sanitised, depth divided by sigma_depth, normals normalised, columns clamped by replication into padded
-// rows) in a ring of k slots, so every input row is prepared once per band. Two paths then sum the window:
+// Each thread owns a band of output rows, processed in column strips of at most 1024 (so that its buffers
+// stay in its L2 cache at any width). The k input rows around the current output row are prepared once
+// (sanitised, depth divided by sigma_depth, normals normalised, the strip's columns plus an r-column halo,
+// clamped by replication at the image border) in a ring of k slots, so every input row is prepared once per
+// band and strip. Two paths then sum the window:
 //
 // * the pair path (float; C = 1, 3 or 4; sigma_normal 0 or a power of two up to 1024; the defaults are
 //   C = 3, sigma_normal = 16): w(p, p + o) = w(p + o, p), so each forward offset o = (dy, dx) (dy > 0, or dy = 0
@@ -157,48 +159,51 @@ void prepare_guides(T* __restrict d, T* __restrict n0, T* __restrict n1, T* __re
     }
 }
 
-// Prepares image row y into `row`: padded columns [-r, Wp - r), each clamped into [0, W). The image columns
-// run in vectorisable loops (selects, no branches); the padding then repeats the first and last prepared
-// column, which is the same as preparing the clamped pixel. `ok` is a scratch row of W.
+// Prepares image row y into `row`: padded columns i in [0, Wp) hold image column x0 - r + i, clamped into
+// [0, W). The image columns run in vectorisable loops (selects, no branches); the clamped ones then repeat
+// the first and last prepared column, which is the same as preparing the clamped pixel. `ok`: Wp scratch.
 template <typename T>
-void prepare_row(const Params<T>& p, int64_t b, int64_t y, T* __restrict row, int64_t Wp, T* __restrict ok) {
-    const int64_t W = p.W, HW = p.H * W, C = p.C, r = p.r;
-    const T* __restrict dep = p.depth + b * HW + y * W;
-    const T* __restrict nor = p.normal + b * 3 * HW + y * W;
-    const T* __restrict rad = p.x + b * C * HW + y * W;
+void prepare_row(const Params<T>& p, int64_t b, int64_t y, int64_t x0, T* __restrict row, int64_t Wp,
+                 T* __restrict ok) {
+    const int64_t W = p.W, HW = p.H * W, C = p.C, lo = x0 - p.r;
+    const int64_t i0 = std::max<int64_t>(0, -lo), i1 = std::min<int64_t>(Wp, W - lo), n = i1 - i0;
+    const T* __restrict dep = p.depth + b * HW + y * W + lo + i0;
+    const T* __restrict nor = p.normal + b * 3 * HW + y * W + lo + i0;
+    const T* __restrict rad = p.x + b * C * HW + y * W + lo + i0;
     // x * 0 is 0 for finite x and NaN otherwise, so the sum over channels is 0 exactly where all are finite.
-    for (int64_t i = 0; i < W; ++i) ok[i] = T(0);
+    for (int64_t i = 0; i < n; ++i) ok[i] = T(0);
     for (int64_t ch = 0; ch < C; ++ch)
-        for (int64_t i = 0; i < W; ++i) ok[i] += rad[ch * HW + i] * T(0);
-    T* gate = row + kGate * Wp + r;
-    prepare_guides(row + kDepth * Wp + r, row + kN0 * Wp + r, row + kN1 * Wp + r, row + kN2 * Wp + r, gate,
-                   row + kGeom * Wp + r, ok, dep, nor, nor + HW, nor + 2 * HW, p.inv_sigma_depth, W);
+        for (int64_t i = 0; i < n; ++i) ok[i] += rad[ch * HW + i] * T(0);
+    T* gate = row + kGate * Wp + i0;
+    prepare_guides(row + kDepth * Wp + i0, row + kN0 * Wp + i0, row + kN1 * Wp + i0, row + kN2 * Wp + i0, gate,
+                   row + kGeom * Wp + i0, ok, dep, nor, nor + HW, nor + 2 * HW, p.inv_sigma_depth, n);
     for (int64_t ch = 0; ch < C; ++ch) {
         const T* __restrict src = rad + ch * HW;
-        T *x0 = row + (kRadiance + ch) * Wp + r, *xg = row + (gated(C) + ch) * Wp + r;
-        for (int64_t i = 0; i < W; ++i) {
+        T *x0v = row + (kRadiance + ch) * Wp + i0, *xg = row + (gated(C) + ch) * Wp + i0;
+        for (int64_t i = 0; i < n; ++i) {
             const T v = ok[i] > T(0) ? src[i] : T(0);
-            x0[i] = v;
+            x0v[i] = v;
             xg[i] = gate[i] > T(0) ? v : T(0);
         }
     }
     for (int64_t f = 0; f < row_fields(C); ++f) {
         T* field = row + f * Wp;
-        std::fill(field, field + r, field[r]);
-        std::fill(field + r + W, field + Wp, field[r + W - 1]);
+        std::fill(field, field + i0, field[i0]);
+        std::fill(field + i1, field + Wp, field[i1 - 1]);
     }
 }
 
-// Rows of image b stream through a ring of k slots: slot u mod k holds row u (clamped into the image).
+// Rows of image b stream through a ring of k slots: slot u mod k holds row u (clamped into the image),
+// padded columns from image column x0 - r.
 template <typename T>
 struct RowRing {
     const Params<T>& p;
     T* data;
-    int64_t b, k, Wp;
-    T* scratch;  // W values
+    int64_t b, x0, k, Wp;
+    T* scratch;  // Wp values
     T* slot(int64_t u) const { return data + ((u % k) + k) % k * row_fields(p.C) * Wp; }
     void prepare(int64_t u) const {
-        prepare_row(p, b, std::min(std::max(u, int64_t(0)), p.H - 1), slot(u), Wp, scratch);
+        prepare_row(p, b, std::min(std::max(u, int64_t(0)), p.H - 1), x0, slot(u), Wp, scratch);
     }
 };
 
@@ -224,11 +229,11 @@ struct Workspace {
     std::vector<T> spatial;
     std::vector<const T*> below, above, g_back;
     std::vector<T*> g_here;
-    Workspace(const Params<T>& p, bool pairs)
-        // The pair path's blocks are kLanes wide: narrower images get replicated columns up to kLanes.
-        : Wp((pairs ? std::max<int64_t>(p.W, kLanes) : p.W) + 2 * p.r) {
+    Workspace(const Params<T>& p, bool pairs, int64_t strip)
+        // The pair path's blocks are kLanes wide: narrower strips get replicated columns up to kLanes.
+        : Wp((pairs ? std::max<int64_t>(strip, kLanes) : strip) + 2 * p.r) {
         ring.resize((2 * p.r + 1) * row_fields(p.C) * Wp);
-        ok.resize(p.W);
+        ok.resize(Wp);
         if (pairs) {
             offsets = forward_offsets(p.r);
             const size_t J = offsets.size();
@@ -241,10 +246,10 @@ struct Workspace {
             g_back.resize(J);
             g_here.resize(J);
         } else {
-            den.resize(p.W);
-            num.resize(p.C * p.W);
-            w.resize(p.W);
-            cosv.resize(p.W);
+            den.resize(strip);
+            num.resize(p.C * strip);
+            w.resize(strip);
+            cosv.resize(strip);
         }
     }
 };
@@ -290,11 +295,12 @@ void add_loop(T* __restrict acc, const T* __restrict w, int64_t W) {
     for (int64_t i = 0; i < W; ++i) acc[i] += w[i];
 }
 
+// Output rows [y0, y1) and columns [x0, x0 + W) of image b.
 template <typename T>
-void general_band(const Params<T>& p, Workspace<T>& ws, int64_t b, int64_t y0, int64_t y1) {
+void general_band(const Params<T>& p, Workspace<T>& ws, int64_t b, int64_t y0, int64_t y1, int64_t x0, int64_t W) {
     const int r = p.r, k = 2 * r + 1;
-    const int64_t W = p.W, Wp = ws.Wp, C = p.C, HW = p.H * W;
-    const RowRing<T> rows{p, ws.ring.data(), b, k, Wp, ws.ok.data()};
+    const int64_t Wp = ws.Wp, C = p.C, HW = p.H * p.W;
+    const RowRing<T> rows{p, ws.ring.data(), b, x0, k, Wp, ws.ok.data()};
     T *den = ws.den.data(), *num = ws.num.data(), *w = ws.w.data(), *cosv = ws.cosv.data();
     const T tiny = std::numeric_limits<T>::min();
     for (int64_t u = y0 - r; u < y0 + r; ++u) rows.prepare(u);
@@ -316,9 +322,9 @@ void general_band(const Params<T>& p, Workspace<T>& ws, int64_t b, int64_t y0, i
         }
         // num / den where the pixel has geometry and den does not underflow, else the centre value.
         for (int64_t ch = 0; ch < C; ++ch) {
-            const T *x0 = P + (kRadiance + ch) * Wp, *geom = P + kGeom * Wp, *nm = num + ch * W;
-            T* o = p.out + (b * C + ch) * HW + y * W;
-            for (int64_t i = 0; i < W; ++i) o[i] = geom[i] > T(0) && den[i] >= tiny ? nm[i] / den[i] : x0[i];
+            const T *xc = P + (kRadiance + ch) * Wp, *geom = P + kGeom * Wp, *nm = num + ch * W;
+            T* o = p.out + (b * C + ch) * HW + y * p.W + x0;
+            for (int64_t i = 0; i < W; ++i) o[i] = geom[i] > T(0) && den[i] >= tiny ? nm[i] / den[i] : xc[i];
         }
     }
 }
@@ -367,11 +373,13 @@ inline vf pair_weight_at(const RowAt& a, const RowAt& b, float s, int sq) {
                        load(b.n2), s, sq);
 }
 
+// Output rows [y0, y1) and columns [x0, x0 + W) of image b; blocks cover [0, Wv), Wv = max(W, kLanes).
 template <int CC>
-void pair_band(const Params<float>& p, Workspace<float>& ws, int64_t b, int64_t y0, int64_t y1) {
+void pair_band(const Params<float>& p, Workspace<float>& ws, int64_t b, int64_t y0, int64_t y1, int64_t x0,
+               int64_t W) {
     const int r = p.r, k = 2 * r + 1;
-    const int64_t W = p.W, Wp = ws.Wp, Wv = Wp - 2 * r, C = p.C, HW = p.H * W;
-    const RowRing<float> rows{p, ws.ring.data(), b, k, Wp, ws.ok.data()};
+    const int64_t Wp = ws.Wp, Wv = std::max<int64_t>(W, kLanes), C = p.C, HW = p.H * p.W;
+    const RowRing<float> rows{p, ws.ring.data(), b, x0, k, Wp, ws.ok.data()};
     const auto& offsets = ws.offsets;
     const float* s = ws.spatial.data();
     const float** below = ws.below.data();
@@ -404,8 +412,8 @@ void pair_band(const Params<float>& p, Workspace<float>& ws, int64_t b, int64_t 
             }
         }
         const bool output = u >= y0;
-        for (int64_t x0 = 0; x0 < Wv; x0 += kLanes) {
-            const int64_t xs = std::min<int64_t>(x0, Wv - kLanes);  // the last block overlaps its neighbour
+        for (int64_t xb = 0; xb < Wv; xb += kLanes) {
+            const int64_t xs = std::min<int64_t>(xb, Wv - kLanes);  // the last block overlaps its neighbour
             const RowAt P(centre, Wp, C, r + xs);
             vf den = splat(0.0f), num[CC];
             for (int ch = 0; ch < CC; ++ch) num[ch] = splat(0.0f);
@@ -433,10 +441,10 @@ void pair_band(const Params<float>& p, Workspace<float>& ws, int64_t b, int64_t 
             const vf geom = load(centre + kGeom * Wp + r + xs);
             const auto ok = (geom > 0.0f) & (den >= tiny);
             const vf safe = ok ? den : splat(1.0f);
-            const int64_t n = std::min<int64_t>(kLanes, W - xs);  // images narrower than kLanes
+            const int64_t n = std::min<int64_t>(kLanes, W - xs);  // strips narrower than kLanes
             for (int ch = 0; ch < CC; ++ch) {
                 const vf o = ok ? num[ch] / safe : load(centre + (kRadiance + ch) * Wp + r + xs);
-                std::memcpy(p.out + (b * C + ch) * HW + u * W + xs, &o, n * sizeof(float));
+                std::memcpy(p.out + (b * C + ch) * HW + u * p.W + x0 + xs, &o, n * sizeof(float));
             }
         }
     }
@@ -445,7 +453,7 @@ void pair_band(const Params<float>& p, Workspace<float>& ws, int64_t b, int64_t 
 // ---- dispatch and threads -------------------------------------------------------------------------------
 
 template <typename T>
-using BandFn = void (*)(const Params<T>&, Workspace<T>&, int64_t, int64_t, int64_t);
+using BandFn = void (*)(const Params<T>&, Workspace<T>&, int64_t, int64_t, int64_t, int64_t, int64_t);
 
 // The pair path where it is specialised (float; C = 1, 3 or 4; sigma_normal 0 or a power of two up to
 // 1024), else the general one.
@@ -464,15 +472,25 @@ BandFn<T> pick_band(const Params<T>& p) {
     return general_band<T>;
 }
 
+// At 3840x2160 strips of 1024 columns ran 1.15x faster than whole rows (2 threads); at 1920 wide no change.
+constexpr int64_t kStripColumns = 1024;
+
 template <typename T>
 void run(const Params<T>& p, int threads) {
     const int64_t bands = std::max<int64_t>(1, std::min<int64_t>(threads, p.H));
     const BandFn<T> band = pick_band(p);
+    // Columns in strips of at most kStripColumns (nearly equal), so a thread's prepared rows and g rings
+    // stay in its L2 cache at any width.
+    const int64_t strips = (p.W + kStripColumns - 1) / kStripColumns, widest = (p.W + strips - 1) / strips;
     std::vector<Workspace<T>> spaces;
-    for (int64_t t = 0; t < bands; ++t) spaces.emplace_back(p, band != general_band<T>);
+    for (int64_t t = 0; t < bands; ++t) spaces.emplace_back(p, band != general_band<T>, widest);
     auto work = [&](int64_t t) {
         const int64_t y0 = p.H * t / bands, y1 = p.H * (t + 1) / bands;
-        for (int64_t b = 0; b < p.B; ++b) band(p, spaces[t], b, y0, y1);
+        for (int64_t b = 0; b < p.B; ++b)
+            for (int64_t i = 0; i < strips; ++i) {
+                const int64_t x0 = p.W * i / strips, x1 = p.W * (i + 1) / strips;
+                band(p, spaces[t], b, y0, y1, x0, x1 - x0);
+            }
     };
     std::vector<std::thread> pool;
     try {
