@@ -37,8 +37,9 @@ def test_every_loop_matches_the_reference(channels, sigma_normal):
 @pytest.mark.parametrize("kernel_size", [1, 3, 5, 9])
 def test_pair_path_across_block_seams(width, kernel_size):
     # The pair path sums blocks of one vector register (16 pixels with AVX-512, 8 with AVX, 4 otherwise;
-    # the last block overlaps its neighbour, narrower images are padded) and reads each pair weight back at a column shift: widths around multiples of 16, with
-    # hard pixels on the seams, against the float64 reference.
+    # the last block overlaps its neighbour, narrower images are padded) and reads each pair weight back
+    # at a column shift: widths around multiples of 16, with hard pixels on the seams, against the float64
+    # reference.
     x, d, n = make_gbuffer(2, 3, 11, width, seed=width)
     for col in {0, 14, 15, 16, 31, 32, width - 1} & set(range(width)):
         x[0, 1, 3, col] = math.nan

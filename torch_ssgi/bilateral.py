@@ -46,10 +46,10 @@ Strategies (selectable with ``strategy=``; all agree within float32 rounding, cr
   power of two (the defaults) each symmetric pair weight is computed once for +o and -o and the whole
   window is summed per vector register of pixels, accumulators in registers; other cases run one loop per
   window offset. Peak extra memory: the output plus ``(k (2C + 6) + (k^2 - 1) (r + 1) / 2) (S + 2r)``
-  floats per thread, ``S <= 1024`` the column strip (0.4 MiB at the defaults). The fastest strategy on CPU (1920x1080: ~25 ms, ~5x
-  ``"fused"``, ~9x kornia in ``benchmarks/bench_blur.py``), with no per-shape compile. Backward recomputes
-  the blur through ``"fused"`` and differentiates that. A custom ``torch.library`` operator, so it also runs
-  inside ``torch.compile`` graphs.
+  floats per thread, ``S <= 1024`` the column strip (0.4 MiB at the defaults). The fastest strategy on
+  CPU (1920x1080: ~25 ms, ~5x ``"fused"``, ~9x kornia in ``benchmarks/bench_blur.py``), with no per-shape
+  compile. Backward recomputes the blur through ``"fused"`` and differentiates that. A custom
+  ``torch.library`` operator, so it also runs inside ``torch.compile`` graphs.
 * ``"unfold"``: neighbourhoods from ``F.unfold``, in row tiles so that the unfolded neighbourhoods of one
   tile stay within ``tile_bytes`` (32 MiB default: every temporary then stays under glibc's 32 MiB mmap
   threshold and is reused from the heap; at 64 MiB each tile page-faulted fresh memory, 410k faults and
