@@ -94,6 +94,7 @@ def test_gradients_equal_the_fused_strategy():
     assert torch.isfinite(gx).all()
 
 
+@pytest.mark.filterwarnings("ignore:`torch.jit.script_method` is deprecated:DeprecationWarning")  # opcheck's
 def test_custom_op_registration_passes_opcheck():
     x, d, n = make_gbuffer(1, 2, 6, 7, dtype=torch.float64, seed=9)
     x.requires_grad_()
