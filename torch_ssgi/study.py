@@ -1034,7 +1034,7 @@ def write_markdown(results: dict, path: Path, command: str) -> None:
         "",
         "Median ms (ns per pixel) at each size; fit `t = a + b * pixels` (least squares), and the "
         "exponent of a "
-        "log-log fit (1.0 = linear). Cases: blur k5 fused / compiled, kornia k5, temporal full moving mode.",
+        "log-log fit (1.0 = linear). Cases: blur k5 fused / compiled / native, kornia k5, temporal full moving mode.",
         "",
         "| case | " + " | ".join(sizes) + " | a (ms) | b (ns/px) | R^2 | log-log exponent |",
         "|---|" + "---|" * (len(sizes) + 4),

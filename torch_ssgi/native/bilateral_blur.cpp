@@ -34,43 +34,7 @@
 
 namespace {
 
-// ---- exp ------------------------------------------------------------------------------------------------
-// Cody-Waite range reduction and the Cephes polynomial (within ~2 ulp of expf in the normal range); 2^n is
-// applied in two halves so that results down to the denormals (x >= -103.9) fall off as gradually as expf's.
-// NaN stays NaN. The scalar and the vector forms run the same operations, so they give the same bits.
-
-constexpr float kExpLo = -104.0f, kExpHi = 88.0f, kRound = 12582912.0f;  // 1.5 * 2^23
-constexpr float kLog2e = 1.44269504088896341f, kLn2Hi = 0.693359375f, kLn2Lo = -2.12194440e-4f;
-constexpr float kP0 = 1.9875691500e-4f, kP1 = 1.3981999507e-3f, kP2 = 8.3334519073e-3f;
-constexpr float kP3 = 4.1665795894e-2f, kP4 = 1.6666665459e-1f, kP5 = 5.0000001201e-1f;
-constexpr int32_t kRoundBits = 0x4B400000;  // the bits of kRound
-
-inline float exp_approx(float x) {
-    x = x < kExpLo ? kExpLo : x;
-    x = x > kExpHi ? kExpHi : x;
-    const float shifted = x * kLog2e + kRound;  // round(x / ln 2) in the low mantissa bits
-    const float n = shifted - kRound;
-    int32_t bits;
-    std::memcpy(&bits, &shifted, sizeof bits);
-    const int32_t ni = bits - kRoundBits;
-    const float r = (x - n * kLn2Hi) - n * kLn2Lo;
-    float p = kP0;
-    p = p * r + kP1;
-    p = p * r + kP2;
-    p = p * r + kP3;
-    p = p * r + kP4;
-    p = p * r + kP5;
-    p = p * r * r + r + 1.0f;
-    const int32_t n1 = ni >> 1, n2 = ni - n1;
-    const int32_t b1 = (n1 + 127) << 23, b2 = (n2 + 127) << 23;
-    float s1, s2;
-    std::memcpy(&s1, &b1, sizeof s1);
-    std::memcpy(&s2, &b2, sizeof s2);
-    return p * s1 * s2;
-}
-
-inline float exp_of(float x) { return exp_approx(x); }
-inline double exp_of(double x) { return std::exp(x); }
+// ---- vectors and exp -----------------------------------------------------------------------------------
 
 // One vector register of floats on the target: wider vector types would be split and spilled (16 lanes
 // without AVX-512 ran 6x slower than 8).
@@ -92,25 +56,53 @@ inline vf load(const float* p) {
 inline void store(float* p, vf v) { std::memcpy(p, &v, sizeof v); }
 inline vf splat(float s) { return vf{} + s; }
 
-inline vf exp_approx(vf x) {
-    const vf lo = splat(kExpLo), hi = splat(kExpHi);
+// The bits of a float (vector) as an int32 (vector) and back.
+inline int32_t bits_of(float v) {
+    int32_t b;
+    std::memcpy(&b, &v, sizeof b);
+    return b;
+}
+inline float from_bits(int32_t b) {
+    float v;
+    std::memcpy(&v, &b, sizeof v);
+    return v;
+}
+inline vi bits_of(vf v) { return (vi)v; }  // vector casts reinterpret the bits
+inline vf from_bits(vi b) { return (vf)b; }
+
+constexpr float kExpLo = -104.0f, kExpHi = 88.0f, kRound = 12582912.0f;  // 1.5 * 2^23
+constexpr float kLog2e = 1.44269504088896341f, kLn2Hi = 0.693359375f, kLn2Lo = -2.12194440e-4f;
+constexpr float kP0 = 1.9875691500e-4f, kP1 = 1.3981999507e-3f, kP2 = 8.3334519073e-3f;
+constexpr float kP3 = 4.1665795894e-2f, kP4 = 1.6666665459e-1f, kP5 = 5.0000001201e-1f;
+constexpr int32_t kRoundBits = 0x4B400000;  // the bits of kRound
+
+// exp(x) for a float or a vf: Cody-Waite range reduction and the Cephes polynomial (within ~2 ulp of expf
+// in the normal range); 2^n is applied in two halves so that results down to the denormals (x >= -103.9)
+// fall off as gradually as expf's. NaN stays NaN. Branch-free, so the loops calling it vectorise; scalar
+// and vector calls run the same operations and give the same bits.
+template <typename V>
+inline V exp_approx(V x) {
+    const V lo = V{} + kExpLo, hi = V{} + kExpHi;
     x = x < lo ? lo : x;
     x = x > hi ? hi : x;
-    const vf shifted = x * kLog2e + kRound;
-    const vf n = shifted - kRound;
-    const vi ni = (vi)shifted - kRoundBits;  // vector casts reinterpret the bits
-    const vf r = (x - n * kLn2Hi) - n * kLn2Lo;
-    vf p = splat(kP0);
+    const V shifted = x * kLog2e + kRound;  // round(x / ln 2) in the low mantissa bits
+    const V n = shifted - kRound;
+    const auto ni = bits_of(shifted) - kRoundBits;
+    const V r = (x - n * kLn2Hi) - n * kLn2Lo;
+    V p = V{} + kP0;
     p = p * r + kP1;
     p = p * r + kP2;
     p = p * r + kP3;
     p = p * r + kP4;
     p = p * r + kP5;
     p = p * r * r + r + 1.0f;
-    const vi n1 = ni >> 1, n2 = ni - n1;
-    const vi b1 = (n1 + 127) << 23, b2 = (n2 + 127) << 23;
-    return p * (vf)b1 * (vf)b2;
+    const auto n1 = ni >> 1;
+    const auto n2 = ni - n1;
+    return p * from_bits((n1 + 127) << 23) * from_bits((n2 + 127) << 23);
 }
+
+inline float exp_of(float x) { return exp_approx(x); }
+inline double exp_of(double x) { return std::exp(x); }
 
 // ---- inputs and prepared rows ---------------------------------------------------------------------------
 
