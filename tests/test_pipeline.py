@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import torch
-from conftest import make_gbuffer
+from conftest import make_gbuffer, needs_native
 
 from torch_ssgi import SSGIDenoiser, TemporalAccumulation, bilateral_blur
 
@@ -32,6 +32,19 @@ def test_gradients_flow_to_the_current_frame():
     denoiser = SSGIDenoiser(kernel_size=3)
     denoiser(x.detach(), d.detach(), n.detach())
     denoiser(x, d, n).sum().backward()
+    assert all(torch.isfinite(t.grad).all() and t.grad.abs().sum() > 0 for t in (x, d, n))
+
+
+@needs_native
+def test_native_strategy_denoises_like_the_default():
+    # The C++ blur in front of the same temporal stage: the same frames within float32 rounding, and
+    # gradients (through the fused recomputation) still reach the current frame.
+    frames = [make_gbuffer(1, 3, 12, 20, seed=s) for s in range(4)]
+    default, native = SSGIDenoiser(), SSGIDenoiser(strategy="native")
+    for x, d, n in frames:
+        torch.testing.assert_close(native(x, d, n), default(x, d, n), rtol=2e-6, atol=2e-6)
+    x, d, n = (t.requires_grad_() for t in frames[0])
+    native(x, d, n).sum().backward()
     assert all(torch.isfinite(t.grad).all() and t.grad.abs().sum() > 0 for t in (x, d, n))
 
 
