@@ -224,6 +224,11 @@ def blur_ops_per_pixel(k: int, channels: int = 3) -> int:
     return 17 * (k * k - 1) // 2 + (2 * channels + 1) * k * k + channels + 1
 
 
+#: Strategies whose first call in a process compiles a graph or builds (or loads) a kernel, and whose rows
+#: repeat the quality of the fused row of the same formula.
+BUILT_STRATEGIES = ("compiled", "native")
+
+
 @dataclass
 class BlurCase:
     """One blur setting: how to prepare its inputs, call it, and its float64 reference."""
@@ -244,7 +249,7 @@ class BlurCase:
     @property
     def builds(self) -> bool:
         """Its first call in a process compiles a graph or builds (or loads) the native kernel."""
-        return self.backend == "torch" and self.strategy in ("compiled", "native")
+        return self.backend == "torch" and self.strategy in BUILT_STRATEGIES
 
     def bytes_per_pixel(self, C: int = 3) -> int:
         item = torch.finfo(DTYPES.get(self.dtype, torch.float32)).bits // 8
@@ -777,7 +782,7 @@ def run_scaling(opts: StudyOptions) -> list[dict]:
                         "median_ms": med,
                         "min_ms": lo,
                         "max_ms": hi,
-                        "compile_ms": max(0.0, first - med) if name in ("compiled", "native") else None,
+                        "compile_ms": max(0.0, first - med) if name in BUILT_STRATEGIES else None,
                     }
                 )
                 _say(f"  scaling {name:10s} {W}x{H}: {med:8.1f} ms")
@@ -832,13 +837,14 @@ def pareto(points: list[tuple[float, float, str]]) -> list[tuple[float, float, s
 
 
 def quality_rows(results: dict) -> list[dict]:
-    """The measured quality rows plus, for each ``compiled`` or ``native`` setting, the quality of the fused
-    row of the same kernel and dtype (the same formula: the error columns show they agree to rounding), marked
-    ``"same_as"``, so that the fastest implementation of a formula stands on the PSNR-vs-time plot."""
+    """The measured quality rows plus, for each setting of a ``BUILT_STRATEGIES`` strategy, the quality of
+    the fused row of the same kernel and dtype (the same formula: the error columns show they agree to
+    rounding), marked ``"same_as"``, so that the fastest implementation of a formula stands on the
+    PSNR-vs-time plot."""
     rows = list(results["quality"])
     measured = {(r["config"], r["scene"]): r for r in rows}
     for b in results["blur"]:
-        if b["backend"] != "torch" or b["strategy"] not in ("compiled", "native") or b["passes"] != 1:
+        if b["backend"] != "torch" or b["strategy"] not in BUILT_STRATEGIES or b["passes"] != 1:
             continue
         fused = b["config"].replace(b["strategy"], "fused", 1)
         for scene in dict.fromkeys(r["scene"] for r in rows):
@@ -1034,7 +1040,8 @@ def write_markdown(results: dict, path: Path, command: str) -> None:
         "",
         "Median ms (ns per pixel) at each size; fit `t = a + b * pixels` (least squares), and the "
         "exponent of a "
-        "log-log fit (1.0 = linear). Cases: blur k5 fused / compiled / native, kornia k5, temporal full moving mode.",
+        "log-log fit (1.0 = linear). Cases: blur k5 fused / compiled / native, kornia k5, temporal full "
+        "moving mode.",
         "",
         "| case | " + " | ".join(sizes) + " | a (ms) | b (ns/px) | R^2 | log-log exponent |",
         "|---|" + "---|" * (len(sizes) + 4),
