@@ -8,10 +8,10 @@ the compiled fast path <= 60 ms and >= 5x faster than kornia (checked for both c
 
 from __future__ import annotations
 
-import os
 import statistics
 import tempfile
 import time
+from pathlib import Path
 
 import kornia
 import torch
@@ -65,19 +65,10 @@ def _targets(results: dict) -> list[str]:
 
 def native_build_seconds() -> float:
     """Time to build the native kernel from scratch (into a throw-away cache; the real cache is kept)."""
-    saved = os.environ.get("TORCH_SSGI_CACHE")
     with tempfile.TemporaryDirectory() as tmp:
-        os.environ["TORCH_SSGI_CACHE"] = tmp
-        build._loaded.pop("bilateral_blur.cpp", None)
-        try:
-            t0 = time.perf_counter()
-            build.load_kernel("bilateral_blur.cpp")
-            return time.perf_counter() - t0
-        finally:
-            if saved is None:
-                del os.environ["TORCH_SSGI_CACHE"]
-            else:
-                os.environ["TORCH_SSGI_CACHE"] = saved
+        t0 = time.perf_counter()
+        build.load_kernel("bilateral_blur.cpp", cache=Path(tmp))
+        return time.perf_counter() - t0
 
 
 @app.command()

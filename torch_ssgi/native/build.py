@@ -26,7 +26,7 @@ BASE_FLAGS = ("-std=c++17", "-O3", "-fno-math-errno", "-shared", "-fPIC", "-pthr
 HOST_FLAGS = ("-march=native",)
 
 _lock = threading.Lock()
-_loaded: dict[str, ctypes.CDLL] = {}
+_loaded: dict[tuple[str, Path], ctypes.CDLL] = {}  # (source name, cache folder) -> library
 
 
 class NativeBuildError(RuntimeError):
@@ -72,16 +72,20 @@ def _compile(
     )
 
 
-def load_kernel(source_name: str) -> ctypes.CDLL:
+def load_kernel(source_name: str, cache: Path | None = None) -> ctypes.CDLL:
     """The shared library built from ``source_name`` (a ``.cpp`` file of this folder), building it if needed.
+
+    ``cache``: the folder to build into and load from (default :func:`cache_dir`); each folder's library is
+    loaded once per process.
 
     Raises:
         NativeBuildError: no compiler, the compile failed (its error output is quoted), or the cache is not
             writable.
     """
+    folder = cache_dir() if cache is None else Path(cache)
     with _lock:
-        if source_name in _loaded:
-            return _loaded[source_name]
+        if (source_name, folder) in _loaded:
+            return _loaded[(source_name, folder)]
         source = SOURCE_DIR / source_name
         compiler = find_compiler()
         if compiler is None:
@@ -107,11 +111,11 @@ def load_kernel(source_name: str) -> ctypes.CDLL:
                 )
             )
         ).hexdigest()[:16]
-        target = cache_dir() / f"{source.stem}-{key}.so"
+        target = folder / f"{source.stem}-{key}.so"
         if not target.exists():
             _build(compiler, source, target)
         lib = ctypes.CDLL(str(target))
-        _loaded[source_name] = lib
+        _loaded[(source_name, folder)] = lib
         return lib
 
 
