@@ -141,6 +141,11 @@ def _check_surface(obj: Plane | Box | Sphere) -> None:
 class Light:
     """A point light: radiant intensity ``intensity * color``, falling off as 1 / distance^2.
 
+    ``proxy_for`` names an emitting object whose direct light this point light stands in for (the simulator
+    does not light the scene with emitters). A path tracer lights the scene with that emitter itself, so
+    :mod:`torch_ssgi.render` leaves such a light out; without ``proxy_for`` it becomes a small spherical
+    area light of the same intensity.
+
     Example:
         >>> Light(position=(0, 2, 0), intensity=3.0).color
         (1.0, 1.0, 1.0)
@@ -149,11 +154,13 @@ class Light:
     position: Vec3
     intensity: float = 1.0
     color: Vec3 = (1.0, 1.0, 1.0)
+    proxy_for: str = ""
 
     def __post_init__(self) -> None:
         _set(self, "position", f.vec3("position", self.position))
         _set(self, "intensity", f.real("intensity", self.intensity, low=0.0))
         _set(self, "color", f.vec3("color", self.color, low=0.0))
+        _set(self, "proxy_for", f.text("proxy_for", self.proxy_for))
 
 
 # --- camera ------------------------------------------------------------------------------------------
@@ -482,6 +489,12 @@ class Scene:
 
     def _check_effects_fit(self) -> None:
         fx = self.effects
+        proxy = self.light.proxy_for
+        if proxy and not any(obj.name == proxy and max(obj.emission) > 0 for obj in self.objects):
+            emitters = ", ".join(repr(o.name) for o in self.objects if max(o.emission) > 0) or "none"
+            raise SceneError(
+                f"light.proxy_for: expected the name of an emitting object (emitters: {emitters}), got {proxy!r}"
+            )
         if self.camera.is_moving and fx.motion is None:
             raise SceneError(
                 "camera.path: a camera path moves the camera, which needs the 'motion' effect; "

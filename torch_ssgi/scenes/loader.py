@@ -13,7 +13,7 @@ File layout (TOML; JSON holds the same tables as objects)::
     look_at = [0, 1, 0]
     # path = [{ position = [...], look_at = [...] }, ...]   (a moving camera: needs [effects.motion])
 
-    [light]                # a point light: position, intensity, color
+    [light]                # a point light: position, intensity, color, proxy_for (an emitter's name)
     position = [0, 1.9, 0.3]
     intensity = 2.5
 
@@ -165,7 +165,9 @@ def scene_from_dict(data: Mapping[str, Any]) -> Scene:
     }
     return Scene(
         camera=_camera(data["camera"]),
-        light=_build("light", Light, data["light"], ("position", "intensity", "color"), ("position",)),
+        light=_build(
+            "light", Light, data["light"], ("position", "intensity", "color", "proxy_for"), ("position",)
+        ),
         objects=objects,
         effects=_effects(data.get("effects", {})),
         **kwargs,
