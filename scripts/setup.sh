@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Creates .venv with torch_ssgi and the extras named in $1 (default "test"), torch pinned by constraints.txt.
 # On a machine without a Vulkan driver, installs Mesa's software one (lavapipe) when run as root, so the
-# wgpu path can run without a GPU; likewise g++ where no C++ compiler exists (strategy="native").
+# wgpu path can run without a GPU; likewise g++ where no C++ compiler exists (strategy="native"), and
+# libLLVM 19 for the 'render' extra's Mitsuba LLVM variant.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 extras="${1:-test}"
@@ -24,6 +25,26 @@ if ! command -v c++ >/dev/null && ! command -v g++ >/dev/null && ! command -v cl
     echo "== no C++ compiler found: strategy='native' tests will skip and torch.compile cannot run on the CPU (install g++)"
   fi
 fi
+
+# The 'render' extra (Mitsuba 3): drjit's LLVM variant needs libLLVM 19 (drjit 1.5 aborts with LLVM 14/15);
+# torch_ssgi.render finds it and sets DRJIT_LIBLLVM_PATH, else falls back to the slower scalar variant.
+case ",${extras}," in
+  *,render,*|*,test,*)
+    llvm19=""
+    for lib in /usr/lib/*-linux-gnu/libLLVM.so.19* /usr/lib/*-linux-gnu/libLLVM-19.so* /usr/lib/llvm-19/lib/libLLVM*.so*; do
+      if [ -e "$lib" ]; then llvm19="$lib"; fi
+    done
+    if [ -z "$llvm19" ]; then
+      if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
+        echo "== installing libLLVM 19 for Mitsuba's LLVM variant (torch_ssgi.render)"
+        apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq libllvm19 >/dev/null \
+          || echo "== libllvm19 not installable here: torch_ssgi.render uses Mitsuba's scalar variant (slower)"
+      else
+        echo "== no libLLVM 19 found: torch_ssgi.render uses Mitsuba's scalar variant (install libllvm19 for ~2x speed)"
+      fi
+    fi
+    ;;
+esac
 
 if [ ! -x .venv/bin/python ]; then
   python3 -m venv .venv

@@ -1,4 +1,4 @@
-"""The ``torch-ssgi`` console script: ``demo``, ``denoise``, ``simulate``, ``scenes``, ``bench``.
+"""The ``torch-ssgi`` console script: ``demo``, ``denoise``, ``simulate``, ``render``, ``scenes``, ``bench``.
 
 ``torch-ssgi demo`` simulates a scene with known ground truth, denoises it with the passes the scene needs
 (:meth:`SSGIDenoiser.for_scene`), and writes a PNG grid and a metrics table. ``torch-ssgi denoise`` runs the
@@ -466,6 +466,12 @@ def bench(
 
     with _user_errors():
         study.run_study(study.quick_options() if quick else study.full_options(), out)
+
+
+# `torch-ssgi render` (Mitsuba 3, the 'render' extra): the body lives in torch_ssgi.render.command.
+from .render.command import render as _render_command  # noqa: E402
+
+app.command("render")(_render_command)
 
 
 def main() -> None:  # pragma: no cover - console entry point alias
