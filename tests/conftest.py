@@ -127,3 +127,14 @@ def wgpu_assert_fp16_close():
         return worst
 
     return check
+
+
+# ---- Mitsuba 3 (the 'render' extra): tests/test_render_*.py ----
+
+
+@pytest.fixture
+def mitsuba():
+    """Mitsuba with a usable variant. Skips without it, except under CI=true, where it fails."""
+    from render_support import require_mitsuba
+
+    require_mitsuba()

@@ -24,11 +24,6 @@ def require_mitsuba() -> None:
         pytest.skip(str(err))
 
 
-@pytest.fixture
-def mitsuba():
-    require_mitsuba()
-
-
 def tiny(name: str, width: int = 16, height: int = 12, frames: int = 1, **changes):
     """A built-in scene at a CI-sized resolution."""
     return dataclasses.replace(builtin_scene(name), width=width, height=height, frames=frames, **changes)

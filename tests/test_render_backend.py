@@ -1,11 +1,10 @@
-"""Choosing Mitsuba's variant: llvm_ad_rgb with a libLLVM 19 (DRJIT_LIBLLVM_PATH set for it), else scalar_rgb."""
+"""Choosing Mitsuba's variant: llvm_ad_rgb with libLLVM 19 (DRJIT_LIBLLVM_PATH set), else scalar_rgb."""
 
 from __future__ import annotations
 
 import sys
 
 import pytest
-from render_support import mitsuba  # noqa: F401  (a fixture)
 
 from torch_ssgi.render import RendererUnavailable
 from torch_ssgi.render import _mitsuba as backend
@@ -24,7 +23,9 @@ def fresh(monkeypatch):
 def test_libllvm19_found_sets_the_path_and_picks_llvm(fresh, tmp_path):
     lib = tmp_path / "libLLVM.so.19.1"
     lib.write_bytes(b"")
-    fresh.setattr(backend, "LLVM_PATTERNS", (str(tmp_path / "libLLVM-14.so*"), str(tmp_path / "libLLVM.so.19*")))
+    fresh.setattr(
+        backend, "LLVM_PATTERNS", (str(tmp_path / "libLLVM-14.so*"), str(tmp_path / "libLLVM.so.19*"))
+    )
     assert backend.find_libllvm19() == str(lib)
     assert backend._choose_variant() == "llvm_ad_rgb"
     import os
@@ -44,7 +45,9 @@ def test_user_settings_win(fresh):
     fresh.setenv(backend.VARIANT_ENV, "scalar_rgb")
     assert backend._choose_variant() == "scalar_rgb"
     fresh.setenv(backend.VARIANT_ENV, "cuda_ad_rgb")
-    with pytest.raises(RendererUnavailable, match="TORCH_SSGI_MITSUBA_VARIANT: expected one of llvm_ad_rgb, scalar_rgb"):
+    with pytest.raises(
+        RendererUnavailable, match="TORCH_SSGI_MITSUBA_VARIANT: expected one of llvm_ad_rgb, scalar_rgb"
+    ):
         backend._choose_variant()
 
 

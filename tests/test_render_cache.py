@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-from render_support import mitsuba, quiet_render, tiny  # noqa: F401  (mitsuba is a fixture)
+from render_support import quiet_render, tiny
 
 from torch_ssgi.render import CACHE_ENV, RenderCache, default_cache_folder
 from torch_ssgi.render import renderer as renderer_module

@@ -6,7 +6,6 @@ import re
 
 import numpy as np
 import pytest
-from render_support import mitsuba  # noqa: F401  (a fixture)
 from typer.testing import CliRunner
 
 from torch_ssgi.cli import app
@@ -39,7 +38,18 @@ def test_render_writes_the_simulate_layout_and_denoise_reads_it(mitsuba, tmp_pat
 def test_render_static_scene_has_no_motion_key(mitsuba, tmp_path, monkeypatch):
     monkeypatch.setenv("TORCH_SSGI_RENDER_CACHE", str(tmp_path / "cache"))
     out = tmp_path / "c"  # the suffix is added
-    args = ("render", "--scene", "cornell", "--frames", "2", "--size", "16x12", "--reference-spp", "4", "--out")
+    args = (
+        "render",
+        "--scene",
+        "cornell",
+        "--frames",
+        "2",
+        "--size",
+        "16x12",
+        "--reference-spp",
+        "4",
+        "--out",
+    )
     result = invoke(*args, out)
     assert result.exit_code == 0, result.stderr
     assert list((tmp_path / "cache").glob("*.npz"))  # the cache was used

@@ -1,4 +1,4 @@
-"""Linear view depth from the position AOV, pinned on planes at known places; Mitsuba's own depth AOV is not it."""
+"""Linear view depth from the position AOV, pinned on planes; Mitsuba's own depth AOV is not linear depth."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 import torch
-from render_support import mitsuba, quiet_render  # noqa: F401  (mitsuba is a fixture)
+from render_support import quiet_render
 
 from torch_ssgi.scenes import Camera, Light, Plane, Scene
 from torch_ssgi.scenes.camera import intrinsics

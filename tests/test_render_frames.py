@@ -6,11 +6,10 @@ import math
 
 import pytest
 import torch
-from render_support import mitsuba, quiet_render, tiny  # noqa: F401  (mitsuba is a fixture)
+from render_support import quiet_render, tiny
 
 from torch_ssgi.render import LowReferenceWarning, render_scene
 from torch_ssgi.scenes import SceneFrame, simulate
-from torch_ssgi.scenes import sky as sky_module
 
 
 def _agree(rendered: SceneFrame, simulated: SceneFrame, *, outliers: float):
@@ -79,7 +78,9 @@ def test_same_seed_same_frames_other_seed_other_noise(mitsuba):
 
 
 def test_noise_is_unbiased_and_falls_with_spp(mitsuba):
-    scene = tiny("moving-camera", 32, 24, frames=1, camera=tiny("cornell").camera, effects=tiny("cornell").effects)
+    scene = tiny(
+        "moving-camera", 32, 24, frames=1, camera=tiny("cornell").camera, effects=tiny("cornell").effects
+    )
     low = quiet_render(scene, spp=2, reference_spp=256)[0]
     high = quiet_render(scene, spp=32, reference_spp=256)[0]
     ref = low.clean
@@ -96,7 +97,9 @@ def test_sky_pixels_follow_the_sky_effect(mitsuba):
     sky = ~f.geometry
     assert sky.any()
     assert (sky != ~s.geometry).float().mean() < 0.05  # wires: cylinders here, one-pixel lines there
-    assert torch.isinf(f.depth[sky]).all() and (f.normal * sky).abs().sum() == 0 and (f.albedo * sky).sum() == 0
+    assert (
+        torch.isinf(f.depth[sky]).all() and (f.normal * sky).abs().sum() == 0 and (f.albedo * sky).sum() == 0
+    )
     # Deep inside the sky (no partial coverage), the reference sees the sky radiance of the simulator.
     inner = sky & ~torch.nn.functional.max_pool2d((~sky).float(), 3, 1, 1).bool()
     assert inner.any()
@@ -161,8 +164,7 @@ def test_bad_scene_and_cache_types():
 def test_missing_mitsuba_says_how_to_install(monkeypatch):
     import sys
 
-    from torch_ssgi.render import RendererUnavailable
-    from torch_ssgi.render import _mitsuba
+    from torch_ssgi.render import RendererUnavailable, _mitsuba
 
     monkeypatch.setattr(_mitsuba, "_loaded", None)
     monkeypatch.setitem(sys.modules, "mitsuba", None)  # import mitsuba -> ImportError

@@ -114,6 +114,8 @@ def test_builtin_scenes_load_with_their_documented_effects():
         "moving-camera": ("noise", "motion"),
         "hard-cases": ("noise", "sky", "hdr", "thin"),
         "emitter": ("noise",),
+        "textured": ("noise",),
+        "glossy": ("noise",),
     }
     assert builtin_scene("moving-camera").is_moving and not builtin_scene("cornell").is_moving
     assert builtin_scene("hard-cases").effects.noise.has_fireflies
@@ -598,3 +600,96 @@ def test_thin_wires_are_exactly_one_pixel_wide():
     wire_depth = frame.depth[0, 0][is_wire[0]]
     assert float(wire_depth.max()) < 5.0  # in front of the back wall at depth 5
     assert torch.allclose(frame.normal.norm(dim=1)[is_wire], torch.ones(1, dtype=torch.float64))
+
+
+
+# --- textures, materials and proxy lights (what the renderer reads; the simulator approximates some) -------
+
+
+def test_checkered_plane_albedo_follows_the_plane_frame():
+    from torch_ssgi.scenes.geometry import checker_albedo, plane_frame
+
+    plane = Plane(
+        (0, 0, 0), (0, 1, 0), albedo=(0.9, 0.9, 0.9), checker_size=0.5, checker_albedo=(0.1, 0.2, 0.3)
+    )
+    t, b = plane_frame(plane.normal)
+    assert (
+        abs(sum(x * y for x, y in zip(t, b, strict=True))) < 1e-12
+        and abs(sum(x * y for x, y in zip(t, plane.normal, strict=True))) < 1e-12
+    )
+    uv = torch.tensor(
+        [[0.25, 0.25], [0.75, 0.25], [0.75, 0.75], [-0.25, 0.25], [1.25, -0.25]], dtype=torch.float64
+    )
+    points = uv[:, :1] * torch.tensor(t, dtype=torch.float64) + uv[:, 1:] * torch.tensor(
+        b, dtype=torch.float64
+    )
+    got = checker_albedo(plane, points)
+    odd = [False, True, False, True, True]
+    for row, is_odd in zip(got.tolist(), odd, strict=True):
+        assert row == pytest.approx([0.1, 0.2, 0.3] if is_odd else [0.9, 0.9, 0.9])
+
+
+def test_simulated_textured_scene_shows_both_checker_colours():
+    frame = simulate(small("textured", 64, 48, 1))[0]
+    floor_dark = (
+        (frame.albedo - torch.tensor([0.12, 0.12, 0.12]).view(1, 3, 1, 1)).abs().amax(1) < 1e-6
+    ).sum()
+    floor_light = (
+        (frame.albedo - torch.tensor([0.8, 0.8, 0.78]).view(1, 3, 1, 1)).abs().amax(1) < 1e-6
+    ).sum()
+    assert floor_dark > 50 and floor_light > 50
+
+
+def test_plastic_is_shaded_as_diffuse_by_the_simulator():
+    scene = small("glossy", 32, 24, 1)
+    matte = dataclasses.replace(
+        scene, objects=tuple(dataclasses.replace(o, material="diffuse") for o in scene.objects)
+    )
+    assert torch.equal(simulate(scene)[0].clean, simulate(matte)[0].clean)
+
+
+@pytest.mark.parametrize(
+    ("make", "match"),
+    [
+        (lambda: Sphere((0, 0, 0), 1.0, material="metal"), r"material: expected one of 'diffuse', 'plastic'"),
+        (
+            lambda: Box((0, 0, 0), (1, 1, 1), material="plastic", roughness=0.0),
+            r"roughness: expected a number in \[0.01, 1\]",
+        ),
+        (
+            lambda: Plane((0, 0, 0), (0, 1, 0), checker_size=-1.0),
+            r"checker_size: expected a number in \[0, 1000\]",
+        ),
+        (
+            lambda: Plane((0, 0, 0), (0, 1, 0), checker_albedo=(2, 0, 0)),
+            r"checker_albedo\[0\]: expected a number in \[0, 1\]",
+        ),
+    ],
+)
+def test_bad_material_and_texture_fields(make, match):
+    with pytest.raises(SceneError, match=match):
+        make()
+
+
+def test_proxy_light_must_name_an_emitter():
+    scene = builtin_scene("emitter")
+    assert scene.light.proxy_for == "light panel"
+    with pytest.raises(
+        SceneError,
+        match=r"light.proxy_for: expected the name of an emitting object \(emitters: 'light panel'\), "
+        r"got 'lamp'",
+    ):
+        dataclasses.replace(scene, light=dataclasses.replace(scene.light, proxy_for="lamp"))
+
+
+def test_loader_reads_material_checker_and_proxy_keys():
+    data = minimal_dict()
+    data["objects"][1].update(
+        {"checker_size": 0.25, "checker_albedo": [0.1, 0.1, 0.1], "material": "plastic"}
+    )
+    data["objects"][2].update({"material": "plastic", "roughness": 0.3})
+    scene = scene_from_dict(data)
+    assert scene.objects[1].checker_size == 0.25 and scene.objects[2].roughness == 0.3
+    data["objects"][2]["checker_size"] = 0.5  # a sphere has no checker
+    with pytest.raises(SceneError, match=r"objects\[2\].checker_size: unknown key"):
+        scene_from_dict(data)

@@ -65,7 +65,9 @@ def _choose_variant() -> str:
     wanted = os.environ.get(VARIANT_ENV)
     if wanted:
         if wanted not in _VARIANTS:
-            raise RendererUnavailable(f"{VARIANT_ENV}: expected one of {', '.join(_VARIANTS)}, got {wanted!r}")
+            raise RendererUnavailable(
+                f"{VARIANT_ENV}: expected one of {', '.join(_VARIANTS)}, got {wanted!r}"
+            )
         return wanted
     if os.environ.get(LLVM_ENV):
         return "llvm_ad_rgb"

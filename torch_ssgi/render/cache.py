@@ -1,4 +1,4 @@
-"""The on-disk cache of renders: one ``.npz`` per rendered item, named by a hash of everything that changes it.
+"""The on-disk cache of renders: one ``.npz`` per rendered item, named by a hash of what changes it.
 
 Folder: ``$TORCH_SSGI_RENDER_CACHE`` when set, else ``$XDG_CACHE_HOME/torch_ssgi/renders`` (``XDG_CACHE_HOME``
 defaults to ``~/.cache``). Each entry's key (a JSON object: what was rendered, the scene as seen from the
@@ -31,7 +31,8 @@ def default_cache_folder() -> Path:
     """``$TORCH_SSGI_RENDER_CACHE``, else ``$XDG_CACHE_HOME/torch_ssgi/renders`` (``~/.cache`` by default).
 
     Example:
-        >>> default_cache_folder().name in ("renders", os.environ.get(CACHE_ENV, "renders").rstrip("/").split("/")[-1])
+        >>> folder = default_cache_folder()
+        >>> folder == Path(os.environ[CACHE_ENV]) if os.environ.get(CACHE_ENV) else folder.name == "renders"
         True
     """
     env = os.environ.get(CACHE_ENV)

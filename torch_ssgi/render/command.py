@@ -1,4 +1,4 @@
-"""``torch-ssgi render``: path-trace a scene with Mitsuba 3 and write it in the ``torch-ssgi simulate`` layout.
+"""``torch-ssgi render``: path-trace a scene with Mitsuba 3, write it in the ``torch-ssgi simulate`` layout.
 
 The keys, shapes and conventions are ``simulate``'s (always a leading frame axis): ``radiance`` (the noisy
 render), ``depth`` (linear view depth), ``normal``, ``clean`` (the reference), ``albedo``, and for a moving
@@ -27,20 +27,27 @@ def render(
     scene: Annotated[
         str,
         typer.Option(
-            "--scene", "-s", help=f"A built-in scene ({', '.join(BUILTIN_SCENES)}) or a .toml/.json scene file."
+            "--scene",
+            "-s",
+            help=f"A built-in scene ({', '.join(BUILTIN_SCENES)}) or a .toml/.json scene file.",
         ),
     ] = DEFAULT_SCENE,
-    renderer: Annotated[str, typer.Option("--renderer", help="The renderer: mitsuba (Mitsuba 3).")] = "mitsuba",
+    renderer: Annotated[
+        str, typer.Option("--renderer", help="The renderer: mitsuba (Mitsuba 3).")
+    ] = "mitsuba",
     spp: Annotated[int, typer.Option("--spp", help="Samples per pixel of the noisy radiance.")] = 2,
     reference_spp: Annotated[
         int, typer.Option("--reference-spp", help="Samples per pixel of the clean reference (>= 4096).")
     ] = 4096,
     frames: Annotated[
-        int | None, typer.Option("--frames", "-n", help="Frames (default: the scene's own).", show_default=False)
+        int | None,
+        typer.Option("--frames", "-n", help="Frames (default: the scene's own).", show_default=False),
     ] = None,
     size: Annotated[
         str | None,
-        typer.Option("--size", help="Override the image size, WIDTHxHEIGHT (e.g. 640x480).", show_default=False),
+        typer.Option(
+            "--size", help="Override the image size, WIDTHxHEIGHT (e.g. 640x480).", show_default=False
+        ),
     ] = None,
     seed: Annotated[
         int | None,
@@ -50,7 +57,7 @@ def render(
         bool,
         typer.Option(
             "--cache/--no-cache",
-            help="Read and write the render cache ($TORCH_SSGI_RENDER_CACHE, else ~/.cache/torch_ssgi/renders).",
+            help="Use the render cache ($TORCH_SSGI_RENDER_CACHE, else ~/.cache/torch_ssgi/renders).",
         ),
     ] = True,
 ) -> None:

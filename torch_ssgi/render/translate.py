@@ -2,10 +2,14 @@
 
 Translation (what the simulator approximates, the path tracer computes):
 
-- planes become two-sided rectangles :data:`PLANE_HALF_EXTENT` scene units across each way (the simulator's
-  are infinite); boxes ``cube`` shapes (turned about +y as the simulator turns them), spheres ``sphere``;
-  every surface is a two-sided ``diffuse`` BSDF of the object's albedo, emission an ``area`` emitter of that
-  radiance (scaled by the ``hdr`` effect's factor when present; it then also lights the scene);
+- planes become two-sided rectangles reaching :data:`PLANE_HALF_EXTENT` scene units from their point each
+  way (the simulator's are infinite), spanned by :func:`~torch_ssgi.scenes.geometry.plane_frame`; boxes
+  ``cube`` shapes (turned about +y as the simulator turns them), spheres ``sphere``;
+- every surface is two-sided: ``diffuse`` of the object's albedo, or for ``material = "plastic"`` a
+  ``roughplastic`` (GGX, alpha ``roughness``) over that albedo, which the simulator shades as diffuse;
+  a checkered plane's albedo is a ``checkerboard`` texture with the simulator's squares;
+- emission becomes an ``area`` emitter of that radiance (scaled by the ``hdr`` effect's factor when present;
+  it then also lights the scene);
 - the point light becomes a small spherical area light (radius :data:`LIGHT_RADIUS`) of the same radiant
   intensity; the simulator folds the diffuse BRDF's ``1 / pi`` into its light, so the intensity in
   Mitsuba's units is ``pi * intensity`` and the sphere's radiance ``intensity / LIGHT_RADIUS^2``. A light
@@ -34,6 +38,7 @@ from ..scenes import hdr as hdr_effect
 from ..scenes import sky as sky_effect
 from ..scenes.camera import frame_camera
 from ..scenes.description import Box, Plane, Scene, Sphere, Vec3
+from ..scenes.geometry import plane_frame
 from ._mitsuba import load_mitsuba
 
 __all__ = [
@@ -68,19 +73,47 @@ def _diffuse(albedo: Vec3) -> dict[str, Any]:
     return {"type": "twosided", "bsdf": {"type": "diffuse", "reflectance": _rgb(albedo)}}
 
 
-def _tangent_frame(normal: Vec3) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Unit ``(tangent, bitangent, normal)`` of a plane, a fixed function of its normal."""
-    n = np.asarray(normal, dtype=np.float64)
-    helper = np.array([0.0, 0.0, 1.0]) if abs(n[1]) > 0.9 else np.array([0.0, 1.0, 0.0])
-    t = np.cross(helper, n)
-    t /= np.linalg.norm(t)
-    return t, np.cross(n, t), n
+def _half_extent(p: Plane) -> float:
+    """:data:`PLANE_HALF_EXTENT`, rounded up to an even number of checker squares (so the texture's
+    ``uv`` parity is the simulator's ``floor(u / size) + floor(v / size)`` parity)."""
+    if p.checker_size <= 0:
+        return PLANE_HALF_EXTENT
+    period = 2 * p.checker_size
+    return period * math.ceil(PLANE_HALF_EXTENT / period)
+
+
+def _reflectance(mi, obj) -> dict[str, Any]:
+    if isinstance(obj, Plane) and obj.checker_size > 0:
+        squares = _half_extent(obj) / obj.checker_size
+        return {
+            "type": "checkerboard",
+            "color0": _rgb(obj.albedo),
+            "color1": _rgb(obj.checker_albedo),
+            "to_uv": mi.ScalarTransform4f().scale([squares, squares, 1.0]),
+        }
+    return _rgb(obj.albedo)
+
+
+def _bsdf(mi, obj) -> dict[str, Any]:
+    """Two-sided (the simulator's surfaces are solid from both sides) diffuse or rough plastic."""
+    reflectance = _reflectance(mi, obj)
+    if obj.material == "plastic":
+        inner = {
+            "type": "roughplastic",
+            "distribution": "ggx",
+            "alpha": float(obj.roughness),
+            "diffuse_reflectance": reflectance,
+        }
+    else:
+        inner = {"type": "diffuse", "reflectance": reflectance}
+    return {"type": "twosided", "bsdf": inner}
 
 
 def _plane(mi, p: Plane) -> dict[str, Any]:
-    t, b, n = _tangent_frame(p.normal)
+    t, b = (np.asarray(v) for v in plane_frame(p.normal))
+    extent = _half_extent(p)
     m = np.eye(4)
-    m[:3, 0], m[:3, 1], m[:3, 2], m[:3, 3] = t * PLANE_HALF_EXTENT, b * PLANE_HALF_EXTENT, n, p.point
+    m[:3, 0], m[:3, 1], m[:3, 2], m[:3, 3] = t * extent, b * extent, p.normal, p.point
     return {"type": "rectangle", "to_world": mi.ScalarTransform4f(m.tolist())}
 
 
@@ -135,7 +168,7 @@ def scene_dict(scene: Scene) -> dict[str, Any]:
     out: dict[str, Any] = {"type": "scene"}
     for i, obj in enumerate(scene.objects):
         shape = _SHAPES[type(obj)](mi, obj)
-        shape["bsdf"] = _diffuse(obj.albedo)
+        shape["bsdf"] = _bsdf(mi, obj)
         if max(obj.emission) > 0:
             shape["emitter"] = {"type": "area", "radiance": _rgb(tuple(c * scale for c in obj.emission))}
         out[f"object_{i}"] = shape

@@ -27,6 +27,7 @@ __all__ = [
     "FLOAT16_MAX",
     "HdrEffect",
     "Keyframe",
+    "MATERIALS",
     "Light",
     "MotionEffect",
     "NoiseEffect",
@@ -48,6 +49,11 @@ MAX_FRAMES = 10_000
 MAX_SPP = 4096
 GREY: Vec3 = (0.75, 0.75, 0.75)
 BLACK: Vec3 = (0.0, 0.0, 0.0)
+#: Surface materials: ``diffuse`` (Lambertian ``albedo``) or ``plastic`` (``albedo`` under a glossy GGX
+#: coating of ``roughness`` alpha). The simulator shades both as diffuse (it has no view-dependent light);
+#: :mod:`torch_ssgi.render` renders the coating (Mitsuba's ``roughplastic``).
+MATERIALS = ("diffuse", "plastic")
+Material = Literal["diffuse", "plastic"]
 
 
 def _set(obj: object, name: str, value: object) -> None:
@@ -61,6 +67,11 @@ def _set(obj: object, name: str, value: object) -> None:
 class Plane:
     """An infinite plane through ``point`` with ``normal`` (both sides are solid; the hit faces the ray).
 
+    ``checker_size > 0`` textures it with a checkerboard of squares that size: ``albedo`` where
+    ``floor(u / size) + floor(v / size)`` is even and ``checker_albedo`` where odd, ``u, v`` the hit's
+    coordinates from ``point`` along the plane's tangent frame
+    (:func:`torch_ssgi.scenes.geometry.plane_frame`).
+
     Example:
         >>> Plane(point=(0, 0, 0), normal=(0, 2, 0)).normal
         (0.0, 1.0, 0.0)
@@ -71,12 +82,18 @@ class Plane:
     albedo: Vec3 = GREY
     emission: Vec3 = BLACK
     name: str = ""
+    material: Material = "diffuse"
+    roughness: float = 0.1
+    checker_size: float = 0.0
+    checker_albedo: Vec3 = BLACK
 
     def __post_init__(self) -> None:
         _set(self, "point", f.vec3("point", self.point))
         n = f.non_zero("normal", f.vec3("normal", self.normal))
         length = math.sqrt(sum(c * c for c in n))
         _set(self, "normal", tuple(c / length for c in n))
+        _set(self, "checker_size", f.real("checker_size", self.checker_size, low=0.0, high=1e3))
+        _set(self, "checker_albedo", f.vec3("checker_albedo", self.checker_albedo, low=0.0, high=1.0))
         _check_surface(self)
 
 
@@ -95,6 +112,8 @@ class Box:
     rotation_y: float = 0.0
     emission: Vec3 = BLACK
     name: str = ""
+    material: Material = "diffuse"
+    roughness: float = 0.1
 
     def __post_init__(self) -> None:
         _set(self, "center", f.vec3("center", self.center))
@@ -120,6 +139,8 @@ class Sphere:
     albedo: Vec3 = GREY
     emission: Vec3 = BLACK
     name: str = ""
+    material: Material = "diffuse"
+    roughness: float = 0.1
 
     def __post_init__(self) -> None:
         _set(self, "center", f.vec3("center", self.center))
@@ -135,6 +156,8 @@ def _check_surface(obj: Plane | Box | Sphere) -> None:
     _set(obj, "albedo", f.vec3("albedo", obj.albedo, low=0.0, high=1.0))
     _set(obj, "emission", f.vec3("emission", obj.emission, low=0.0))
     _set(obj, "name", f.text("name", obj.name))
+    f.choice("material", obj.material, MATERIALS)
+    _set(obj, "roughness", f.real("roughness", obj.roughness, low=0.01, high=1.0))
 
 
 @dataclass(frozen=True)
@@ -493,7 +516,8 @@ class Scene:
         if proxy and not any(obj.name == proxy and max(obj.emission) > 0 for obj in self.objects):
             emitters = ", ".join(repr(o.name) for o in self.objects if max(o.emission) > 0) or "none"
             raise SceneError(
-                f"light.proxy_for: expected the name of an emitting object (emitters: {emitters}), got {proxy!r}"
+                f"light.proxy_for: expected the name of an emitting object (emitters: {emitters}), "
+                f"got {proxy!r}"
             )
         if self.camera.is_moving and fx.motion is None:
             raise SceneError(

@@ -15,7 +15,7 @@ from torch import Tensor
 
 from .description import Box, Plane, Primitive, Sphere
 
-__all__ = ["SurfaceHits", "closest_hits", "intersect", "occluded"]
+__all__ = ["SurfaceHits", "checker_albedo", "closest_hits", "intersect", "occluded", "plane_frame"]
 
 #: Hits closer than this (scene units along a view-z-scaled ray) are ignored: avoids self-intersection.
 T_MIN = 1e-4
@@ -90,6 +90,36 @@ def intersect(primitive: Primitive, origins: Tensor, directions: Tensor, t_min: 
     return _INTERSECT[type(primitive)](primitive, origins, directions, t_min)
 
 
+def plane_frame(normal) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+    """Unit ``(tangent, bitangent)`` spanning a plane of unit ``normal``: a fixed function of the normal
+    (``tangent = normalize(helper x normal)``, ``bitangent = normal x tangent``, ``helper`` +y, or +z for
+    normals within ~25 degrees of +-y), shared by the simulator and the renderer so textures agree.
+
+    Example:
+        >>> plane_frame((0.0, 1.0, 0.0))
+        ((1.0, 0.0, 0.0), (0.0, 0.0, -1.0))
+    """
+    n = [float(c) for c in normal]
+    h = (0.0, 0.0, 1.0) if abs(n[1]) > 0.9 else (0.0, 1.0, 0.0)
+
+    def cross(a, b):
+        return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+    t = cross(h, n)
+    length = math.sqrt(sum(c * c for c in t))
+    t = tuple(c / length for c in t)
+    return t, cross(n, t)  # type: ignore[return-value]
+
+
+def checker_albedo(plane: Plane, points: Tensor) -> Tensor:
+    """Albedo ``(N, 3)`` of a checkered plane at world ``points`` ``(N, 3)`` (see :class:`Plane`)."""
+    t, b = plane_frame(plane.normal)
+    local = points - _vec(plane.point, points)
+    u, v = local @ _vec(t, points), local @ _vec(b, points)
+    odd = (torch.floor(u / plane.checker_size) + torch.floor(v / plane.checker_size)).remainder(2) > 0.5
+    return torch.where(odd[:, None], _vec(plane.checker_albedo, points), _vec(plane.albedo, points))
+
+
 @dataclass
 class SurfaceHits:
     """What each ray hit first: ``t`` ``(N,)`` (inf = miss), ``normal`` ``(N, 3)``, ``albedo`` and
@@ -114,7 +144,12 @@ def closest_hits(primitives: tuple[Primitive, ...], origins: Tensor, directions:
         closer = (t < best_t)[:, None]
         best_t = torch.minimum(best_t, t)
         normal = torch.where(closer, n, normal)
-        albedo = torch.where(closer, _vec(prim.albedo, directions), albedo)
+        if isinstance(prim, Plane) and prim.checker_size > 0:
+            points = origins + torch.nan_to_num(t, posinf=0.0)[:, None] * directions
+            prim_albedo = checker_albedo(prim, points)
+        else:
+            prim_albedo = _vec(prim.albedo, directions)
+        albedo = torch.where(closer, prim_albedo, albedo)
         emission = torch.where(closer, _vec(prim.emission, directions), emission)
     return SurfaceHits(best_t, normal, albedo, emission, torch.isfinite(best_t))
 

@@ -17,8 +17,10 @@ File layout (TOML; JSON holds the same tables as objects)::
     position = [0, 1.9, 0.3]
     intensity = 2.5
 
-    [[objects]]            # type = "plane" | "box" | "sphere", albedo, emission, name, and per type:
-    type = "plane"         #   plane: point, normal;  box: center, size, rotation_y;  sphere: center, radius
+    [[objects]]            # type = "plane" | "box" | "sphere", albedo, emission, name, material
+    type = "plane"         #   ("diffuse" | "plastic"), roughness, and per type: plane: point, normal,
+                           #   checker_size, checker_albedo;  box: center, size, rotation_y;
+                           #   sphere: center, radius
     point = [0, 0, 0]
     normal = [0, 1, 0]
 
@@ -64,7 +66,7 @@ __all__ = [
 ]
 
 #: Names of the scenes shipped in ``torch_ssgi/scenes/builtin/`` (file stem = name).
-BUILTIN_SCENES: tuple[str, ...] = ("cornell", "moving-camera", "hard-cases", "emitter")
+BUILTIN_SCENES: tuple[str, ...] = ("cornell", "moving-camera", "hard-cases", "emitter", "textured", "glossy")
 DEFAULT_SCENE = "cornell"
 
 _SCENE_KEYS = (
@@ -80,10 +82,11 @@ _SCENE_KEYS = (
     "effects",
 )
 _CAMERA_KEYS = ("position", "look_at", "up", "fov_y", "path")
+_SURFACE_KEYS = ("albedo", "emission", "material", "roughness")
 _OBJECT_KEYS = {
-    "plane": ("type", "name", "point", "normal", "albedo", "emission"),
-    "box": ("type", "name", "center", "size", "rotation_y", "albedo", "emission"),
-    "sphere": ("type", "name", "center", "radius", "albedo", "emission"),
+    "plane": ("type", "name", "point", "normal", *_SURFACE_KEYS, "checker_size", "checker_albedo"),
+    "box": ("type", "name", "center", "size", "rotation_y", *_SURFACE_KEYS),
+    "sphere": ("type", "name", "center", "radius", *_SURFACE_KEYS),
 }
 _OBJECT_REQUIRED = {"plane": ("point", "normal"), "box": ("center", "size"), "sphere": ("center", "radius")}
 
