@@ -3,8 +3,9 @@
 :func:`render_scene` returns :class:`~torch_ssgi.scenes.SceneFrame` objects with the simulator's keys,
 shapes and conventions, so every consumer of simulated frames reads rendered ones. Per frame:
 
-- ``noisy``: Mitsuba's ``path`` integrator (max depth :data:`~torch_ssgi.render.translate.MAX_DEPTH`,
-  Russian roulette from depth 5), ``spp`` jittered samples per pixel (``independent`` sampler) through a
+- ``noisy``: Mitsuba's ``path`` integrator (max depth 6, :data:`~torch_ssgi.render.translate.MAX_DEPTH`:
+  up to 4 indirect bounces; Russian roulette from depth 5), with emitters visible to the camera and
+  ``spp`` jittered samples per pixel (``independent`` sampler) through a
   **box pixel filter of radius 0.5**, so each sample lands in exactly one pixel and the noise is
   independent per pixel; the seed differs per frame;
 - ``clean``: the same integrator at ``reference_spp`` (>= 4096 for a reference; fewer warns) from seeds
@@ -110,12 +111,7 @@ class _Renderer:
             camera=Camera(position=position, look_at=look_at, up=cam.up, fov_y=cam.fov_y),
             effects=dataclasses.replace(s.effects, noise=None, motion=None),
         )
-        return {
-            "view": repr(seen),
-            "max_depth": translate.MAX_DEPTH,
-            "rr_depth": translate.RR_DEPTH,
-            **self.versions,
-        }
+        return {"view": repr(seen), "translation": translate.settings(), **self.versions}
 
     # -- mitsuba ---------------------------------------------------------------------------------------
     def _mitsuba_scene(self):

@@ -57,12 +57,27 @@ LIGHT_RADIUS = 0.05
 #: Half the side of the square a plane becomes (far enough that its edge is below a pixel at the horizon).
 PLANE_HALF_EXTENT = 1000.0
 #: Longest light path of the path tracer, in Mitsuba's counting (1 = emitters seen directly, 2 = direct
-#: light, ...): 8 keeps 6 indirect bounces; Russian roulette starts at depth :data:`RR_DEPTH`.
-MAX_DEPTH = 8
+#: light, ...): 6 keeps 4 indirect bounces; Russian roulette starts at depth :data:`RR_DEPTH`.
+MAX_DEPTH = 6
 RR_DEPTH = 5
+#: Bumped whenever the translation changes in a way the settings below do not show (part of cache keys).
+TRANSLATION_VERSION = 1
 #: Sky environment map resolution (rows span the polar angle; the gradient depends on it only).
 SKY_MAP_SIZE = (128, 8)
 NEAR_CLIP, FAR_CLIP = 1e-3, 1e5
+
+
+def settings() -> dict[str, Any]:
+    """Everything of the translation that changes a render, for cache keys."""
+    return {
+        "version": TRANSLATION_VERSION,
+        "max_depth": MAX_DEPTH,
+        "rr_depth": RR_DEPTH,
+        "light_radius": LIGHT_RADIUS,
+        "plane_half_extent": PLANE_HALF_EXTENT,
+        "sky_map": list(SKY_MAP_SIZE),
+        "clip": [NEAR_CLIP, FAR_CLIP],
+    }
 
 
 def _rgb(value: Vec3 | tuple[float, ...]) -> dict[str, Any]:
