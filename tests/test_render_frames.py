@@ -177,3 +177,13 @@ def test_odd_sizes_and_a_single_frame(mitsuba):
     f = quiet_render(tiny("emitter", 9, 17))[0]
     assert f.noisy.shape == (1, 3, 17, 9) and f.depth.shape == (1, 1, 17, 9)
     assert math.isfinite(f.depth.max().item())
+
+
+def test_box_filter_keeps_the_noise_of_neighbouring_pixels_independent(mitsuba):
+    scene = tiny("cornell", 48, 36)
+    a, b = (quiet_render(scene, spp=1, seed=s)[0].noisy for s in (1, 2))
+    err = (a - b).mean(1)[0]  # two independent renders: their difference is noise only
+    err = (err - err.mean()) / err.std()
+    right = (err[:, 1:] * err[:, :-1]).mean().item()
+    down = (err[1:] * err[:-1]).mean().item()
+    assert abs(right) < 0.1 and abs(down) < 0.1  # a wider (e.g. Gaussian) filter correlates neighbours
