@@ -95,6 +95,7 @@ class RenderCache:
         try:
             with os.fdopen(fd, "wb") as fh:
                 np.savez_compressed(fh, **arrays, **{_KEY: np.array(self._text(kind, key))})
+            os.chmod(tmp, 0o644)  # mkstemp's 0600 would hide the entry from other users of the folder
             os.replace(tmp, path)
         except BaseException:
             Path(tmp).unlink(missing_ok=True)
