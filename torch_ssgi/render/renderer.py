@@ -82,13 +82,8 @@ def _seed(seed: int, role: str, index: int, part: int = 0) -> int:
 
 class _Renderer:
     def __init__(self, scene: Scene, spp: int, reference_spp: int, seed: int, cache: RenderCache):
-        self.scene, self.spp, self.reference_spp, self.seed, self.cache = (
-            scene,
-            spp,
-            reference_spp,
-            seed,
-            cache,
-        )
+        self.scene, self.spp, self.reference_spp = scene, spp, reference_spp
+        self.seed, self.cache = seed, cache
         self.versions = versions()
         self._mi_scene = None
         self._gbuffers: dict[int, tuple] = {}
@@ -111,7 +106,10 @@ class _Renderer:
             camera=Camera(position=position, look_at=look_at, up=cam.up, fov_y=cam.fov_y),
             effects=dataclasses.replace(s.effects, noise=None, motion=None),
         )
-        return {"view": repr(seen), "translation": translate.settings(), **self.versions}
+        key = {"view": repr(seen), "translation": translate.settings(), **self.versions}
+        if s.effects.thin is not None:  # their radii follow the first frame's camera, not this view's
+            key["wire_radii"] = translate.wire_radii(s)
+        return key
 
     # -- mitsuba ---------------------------------------------------------------------------------------
     def _mitsuba_scene(self):

@@ -50,6 +50,8 @@ __all__ = [
     "path_integrator",
     "radiance_sensor",
     "scene_dict",
+    "settings",
+    "wire_radii",
 ]
 
 #: Radius (scene units) of the spherical area light a point light becomes.
@@ -161,11 +163,17 @@ def _sky_bitmap(mi, scene: Scene):
     return mi.Bitmap(image)
 
 
-def _wire_radius(scene: Scene, start: Vec3, end: Vec3) -> float:
+def wire_radii(scene: Scene) -> list[float]:
+    """Radius of each ``thin`` wire's cylinder: half a pixel's footprint at its middle in the first frame."""
+    if scene.effects.thin is None:
+        return []
     cam = frame_camera(scene.camera, 0, scene.frames, scene.width, scene.height, dtype=torch.float64)
-    middle = torch.tensor([[(a + b) / 2 for a, b in zip(start, end, strict=True)]], dtype=torch.float64)
-    z = float(cam.to_view(middle)[0, 2].abs().clamp_min(1e-3))
-    return 0.5 * z / float(cam.K[0, 1, 1])
+    radii = []
+    for wire in scene.effects.thin.wires:
+        middle = [[(a + b) / 2 for a, b in zip(wire.start, wire.end, strict=True)]]
+        z = float(cam.to_view(torch.tensor(middle, dtype=torch.float64))[0, 2].abs().clamp_min(1e-3))
+        radii.append(0.5 * z / float(cam.K[0, 1, 1]))
+    return radii
 
 
 def scene_dict(scene: Scene) -> dict[str, Any]:
@@ -200,12 +208,12 @@ def scene_dict(scene: Scene) -> dict[str, Any]:
     if fx.sky is not None:
         out["sky"] = {"type": "envmap", "bitmap": _sky_bitmap(mi, scene)}
     if fx.thin is not None:
-        for i, wire in enumerate(fx.thin.wires):
+        for i, (wire, radius) in enumerate(zip(fx.thin.wires, wire_radii(scene), strict=True)):
             out[f"wire_{i}"] = {
                 "type": "cylinder",
                 "p0": [float(c) for c in wire.start],
                 "p1": [float(c) for c in wire.end],
-                "radius": _wire_radius(scene, wire.start, wire.end),
+                "radius": radius,
                 "bsdf": _diffuse(wire.albedo),
             }
     return out
