@@ -104,7 +104,7 @@ def test_sky_pixels_follow_the_sky_effect(mitsuba):
     inner = sky & ~torch.nn.functional.max_pool2d((~sky).float(), 3, 1, 1).bool()
     assert inner.any()
     ratio = f.clean[inner.expand_as(f.clean)] / s.clean[inner.expand_as(s.clean)]
-    assert ratio.mean().item() == pytest.approx(1.0, abs=0.05)
+    assert (ratio - 1).abs().max().item() < 0.05  # per pixel and channel: the gradient's orientation too
 
 
 def test_sky_zero_depth(mitsuba):
