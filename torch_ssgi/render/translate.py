@@ -181,9 +181,9 @@ def scene_dict(scene: Scene) -> dict[str, Any]:
 
     Example:
         >>> from torch_ssgi.scenes import builtin_scene
-        >>> d = scene_dict(builtin_scene("cornell"))  # doctest: +SKIP
-        >>> d["object_5"]["emitter"]["type"]  # doctest: +SKIP
-        'area'
+        >>> d = scene_dict(builtin_scene("cornell"))
+        >>> d["object_5"]["emitter"]["type"], d["light"]["type"]
+        ('area', 'sphere')
     """
     mi, _ = load_mitsuba()
     fx = scene.effects

@@ -96,8 +96,9 @@ def plane_frame(normal) -> tuple[tuple[float, float, float], tuple[float, float,
     normals within ~25 degrees of +-y), shared by the simulator and the renderer so textures agree.
 
     Example:
-        >>> plane_frame((0.0, 1.0, 0.0))
-        ((1.0, 0.0, 0.0), (0.0, 0.0, -1.0))
+        >>> tangent, bitangent = plane_frame((0.0, 1.0, 0.0))  # a floor: u along -x, v along +z
+        >>> tangent, tuple(c + 0.0 for c in bitangent)
+        ((-1.0, 0.0, 0.0), (0.0, 0.0, 1.0))
     """
     n = [float(c) for c in normal]
     h = (0.0, 0.0, 1.0) if abs(n[1]) > 0.9 else (0.0, 1.0, 0.0)
