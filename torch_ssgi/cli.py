@@ -17,7 +17,6 @@ import io
 import json
 import math
 import re
-import sys
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -27,10 +26,20 @@ from typing import Annotated
 import torch
 import typer
 from rich.console import Console
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.progress import (
+    BarColumn,
+    MofNCompleteColumn,
+    Progress,
+    TextColumn,
+    TimeElapsedColumn,
+    TimeRemainingColumn,
+)
 from rich.table import Table
 
 from .bilateral import STRATEGIES
+from .cli_options import DeviceOption, StrategyOption, denoise_options, fail, option_name
+from .io.errors import FramesError
+from .io.npz import write_frames
 from .pipeline import SSGIDenoiser
 from .scenes import (
     BUILTIN_SCENES,
@@ -41,9 +50,9 @@ from .scenes import (
     builtin_scene,
     load_scene,
 )
-from .scenes.frames_npz import FramesError, read_frames, write_frames
-from .scenes.metrics import SequenceMetrics, exposure_for
+from .scenes.metrics import SequenceMetrics
 from .scenes.preview import depth_panel, mask_panel, normal_panel, radiance_panel, save_grid
+from .sequence import DenoiseSettings, SettingsError
 
 __all__ = ["app", "main"]
 
@@ -74,14 +83,15 @@ def _user_errors() -> Iterator[None]:
         yield
     except (SceneError, FramesError, UsageError) as err:
         _fail(str(err))
+    except SettingsError as err:
+        _fail(f"{option_name(err.field)}: {err.detail}")
     except OSError as err:  # e.g. an output folder that cannot be created
         _fail(f"{getattr(err, 'filename', None) or ''}: {err.strerror or err}".lstrip(": "))
 
 
 def _fail(message: str) -> None:
     # One physical line: a rich Console would wrap long messages, so write plainly.
-    sys.stderr.write(f"torch-ssgi: error: {' '.join(message.split())}\n")
-    raise typer.Exit(EXIT_USER_ERROR)
+    fail(message)
 
 
 def _device(name: str) -> torch.device:
@@ -132,6 +142,21 @@ def _progress() -> Progress:
         BarColumn(),
         MofNCompleteColumn(),
         TimeElapsedColumn(),
+        console=stderr,
+        transient=False,
+    )
+
+
+def _frame_progress() -> Progress:
+    """A progress bar with the last frame's time and an ETA (for streaming commands)."""
+    return Progress(
+        TextColumn("[bold]{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TextColumn("{task.fields[frame_ms]}"),
+        TimeElapsedColumn(),
+        TextColumn("ETA"),
+        TimeRemainingColumn(),
         console=stderr,
         transient=False,
     )
@@ -215,8 +240,6 @@ SizeOption = Annotated[
     str | None,
     typer.Option("--size", help="Override the image size, WIDTHxHEIGHT (e.g. 640x480).", show_default=False),
 ]
-DeviceOption = Annotated[str, typer.Option("--device", help="torch device: cpu, cuda, cuda:1, ...")]
-StrategyOption = Annotated[str, typer.Option("--strategy", help=f"Blur strategy: {', '.join(STRATEGIES)}.")]
 
 
 @app.command()
@@ -295,94 +318,60 @@ def demo(
 
 
 @app.command()
+@denoise_options
 def denoise(
     input: Annotated[
         Path,
         typer.Argument(
-            help="A .npz file: radiance, depth, normal, optional motion "
-            "(one frame (C, H, W) or a sequence (T, C, H, W), channels first).",
+            help="An .npz file (radiance, depth, normal, optional motion: one frame (C, H, W) or a sequence "
+            "(T, C, H, W)), an .exr file, a frame_####.exr pattern, or a folder of EXR frames (one "
+            "multi-layer file per frame, or one file per pass per frame).",
             show_default=False,
         ),
     ],
     out: Annotated[
-        Path, typer.Option("--out", "-o", help="Folder for denoised.npz and preview.png.", show_default=False)
-    ],
-    blur: Annotated[bool, typer.Option("--blur/--no-blur", help="Run the bilateral blur.")] = True,
-    temporal: Annotated[
-        bool,
+        Path,
         typer.Option(
-            "--temporal/--no-temporal",
-            help="Run temporal accumulation (with motion vectors in the file: the reprojecting mode).",
+            "--out",
+            "-o",
+            help="Output folder: denoised.npz (npz input) or one EXR per input frame under its own name (EXR "
+            "input), and preview.png.",
+            show_default=False,
         ),
-    ] = True,
-    kernel_size: Annotated[int, typer.Option(help="Odd blur window size.")] = 5,
-    sigma_spatial: Annotated[float, typer.Option(help="Spatial sigma in pixels.")] = 2.0,
-    sigma_depth: Annotated[float, typer.Option(help="Depth sigma (scene units).")] = 0.1,
-    sigma_normal: Annotated[float, typer.Option(help="Normal exponent.")] = 16.0,
-    blend_factor: Annotated[
-        float, typer.Option(help="Weight of the current frame in temporal blending.")
-    ] = 0.1,
-    device: DeviceOption = "cpu",
-    strategy: StrategyOption = "fused",
+    ],
+    settings: DenoiseSettings,
 ) -> None:
-    """Denoise your own frames from a .npz file; writes OUT/denoised.npz (key 'denoised', same layout as
-    'radiance', float32) and OUT/preview.png (last frame: input / denoised / depth / normals).
+    """Denoise your own frames, streaming: each frame is read, denoised and written before the next.
 
-    Layout: radiance (C,H,W) or (T,C,H,W); depth (H,W), (1,H,W), (T,H,W) or (T,1,H,W); normal (3,H,W) or
-    (T,3,H,W); motion (2,H,W) or (T,2,H,W), optional. Frames are denoised in order, as a sequence.
+    npz input: OUT/denoised.npz (key 'denoised', the layout of 'radiance', float32). EXR input (Blender
+    Cycles, Mitsuba 3 or plain channel names; see torch_ssgi.io.conventions): OUT/ gets one EXR per frame
+    with the input file's name, the radiance layer's R, G, B replaced by the denoised colour, every other
+    channel and the header copied. Both: OUT/preview.png (last frame: input / denoised / depth / normals).
+    The history restarts at gaps in the frame numbers and at --cuts. Every file is written under a
+    temporary name and renamed when complete.
     """
+    from .sequence import denoise_sequence
+
     with _user_errors():
-        dev, strat = _device(device), _strategy(strategy)
-        frames = read_frames(input)
-        use_temporal = temporal
-        try:
-            denoiser = SSGIDenoiser(
-                kernel_size,
-                sigma_spatial,
-                sigma_depth,
-                sigma_normal,
-                blend_factor,
-                strategy=strat,
-                enable_blur=blur,
-                enable_temporal=use_temporal,
-                time_passes=True,
-            )
-        except (ValueError, TypeError) as err:
-            raise UsageError(
-                f"--{str(err).split(':')[0].replace('_', '-')}: {str(err).split(':', 1)[-1].strip()}"
-            ) from None
-        outputs = []
-        samples: dict[str, list[float]] = {name: [] for name in denoiser.passes}
-        with _progress() as progress, torch.inference_mode():
-            task = progress.add_task(f"denoise {input.name}", total=frames.frames)
-            for t in range(frames.frames):
-                x, d, n = (a[t : t + 1].to(dev) for a in (frames.radiance, frames.depth, frames.normal))
-                motion = None if frames.motion is None else frames.motion[t : t + 1].to(dev)
-                outputs.append(denoiser(x, d, n, motion).cpu())
-                for name, ms in denoiser.timings.items():
-                    samples[name].append(ms)
-                progress.advance(task)
-        result = torch.cat(outputs)
-        out.mkdir(parents=True, exist_ok=True)
-        npz = write_frames(out / "denoised.npz", denoised=result if frames.sequence else result[0])
-        last = frames.frames - 1
-        exposure = exposure_for(frames.radiance[last : last + 1])
+        with _frame_progress() as progress:
+            tasks = []  # added at the first frame: an input error ends before any bar is drawn
 
-        def rgb(x):
-            return x[:, :3] if x.shape[1] >= 3 else x[:, :1].expand(-1, 3, -1, -1)
+            def on_frame(p):
+                if not tasks:
+                    tasks.append(progress.add_task(f"denoise {input.name}", total=p.total, frame_ms=""))
+                ms = f"{p.seconds * 1e3:.0f} ms/frame"
+                progress.update(tasks[0], completed=p.index + 1, frame_ms=ms)
 
-        panels = [
-            ("input", radiance_panel(rgb(frames.radiance[last : last + 1]), exposure)),
-            ("denoised", radiance_panel(rgb(result[last : last + 1]), exposure)),
-            ("depth", depth_panel(frames.depth[last : last + 1])),
-            ("normals", normal_panel(frames.normal[last : last + 1])),
-        ]
-        preview = save_grid(panels, out / "preview.png")
-        ms = _mean_ms(samples)
-        timing = ", ".join(f"{k} {v:.2f} ms" for k, v in ms.items()) or "no pass (identity)"
+            result = denoise_sequence(input, out, settings, on_frame=on_frame)
+        timing = ", ".join(f"{k} {v:.2f} ms" for k, v in result.ms_per_pass.items()) or "no pass (identity)"
+        n_out = len(result.outputs)
+        written = str(result.outputs[0]) if n_out == 1 else f"{n_out} files in {out}"
+        resets = ""
+        if result.resets:
+            resets = f"; history restarted at frame(s) {', '.join(map(str, result.resets))}"
         stdout.print(
-            f"denoised {frames.frames} frame(s) {tuple(frames.radiance.shape[1:])}: {timing} per frame; "
-            f"wrote {npz}, {preview}",
+            f"denoised {result.frames} frame(s) {result.shape} in {result.seconds:.1f} s: {timing} per frame"
+            f"{resets}; wrote {written}, {result.preview}",
             highlight=False,
         )
 
