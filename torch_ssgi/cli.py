@@ -373,6 +373,7 @@ def denoise(
             f"denoised {result.frames} frame(s) {result.shape} in {result.seconds:.1f} s: {timing} per frame"
             f"{resets}; wrote {written}, {result.preview}",
             highlight=False,
+            soft_wrap=True,
         )
 
 

@@ -34,6 +34,7 @@ __all__ = [
     "BlurOption",
     "CutsOption",
     "DeviceOption",
+    "FovOption",
     "HalfOption",
     "KernelSizeOption",
     "MapOption",
@@ -107,6 +108,16 @@ MapOption = Annotated[
     ),
 ]
 
+FovOption = Annotated[
+    float | None,
+    typer.Option(
+        "--fov",
+        help="EXR input: the camera's horizontal field of view in degrees, to convert a depth that is a "
+        "distance along the ray (Mitsuba's depth AOV) to view depth.",
+        show_default=False,
+    ),
+]
+
 _DEFAULTS = DenoiseSettings()
 
 #: The option parameters :func:`denoise_options` adds, in ``--help`` order: (name, alias, default).
@@ -125,6 +136,7 @@ _PARAMETERS = (
     ("half", HalfOption, False),
     ("cuts", CutsOption, None),
     ("map", MapOption, None),
+    ("fov", FovOption, None),
 )
 #: The keyword names of the options, as :func:`settings_from_options` takes them.
 OPTION_NAMES: tuple[str, ...] = tuple(name for name, _, _ in _PARAMETERS)
@@ -182,6 +194,7 @@ def settings_from_options(
     half: bool = False,
     cuts: str | None = None,
     map: list[str] | None = None,  # noqa: A002 - the option's name
+    fov: float | None = None,
 ) -> DenoiseSettings:
     """The :class:`DenoiseSettings` of the option values (``cuts``: ``"12,40"``; ``map``: ``["ROLE=LAYER"]``).
 
@@ -207,6 +220,7 @@ def settings_from_options(
         half=half,
         cuts=_parse_cuts(cuts),
         layer_map=_parse_map(map),
+        fov=fov,
     )
 
 

@@ -79,6 +79,8 @@ class DenoiseSettings:
         cuts: frame numbers where the history restarts (camera cuts), sorted, unique.
         layer_map: EXR input: ``(role, layer)`` pairs overriding the renderer naming (roles:
             :data:`LAYER_ROLES`), e.g. ``(("radiance", "ViewLayer.DiffInd"),)``; sorted by role.
+        fov: EXR input: the camera's horizontal field of view in degrees, to convert a depth that is a
+            distance along the camera ray (Mitsuba's depth AOV) to view depth; None: not known.
 
     Raises:
         SettingsError: a value of the wrong type or outside its range, naming the field.
@@ -105,6 +107,7 @@ class DenoiseSettings:
     half: bool = False
     cuts: tuple[int, ...] = ()
     layer_map: tuple[tuple[str, str], ...] = field(default=())
+    fov: float | None = None
 
     def __post_init__(self) -> None:
         for name in ("blur", "temporal", "half"):
@@ -115,6 +118,10 @@ class DenoiseSettings:
                 raise SettingsError(name, f"expected a string, got {getattr(self, name)!r}")
         if self.albedo is not None and (not isinstance(self.albedo, str) or not self.albedo):
             raise SettingsError("albedo", f"expected a layer name or None, got {self.albedo!r}")
+        if self.fov is not None:
+            if isinstance(self.fov, bool) or not isinstance(self.fov, (int, float)) or not 0 < self.fov < 180:
+                raise SettingsError("fov", f"expected degrees in (0, 180), got {self.fov!r}")
+            object.__setattr__(self, "fov", float(self.fov))
         object.__setattr__(self, "cuts", _cuts(self.cuts))
         object.__setattr__(self, "layer_map", _layer_map(self.layer_map))
         self.denoiser()  # the denoiser's own checks (sigmas, kernel size, preset, strategy)
@@ -297,7 +304,7 @@ def denoise_sequence(
     device = _device(settings.device)
     out = Path(out)
     start = time.perf_counter()
-    source = open_frames(input, albedo=settings.albedo, layer_map=dict(settings.layer_map))
+    source = open_frames(input, albedo=settings.albedo, layer_map=dict(settings.layer_map), fov=settings.fov)
     denoiser = settings.denoiser(time_passes=True)
     cuts = set(settings.cuts)
     samples: dict[str, list[float]] = {name: [] for name in denoiser.passes}

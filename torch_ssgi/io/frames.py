@@ -122,7 +122,11 @@ class NpzSource:
 
 
 def open_frames(
-    path: str | Path, *, albedo: str | None = None, layer_map: Mapping[str, str] | None = None
+    path: str | Path,
+    *,
+    albedo: str | None = None,
+    layer_map: Mapping[str, str] | None = None,
+    fov: float | None = None,
 ) -> FrameSource:
     """Opens ``path`` as a frame source (see the module docstring for what is accepted).
 
@@ -130,6 +134,8 @@ def open_frames(
         path: an ``.npz`` file, an ``.exr`` file, a ``frame_####.exr`` pattern or a folder of EXR files.
         albedo: the albedo layer (EXR, e.g. ``DiffCol``) or key (``.npz``); None: no albedo.
         layer_map: EXR only: ``{role: layer}`` overrides (roles: radiance, depth, normal, motion, albedo).
+        fov: EXR only: the camera's horizontal field of view in degrees, to convert a depth that is a
+            distance along the ray (Mitsuba's) to view depth.
 
     Raises:
         FramesError: nothing there, an unknown kind of input, or (for ``.npz``) a bad file.
@@ -137,13 +143,13 @@ def open_frames(
     path = Path(path)
     text = str(path)
     if path.suffix.lower() == ".npz":
-        if layer_map:
-            raise FramesError(f"{path}: --map applies to EXR input only; .npz keys are fixed")
+        if layer_map or fov is not None:
+            raise FramesError(f"{path}: --map and --fov apply to EXR input only; .npz keys are fixed")
         return NpzSource(path, albedo=albedo)
     if path.is_dir() or path.suffix.lower() == ".exr" or "#" in text:
         from .exr_sequence import ExrSource  # openexr is imported only for EXR input
 
-        return ExrSource(path, albedo=albedo, layer_map=layer_map)
+        return ExrSource(path, albedo=albedo, layer_map=layer_map, fov=fov)
     if not path.exists():
         raise FramesError(f"{path}: file not found")
     raise FramesError(f"{path}: expected an .npz file, an .exr file, a frame_####.exr pattern or a folder")
