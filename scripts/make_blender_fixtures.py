@@ -74,8 +74,13 @@ def main() -> None:
     action = camera.animation_data.action
     curves = getattr(action, "fcurves", None)
     if curves is None:  # Blender 5: layered actions
-        curves = [c for layer in action.layers for strip in layer.strips for bag in strip.channelbags
-                  for c in bag.fcurves]
+        curves = [
+            c
+            for layer in action.layers
+            for strip in layer.strips
+            for bag in strip.channelbags
+            for c in bag.fcurves
+        ]
     for curve in curves:
         curve.extrapolation = "LINEAR"
         for point in curve.keyframe_points:
@@ -88,8 +93,13 @@ def main() -> None:
 
     layer = scene.view_layers[0]
     layer.name = "ViewLayer"
-    for flag in ("use_pass_z", "use_pass_normal", "use_pass_vector", "use_pass_diffuse_color",
-                 "use_pass_diffuse_indirect"):
+    for flag in (
+        "use_pass_z",
+        "use_pass_normal",
+        "use_pass_vector",
+        "use_pass_diffuse_color",
+        "use_pass_diffuse_indirect",
+    ):
         setattr(layer, flag, True)
 
     settings = scene.render.image_settings

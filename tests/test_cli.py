@@ -261,3 +261,66 @@ def test_console_script_runs_and_import_stays_light():
         timeout=120,
     )
     assert check.stdout.split() == ["False", "False", "False"]
+
+
+def test_simulate_exr_then_denoise_exr_round_trip(tmp_path):
+    scene = tmp_path / "moving.toml"
+    scene.write_text(MOVING_TOML)
+    sim = tmp_path / "sim"
+    result = invoke("simulate", "--scene", scene, "--format", "exr", "--out", sim)
+    assert result.exit_code == 0, result.stderr
+    names = ["frame_0001.exr", "frame_0002.exr", "frame_0003.exr"]
+    assert sorted(p.name for p in sim.iterdir()) == names
+    result = invoke("denoise", sim, "--out", tmp_path / "den", "--albedo", "DiffCol", "--preset", "quality")
+    assert result.exit_code == 0, result.stderr
+    assert "denoised 3 frame(s)" in result.stdout and "3 files in" in result.stdout
+    assert "ms/frame" in result.stderr and "ETA" in result.stderr  # the progress bar
+    assert sorted(p.name for p in (tmp_path / "den").iterdir()) == [*names, "preview.png"]
+    from torch_ssgi.io.exr import read_exr
+
+    def rgb(path, layer):
+        image = read_exr(path)
+        return np.stack([image.channel(f"ViewLayer.{layer}.{c}").pixels.astype(np.float32) for c in "RGB"])
+
+    clean = rgb(sim / names[-1], "Reference")
+    noisy, denoised = rgb(sim / names[-1], "Combined"), rgb(tmp_path / "den" / names[-1], "Combined")
+    assert ((denoised - clean) ** 2).mean() < 0.5 * ((noisy - clean) ** 2).mean()
+
+
+@pytest.mark.parametrize(
+    ("args", "pattern"),
+    [
+        (["--preset", "best"], r"--preset: expected one of 'seed', 'quality', got 'best'"),
+        (["--cuts", "a"], r"--cuts: expected comma-separated frame numbers"),
+        (["--map", "radiance"], r"--map: expected ROLE=LAYER"),
+        (["--map", "colour=X"], r"--map: unknown role 'colour'"),
+        (["--fov", "200"], r"--fov: expected degrees in \(0, 180\), got 200.0"),
+        (["--fov", "60"], r"f\.npz: --map and --fov apply to EXR input only"),
+        (["--albedo", "DiffCol"], r"f\.npz: missing albedo key 'DiffCol' \(--albedo\)"),
+    ],
+)
+def test_denoise_option_errors_are_one_line(tmp_path, args, pattern):
+    normal = np.zeros((2, 3, 8, 10), np.float32)
+    normal[:, 2] = 1
+    np.savez(tmp_path / "f.npz", radiance=np.ones((2, 3, 8, 10)), depth=np.ones((2, 8, 10)), normal=normal)
+    assert_one_line_error(invoke("denoise", tmp_path / "f.npz", "--out", tmp_path / "o", *args), pattern)
+    assert not (tmp_path / "o").exists() or not any((tmp_path / "o").iterdir())
+
+
+def test_denoise_exr_errors_are_one_line(tmp_path):
+    import OpenEXR
+
+    folder = tmp_path / "frames"
+    folder.mkdir()
+    ones = np.ones((6, 8), np.float32)
+    OpenEXR.File({}, {"R": ones, "G": ones, "B": ones, "Z": ones}).write(str(folder / "frame_0001.exr"))
+    result = invoke("denoise", folder / "frame_####.exr", "--out", tmp_path / "o")
+    assert_one_line_error(result, r"frame_0001\.exr: missing the normal layer \(plain naming")
+    result = invoke("denoise", folder, "--out", tmp_path / "o", "--map", "normal=R")
+    assert_one_line_error(
+        result, r"frame_0001\.exr: normal: layer \(root\)|normal: .*expected X,Y,Z or R,G,B"
+    )
+    assert_one_line_error(
+        invoke("simulate", "--format", "tiff", "--out", tmp_path / "s"), r"--format: expected npz or exr"
+    )
+    assert not (tmp_path / "o").exists() or not any((tmp_path / "o").iterdir())

@@ -2,9 +2,11 @@
 
 ``torch-ssgi demo`` simulates a scene with known ground truth, denoises it with the passes the scene needs
 (:meth:`SSGIDenoiser.for_scene`), and writes a PNG grid and a metrics table. ``torch-ssgi denoise`` runs the
-denoiser on your own frames in the ``.npz`` layout of :mod:`torch_ssgi.scenes.frames_npz` (reprojecting
-when they carry motion). ``torch-ssgi simulate`` writes a scene in that layout, ``torch-ssgi scenes`` lists
-the built-in scenes, and ``torch-ssgi bench`` runs the accuracy-vs-time study (:mod:`torch_ssgi.study`).
+denoiser on your own frames, streaming (:func:`torch_ssgi.sequence.denoise_sequence`): the ``.npz`` layout
+of :mod:`torch_ssgi.io.npz` or OpenEXR frames from a renderer (:mod:`torch_ssgi.io.conventions`),
+reprojecting when they carry motion. ``torch-ssgi simulate`` writes a scene in either form,
+``torch-ssgi scenes`` lists the built-in scenes, and ``torch-ssgi bench`` runs the accuracy-vs-time study
+(:mod:`torch_ssgi.study`).
 
 User errors (missing files or keys, mismatched shapes, unknown scenes, bad options) print one line
 ``torch-ssgi: error: ...`` on stderr and exit with status 2; no traceback.
@@ -379,16 +381,41 @@ def denoise(
 
 @app.command()
 def simulate(
-    out: Annotated[Path, typer.Option("--out", "-o", help="The .npz file to write.", show_default=False)],
+    out: Annotated[
+        Path,
+        typer.Option(
+            "--out",
+            "-o",
+            help="The .npz file to write (--format npz), or the folder for frame_####.exr (--format exr).",
+            show_default=False,
+        ),
+    ],
     scene: SceneOption = DEFAULT_SCENE,
     frames: FramesOption = None,
     size: SizeOption = None,
+    format: Annotated[  # noqa: A002 - the option's name
+        str,
+        typer.Option(
+            "--format",
+            help="npz: one file in the layout `denoise` reads; exr: one multi-layer EXR per frame, laid "
+            "out as Blender Cycles writes them (Combined, Depth, Normal, Vector, Diffuse Color, plus "
+            "Reference: the ground truth).",
+        ),
+    ] = "npz",
 ) -> None:
-    """Simulate a scene and write its frames in the layout `torch-ssgi denoise` reads (always with a leading
-    frame axis): radiance (the noisy signal), depth, normal, motion (if the camera moves), plus clean,
-    albedo and valid (if the camera moves)."""
+    """Simulate a scene and write its frames as `torch-ssgi denoise` reads them.
+
+    --format npz (always with a leading frame axis): radiance (the noisy signal), depth, normal, motion (if
+    the camera moves), plus clean, albedo and valid (if the camera moves). --format exr: OUT/frame_0001.exr
+    ... (numbered from 1, as Blender does), streamed frame by frame.
+    """
     with _user_errors():
+        if format not in ("npz", "exr"):
+            raise UsageError(f"--format: expected npz or exr, got {format!r}")
         the_scene = _scene(scene, frames, size)
+        if format == "exr":
+            _simulate_exr(the_scene, out)
+            return
         keys: dict[str, list[torch.Tensor]] = {}
         with _progress() as progress:
             task = progress.add_task(f"simulate {the_scene.name}", total=the_scene.frames)
@@ -412,6 +439,38 @@ def simulate(
             f"keys {', '.join(keys)}",
             highlight=False,
         )
+
+
+def _simulate_exr(the_scene: Scene, out: Path) -> None:
+    from .io.exr_blender import write_blender_frame
+
+    if out.suffix.lower() in (".npz", ".exr"):
+        raise UsageError(f"--out: with --format exr, expected a folder for frame_####.exr, got {out}")
+    out.mkdir(parents=True, exist_ok=True)
+    with _progress() as progress:
+        task = progress.add_task(f"simulate {the_scene.name}", total=the_scene.frames)
+        for frame in SceneSimulator(the_scene):
+            depth = torch.where(frame.geometry, frame.depth, torch.inf)
+            number = frame.index + 1
+            write_blender_frame(
+                out / f"frame_{number:04d}.exr",
+                frame.noisy,
+                depth,
+                frame.normal,
+                frame.motion,
+                frame.albedo,
+                extra={"Reference": frame.clean},
+                frame=number,
+            )
+            progress.advance(task)
+    stdout.print(
+        f"wrote {out}/frame_0001.exr ... frame_{the_scene.frames:04d}.exr: "
+        f"{the_scene.width}x{the_scene.height}, layers ViewLayer.Combined, Depth, Normal, "
+        + ("Vector, " if the_scene.is_moving else "")
+        + "Diffuse Color, Reference (ground truth)",
+        highlight=False,
+        soft_wrap=True,
+    )
 
 
 @app.command("scenes")

@@ -214,8 +214,11 @@ def detect_naming(headers: list[Mapping], channel_names) -> Naming:
 def _channels_for(role: str, layer: dict[str, str], naming: Naming) -> tuple[str, ...] | None:
     """The full channel names of ``role`` in ``layer`` (in the role's order), or None."""
     sets = ROLE_CHANNELS[role]
-    if role == "depth" and naming.name == "mitsuba":
-        sets = (_MITSUBA_DEPTH, *sets)
+    if role == "depth":
+        if "X" in layer and "Y" in layer:  # a vector layer's Z (Blender's Vector, a position) is no depth
+            return None
+        if naming.name == "mitsuba":
+            sets = (_MITSUBA_DEPTH, *sets)
     for wanted in sets:
         if all(c in layer for c in wanted):
             return tuple(layer[c] for c in wanted)
