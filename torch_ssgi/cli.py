@@ -2,9 +2,11 @@
 
 ``torch-ssgi demo`` simulates a scene with known ground truth, denoises it with the passes the scene needs
 (:meth:`SSGIDenoiser.for_scene`), and writes a PNG grid and a metrics table. ``torch-ssgi denoise`` runs the
-denoiser on your own frames in the ``.npz`` layout of :mod:`torch_ssgi.scenes.frames_npz` (reprojecting
-when they carry motion). ``torch-ssgi simulate`` writes a scene in that layout, ``torch-ssgi scenes`` lists
-the built-in scenes, and ``torch-ssgi bench`` runs the accuracy-vs-time study (:mod:`torch_ssgi.study`).
+denoiser on your own frames, streaming (:func:`torch_ssgi.sequence.denoise_sequence`): the ``.npz`` layout
+of :mod:`torch_ssgi.io.npz` or OpenEXR frames from a renderer (:mod:`torch_ssgi.io.conventions`),
+reprojecting when they carry motion. ``torch-ssgi simulate`` writes a scene in either form,
+``torch-ssgi scenes`` lists the built-in scenes, and ``torch-ssgi bench`` runs the accuracy-vs-time study
+(:mod:`torch_ssgi.study`).
 
 User errors (missing files or keys, mismatched shapes, unknown scenes, bad options) print one line
 ``torch-ssgi: error: ...`` on stderr and exit with status 2; no traceback.
@@ -17,7 +19,6 @@ import io
 import json
 import math
 import re
-import sys
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -27,10 +28,20 @@ from typing import Annotated
 import torch
 import typer
 from rich.console import Console
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.progress import (
+    BarColumn,
+    MofNCompleteColumn,
+    Progress,
+    TextColumn,
+    TimeElapsedColumn,
+    TimeRemainingColumn,
+)
 from rich.table import Table
 
 from .bilateral import STRATEGIES
+from .cli_options import DeviceOption, StrategyOption, denoise_options, fail, option_name
+from .io.errors import FramesError
+from .io.npz import write_frames
 from .pipeline import SSGIDenoiser
 from .scenes import (
     BUILTIN_SCENES,
@@ -41,9 +52,9 @@ from .scenes import (
     builtin_scene,
     load_scene,
 )
-from .scenes.frames_npz import FramesError, read_frames, write_frames
-from .scenes.metrics import SequenceMetrics, exposure_for
+from .scenes.metrics import SequenceMetrics
 from .scenes.preview import depth_panel, mask_panel, normal_panel, radiance_panel, save_grid
+from .sequence import DenoiseSettings, SettingsError
 
 __all__ = ["app", "main"]
 
@@ -74,14 +85,15 @@ def _user_errors() -> Iterator[None]:
         yield
     except (SceneError, FramesError, UsageError) as err:
         _fail(str(err))
+    except SettingsError as err:
+        _fail(f"{option_name(err.field)}: {err.detail}")
     except OSError as err:  # e.g. an output folder that cannot be created
         _fail(f"{getattr(err, 'filename', None) or ''}: {err.strerror or err}".lstrip(": "))
 
 
 def _fail(message: str) -> None:
     # One physical line: a rich Console would wrap long messages, so write plainly.
-    sys.stderr.write(f"torch-ssgi: error: {' '.join(message.split())}\n")
-    raise typer.Exit(EXIT_USER_ERROR)
+    fail(message)
 
 
 def _device(name: str) -> torch.device:
@@ -132,6 +144,21 @@ def _progress() -> Progress:
         BarColumn(),
         MofNCompleteColumn(),
         TimeElapsedColumn(),
+        console=stderr,
+        transient=False,
+    )
+
+
+def _frame_progress() -> Progress:
+    """A progress bar with the last frame's time and an ETA (for streaming commands)."""
+    return Progress(
+        TextColumn("[bold]{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TextColumn("{task.fields[frame_ms]}"),
+        TimeElapsedColumn(),
+        TextColumn("ETA"),
+        TimeRemainingColumn(),
         console=stderr,
         transient=False,
     )
@@ -215,8 +242,6 @@ SizeOption = Annotated[
     str | None,
     typer.Option("--size", help="Override the image size, WIDTHxHEIGHT (e.g. 640x480).", show_default=False),
 ]
-DeviceOption = Annotated[str, typer.Option("--device", help="torch device: cpu, cuda, cuda:1, ...")]
-StrategyOption = Annotated[str, typer.Option("--strategy", help=f"Blur strategy: {', '.join(STRATEGIES)}.")]
 
 
 @app.command()
@@ -295,110 +320,102 @@ def demo(
 
 
 @app.command()
+@denoise_options
 def denoise(
     input: Annotated[
         Path,
         typer.Argument(
-            help="A .npz file: radiance, depth, normal, optional motion "
-            "(one frame (C, H, W) or a sequence (T, C, H, W), channels first).",
+            help="An .npz file (radiance, depth, normal, optional motion: one frame (C, H, W) or a sequence "
+            "(T, C, H, W)), an .exr file, a frame_####.exr pattern, or a folder of EXR frames (one "
+            "multi-layer file per frame, or one file per pass per frame).",
             show_default=False,
         ),
     ],
     out: Annotated[
-        Path, typer.Option("--out", "-o", help="Folder for denoised.npz and preview.png.", show_default=False)
-    ],
-    blur: Annotated[bool, typer.Option("--blur/--no-blur", help="Run the bilateral blur.")] = True,
-    temporal: Annotated[
-        bool,
+        Path,
         typer.Option(
-            "--temporal/--no-temporal",
-            help="Run temporal accumulation (with motion vectors in the file: the reprojecting mode).",
+            "--out",
+            "-o",
+            help="Output folder: denoised.npz (npz input) or one EXR per input frame under its own name (EXR "
+            "input), and preview.png.",
+            show_default=False,
         ),
-    ] = True,
-    kernel_size: Annotated[int, typer.Option(help="Odd blur window size.")] = 5,
-    sigma_spatial: Annotated[float, typer.Option(help="Spatial sigma in pixels.")] = 2.0,
-    sigma_depth: Annotated[float, typer.Option(help="Depth sigma (scene units).")] = 0.1,
-    sigma_normal: Annotated[float, typer.Option(help="Normal exponent.")] = 16.0,
-    blend_factor: Annotated[
-        float, typer.Option(help="Weight of the current frame in temporal blending.")
-    ] = 0.1,
-    device: DeviceOption = "cpu",
-    strategy: StrategyOption = "fused",
+    ],
+    settings: DenoiseSettings,
 ) -> None:
-    """Denoise your own frames from a .npz file; writes OUT/denoised.npz (key 'denoised', same layout as
-    'radiance', float32) and OUT/preview.png (last frame: input / denoised / depth / normals).
+    """Denoise your own frames, streaming: each frame is read, denoised and written before the next.
 
-    Layout: radiance (C,H,W) or (T,C,H,W); depth (H,W), (1,H,W), (T,H,W) or (T,1,H,W); normal (3,H,W) or
-    (T,3,H,W); motion (2,H,W) or (T,2,H,W), optional. Frames are denoised in order, as a sequence.
+    npz input: OUT/denoised.npz (key 'denoised', the layout of 'radiance', float32). EXR input (Blender
+    Cycles, Mitsuba 3 or plain channel names; see torch_ssgi.io.conventions): OUT/ gets one EXR per frame
+    with the input file's name, the radiance layer's R, G, B replaced by the denoised colour, every other
+    channel and the header copied. Both: OUT/preview.png (last frame: input / denoised / depth / normals).
+    The history restarts at gaps in the frame numbers and at --cuts. Every file is written under a
+    temporary name and renamed when complete.
     """
+    from .sequence import denoise_sequence
+
     with _user_errors():
-        dev, strat = _device(device), _strategy(strategy)
-        frames = read_frames(input)
-        use_temporal = temporal
-        try:
-            denoiser = SSGIDenoiser(
-                kernel_size,
-                sigma_spatial,
-                sigma_depth,
-                sigma_normal,
-                blend_factor,
-                strategy=strat,
-                enable_blur=blur,
-                enable_temporal=use_temporal,
-                time_passes=True,
-            )
-        except (ValueError, TypeError) as err:
-            raise UsageError(
-                f"--{str(err).split(':')[0].replace('_', '-')}: {str(err).split(':', 1)[-1].strip()}"
-            ) from None
-        outputs = []
-        samples: dict[str, list[float]] = {name: [] for name in denoiser.passes}
-        with _progress() as progress, torch.inference_mode():
-            task = progress.add_task(f"denoise {input.name}", total=frames.frames)
-            for t in range(frames.frames):
-                x, d, n = (a[t : t + 1].to(dev) for a in (frames.radiance, frames.depth, frames.normal))
-                motion = None if frames.motion is None else frames.motion[t : t + 1].to(dev)
-                outputs.append(denoiser(x, d, n, motion).cpu())
-                for name, ms in denoiser.timings.items():
-                    samples[name].append(ms)
-                progress.advance(task)
-        result = torch.cat(outputs)
-        out.mkdir(parents=True, exist_ok=True)
-        npz = write_frames(out / "denoised.npz", denoised=result if frames.sequence else result[0])
-        last = frames.frames - 1
-        exposure = exposure_for(frames.radiance[last : last + 1])
+        with _frame_progress() as progress:
+            tasks = []  # added at the first frame: an input error ends before any bar is drawn
 
-        def rgb(x):
-            return x[:, :3] if x.shape[1] >= 3 else x[:, :1].expand(-1, 3, -1, -1)
+            def on_frame(p):
+                if not tasks:
+                    tasks.append(progress.add_task(f"denoise {input.name}", total=p.total, frame_ms=""))
+                ms = f"{p.seconds * 1e3:.0f} ms/frame"
+                progress.update(tasks[0], completed=p.index + 1, frame_ms=ms)
 
-        panels = [
-            ("input", radiance_panel(rgb(frames.radiance[last : last + 1]), exposure)),
-            ("denoised", radiance_panel(rgb(result[last : last + 1]), exposure)),
-            ("depth", depth_panel(frames.depth[last : last + 1])),
-            ("normals", normal_panel(frames.normal[last : last + 1])),
-        ]
-        preview = save_grid(panels, out / "preview.png")
-        ms = _mean_ms(samples)
-        timing = ", ".join(f"{k} {v:.2f} ms" for k, v in ms.items()) or "no pass (identity)"
+            result = denoise_sequence(input, out, settings, on_frame=on_frame)
+        timing = ", ".join(f"{k} {v:.2f} ms" for k, v in result.ms_per_pass.items()) or "no pass (identity)"
+        n_out = len(result.outputs)
+        written = str(result.outputs[0]) if n_out == 1 else f"{n_out} files in {out}"
+        resets = ""
+        if result.resets:
+            resets = f"; history restarted at frame(s) {', '.join(map(str, result.resets))}"
         stdout.print(
-            f"denoised {frames.frames} frame(s) {tuple(frames.radiance.shape[1:])}: {timing} per frame; "
-            f"wrote {npz}, {preview}",
+            f"denoised {result.frames} frame(s) {result.shape} in {result.seconds:.1f} s: {timing} per frame"
+            f"{resets}; wrote {written}, {result.preview}",
             highlight=False,
+            soft_wrap=True,
         )
 
 
 @app.command()
 def simulate(
-    out: Annotated[Path, typer.Option("--out", "-o", help="The .npz file to write.", show_default=False)],
+    out: Annotated[
+        Path,
+        typer.Option(
+            "--out",
+            "-o",
+            help="The .npz file to write (--format npz), or the folder for frame_####.exr (--format exr).",
+            show_default=False,
+        ),
+    ],
     scene: SceneOption = DEFAULT_SCENE,
     frames: FramesOption = None,
     size: SizeOption = None,
+    format: Annotated[  # noqa: A002 - the option's name
+        str,
+        typer.Option(
+            "--format",
+            help="npz: one file in the layout `denoise` reads; exr: one multi-layer EXR per frame, laid "
+            "out as Blender Cycles writes them (Combined, Depth, Normal, Vector, Diffuse Color, plus "
+            "Reference: the ground truth).",
+        ),
+    ] = "npz",
 ) -> None:
-    """Simulate a scene and write its frames in the layout `torch-ssgi denoise` reads (always with a leading
-    frame axis): radiance (the noisy signal), depth, normal, motion (if the camera moves), plus clean,
-    albedo and valid (if the camera moves)."""
+    """Simulate a scene and write its frames as `torch-ssgi denoise` reads them.
+
+    --format npz (always with a leading frame axis): radiance (the noisy signal), depth, normal, motion (if
+    the camera moves), plus clean, albedo and valid (if the camera moves). --format exr: OUT/frame_0001.exr
+    ... (numbered from 1, as Blender does), streamed frame by frame.
+    """
     with _user_errors():
+        if format not in ("npz", "exr"):
+            raise UsageError(f"--format: expected npz or exr, got {format!r}")
         the_scene = _scene(scene, frames, size)
+        if format == "exr":
+            _simulate_exr(the_scene, out)
+            return
         keys: dict[str, list[torch.Tensor]] = {}
         with _progress() as progress:
             task = progress.add_task(f"simulate {the_scene.name}", total=the_scene.frames)
@@ -422,6 +439,38 @@ def simulate(
             f"keys {', '.join(keys)}",
             highlight=False,
         )
+
+
+def _simulate_exr(the_scene: Scene, out: Path) -> None:
+    from .io.exr_blender import write_blender_frame
+
+    if out.suffix.lower() in (".npz", ".exr"):
+        raise UsageError(f"--out: with --format exr, expected a folder for frame_####.exr, got {out}")
+    out.mkdir(parents=True, exist_ok=True)
+    with _progress() as progress:
+        task = progress.add_task(f"simulate {the_scene.name}", total=the_scene.frames)
+        for frame in SceneSimulator(the_scene):
+            depth = torch.where(frame.geometry, frame.depth, torch.inf)
+            number = frame.index + 1
+            write_blender_frame(
+                out / f"frame_{number:04d}.exr",
+                frame.noisy,
+                depth,
+                frame.normal,
+                frame.motion,
+                frame.albedo,
+                extra={"Reference": frame.clean},
+                frame=number,
+            )
+            progress.advance(task)
+    stdout.print(
+        f"wrote {out}/frame_0001.exr ... frame_{the_scene.frames:04d}.exr: "
+        f"{the_scene.width}x{the_scene.height}, layers ViewLayer.Combined, Depth, Normal, "
+        + ("Vector, " if the_scene.is_moving else "")
+        + "Diffuse Color, Reference (ground truth)",
+        highlight=False,
+        soft_wrap=True,
+    )
 
 
 @app.command("scenes")
