@@ -457,6 +457,12 @@ def bench(
         study.run_study(study.quick_options() if quick else study.full_options(), out)
 
 
+# denoise-many: many sequences, locally or over Ray (torch_ssgi.batch.command holds the command).
+from .batch.command import denoise_many  # noqa: E402 - registered after the commands above
+
+app.command("denoise-many")(denoise_many)
+
+
 def main() -> None:  # pragma: no cover - console entry point alias
     app()
 
