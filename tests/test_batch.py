@@ -291,17 +291,48 @@ def test_ray_matches_local_and_a_bad_input_fails_alone(ray_cluster, job, tmp_pat
         np.testing.assert_array_equal(denoised(out, name), denoised(tmp_path / "local", name))
 
 
+def write_exr_sequence(folder: Path, seed: int, frames: int = FRAMES, H: int = 19, W: int = 23) -> Path:
+    """One Blender-style multi-layer EXR per frame, ``folder/frame_0001.exr`` ... (as ``simulate`` writes)."""
+    from torch_ssgi.io.exr_blender import write_blender_frame
+
+    radiance, depth, normal = make_gbuffer(B=frames, H=H, W=W, seed=seed)
+    folder.mkdir(parents=True)
+    for t in range(frames):
+        one = slice(t, t + 1)
+        write_blender_frame(
+            folder / f"frame_{t + 1:04d}.exr", radiance[one], depth[one], normal[one], frame=t + 1
+        )
+    return folder
+
+
+def exr_pixels(path: Path) -> dict[str, np.ndarray]:
+    from torch_ssgi.io.exr import read_exr
+
+    image = read_exr(path)
+    return {name: image.channel(name).pixels for name in image.channel_names}
+
+
 def test_ray_worker_killed_mid_sequence_loses_no_frame(ray_cluster, job, tmp_path):
     manifest, out = job
+    write_exr_sequence(tmp_path / "shot_b", seed=5)
+    manifest.write_text("a.npz\nshot_b/\nc.npz\n", encoding="utf-8")
     crashed = tmp_path / "crashed-once"
-    fault = CrashAfter("b", frame=1, marker=crashed)  # b's first attempt dies after writing its 2nd frame
+    fault = CrashAfter("shot_b", frame=1, marker=crashed)  # its first attempt dies after writing frame 2
     summary = run_job(manifest, out, DenoiseSettings(), BatchOptions(engine="ray"), fault=fault)
     assert crashed.is_file(), "the fault did not fire"
     assert summary.exit_code == 0, summary.to_dict()["failed"]
-    assert sorted(d.name for d in summary.result.done) == ["a", "b", "c"]
+    assert sorted(d.name for d in summary.result.done) == ["a", "c", "shot_b"]
+    assert {d.name: d.frames for d in summary.result.done}["shot_b"] == FRAMES
     run_job(manifest, tmp_path / "local", DenoiseSettings())
-    for name in "abc":
+    frames = [f"frame_{t + 1:04d}.exr" for t in range(FRAMES)]
+    # every frame present once under its input name, no temporary file left by the killed attempt
+    assert sorted(p.name for p in (out / "shot_b").iterdir()) == [DONE_MARKER, *frames, "preview.png"]
+    for name in frames:
+        ray_px, local_px = exr_pixels(out / "shot_b" / name), exr_pixels(tmp_path / "local" / "shot_b" / name)
+        assert ray_px.keys() == local_px.keys()
+        for channel in ray_px:
+            np.testing.assert_array_equal(ray_px[channel], local_px[channel], err_msg=f"{name} {channel}")
+    for name in "ac":
         assert sorted(p.name for p in (out / name).iterdir()) == ["denoised.npz", DONE_MARKER, "preview.png"]
-        frames = denoised(out, name)
-        assert frames.shape[0] == FRAMES  # every frame present, once
-        np.testing.assert_array_equal(frames, denoised(tmp_path / "local", name))
+        assert denoised(out, name).shape[0] == FRAMES
+        np.testing.assert_array_equal(denoised(out, name), denoised(tmp_path / "local", name))
