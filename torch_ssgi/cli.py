@@ -522,6 +522,11 @@ from .render.command import render as _render_command  # noqa: E402
 
 app.command("render")(_render_command)
 
+# denoise-many: many sequences, locally or over Ray (torch_ssgi.batch.command holds the command).
+from .batch.command import denoise_many  # noqa: E402 - registered after the commands above
+
+app.command("denoise-many")(denoise_many)
+
 
 def main() -> None:  # pragma: no cover - console entry point alias
     app()
