@@ -63,3 +63,15 @@ def test_cache_dir_follows_the_environment(monkeypatch, tmp_path):
     monkeypatch.delenv("TORCH_SSGI_CACHE")
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
     assert build.cache_dir() == tmp_path / "xdg" / "torch_ssgi"
+
+
+@needs_native
+def test_a_header_change_rebuilds(fresh_cache, monkeypatch):
+    # The kernels include the shared headers (common.h): a change to one must not load a stale library.
+    build.load_kernel("bilateral_blur.cpp")
+    real = build._header_texts()
+    assert any(text.startswith("common.h\n") for text in real)
+    monkeypatch.setattr(build, "_loaded", {})
+    monkeypatch.setattr(build, "_header_texts", lambda: [*real, "extra.h\n// changed"])
+    build.load_kernel("bilateral_blur.cpp")
+    assert len(list(fresh_cache.glob("bilateral_blur-*.so"))) == 2

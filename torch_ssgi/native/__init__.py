@@ -1,7 +1,8 @@
 """Native CPU kernels: C++ sources shipped with the package, compiled for the host CPU at first use.
 
-``build.load_kernel`` compiles a source beside this file with the host C++ compiler and loads it with
-``ctypes`` (no torch headers, so a build takes a second or two); ``bilateral_op`` wraps the bilateral blur
-kernel as a ``torch.library`` custom operator with autograd (``strategy="native"`` of
-:func:`torch_ssgi.bilateral_blur`).
+One source per operation (``bilateral_blur.cpp``, ``atrous.cpp``) over the shared machinery of ``common.h``
+(vector type, exp, sanitising, row rings, thread bands). ``build.load_kernel`` compiles a source with the
+host C++ compiler and loads it with ``ctypes`` (no torch headers, so a build takes a few seconds, cached);
+``ops`` registers the kernels as ``torch.library`` custom operators with autograd through the torch paths
+(``strategy="native"`` of :func:`torch_ssgi.bilateral_blur` and :func:`torch_ssgi.atrous_filter`).
 """

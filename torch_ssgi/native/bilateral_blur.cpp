@@ -18,91 +18,21 @@
 //   the pairs save.
 // * the general path (any C, any sigma_normal, double): every tap computes its weight, one loop per sum.
 //
-// exp is an inline polynomial (no library call), so that both paths vectorise. Built by
+// exp is the inline polynomial of common.h (no library call), so that both paths vectorise; the vector type,
+// the guides' sanitising, the normal term and the thread bands are common.h's too. Built by
 // torch_ssgi/native/build.py with the host compiler (-O3 -march=native) and loaded with ctypes; the C entry
 // points at the end take contiguous NCHW arrays.
 
-#include <algorithm>
-#include <cmath>
-#include <cstdint>
-#include <cstring>
 #include <limits>
-#include <thread>
 #include <type_traits>
 #include <utility>
 #include <vector>
 
+#include "common.h"
+
 namespace {
 
-// ---- vectors and exp -----------------------------------------------------------------------------------
-
-// One vector register of floats on the target: wider vector types would be split and spilled (16 lanes
-// without AVX-512 ran 6x slower than 8).
-#if defined(__AVX512F__)
-constexpr int kLanes = 16;
-#elif defined(__AVX__)
-constexpr int kLanes = 8;
-#else
-constexpr int kLanes = 4;  // SSE2, NEON
-#endif
-typedef float vf __attribute__((vector_size(kLanes * sizeof(float))));
-typedef int32_t vi __attribute__((vector_size(kLanes * sizeof(int32_t))));
-
-inline vf load(const float* p) {
-    vf v;
-    std::memcpy(&v, p, sizeof v);
-    return v;
-}
-inline void store(float* p, vf v) { std::memcpy(p, &v, sizeof v); }
-inline vf splat(float s) { return vf{} + s; }
-
-// The bits of a float (vector) as an int32 (vector) and back.
-inline int32_t bits_of(float v) {
-    int32_t b;
-    std::memcpy(&b, &v, sizeof b);
-    return b;
-}
-inline float from_bits(int32_t b) {
-    float v;
-    std::memcpy(&v, &b, sizeof v);
-    return v;
-}
-inline vi bits_of(vf v) { return (vi)v; }  // vector casts reinterpret the bits
-inline vf from_bits(vi b) { return (vf)b; }
-
-constexpr float kExpLo = -104.0f, kExpHi = 88.0f, kRound = 12582912.0f;  // 1.5 * 2^23
-constexpr float kLog2e = 1.44269504088896341f, kLn2Hi = 0.693359375f, kLn2Lo = -2.12194440e-4f;
-constexpr float kP0 = 1.9875691500e-4f, kP1 = 1.3981999507e-3f, kP2 = 8.3334519073e-3f;
-constexpr float kP3 = 4.1665795894e-2f, kP4 = 1.6666665459e-1f, kP5 = 5.0000001201e-1f;
-constexpr int32_t kRoundBits = 0x4B400000;  // the bits of kRound
-
-// exp(x) for a float or a vf: Cody-Waite range reduction and the Cephes polynomial (within ~2 ulp of expf
-// in the normal range); 2^n is applied in two halves so that results down to the denormals (x >= -103.9)
-// fall off as gradually as expf's. NaN stays NaN. Branch-free, so the loops calling it vectorise; scalar
-// and vector calls run the same operations and give the same bits.
-template <typename V>
-inline V exp_approx(V x) {
-    const V lo = V{} + kExpLo, hi = V{} + kExpHi;
-    x = x < lo ? lo : x;
-    x = x > hi ? hi : x;
-    const V shifted = x * kLog2e + kRound;  // round(x / ln 2) in the low mantissa bits
-    const V n = shifted - kRound;
-    const auto ni = bits_of(shifted) - kRoundBits;
-    const V r = (x - n * kLn2Hi) - n * kLn2Lo;
-    V p = V{} + kP0;
-    p = p * r + kP1;
-    p = p * r + kP2;
-    p = p * r + kP3;
-    p = p * r + kP4;
-    p = p * r + kP5;
-    p = p * r * r + r + 1.0f;
-    const auto n1 = ni >> 1;
-    const auto n2 = ni - n1;
-    return p * from_bits((n1 + 127) << 23) * from_bits((n2 + 127) << 23);
-}
-
-inline float exp_of(float x) { return exp_approx(x); }
-inline double exp_of(double x) { return std::exp(x); }
+using namespace ssgi;
 
 // ---- inputs and prepared rows ---------------------------------------------------------------------------
 
@@ -127,26 +57,13 @@ enum Field : int64_t { kDepth = 0, kN0, kN1, kN2, kGate, kGeom, kRadiance };
 inline int64_t gated(int64_t C) { return kRadiance + C; }
 inline int64_t row_fields(int64_t C) { return kRadiance + 2 * C; }
 
-// The guides of one image row (restrict parameters: what lets the compiler vectorise the loop). On entry
-// ok[i] is 0 where every radiance channel is finite (NaN otherwise); on exit 1 there, else 0.
+// The sample gate and the finiteness flag of one row: on entry ok[i] is 0 where every radiance channel is
+// finite (NaN otherwise); on exit 1 there, else 0; gate = ok and geometry.
 template <typename T>
-void prepare_guides(T* __restrict d, T* __restrict n0, T* __restrict n1, T* __restrict n2, T* __restrict gate,
-                    T* __restrict geom, T* __restrict ok, const T* __restrict dep, const T* __restrict na,
-                    const T* __restrict nb, const T* __restrict nc, T inv_sd, int64_t W) {
-    const T eps2 = T(1e-12);  // bilateral.NORMAL_EPS ** 2
+void gate_loop(T* __restrict gate, T* __restrict ok, const T* __restrict geom, int64_t W) {
     for (int64_t i = 0; i < W; ++i) {
-        const T dv = dep[i], a = na[i], bb = nb[i], cc = nc[i];
-        const bool d_ok = dv - dv == T(0), n_ok = (a - a) + (bb - bb) + (cc - cc) == T(0);  // finite
-        const T a0 = n_ok ? a : T(0), a1 = n_ok ? bb : T(0), a2 = n_ok ? cc : T(0);
-        const T len2 = a0 * a0 + a1 * a1 + a2 * a2;
-        const T inv = T(1) / std::sqrt(len2 > eps2 ? len2 : eps2);
-        d[i] = d_ok ? dv * inv_sd : T(0);
-        n0[i] = a0 * inv;
-        n1[i] = a1 * inv;
-        n2[i] = a2 * inv;
-        geom[i] = d_ok && n_ok ? T(1) : T(0);
         const bool x_ok = ok[i] == T(0);
-        gate[i] = d_ok && n_ok && x_ok ? T(1) : T(0);
+        gate[i] = x_ok && geom[i] > T(0) ? T(1) : T(0);
         ok[i] = x_ok ? T(1) : T(0);
     }
 }
@@ -162,13 +79,11 @@ void prepare_row(const Params<T>& p, int64_t b, int64_t y, int64_t x0, T* __rest
     const T* __restrict dep = p.depth + b * HW + y * W + lo + i0;
     const T* __restrict nor = p.normal + b * 3 * HW + y * W + lo + i0;
     const T* __restrict rad = p.x + b * C * HW + y * W + lo + i0;
-    // x * 0 is 0 for finite x and NaN otherwise, so the sum over channels is 0 exactly where all are finite.
-    for (int64_t i = 0; i < n; ++i) ok[i] = T(0);
-    for (int64_t ch = 0; ch < C; ++ch)
-        for (int64_t i = 0; i < n; ++i) ok[i] += rad[ch * HW + i] * T(0);
+    nonfinite_probe(ok, rad, C, HW, n);
     T* gate = row + kGate * Wp + i0;
-    prepare_guides(row + kDepth * Wp + i0, row + kN0 * Wp + i0, row + kN1 * Wp + i0, row + kN2 * Wp + i0, gate,
-                   row + kGeom * Wp + i0, ok, dep, nor, nor + HW, nor + 2 * HW, p.inv_sigma_depth, n);
+    prepare_guides(row + kDepth * Wp + i0, row + kN0 * Wp + i0, row + kN1 * Wp + i0, row + kN2 * Wp + i0,
+                   row + kGeom * Wp + i0, dep, nor, nor + HW, nor + 2 * HW, p.inv_sigma_depth, n);
+    gate_loop(gate, ok, row + kGeom * Wp + i0, n);
     for (int64_t ch = 0; ch < C; ++ch) {
         const T* __restrict src = rad + ch * HW;
         T *x0v = row + (kRadiance + ch) * Wp + i0, *xg = row + (gated(C) + ch) * Wp + i0;
@@ -178,11 +93,7 @@ void prepare_row(const Params<T>& p, int64_t b, int64_t y, int64_t x0, T* __rest
             xg[i] = gate[i] > T(0) ? v : T(0);
         }
     }
-    for (int64_t f = 0; f < row_fields(C); ++f) {
-        T* field = row + f * Wp;
-        std::fill(field, field + i0, field[i0]);
-        std::fill(field + i1, field + Wp, field[i1 - 1]);
-    }
+    for (int64_t f = 0; f < row_fields(C); ++f) replicate_edges(row + f * Wp, i0, i1, Wp);
 }
 
 // Rows of image b stream through a ring of k slots: slot u mod k holds row u (clamped into the image),
@@ -193,9 +104,9 @@ struct RowRing {
     T* data;
     int64_t b, x0, k, Wp;
     T* scratch;  // Wp values
-    T* slot(int64_t u) const { return data + ((u % k) + k) % k * row_fields(p.C) * Wp; }
+    T* slot(int64_t u) const { return data + ring_slot(u, k) * row_fields(p.C) * Wp; }
     void prepare(int64_t u) const {
-        prepare_row(p, b, std::min(std::max(u, int64_t(0)), p.H - 1), x0, slot(u), Wp, scratch);
+        prepare_row(p, b, clamp_index(u, p.H), x0, slot(u), Wp, scratch);
     }
 };
 
@@ -323,31 +234,6 @@ void general_band(const Params<T>& p, Workspace<T>& ws, int64_t b, int64_t y0, i
 
 // ---- the pair path --------------------------------------------------------------------------------------
 
-// s * exp(-|d_a - d_b|) * max(n_a . n_b, 0)^(2^sq) (sq = -1: no normal term), for a float or a vf. The
-// exponent is the same for every pixel, so the squaring loop costs no vector work (as fast as a
-// compile-time count, measured, with one instantiation instead of one per exponent).
-template <typename V>
-inline V pair_weight(V da, V a0, V a1, V a2, V db, V b0, V b1, V b2, float s, int sq) {
-    const V dd = db - da;
-    V w = s * exp_approx(-(dd < 0.0f ? -dd : dd));
-    if (sq >= 0) {
-        V c = a0 * b0 + a1 * b1 + a2 * b2;
-        c = c > 0.0f ? c : V{};
-        for (int j = 0; j < sq; ++j) c *= c;
-        w *= c;
-    }
-    return w;
-}
-
-// The exponent of the pair path's normal term: sigma_normal = 2^sq (sq = -1 for sigma_normal = 0), or -2
-// where sigma_normal is not 0 or a power of two up to 1024.
-inline int squarings(float sigma_normal) {
-    if (sigma_normal == 0.0f) return -1;
-    for (int sq = 0; sq <= 10; ++sq)
-        if (sigma_normal == static_cast<float>(1 << sq)) return sq;
-    return -2;
-}
-
 // Pointers into one prepared row at a padded column.
 struct RowAt {
     const float *d, *n0, *n1, *n2, *gate, *xg;
@@ -361,7 +247,7 @@ struct RowAt {
 };
 
 inline vf pair_weight_at(const RowAt& a, const RowAt& b, float s, int sq) {
-    return pair_weight(load(a.d), load(a.n0), load(a.n1), load(a.n2), load(b.d), load(b.n0), load(b.n1),
+    return seed_weight(load(a.d), load(a.n0), load(a.n1), load(a.n2), load(b.d), load(b.n0), load(b.n1),
                        load(b.n2), s, sq);
 }
 
@@ -379,7 +265,7 @@ void pair_band(const Params<float>& p, Workspace<float>& ws, int64_t b, int64_t 
     const float** g_back = ws.g_back.data();
     float** g_here = ws.g_here.data();
     auto g_row = [&](size_t j, int64_t u) {  // column 0 of g_o(u) for forward offset j
-        return ws.g.data() + (j * (r + 1) + ((u % (r + 1)) + (r + 1)) % (r + 1)) * Wp + r;
+        return ws.g.data() + (j * (r + 1) + ring_slot(u, r + 1)) * Wp + r;
     };
     const float tiny = std::numeric_limits<float>::min();
     const int sq = squarings(p.sigma_normal);
@@ -400,7 +286,7 @@ void pair_band(const Params<float>& p, Workspace<float>& ws, int64_t b, int64_t 
             const int64_t c0 = dx > 0 ? -dx : Wv, c1 = dx > 0 ? 0 : Wv - dx;
             for (int64_t c = c0; c < c1; ++c) {
                 const RowAt a(centre, Wp, C, r + c), bq(below[j], Wp, C, r + c + dx);
-                g_here[j][c] = pair_weight(*a.d, *a.n0, *a.n1, *a.n2, *bq.d, *bq.n0, *bq.n1, *bq.n2, s[j], sq);
+                g_here[j][c] = seed_weight(*a.d, *a.n0, *a.n1, *a.n2, *bq.d, *bq.n0, *bq.n1, *bq.n2, s[j], sq);
             }
         }
         const bool output = u >= y0;
@@ -469,42 +355,29 @@ constexpr int64_t kStripColumns = 1024;
 
 template <typename T>
 void run(const Params<T>& p, int threads) {
-    const int64_t bands = std::max<int64_t>(1, std::min<int64_t>(threads, p.H));
+    const int64_t bands = band_count(threads, p.H);
     const BandFn<T> band = pick_band(p);
     // Columns in strips of at most kStripColumns (nearly equal), so a thread's prepared rows and g rings
     // stay in its L2 cache at any width.
     const int64_t strips = (p.W + kStripColumns - 1) / kStripColumns, widest = (p.W + strips - 1) / strips;
     std::vector<Workspace<T>> spaces;
     for (int64_t t = 0; t < bands; ++t) spaces.emplace_back(p, band != general_band<T>, widest);
-    auto work = [&](int64_t t) {
-        const int64_t y0 = p.H * t / bands, y1 = p.H * (t + 1) / bands;
+    run_bands(bands, [&](int64_t t) {
+        const int64_t y0 = band_start(t, bands, p.H), y1 = band_start(t + 1, bands, p.H);
         for (int64_t b = 0; b < p.B; ++b)
             for (int64_t i = 0; i < strips; ++i) {
                 const int64_t x0 = p.W * i / strips, x1 = p.W * (i + 1) / strips;
                 band(p, spaces[t], b, y0, y1, x0, x1 - x0);
             }
-    };
-    std::vector<std::thread> pool;
-    try {
-        for (int64_t t = 1; t < bands; ++t) pool.emplace_back(work, t);
-    } catch (...) {  // could not start every thread: let the started ones finish, then report
-        for (auto& th : pool) th.join();
-        throw;
-    }
-    work(0);
-    for (auto& th : pool) th.join();
+    });
 }
 
 template <typename T>
 int entry(const T* x, const T* depth, const T* normal, T* out, int64_t B, int64_t C, int64_t H, int64_t W, int r,
           const T* spatial, T inv_sigma_depth, T sigma_normal, int threads) {
     if (B < 1 || C < 1 || H < 1 || W < 1 || r < 0 || threads < 1) return 1;
-    try {
-        run(Params<T>{x, depth, normal, out, B, C, H, W, r, spatial, inv_sigma_depth, sigma_normal}, threads);
-    } catch (...) {  // std::bad_alloc, std::system_error from std::thread: never unwind into ctypes
-        return 2;
-    }
-    return 0;
+    return guarded(
+        [&] { run(Params<T>{x, depth, normal, out, B, C, H, W, r, spatial, inv_sigma_depth, sigma_normal}, threads); });
 }
 
 }  // namespace

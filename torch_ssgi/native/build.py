@@ -1,6 +1,9 @@
 """Compiles a C++ source of this folder into a shared library for the host CPU, caches it, loads it.
 
-The library is built once per (source, compiler, flags, CPU) and cached under ``$TORCH_SSGI_CACHE`` (default
+Each kernel (``bilateral_blur.cpp``, ``atrous.cpp``, ...) is its own translation unit and library, over the
+shared headers of this folder (``common.h``: vector type, exp, sanitising, rows, threads), so a kernel builds
+in a few seconds and a change to one kernel rebuilds only that one. A library is built once per (source, the
+headers, compiler, flags, CPU) and cached under ``$TORCH_SSGI_CACHE`` (default
 ``$XDG_CACHE_HOME/torch_ssgi`` or ``~/.cache/torch_ssgi``); later processes only load it. The compiler is
 ``$CXX``, else the first of ``c++``, ``g++``, ``clang++`` on ``PATH``. Flags: ``-O3 -fno-math-errno
 -march=native`` (the kernels rely on the compiler vectorising their loops, ``sqrt`` included, for the host's
@@ -64,6 +67,11 @@ def _cpu_signature() -> str:
     return f"{platform.machine()} {platform.processor()} {flags}"
 
 
+def _header_texts() -> list[str]:
+    """Every header of this folder (name and text), in name order: any change to one rebuilds the kernels."""
+    return [f"{h.name}\n{h.read_text()}" for h in sorted(SOURCE_DIR.glob("*.h"))]
+
+
 def _compile(
     compiler: str, source: Path, target: Path, flags: tuple[str, ...]
 ) -> subprocess.CompletedProcess:
@@ -104,6 +112,7 @@ def load_kernel(source_name: str, cache: Path | None = None) -> ctypes.CDLL:
                 s.encode()
                 for s in (
                     source.read_text(),
+                    *_header_texts(),
                     compiler,
                     version,
                     " ".join(BASE_FLAGS + HOST_FLAGS),

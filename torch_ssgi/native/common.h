@@ -1,0 +1,224 @@
+// Machinery shared by the native kernels of torch_ssgi (bilateral_blur.cpp, atrous.cpp, ...), written once:
+// the vector type and its lanes, the inline exp, the hard-case sanitising of the G-buffer (finite tests,
+// normalised normals, the geometry flag), the normal term, the row-ring and border helpers, and the thread
+// bands. Like PyTorch's ATen/native/cpu kernels over their `vec` headers, each kernel is its own translation
+// unit (one shared library each, built by build.py, which hashes every header of this folder into the
+// cache key) that includes this header.
+//
+// Everything is header-only and inline, in namespace ssgi: the kernels' C entry points are their only
+// exported symbols.
+
+#pragma once
+
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <cstring>
+#include <thread>
+#include <vector>
+
+namespace ssgi {
+
+// ---- vectors ----------------------------------------------------------------------------------------------
+
+// One vector register of floats on the target: wider vector types would be split and spilled (16 lanes
+// without AVX-512 ran 6x slower than 8).
+#if defined(__AVX512F__)
+constexpr int kLanes = 16;
+#elif defined(__AVX__)
+constexpr int kLanes = 8;
+#else
+constexpr int kLanes = 4;  // SSE2, NEON
+#endif
+typedef float vf __attribute__((vector_size(kLanes * sizeof(float))));
+typedef int32_t vi __attribute__((vector_size(kLanes * sizeof(int32_t))));
+
+inline vf load(const float* p) {
+    vf v;
+    std::memcpy(&v, p, sizeof v);
+    return v;
+}
+inline void store(float* p, vf v) { std::memcpy(p, &v, sizeof v); }
+inline vf splat(float s) { return vf{} + s; }
+// The first n (<= kLanes) lanes of v into p.
+inline void store_first(float* p, vf v, int64_t n) { std::memcpy(p, &v, n * sizeof(float)); }
+
+// The bits of a float (vector) as an int32 (vector) and back.
+inline int32_t bits_of(float v) {
+    int32_t b;
+    std::memcpy(&b, &v, sizeof b);
+    return b;
+}
+inline float from_bits(int32_t b) {
+    float v;
+    std::memcpy(&v, &b, sizeof v);
+    return v;
+}
+inline vi bits_of(vf v) { return (vi)v; }  // vector casts reinterpret the bits
+inline vf from_bits(vi b) { return (vf)b; }
+
+// |v| and max(v, 0) for a float or a vf, branch-free.
+template <typename V>
+inline V abs_of(V v) {
+    return v < 0.0f ? -v : v;
+}
+template <typename V>
+inline V positive_part(V v) {
+    return v > 0.0f ? v : V{};
+}
+
+// ---- exp ---------------------------------------------------------------------------------------------------
+
+constexpr float kExpLo = -104.0f, kExpHi = 88.0f, kRound = 12582912.0f;  // 1.5 * 2^23
+constexpr float kLog2e = 1.44269504088896341f, kLn2Hi = 0.693359375f, kLn2Lo = -2.12194440e-4f;
+constexpr float kP0 = 1.9875691500e-4f, kP1 = 1.3981999507e-3f, kP2 = 8.3334519073e-3f;
+constexpr float kP3 = 4.1665795894e-2f, kP4 = 1.6666665459e-1f, kP5 = 5.0000001201e-1f;
+constexpr int32_t kRoundBits = 0x4B400000;  // the bits of kRound
+
+// exp(x) for a float or a vf: Cody-Waite range reduction and the Cephes polynomial (within ~2 ulp of expf
+// in the normal range); 2^n is applied in two halves so that results down to the denormals (x >= -103.9)
+// fall off as gradually as expf's. NaN stays NaN; -inf gives 0. Branch-free, so the loops calling it
+// vectorise; scalar and vector calls run the same operations and give the same bits.
+template <typename V>
+inline V exp_approx(V x) {
+    const V lo = V{} + kExpLo, hi = V{} + kExpHi;
+    x = x < lo ? lo : x;
+    x = x > hi ? hi : x;
+    const V shifted = x * kLog2e + kRound;  // round(x / ln 2) in the low mantissa bits
+    const V n = shifted - kRound;
+    const auto ni = bits_of(shifted) - kRoundBits;
+    const V r = (x - n * kLn2Hi) - n * kLn2Lo;
+    V p = V{} + kP0;
+    p = p * r + kP1;
+    p = p * r + kP2;
+    p = p * r + kP3;
+    p = p * r + kP4;
+    p = p * r + kP5;
+    p = p * r * r + r + 1.0f;
+    const auto n1 = ni >> 1;
+    const auto n2 = ni - n1;
+    return p * from_bits((n1 + 127) << 23) * from_bits((n2 + 127) << 23);
+}
+
+inline float exp_of(float x) { return exp_approx(x); }
+inline double exp_of(double x) { return std::exp(x); }
+
+// ---- the normal term ---------------------------------------------------------------------------------------
+
+// The exponent of the vector normal term: sigma_normal = 2^sq (sq = -1 for sigma_normal = 0, no term), or -2
+// where sigma_normal is not 0 or a power of two up to 1024.
+inline int squarings(float sigma_normal) {
+    if (sigma_normal == 0.0f) return -1;
+    for (int sq = 0; sq <= 10; ++sq)
+        if (sigma_normal == static_cast<float>(1 << sq)) return sq;
+    return -2;
+}
+
+// max(a . b, 0)^(2^sq) for unit normals (sq >= 0), for a float or a vf. The exponent is the same for every
+// pixel, so the squaring loop costs no vector work (as fast as a compile-time count, measured, with one
+// instantiation instead of one per exponent).
+template <typename V>
+inline V normal_power(V a0, V a1, V a2, V b0, V b1, V b2, int sq) {
+    V c = positive_part(a0 * b0 + a1 * b1 + a2 * b2);
+    for (int j = 0; j < sq; ++j) c *= c;
+    return c;
+}
+
+// The seed's pair weight s * exp(-|d_a - d_b|) * max(n_a . n_b, 0)^(2^sq) (sq = -1: no normal term), depth
+// already divided by sigma_depth, for a float or a vf: symmetric in a, b.
+template <typename V>
+inline V seed_weight(V da, V a0, V a1, V a2, V db, V b0, V b1, V b2, float s, int sq) {
+    V w = s * exp_approx(-abs_of(db - da));
+    if (sq >= 0) w *= normal_power(a0, a1, a2, b0, b1, b2, sq);
+    return w;
+}
+
+// ---- sanitising (the hard-case policy of torch_ssgi/bilateral.py) ------------------------------------------
+
+// v is finite (not NaN or +-inf): v - v is 0 exactly then, NaN otherwise; branch-free and vectorisable.
+template <typename T>
+inline bool is_finite(T v) {
+    return v - v == T(0);
+}
+
+// The guides of one row: depth / sigma_depth (non-finite: 0), the normal normalised as n / max(|n|, 1e-6)
+// (a non-finite normal: 0), and the 0/1 geometry flag (finite depth and normal). restrict parameters: what
+// lets the compiler vectorise the loop.
+template <typename T>
+void prepare_guides(T* __restrict d, T* __restrict n0, T* __restrict n1, T* __restrict n2, T* __restrict geom,
+                    const T* __restrict dep, const T* __restrict na, const T* __restrict nb,
+                    const T* __restrict nc, T inv_sd, int64_t W) {
+    const T eps2 = T(1e-12);  // bilateral.NORMAL_EPS ** 2
+    for (int64_t i = 0; i < W; ++i) {
+        const T dv = dep[i], a = na[i], bb = nb[i], cc = nc[i];
+        const bool d_ok = is_finite(dv), n_ok = is_finite((a - a) + (bb - bb) + (cc - cc));
+        const T a0 = n_ok ? a : T(0), a1 = n_ok ? bb : T(0), a2 = n_ok ? cc : T(0);
+        const T len2 = a0 * a0 + a1 * a1 + a2 * a2;
+        const T inv = T(1) / std::sqrt(len2 > eps2 ? len2 : eps2);
+        d[i] = d_ok ? dv * inv_sd : T(0);
+        n0[i] = a0 * inv;
+        n1[i] = a1 * inv;
+        n2[i] = a2 * inv;
+        geom[i] = d_ok && n_ok ? T(1) : T(0);
+    }
+}
+
+// probe[i] = 0 where every one of the C channels (stride `stride`) of pixel i is finite, NaN otherwise:
+// x * 0 is 0 for finite x and NaN otherwise, so the sum over channels is 0 exactly where all are finite.
+template <typename T>
+void nonfinite_probe(T* __restrict probe, const T* __restrict x, int64_t C, int64_t stride, int64_t n) {
+    for (int64_t i = 0; i < n; ++i) probe[i] = T(0);
+    for (int64_t ch = 0; ch < C; ++ch)
+        for (int64_t i = 0; i < n; ++i) probe[i] += x[ch * stride + i] * T(0);
+}
+
+// ---- rows: clamped coordinates, rings, replicated padding --------------------------------------------------
+
+inline int64_t clamp_index(int64_t u, int64_t n) { return std::min(std::max(u, int64_t(0)), n - 1); }
+
+// The slot of row u (any integer) in a ring of k slots.
+inline int64_t ring_slot(int64_t u, int64_t k) { return ((u % k) + k) % k; }
+
+// Columns [0, i0) and [i1, Wp) of a padded row field repeat its columns i0 and i1 - 1: the same as
+// preparing the clamped pixel (coordinates clamped to the image, as textureLoad does).
+template <typename T>
+void replicate_edges(T* field, int64_t i0, int64_t i1, int64_t Wp) {
+    std::fill(field, field + i0, field[i0]);
+    std::fill(field + i1, field + Wp, field[i1 - 1]);
+}
+
+// ---- threads -----------------------------------------------------------------------------------------------
+
+// The number of row bands for `threads` threads over H rows, and band t's rows [y0, y1) (nearly equal).
+inline int64_t band_count(int threads, int64_t H) { return std::max<int64_t>(1, std::min<int64_t>(threads, H)); }
+inline int64_t band_start(int64_t t, int64_t bands, int64_t H) { return H * t / bands; }
+
+// Runs work(t) for t in [0, bands), band 0 on the calling thread. Each band's result must not depend on the
+// number of bands (what makes 1 vs N threads bitwise equal). If a thread cannot be started, the started ones
+// finish and the std::system_error propagates (the C entry points turn it into an error code).
+template <typename Work>
+void run_bands(int64_t bands, const Work& work) {
+    std::vector<std::thread> pool;
+    try {
+        for (int64_t t = 1; t < bands; ++t) pool.emplace_back(work, t);
+    } catch (...) {
+        for (auto& th : pool) th.join();
+        throw;
+    }
+    work(int64_t(0));
+    for (auto& th : pool) th.join();
+}
+
+// Calls fn() and maps the C++ exceptions that must not unwind into ctypes to the entry points' error code:
+// 0 on success, 2 when memory or threads could not be had.
+template <typename Fn>
+int guarded(const Fn& fn) {
+    try {
+        fn();
+    } catch (...) {  // std::bad_alloc, std::system_error from std::thread
+        return 2;
+    }
+    return 0;
+}
+
+}  // namespace ssgi
