@@ -551,7 +551,7 @@ def _core_native(radiance, depth, normal, kernel_size, sigma_spatial, sigma_dept
             f"radiance: strategy='native' runs on CPU tensors, got device {radiance.device}; "
             "use strategy='compiled' or 'fused' there"
         )
-    from .native.ops import bilateral_blur_native
+    from .native.bilateral_op import bilateral_blur_native
 
     return bilateral_blur_native(
         radiance, depth, normal, kernel_size, sigma_spatial, sigma_depth, sigma_normal

@@ -1,4 +1,4 @@
-"""Tests for torch_ssgi.native.ops (the blur op): the C++ kernel behind ``bilateral_blur(strategy="native")``.
+"""Tests for torch_ssgi.native.bilateral_op: the C++ kernel behind ``bilateral_blur(strategy="native")``.
 
 The strategy also runs through every strategy-parametrised test of test_bilateral.py (reference, hard cases,
 dtypes, layouts, gradcheck); these tests cover what is particular to the kernel: each of its specialised
@@ -15,7 +15,7 @@ from conftest import make_gbuffer, needs_native
 from reference import reference_bilateral_blur
 
 from torch_ssgi import BilateralBlur, bilateral_blur
-from torch_ssgi.native.ops import bilateral_blur_native
+from torch_ssgi.native.bilateral_op import bilateral_blur_native
 
 pytestmark = needs_native
 

@@ -1,8 +1,6 @@
-"""The native kernels as ``torch.library`` custom ops: forward through C++, fake (meta) implementations,
-autograd through the torch paths. One place for every kernel's registration; the torch cores import this
-module only inside their ``strategy="native"`` branch (so importing them never builds or loads a kernel).
+"""``torch_ssgi::bilateral_blur_native``: the C++ bilateral blur kernel as a ``torch.library`` custom op.
 
-``torch_ssgi::bilateral_blur_native``: forward runs ``bilateral_blur.cpp`` on CPU tensors (float16/bfloat16 are accumulated in float32, as in every
+Forward runs ``bilateral_blur.cpp`` on CPU tensors (float16/bfloat16 are accumulated in float32, as in every
 strategy) with ``torch.get_num_threads()`` threads; the kernel releases the GIL. Backward recomputes the
 blur through the eager ``"fused"`` strategy and differentiates that: the same function within float32
 rounding, so gradients are those of the other strategies (one extra eager forward per backward). Being a
