@@ -67,7 +67,7 @@ def test_module_equals_function(gbuffer):
     blur = BilateralBlur(kernel_size=7, sigma_spatial=1.5, sigma_depth=0.2, sigma_normal=8.0)
     expected = bilateral_blur(x, d, n, kernel_size=7, sigma_spatial=1.5, sigma_depth=0.2, sigma_normal=8.0)
     torch.testing.assert_close(blur(x, d, n), expected, rtol=0, atol=0)
-    assert "kernel_size=7" in repr(blur) and "strategy='fused'" in repr(blur)
+    assert "kernel_size=7" in repr(blur) and "strategy='auto'" in repr(blur)
     assert list(blur.state_dict()) == []
 
 
@@ -421,7 +421,7 @@ def test_tensors_on_different_devices_are_rejected():
         (
             {"strategy": "naive"},
             ValueError,
-            r"strategy: expected one of 'fused', 'unfold', 'compiled', 'native', got 'naive'",
+            r"strategy: expected one of 'auto', 'fused', 'unfold', 'compiled', 'native', got 'naive'",
         ),
     ],
 )
@@ -454,9 +454,9 @@ def test_in_place_eager_path_equals_autograd_path(sigma_normal):
     # must not (autograd needs the overwritten values). Both must give the same values, bit for bit.
     x, d, n = make_gbuffer(2, 3, 13, 29, seed=21)
     with torch.no_grad():
-        in_place = bilateral_blur(x, d, n, sigma_normal=sigma_normal)
+        in_place = bilateral_blur(x, d, n, sigma_normal=sigma_normal, strategy="fused")
     xg, dg, ng = (t.clone().requires_grad_() for t in (x, d, n))
-    tracked = bilateral_blur(xg, dg, ng, sigma_normal=sigma_normal)
+    tracked = bilateral_blur(xg, dg, ng, sigma_normal=sigma_normal, strategy="fused")
     assert tracked.requires_grad
     torch.testing.assert_close(tracked.detach(), in_place, rtol=0, atol=0)
     tracked.sum().backward()

@@ -30,7 +30,11 @@ Hard-case policy (the WGSL twin ``shaders/bilateral_blur.wgsl`` implements the s
 
 Strategies (selectable with ``strategy=``; all agree within float32 rounding, cross-checked in tests):
 
-* ``"fused"`` (default): shifted accumulation, one window offset at a time over row tiles of about
+* ``"auto"`` (default): decided per call by :mod:`torch_ssgi.strategy`: ``"native"`` for CPU tensors when
+  no gradient is needed and the kernel builds (or was built: the first call of a process with an empty
+  cache compiles it, a few seconds, once), else ``"fused"`` (gradients, CUDA, no compiler: the last warns
+  once per process).
+* ``"fused"``: shifted accumulation, one window offset at a time over row tiles of about
   256k pixels, each symmetric pair weight computed once for +o and -o; no neighbourhood tensor. Peak extra
   memory: the output plus one tile's temporaries (61 MiB at 1920x1080, C = 3, output included). The
   fastest that needs no compilation.
@@ -76,6 +80,7 @@ from ._checks import (
     check_same_layout,
 )
 from ._finite import finite_pixels, finite_weight
+from .strategy import AUTO, native_op, resolve
 
 __all__ = [
     "BilateralBlur",
@@ -84,10 +89,13 @@ __all__ = [
     "check_blur_inputs",
     "check_blur_params",
     "STRATEGIES",
+    "blur_path",
 ]
 
-Strategy = Literal["fused", "unfold", "compiled", "native"]
-STRATEGIES: tuple[str, ...] = ("fused", "unfold", "compiled", "native")
+Strategy = Literal["auto", "fused", "unfold", "compiled", "native"]
+STRATEGIES: tuple[str, ...] = ("auto", "fused", "unfold", "compiled", "native")
+#: The C++ source behind ``strategy="native"``; what ``"auto"`` runs where native does not.
+NATIVE_KERNEL, AUTO_TORCH_PATH = "bilateral_blur.cpp", "fused"
 
 #: Normals shorter than this are treated as zero-length (no geometry), see the module docstring.
 NORMAL_EPS = 1e-6
@@ -551,11 +559,14 @@ def _core_native(radiance, depth, normal, kernel_size, sigma_spatial, sigma_dept
             f"radiance: strategy='native' runs on CPU tensors, got device {radiance.device}; "
             "use strategy='compiled' or 'fused' there"
         )
-    from .native.bilateral_op import bilateral_blur_native
-
-    return bilateral_blur_native(
+    return native_op("bilateral_blur_native")(
         radiance, depth, normal, kernel_size, sigma_spatial, sigma_depth, sigma_normal
     )
+
+
+def blur_path(strategy: str, radiance: Tensor, depth: Tensor, normal: Tensor) -> str:
+    """The strategy one blur call runs: ``strategy``, with ``"auto"`` resolved (:mod:`torch_ssgi.strategy`)."""
+    return resolve(strategy, AUTO_TORCH_PATH, NATIVE_KERNEL, radiance, depth, normal)
 
 
 def bilateral_blur(
@@ -567,7 +578,7 @@ def bilateral_blur(
     sigma_spatial: float = 2.0,
     sigma_depth: float = 0.1,
     sigma_normal: float = 16.0,
-    strategy: Strategy = "fused",
+    strategy: Strategy = AUTO,
     tile_bytes: int = DEFAULT_TILE_BYTES,
 ) -> Tensor:
     """Edge-aware bilateral blur of ``radiance`` guided by ``depth`` and ``normal`` (the seed's formula).
@@ -582,7 +593,7 @@ def bilateral_blur(
         sigma_spatial: spatial standard deviation in pixels, > 0.
         sigma_depth: depth scale of ``exp(-|dd| / sigma_depth)``, > 0.
         sigma_normal: exponent of the normal term, >= 0 (0 ignores normals).
-        strategy: ``"fused"``, ``"compiled"``, ``"unfold"`` or ``"native"`` (CPU only).
+        strategy: ``"auto"`` (default), ``"fused"``, ``"compiled"``, ``"unfold"`` or ``"native"`` (CPU only).
         tile_bytes: memory budget of one tile's unfolded neighbourhoods (``"unfold"`` only), >= 1.
 
     Returns:
@@ -599,6 +610,7 @@ def bilateral_blur(
     check_blur_inputs(radiance, depth, normal)
     check_blur_params(kernel_size, sigma_spatial, sigma_depth, sigma_normal)
     check_choice("strategy", strategy, STRATEGIES)
+    strategy = blur_path(strategy, radiance, depth, normal)
     args = (
         radiance,
         depth,
@@ -627,7 +639,10 @@ class BilateralBlur(nn.Module):
         sigma_spatial: spatial standard deviation in pixels (the seed: 2.0).
         sigma_depth: depth scale (the seed: 0.1).
         sigma_normal: normal exponent (the seed: 16.0).
-        strategy: ``"fused"`` (default), ``"compiled"``, ``"unfold"`` or ``"native"`` (CPU only).
+        strategy: ``"auto"`` (default), ``"fused"``, ``"compiled"``, ``"unfold"`` or ``"native"`` (CPU only).
+
+    Attributes:
+        last_path: the strategy the last call ran (``"auto"`` resolved), None before the first call.
 
     Shape:
         - radiance: ``(B, C, H, W)``; depth: ``(B, 1, H, W)``; normal: ``(B, 3, H, W)``
@@ -649,7 +664,7 @@ class BilateralBlur(nn.Module):
         sigma_depth: float = 0.1,
         sigma_normal: float = 16.0,
         *,
-        strategy: Strategy = "fused",
+        strategy: Strategy = AUTO,
     ) -> None:
         super().__init__()
         check_blur_params(kernel_size, sigma_spatial, sigma_depth, sigma_normal)
@@ -659,8 +674,11 @@ class BilateralBlur(nn.Module):
         self.sigma_depth = float(sigma_depth)
         self.sigma_normal = float(sigma_normal)
         self.strategy = strategy
+        self.last_path: str | None = None
 
     def forward(self, radiance: Tensor, depth: Tensor, normal: Tensor) -> Tensor:
+        check_blur_inputs(radiance, depth, normal)
+        self.last_path = blur_path(self.strategy, radiance, depth, normal)
         return bilateral_blur(
             radiance,
             depth,
@@ -669,7 +687,7 @@ class BilateralBlur(nn.Module):
             sigma_spatial=self.sigma_spatial,
             sigma_depth=self.sigma_depth,
             sigma_normal=self.sigma_normal,
-            strategy=self.strategy,
+            strategy=self.last_path,
         )
 
     def extra_repr(self) -> str:

@@ -228,7 +228,7 @@ def demo(
     ] = Path("demo_out"),
     size: SizeOption = None,
     device: DeviceOption = "cpu",
-    strategy: StrategyOption = "fused",
+    strategy: StrategyOption = "auto",
 ) -> None:
     """Simulate a scene, denoise it with only the passes it needs, write a PNG grid and a metrics table.
 
@@ -323,7 +323,7 @@ def denoise(
         float, typer.Option(help="Weight of the current frame in temporal blending.")
     ] = 0.1,
     device: DeviceOption = "cpu",
-    strategy: StrategyOption = "fused",
+    strategy: StrategyOption = "auto",
 ) -> None:
     """Denoise your own frames from a .npz file; writes OUT/denoised.npz (key 'denoised', same layout as
     'radiance', float32) and OUT/preview.png (last frame: input / denoised / depth / normals).

@@ -41,7 +41,7 @@ from ._checks import check_choice, check_image, check_same_layout
 from .atrous import ATrousFilter
 from .bilateral import BilateralBlur, Strategy
 from .firefly import FireflyClamp
-from .temporal import TemporalAccumulation
+from .temporal import TEMPORAL_STRATEGIES, TemporalAccumulation
 from .variance import MIN_TEMPORAL_FRAMES, luminance_moments, moments_variance, spatial_variance
 
 if TYPE_CHECKING:
@@ -69,6 +69,12 @@ PRESETS: dict[str, dict] = {
 ALBEDO_EPS = 1e-3
 
 
+def temporal_strategy(strategy: str) -> str:
+    """The temporal stages' strategy for the denoiser's ``strategy``: the same name where the temporal
+    module has it (``"auto"``, ``"compiled"``, ``"native"``), else its torch path ``"eager"``."""
+    return strategy if strategy in TEMPORAL_STRATEGIES else "eager"
+
+
 def _check_flag(name: str, value: object) -> bool:
     if not isinstance(value, bool):
         raise TypeError(f"{name}: expected a bool, got {value!r} ({type(value).__name__})")
@@ -80,8 +86,8 @@ class SSGIDenoiser(nn.Module):
 
     Args:
         kernel_size, sigma_spatial, sigma_depth, sigma_normal, strategy: see :class:`BilateralBlur`.
-            ``strategy="compiled"`` also compiles the temporal stage's moving mode
-            (``TemporalAccumulation(compiled=True)``).
+            The temporal stages take the same strategy where they have it (``"auto"``, the default,
+            ``"compiled"``, ``"native"``), else their torch path (:func:`temporal_strategy`).
         blend_factor: see :class:`TemporalAccumulation`.
         enable_blur: run the bilateral blur (default True).
         enable_temporal: run the temporal accumulation (default True).
@@ -94,6 +100,8 @@ class SSGIDenoiser(nn.Module):
         temporal: the :class:`TemporalAccumulation` stage (holds the history).
         enable_blur, enable_temporal, time_passes: as above; may be changed between calls.
         timings: ``{pass name: milliseconds}`` of the last call, enabled passes only (with ``time_passes``).
+        paths: ``{pass name: strategy}`` the last call's passes ran (``"auto"`` resolved, e.g.
+            ``"native"``), recorded with :attr:`timings` (with ``time_passes``).
 
     Shape:
         - radiance: ``(B, C, H, W)``; depth: ``(B, 1, H, W)``; normal: ``(B, 3, H, W)``
@@ -122,7 +130,7 @@ class SSGIDenoiser(nn.Module):
         sigma_normal: float = 16.0,
         blend_factor: float = 0.1,
         *,
-        strategy: Strategy = "fused",
+        strategy: Strategy = "auto",
         enable_blur: bool = True,
         enable_temporal: bool = True,
         time_passes: bool = False,
@@ -146,15 +154,16 @@ class SSGIDenoiser(nn.Module):
                 cfg["variance_kernel_size"],
             )
             self.temporal_variance = cfg["temporal_variance"]
-            self.moments = TemporalAccumulation(blend_factor, compiled=strategy == "compiled")
+            self.moments = TemporalAccumulation(blend_factor, strategy=temporal_strategy(strategy))
         use_firefly = cfg.get("firefly", False) if firefly is None else _check_flag("firefly", firefly)
         if use_firefly:
             self.firefly = FireflyClamp()
-        self.temporal = TemporalAccumulation(blend_factor, compiled=strategy == "compiled")
+        self.temporal = TemporalAccumulation(blend_factor, strategy=temporal_strategy(strategy))
         self.enable_blur = _check_flag("enable_blur", enable_blur)
         self.enable_temporal = _check_flag("enable_temporal", enable_temporal)
         self.time_passes = _check_flag("time_passes", time_passes)
         self.timings: dict[str, float] = {}
+        self.paths: dict[str, str] = {}
 
     @classmethod
     def for_scene(cls, scene: Scene, **kwargs) -> SSGIDenoiser:
@@ -198,7 +207,13 @@ class SSGIDenoiser(nn.Module):
         if sync:
             torch.cuda.synchronize(args[0].device)
         self.timings[name] = (time.perf_counter() - start) * 1e3
+        self.paths[name] = self._path(name)
         return out
+
+    def _path(self, name: str) -> str:
+        """The strategy pass ``name`` ran last (its main stage's ``last_path``; ``"torch"`` if it has none)."""
+        stage = self.temporal if name == "temporal" else (self.atrous or self.blur)
+        return getattr(stage, "last_path", None) or "torch"
 
     def forward(
         self,
@@ -221,7 +236,7 @@ class SSGIDenoiser(nn.Module):
         Returns:
             The denoised frame ``(B, C, H, W)`` in the dtype of ``radiance``.
         """
-        self.timings = {}
+        self.timings, self.paths = {}, {}
         if not self.enable_blur:  # the blur checks its own inputs; keep the same contract without it
             check_image("radiance", radiance)
             check_image("depth", depth, channels=1)
@@ -300,4 +315,7 @@ class SSGIDenoiser(nn.Module):
             self.moments.reset()
 
     def extra_repr(self) -> str:
-        return f"preset={self.preset!r}, passes={self.passes}, time_passes={self.time_passes}"
+        return (
+            f"preset={self.preset!r}, strategy={self.blur.strategy!r}, passes={self.passes}, "
+            f"time_passes={self.time_passes}"
+        )

@@ -41,10 +41,14 @@ from ._checks import (
     check_unit_interval,
 )
 from ._finite import finite_pixels
+from .strategy import AUTO, resolve
 from .clamping import clip_box, clip_history
 from .reprojection import geometry_mask, reproject, unit_normals
 
-__all__ = ["TemporalAccumulation", "temporal_blend"]
+__all__ = ["TemporalAccumulation", "temporal_blend", "TEMPORAL_STRATEGIES", "temporal_path"]
+
+#: ``strategy=`` choices of :class:`TemporalAccumulation`.
+TEMPORAL_STRATEGIES: tuple[str, ...] = ("auto", "eager", "compiled")
 
 #: Pixels per row tile of the moving mode. Its four row gathers per tile read the whole previous slot;
 #: at 1920x1080 the compiled mode ran 145 ms with 64k-pixel tiles and 232 ms with 256k-pixel ones.
@@ -82,6 +86,11 @@ def temporal_blend(history: Tensor, current: Tensor, blend_factor: float) -> Ten
     if blend_factor == 1.0:
         return current.clone()
     return torch.lerp(history, current, blend_factor)
+
+
+def temporal_path(strategy: str, *tensors: Tensor | None) -> str:
+    """The strategy one temporal call runs: ``strategy``, with ``"auto"`` resolved (:mod:`torch_ssgi.strategy`)."""
+    return resolve(strategy, "eager", None, *tensors)
 
 
 def _accumulate(history: Tensor | None, current: Tensor, blend_factor: float) -> tuple[Tensor, Tensor]:
@@ -267,9 +276,17 @@ class TemporalAccumulation(nn.Module):
         clamp_space: ``"ycocg"`` (3-channel input; others use their own channels) or ``"rgb"``.
         depth_threshold: moving mode: relative depth difference beyond which a tap is rejected, > 0.
         normal_threshold: moving mode: minimum cosine between previous and current normals, in [-1, 1].
-        compiled: moving mode: run each row tile (reprojection, clip box, blend) through
-            ``torch.compile`` as one graph (same results; the first frame of each size pays a one-off
-            compile of seconds). Off by default: no compile on first use.
+        strategy: ``"auto"`` (default: decided per call by :mod:`torch_ssgi.strategy`, ``"native"`` for
+            CPU tensors when no gradient is needed and the kernel builds, else ``"eager"``), ``"eager"``
+            (the torch ops), ``"compiled"`` (moving mode: each row tile, reprojection, clip box and blend,
+            through ``torch.compile`` as one graph; the first frame of each size pays a one-off compile of
+            seconds; the seed mode runs eagerly) or ``"native"`` (CPU only: the C++ kernels of
+            ``torch_ssgi/native/temporal.cpp``). All paths follow the same policy and share the history
+            format, so the path may change from one frame to the next.
+        compiled: ``True`` is ``strategy="compiled"`` (kept for older code).
+
+    Attributes:
+        last_path: the strategy the last call ran (``"auto"`` resolved), None before the first call.
 
     Shape:
         - current: ``(B, C, H, W)``, any float dtype
@@ -298,9 +315,17 @@ class TemporalAccumulation(nn.Module):
         clamp_space: str = "ycocg",
         depth_threshold: float = 0.1,
         normal_threshold: float = 0.9,
+        strategy: str = AUTO,
         compiled: bool = False,
     ) -> None:
         super().__init__()
+        check_choice("strategy", strategy, TEMPORAL_STRATEGIES)
+        if compiled:
+            if strategy not in (AUTO, "compiled"):
+                raise ValueError(f"compiled=True means strategy='compiled', got strategy={strategy!r} too")
+            strategy = "compiled"
+        self.strategy = strategy
+        self.last_path: str | None = None
         self.blend_factor = check_unit_interval("blend_factor", blend_factor)
         if isinstance(max_history, bool) or not isinstance(max_history, int) or max_history < 1:
             raise ValueError(f"max_history: expected an int >= 1, got {max_history!r}")
@@ -314,7 +339,7 @@ class TemporalAccumulation(nn.Module):
             "clamp_space": check_choice("clamp_space", clamp_space, ("ycocg", "rgb")),
             "depth_threshold": check_positive("depth_threshold", depth_threshold),
             "normal_threshold": float(normal_threshold),
-            "compiled": bool(compiled),
+            "compiled": strategy == "compiled",
         }
         self._mode: str | None = None
         self._channels = 0
@@ -419,13 +444,16 @@ class TemporalAccumulation(nn.Module):
         mode = "moving" if check_moving_inputs(current, motion, depth, normal) else "seed"
         if not self._matches(current, mode):
             self.reset()
+        path = temporal_path(self.strategy, current, motion, depth, normal)
+        write = self.history_a if self._read_b else self.history_b
         if mode == "seed":
             output, new_history = _accumulate(self._read_slot, current, blend)
         else:
-            write = self.history_a if self._read_b else self.history_b
+            cfg = {**self.moving, "compiled": path == "compiled"}
             output, new_history = _accumulate_moving(
-                self._read_slot, current, motion, depth, normal, blend, self.moving, out_slot=write
+                self._read_slot, current, motion, depth, normal, blend, cfg, out_slot=write
             )
+        self.last_path = path
         self._mode = mode
         self._channels = current.shape[1]
         if self._read_b:
@@ -441,6 +469,6 @@ class TemporalAccumulation(nn.Module):
         m = self.moving
         return (
             f"blend_factor={self.blend_factor}, history_length={m['history_length']}, "
-            f"max_history={m['max_history']}, clamp={m['clamp']}, clamp_gamma={m['clamp_gamma']}"
-            + (", compiled=True" if m["compiled"] else "")
+            f"max_history={m['max_history']}, clamp={m['clamp']}, clamp_gamma={m['clamp_gamma']}, "
+            f"strategy={self.strategy!r}" + (", compiled=True" if m["compiled"] else "")
         )

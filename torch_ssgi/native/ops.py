@@ -1,0 +1,12 @@
+"""The native operators, one import for :mod:`torch_ssgi.strategy`: every ``torch_ssgi::*_native`` custom op.
+
+Each op lives in its own module beside this one (registration, fake implementation, autograd through the
+torch path); this module only gathers them, so that the torch ops reach native code through
+:func:`torch_ssgi.strategy.native_op` and never import this package themselves.
+"""
+
+from __future__ import annotations
+
+from .bilateral_op import bilateral_blur_native
+
+__all__ = ["bilateral_blur_native"]
