@@ -253,7 +253,7 @@ def demo(
     ] = Path("demo_out"),
     size: SizeOption = None,
     device: DeviceOption = "cpu",
-    strategy: StrategyOption = "fused",
+    strategy: StrategyOption = "auto",
 ) -> None:
     """Simulate a scene, denoise it with only the passes it needs, write a PNG grid and a metrics table.
 
