@@ -238,3 +238,55 @@ def test_overflowing_pass_output_is_sanitised_by_the_next_pass():
     assert not torch.isfinite(first).all()  # the case the check exists for
     out = atrous_filter(x, d, n, passes=3, sigma_luminance=None)
     assert torch.isfinite(out).all()  # without the check, inf * 0 in the next pass's select gives NaN
+
+
+def _exclude_mask(B, H, W):
+    m = torch.zeros(B, 1, H, W, dtype=torch.bool)
+    m[:, :, 2:4, 3:6] = True
+    m[:, :, H - 1, W - 1] = True
+    return m
+
+
+@pytest.mark.parametrize("variance_given", [False, True])
+def test_exclude_is_no_geometry(variance_given):
+    x, d, n = make_gbuffer(2, 3, 11, 13, seed=3)
+    m = _exclude_mask(2, 11, 13)
+    var = _var(x) if variance_given else None
+    out, out_var = atrous_filter(x, d, n, var, passes=3, exclude=m, return_variance=True)
+    d_sky = torch.where(m, math.inf, d)
+    want, want_var = atrous_filter(x, d_sky, n, var, passes=3, return_variance=True)
+    torch.testing.assert_close(out, want, rtol=1e-5, atol=1e-6)
+    torch.testing.assert_close(out_var, want_var, rtol=1e-5, atol=1e-7)
+    # Excluded pixels keep their values; the others never read them.
+    assert torch.equal(out[:, :, 2:4, 3:6], x[:, :, 2:4, 3:6])
+    y = x.clone()
+    y[:, :, 2:4, 3:6] = 1e4
+    out_y = atrous_filter(y, d, n, var, passes=3, exclude=m)
+    torch.testing.assert_close(out_y.masked_select(~m), out.masked_select(~m))
+
+
+def test_exclude_module_noncontiguous_and_dtypes():
+    x, d, n = make_gbuffer(1, 3, 9, 14, seed=4)
+    m = _exclude_mask(1, 9, 14)
+    f = ATrousFilter(passes=2, kernel_size=3)
+    torch.testing.assert_close(
+        f(x, d, n, exclude=m), atrous_filter(x, d, n, passes=2, kernel_size=3, exclude=m), rtol=0, atol=0
+    )
+    mt = m.transpose(2, 3).contiguous().transpose(2, 3)
+    xt = x.transpose(2, 3).contiguous().transpose(2, 3)
+    torch.testing.assert_close(f(xt, d, n, exclude=mt), f(x, d, n, exclude=m), rtol=0, atol=0)
+    for dtype in (torch.float16, torch.bfloat16, torch.float64):
+        out = f(x.to(dtype), d.to(dtype), n.to(dtype), exclude=m)
+        assert out.dtype == dtype and torch.equal(out[:, :, 2:4, 3:6], x.to(dtype)[:, :, 2:4, 3:6])
+
+
+def test_exclude_gradcheck():
+    x, d, n = (t.double() for t in make_gbuffer(1, 2, 5, 6, seed=6))
+    m = torch.zeros(1, 1, 5, 6, dtype=torch.bool)
+    m[:, :, 1, 2] = True
+    var = _var(x).requires_grad_()
+
+    def fn(x, var):
+        return atrous_filter(x, d, n, var, passes=2, kernel_size=3, exclude=m)
+
+    assert torch.autograd.gradcheck(fn, (x.requires_grad_(), var))

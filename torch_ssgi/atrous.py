@@ -56,6 +56,7 @@ from .bilateral import (
     check_blur_params,
     gaussian_weights,
 )
+from .emitters import check_mask
 from .variance import luminance, luminance_moments, moments_variance
 
 __all__ = ["ATrousFilter", "LUMINANCE_EPS", "atrous_filter", "prefilter_variance"]
@@ -271,10 +272,13 @@ def _core(
     sigma_luminance,
     variance_kernel_size,
     return_variance=True,
+    exclude=None,
 ):
     acc = accumulation_dtype(radiance.dtype)
     spatial = gaussian_weights(kernel_size, sigma_spatial)
     d, n, geom = _prepare_guides(depth.to(acc), normal.to(acc), sigma_depth)
+    if exclude is not None:  # excluded pixels join the "no geometry" ones: kept, and give no weight
+        geom = geom & ~exclude
     P = max((kernel_size // 2) << (passes - 1), variance_kernel_size // 2)  # the widest reach
     self_n = _normal_term(_dot3(n, n), sigma_normal) if sigma_normal > 0 else None
     guides = (*(F.pad(t, (P, P, P, P), mode="replicate") for t in (d, n, geom.to(acc))), P, self_n)
@@ -340,6 +344,7 @@ def atrous_filter(
     sigma_luminance: float | None = 4.0,
     variance_kernel_size: int = 3,
     return_variance: bool = False,
+    exclude: Tensor | None = None,
 ) -> Tensor | tuple[Tensor, Tensor | None]:
     """Variance-guided edge-aware a-trous filter (see the module docstring for the formula and policy).
 
@@ -360,6 +365,10 @@ def atrous_filter(
         sigma_luminance: luminance scale in standard deviations, > 0; None switches the term off.
         variance_kernel_size: odd window of the default spatial variance estimate.
         return_variance: also return the variance of the output (propagated through the passes).
+        exclude: optional bool mask ``(B, 1, H, W)``, same device: True marks pixels kept out of the
+            filter (e.g. directly visible emitters, :func:`torch_ssgi.emitters.find_emitters`). They are
+            treated as pixels without geometry: each keeps its own value (and variance) and gives no
+            weight to its neighbours, so an emitter's light never spreads onto the surfaces around it.
 
     Returns:
         The filtered radiance ``(B, C, H, W)`` in the dtype of ``radiance``; with ``return_variance``, the
@@ -384,6 +393,8 @@ def atrous_filter(
     if variance is not None:
         check_image("variance", variance, channels=1)
         check_same_layout("variance", variance, "radiance", radiance, channels=1, same_dtype=False)
+    if exclude is not None:
+        check_mask("exclude", exclude, radiance)
     out, var = _core(
         radiance,
         depth,
@@ -397,6 +408,7 @@ def atrous_filter(
         None if sigma_luminance is None else float(sigma_luminance),
         variance_kernel_size,
         return_variance,
+        exclude,
     )
     return (out, var) if return_variance else out
 
@@ -413,7 +425,7 @@ class ATrousFilter(nn.Module):
 
     Shape:
         - radiance ``(B, C, H, W)``, depth ``(B, 1, H, W)``, normal ``(B, 3, H, W)``, optional variance
-          ``(B, 1, H, W)``
+          ``(B, 1, H, W)``, optional ``exclude`` bool mask ``(B, 1, H, W)`` (keyword)
         - output ``(B, C, H, W)``, dtype of radiance
 
     Example:
@@ -454,13 +466,20 @@ class ATrousFilter(nn.Module):
         self.variance_kernel_size = variance_kernel_size
 
     def forward(
-        self, radiance: Tensor, depth: Tensor, normal: Tensor, variance: Tensor | None = None
+        self,
+        radiance: Tensor,
+        depth: Tensor,
+        normal: Tensor,
+        variance: Tensor | None = None,
+        *,
+        exclude: Tensor | None = None,
     ) -> Tensor:
         return atrous_filter(
             radiance,
             depth,
             normal,
             variance,
+            exclude=exclude,
             passes=self.passes,
             kernel_size=self.kernel_size,
             sigma_spatial=self.sigma_spatial,

@@ -40,6 +40,7 @@ from torch import Tensor, nn
 from ._checks import check_choice, check_image, check_same_layout
 from .atrous import ATrousFilter
 from .bilateral import BilateralBlur, Strategy
+from .emitters import FindEmitters
 from .firefly import FireflyClamp
 from .temporal import TemporalAccumulation
 from .variance import MIN_TEMPORAL_FRAMES, luminance_moments, moments_variance, spatial_variance
@@ -63,6 +64,8 @@ PRESETS: dict[str, dict] = {
         "variance_kernel_size": 3,
         "temporal_variance": True,
         "firefly": False,
+        "emitters": True,
+        "accumulate_first": True,
     },
 }
 #: Albedo at or below this is not divided out (emitters, sky, black surfaces).
@@ -128,6 +131,8 @@ class SSGIDenoiser(nn.Module):
         time_passes: bool = False,
         preset: str = "seed",
         firefly: bool | None = None,
+        emitters: bool | None = None,
+        accumulate_first: bool | None = None,
     ) -> None:
         super().__init__()
         self.preset = check_choice("preset", preset, tuple(PRESETS))
@@ -150,6 +155,16 @@ class SSGIDenoiser(nn.Module):
         use_firefly = cfg.get("firefly", False) if firefly is None else _check_flag("firefly", firefly)
         if use_firefly:
             self.firefly = FireflyClamp()
+        use_emitters = cfg.get("emitters", False) if emitters is None else _check_flag("emitters", emitters)
+        self.emitters = FindEmitters() if use_emitters else None
+        first = cfg.get("accumulate_first", False)
+        self.accumulate_first = first if accumulate_first is None else _check_flag(
+            "accumulate_first", accumulate_first
+        )
+        if self.accumulate_first and self.atrous is None:
+            raise ValueError(
+                f"accumulate_first: needs the quality preset's a-trous filter, got preset={preset!r}"
+            )
         self.temporal = TemporalAccumulation(blend_factor, compiled=strategy == "compiled")
         self.enable_blur = _check_flag("enable_blur", enable_blur)
         self.enable_temporal = _check_flag("enable_temporal", enable_temporal)
@@ -183,18 +198,19 @@ class SSGIDenoiser(nn.Module):
 
     @property
     def passes(self) -> tuple[str, ...]:
-        """Names of the enabled passes, in order (empty: the identity)."""
+        """Names of the enabled passes, in the order they run (empty: the identity)."""
         enabled = {"blur": self.enable_blur, "temporal": self.enable_temporal}
-        return tuple(name for name in PASS_NAMES if enabled[name])
+        order = PASS_NAMES[::-1] if self.accumulate_first else PASS_NAMES
+        return tuple(name for name in order if enabled[name])
 
-    def _timed(self, name: str, fn, *args) -> Tensor:
+    def _timed(self, name: str, fn, *args, **kwargs) -> Tensor:
         if not self.time_passes:
-            return fn(*args)
+            return fn(*args, **kwargs)
         sync = args[0].device.type == "cuda"
         if sync:
             torch.cuda.synchronize(args[0].device)
         start = time.perf_counter()
-        out = fn(*args)
+        out = fn(*args, **kwargs)
         if sync:
             torch.cuda.synchronize(args[0].device)
         self.timings[name] = (time.perf_counter() - start) * 1e3
@@ -208,15 +224,21 @@ class SSGIDenoiser(nn.Module):
         motion: Tensor | None = None,
         *,
         albedo: Tensor | None = None,
+        emission: Tensor | None = None,
     ) -> Tensor:
         """Denoises one frame.
 
         Args:
             radiance: noisy SSGI ``(B, C, H, W)``; depth ``(B, 1, H, W)``; normal ``(B, 3, H, W)``.
             motion: optional backward motion in pixels ``(B, 2, H, W)``: the temporal pass then runs its
-                moving mode (reprojection, disocclusion, history length, clamping); without it, the seed's.
+                moving mode (reprojection, disocclusion, history length, clamping); without it, the seed's
+                (with ``accumulate_first``, the moving mode with zero motion).
             albedo: optional diffuse albedo ``(B, C, H, W)``, same layout as radiance: the spatial filter
                 then runs on the demodulated signal (see the module docstring).
+            emission: optional emitted radiance ``(B, C, H, W)`` seen by the camera, same layout as
+                radiance, accumulated from the same samples (a renderer's emission pass): it is
+                subtracted before the passes and added back after, so it is never filtered. Without
+                it, presets with ``emitters`` find the visible emitters in the frame and keep them out.
 
         Returns:
             The denoised frame ``(B, C, H, W)`` in the dtype of ``radiance``.
@@ -228,15 +250,19 @@ class SSGIDenoiser(nn.Module):
             check_image("normal", normal, channels=3)
             check_same_layout("depth", depth, "radiance", radiance, channels=1)
             check_same_layout("normal", normal, "radiance", radiance, channels=3)
-        if albedo is not None:
-            check_image("albedo", albedo)
-            check_same_layout("albedo", albedo, "radiance", radiance)
+        for name, t in (("albedo", albedo), ("emission", emission)):
+            if t is not None:
+                check_image(name, t)
+                check_same_layout(name, t, "radiance", radiance)
+        if self.accumulate_first:
+            return self._accumulate_first(radiance, depth, normal, motion, albedo, emission)
         out = radiance
         if self.enable_blur:
-            if self.atrous is None and self.firefly is None and albedo is None:
+            plain = self.atrous is None and self.firefly is None and self.emitters is None
+            if plain and albedo is None and emission is None:
                 out = self._timed("blur", self.blur, out, depth, normal)
             else:
-                out = self._timed("blur", self._spatial, out, depth, normal, motion, albedo)
+                out = self._timed("blur", self._spatial, out, depth, normal, motion, albedo, emission)
         if self.enable_temporal:
             if motion is None:
                 out = self._timed("temporal", self.temporal, out)
@@ -244,20 +270,83 @@ class SSGIDenoiser(nn.Module):
                 out = self._timed("temporal", self._moving_temporal, out, depth, normal, motion)
         return out
 
-    def _spatial(self, x: Tensor, depth: Tensor, normal: Tensor, motion, albedo) -> Tensor:
-        """The spatial stage beyond the seed: demodulation, firefly clamp, variance, a-trous."""
+    def _demodulate(self, x: Tensor, depth: Tensor, normal: Tensor, albedo, emission):
+        """``(signal, exclude, restore)``: the signal the passes filter (emission subtracted, albedo divided
+        out, fireflies clamped), the emitter mask to keep out of the filter, and the function that turns
+        a filtered signal back into radiance."""
+        exclude = None
+        if emission is not None:
+            x = x - emission
+        elif self.emitters is not None:
+            exclude = self.emitters(x, depth, normal)
+        keep = None
         if albedo is not None:
             keep = albedo > ALBEDO_EPS
             x = torch.where(keep, x / torch.where(keep, albedo, 1.0), x)
         if self.firefly is not None:
             x = self.firefly(x, depth, normal)
+
+        def restore(out: Tensor) -> Tensor:
+            if keep is not None:
+                out = torch.where(keep, out * albedo, out)
+            return out + emission if emission is not None else out
+
+        return x, exclude, restore
+
+    def _spatial(self, x: Tensor, depth: Tensor, normal: Tensor, motion, albedo, emission=None) -> Tensor:
+        """The spatial stage beyond the seed: demodulation, emitters, firefly clamp, variance, a-trous."""
+        x, exclude, restore = self._demodulate(x, depth, normal, albedo, emission)
         if self.atrous is None:
+            # The seed blur has no exclusion input: the emitters keep their own values after it.
             out = self.blur(x, depth, normal)
+            if exclude is not None:
+                out = torch.where(exclude, x, out)
         else:
-            out = self.atrous(x, depth, normal, self._variance(x, depth, normal, motion))
-        if albedo is not None:
-            out = torch.where(keep, out * albedo, out)
-        return out
+            var = self._variance(x, depth, normal, motion)
+            out = self.atrous(x, depth, normal, var, exclude=exclude)
+        return restore(out)
+
+    def _accumulate_first(self, radiance, depth, normal, motion, albedo, emission) -> Tensor:
+        """SVGF's order: the demodulated samples are accumulated in the reprojected history, then filtered.
+
+        The history holds the raw signal, so the spatial filter never feeds back into it. The filter's
+        variance is that of the accumulated signal: the temporal moments' variance divided by the number
+        of frames the pixel's mean holds (``min(history length, (2 - b) / b)`` for blend ``b``: the
+        exponential average's steady state) where the history holds at least ``MIN_TEMPORAL_FRAMES``
+        frames, and the filter's own spatial estimate of the accumulated signal elsewhere.
+        """
+        x, exclude, restore = self._demodulate(radiance, depth, normal, albedo, emission)
+        var = None
+        if self.enable_temporal:
+            if motion is None:
+                motion = torch.zeros_like(depth, dtype=torch.float32).expand(-1, 2, -1, -1)
+            samples = x
+            x = self._timed("temporal", self._moving_temporal, x, depth, normal, motion)
+            if self.temporal_variance and self.enable_blur:
+                m = self.moments(luminance_moments(samples).detach(), motion=motion, depth=depth, normal=normal)
+                length = self.moments.history_length
+                trusted = length >= MIN_TEMPORAL_FRAMES
+                if bool(trusted.any()):
+                    b = self.moments.blend_factor
+                    frames = length.clamp(1.0, (2.0 - b) / b if b > 0 else float("inf"))
+                    spatial = self._spatial_variance(x, depth, normal)
+                    var = torch.where(trusted, moments_variance(m) / frames, spatial)
+        if not self.enable_blur:
+            return restore(x)
+        out = self._timed("blur", self.atrous, x, depth, normal, var, exclude=exclude)
+        return restore(out)
+
+    def _spatial_variance(self, x: Tensor, depth: Tensor, normal: Tensor) -> Tensor:
+        f = self.atrous
+        return spatial_variance(
+            x,
+            depth,
+            normal,
+            kernel_size=f.variance_kernel_size,
+            sigma_spatial=f.sigma_spatial,
+            sigma_depth=f.sigma_depth,
+            sigma_normal=f.sigma_normal,
+        )
 
     def _variance(self, x: Tensor, depth: Tensor, normal: Tensor, motion) -> Tensor | None:
         """Luminance variance for the a-trous filter: temporal moments where the history is long enough.
@@ -265,19 +354,6 @@ class SSGIDenoiser(nn.Module):
         None where every pixel takes the spatial estimate: the filter then computes it on its own prepared
         guides (the same values, to rounding, and cheaper).
         """
-        f = self.atrous
-
-        def spatial():
-            return spatial_variance(
-                x,
-                depth,
-                normal,
-                kernel_size=f.variance_kernel_size,
-                sigma_spatial=f.sigma_spatial,
-                sigma_depth=f.sigma_depth,
-                sigma_normal=f.sigma_normal,
-            )
-
         if not (self.temporal_variance and self.enable_temporal):
             return None
         moments = luminance_moments(x).detach()
@@ -288,7 +364,7 @@ class SSGIDenoiser(nn.Module):
             return None
         m = self.moments(moments, motion=motion, depth=depth, normal=normal)
         trusted = self.moments.history_length >= MIN_TEMPORAL_FRAMES
-        return torch.where(trusted, moments_variance(m), spatial())
+        return torch.where(trusted, moments_variance(m), self._spatial_variance(x, depth, normal))
 
     def _moving_temporal(self, current: Tensor, depth: Tensor, normal: Tensor, motion: Tensor) -> Tensor:
         return self.temporal(current, motion=motion, depth=depth, normal=normal)

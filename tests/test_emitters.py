@@ -1,0 +1,131 @@
+"""Tests for torch_ssgi.emitters: directly visible emitters found in the noisy frame."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+import torch
+from conftest import make_gbuffer
+
+from torch_ssgi.emitters import LEVEL_SAMPLES, FindEmitters, find_emitters
+
+
+def _room(B=1, H=13, W=19, dtype=torch.float32):
+    """Noisy room (luminance ~0.1-0.3) with a 3x4 light at 40 and one 60-bright firefly."""
+    x, d, n = make_gbuffer(B, 3, H, W, dtype=dtype)
+    x = x * 0.1 + 0.1
+    x[:, :, 2:5, 3:7] = 40.0
+    x[:, :, 10, 15] = 60.0
+    return x, d, n
+
+
+def test_light_found_firefly_left():
+    x, d, n = _room()
+    m = find_emitters(x, d, n)
+    assert m.shape == (1, 1, 13, 19) and m.dtype == torch.bool
+    want = torch.zeros_like(m)
+    want[:, :, 2:5, 3:7] = True
+    assert torch.equal(m, want)
+    # min_neighbours=0: every bright pixel, the firefly too.
+    assert bool(find_emitters(x, d, n, min_neighbours=0)[0, 0, 10, 15])
+
+
+@pytest.mark.parametrize("shape", [(1, 3, 1, 1), (2, 3, 7, 5), (1, 1, 9, 14), (3, 4, 6, 11)])
+def test_shapes_and_flat_frames(shape):
+    x, d, n = make_gbuffer(*shape)
+    m = find_emitters(x, d, n)
+    assert m.shape == (shape[0], 1, *shape[2:]) and not m.any()  # rand in [0, 2): nothing 16x the median
+
+
+def test_ratio_scales_with_the_frame():
+    # The rule reads the frame's own level: a frame scaled by 1000 has the same emitters.
+    x, d, n = _room()
+    assert torch.equal(find_emitters(x * 1000.0, d, n), find_emitters(x, d, n))
+    # A ratio above the light's contrast (40 / ~0.2) finds nothing.
+    assert not find_emitters(x, d, n, ratio=1000.0).any()
+
+
+def test_batch_items_are_independent():
+    x, d, n = _room(B=2)
+    x[1] = x[1] * 0.01 + 0.5  # the second image has no light: 16x its median is out of reach
+    m = find_emitters(x, d, n)
+    assert m[0].sum() == 12 and not m[1].any()
+
+
+def test_invalid_pixels_and_dark_frames():
+    x, d, n = _room()
+    x[:, 0, 3, 4] = math.nan  # a NaN pixel inside the light: not valid, not an emitter
+    d[:, :, 0, :] = math.inf  # a sky row
+    x[:, :, 0, :] = 1e6
+    m = find_emitters(x, d, n)
+    assert not m[0, 0, 3, 4] and not m[0, 0, 0].any() and m[0, 0, 2, 3]
+    # A black frame with one light: the median of the positive pixels is the light's: nothing stands out.
+    z = torch.zeros_like(x)
+    z[:, :, 2:5, 3:7] = 40.0
+    assert not find_emitters(z, d, n).any()
+    assert not find_emitters(torch.zeros_like(x), d, n).any()
+
+
+def test_large_frames_subsample_the_level():
+    H, W = 300, 400  # > LEVEL_SAMPLES pixels: the median reads a strided subsample
+    assert H * W > LEVEL_SAMPLES
+    x, d, n = make_gbuffer(1, 3, H, W)
+    x = x * 0.1 + 0.1
+    x[:, :, 100:110, 200:230] = 50.0
+    m = find_emitters(x, d, n)
+    assert m.sum() == 300
+
+
+@pytest.mark.parametrize("dtype", [torch.float16, torch.bfloat16, torch.float32, torch.float64])
+def test_dtypes(dtype):
+    x, d, n = _room(dtype=dtype)
+    assert torch.equal(find_emitters(x, d, n), find_emitters(x.float(), d.float(), n.float()))
+
+
+def test_non_contiguous():
+    x, d, n = _room(H=13, W=19)
+    xt, dt, nt = (t.transpose(2, 3).contiguous().transpose(2, 3) for t in (x, d, n))
+    xs = torch.cat([x, x], dim=3)[..., ::2]
+    assert not xs.is_contiguous()
+    assert torch.equal(find_emitters(xt, dt, nt), find_emitters(x, d, n))
+    ds, ns = torch.cat([d, d], dim=3)[..., ::2], torch.cat([n, n], dim=3)[..., ::2]
+    assert torch.equal(find_emitters(xs, ds, ns), find_emitters(*(t.contiguous() for t in (xs, ds, ns))))
+
+
+def test_module_matches_function():
+    x, d, n = _room()
+    mod = FindEmitters(ratio=8.0, min_neighbours=3)
+    assert torch.equal(mod(x, d, n), find_emitters(x, d, n, ratio=8.0, min_neighbours=3))
+    assert "ratio=8.0" in repr(mod) and "min_neighbours=3" in repr(mod)
+
+
+def test_gradients_do_not_flow_and_input_is_untouched():
+    x, d, n = _room()
+    xg = x.clone().requires_grad_()
+    m = find_emitters(xg, d, n)
+    assert not m.requires_grad and torch.equal(xg.detach(), x)
+
+
+def test_bad_input():
+    x, d, n = _room()
+    with pytest.raises(ValueError, match="ratio: expected a number > 0, got 0.0"):
+        find_emitters(x, d, n, ratio=0.0)
+    with pytest.raises(ValueError, match=r"min_neighbours: expected an int in \[0, 8\], got 9"):
+        find_emitters(x, d, n, min_neighbours=9)
+    with pytest.raises(ValueError, match="min_neighbours"):
+        FindEmitters(min_neighbours=True)
+    with pytest.raises(ValueError, match="depth: expected shape"):
+        find_emitters(x, d[:, :, :5], n)
+    with pytest.raises(TypeError, match="radiance: expected a torch.Tensor"):
+        find_emitters(x.numpy(), d, n)
+
+
+def test_bad_mask_for_atrous():
+    from torch_ssgi.atrous import atrous_filter
+
+    x, d, n = _room()
+    with pytest.raises(TypeError, match="exclude: expected a bool tensor, got torch.float32"):
+        atrous_filter(x, d, n, exclude=torch.zeros(1, 1, 13, 19))
+    with pytest.raises(ValueError, match=r"exclude: expected shape \(1, 1, 13, 19\)"):
+        atrous_filter(x, d, n, exclude=torch.zeros(1, 3, 13, 19, dtype=torch.bool))

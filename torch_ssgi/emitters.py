@@ -1,0 +1,163 @@
+"""Directly visible emitters found in the noisy frame itself, to keep them out of the spatial filter.
+
+A path tracer returns an emitter's radiance for every camera ray that hits it, so a light seen by the
+camera is a connected region far brighter than the lit surfaces around it (in a Cornell box at 2 spp:
+~250x the frame's median luminance, its edge pixels at ``L/2``). Filtered with the room, its light is
+smeared onto the ceiling around it: the largest error left on real renders. With no emission buffer
+(``SSGIDenoiser(..., emission=)``), :func:`find_emitters` marks those pixels, and
+:func:`torch_ssgi.atrous.atrous_filter` ``(exclude=)`` keeps them out of the filter.
+
+For every image of the batch, with luminance ``l`` (:func:`torch_ssgi.variance.luminance`) and the *valid*
+pixels (finite radiance and geometry, as in :mod:`torch_ssgi.bilateral`):
+
+    level      = median of l over the valid pixels (every ``s``-th row and column, ``s`` chosen so that at
+                 most ``LEVEL_SAMPLES`` pixels are read; the median of the positive ones if it is 0)
+    bright(p)  = valid(p) and l(p) > ratio * level
+    emitter(p) = bright(p) and at least ``min_neighbours`` of its 8 neighbours are bright
+
+The neighbour count is what tells a light from a firefly: a firefly (a rare path that found a light) is
+an isolated bright pixel, and is left to the filter. A frame with no valid pixel, or with no positive
+luminance, has no emitter. The mask is not differentiable (a bool).
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+from ._checks import check_positive, check_tensor
+from .bilateral import accumulation_dtype, check_blur_inputs
+from .variance import luminance
+
+__all__ = ["EMITTER_RATIO", "FindEmitters", "LEVEL_SAMPLES", "MIN_EMITTER_NEIGHBOURS", "find_emitters"]
+
+#: Default ``ratio``: a pixel brighter than this many times the frame's median luminance may be a light.
+EMITTER_RATIO = 16.0
+#: Default ``min_neighbours``: bright neighbours (of 8) that make a bright pixel part of a light.
+MIN_EMITTER_NEIGHBOURS = 2
+#: Most pixels the median of a frame reads (a strided subsample beyond it).
+LEVEL_SAMPLES = 1 << 16
+
+
+def check_mask(name: str, mask: object, ref: Tensor) -> Tensor:
+    """Checks a bool ``(B, 1, H, W)`` mask matching ``ref`` ``(B, C, H, W)`` in batch, size and device."""
+    mask = check_tensor(name, mask)
+    if mask.dtype != torch.bool:
+        raise TypeError(f"{name}: expected a bool tensor, got {mask.dtype}")
+    want = (ref.shape[0], 1, ref.shape[2], ref.shape[3])
+    if tuple(mask.shape) != want:
+        raise ValueError(f"{name}: expected shape {want} to match radiance {tuple(ref.shape)}, got "
+                         f"{tuple(mask.shape)}")
+    if mask.device != ref.device:
+        raise ValueError(f"{name}: expected device {ref.device} to match radiance, got {mask.device}")
+    return mask
+
+
+def _check_params(ratio: float, min_neighbours: int) -> tuple[float, int]:
+    ratio = check_positive("ratio", ratio)
+    if isinstance(min_neighbours, bool) or not isinstance(min_neighbours, int) or not 0 <= min_neighbours <= 8:
+        raise ValueError(f"min_neighbours: expected an int in [0, 8], got {min_neighbours!r}")
+    return ratio, min_neighbours
+
+
+def _levels(lum: Tensor, valid: Tensor) -> Tensor:
+    """The per-image level ``(B, 1, 1, 1)`` of the module docstring (0 where nothing is valid and positive)."""
+    B, _, H, W = lum.shape
+    s = max(1, math.ceil(math.sqrt(H * W / LEVEL_SAMPLES)))
+    sub, ok = lum[:, :, ::s, ::s].reshape(B, -1), valid[:, :, ::s, ::s].reshape(B, -1)
+    levels = []
+    for b in range(B):
+        values = sub[b][ok[b]]
+        level = values.median() if values.numel() else values.new_zeros(())
+        if level <= 0 and values.numel():
+            positive = values[values > 0]
+            level = positive.median() if positive.numel() else level
+        levels.append(level)
+    return torch.stack(levels).view(B, 1, 1, 1)
+
+
+def _core(radiance: Tensor, depth: Tensor, normal: Tensor, ratio: float, min_neighbours: int) -> Tensor:
+    x = radiance.detach().to(accumulation_dtype(radiance.dtype))
+    valid = (
+        torch.isfinite(x).all(dim=1, keepdim=True)
+        & torch.isfinite(depth).all(dim=1, keepdim=True)
+        & torch.isfinite(normal).all(dim=1, keepdim=True)
+    )
+    lum = luminance(torch.where(valid, x, 0.0))
+    level = _levels(lum, valid)
+    bright = valid & (level > 0) & (lum > ratio * level)
+    if min_neighbours == 0:
+        return bright
+    b = bright.to(x.dtype)
+    # 3x3 sum of the bright flags (zero outside the image), minus the centre: the bright neighbours.
+    count = F.avg_pool2d(b, 3, stride=1, padding=1, count_include_pad=True, divisor_override=1) - b
+    return bright & (count >= min_neighbours - 0.5)
+
+
+def find_emitters(
+    radiance: Tensor,
+    depth: Tensor,
+    normal: Tensor,
+    *,
+    ratio: float = EMITTER_RATIO,
+    min_neighbours: int = MIN_EMITTER_NEIGHBOURS,
+) -> Tensor:
+    """Marks the directly visible emitters of a noisy frame (see the module docstring for the rule).
+
+    Args:
+        radiance: noisy frame ``(B, C, H, W)``, any float dtype.
+        depth: ``(B, 1, H, W)``, same dtype and device (only its finiteness is used: geometry).
+        normal: ``(B, 3, H, W)``, same dtype and device (only its finiteness is used).
+        ratio: a pixel brighter than ``ratio`` times the frame's median luminance may be an emitter, > 0.
+        min_neighbours: bright neighbours (of 8) a bright pixel needs to count, in [0, 8]; 0 takes every
+            bright pixel (fireflies too).
+
+    Returns:
+        ``(B, 1, H, W)`` bool, True on emitter pixels.
+
+    Example:
+        >>> import torch
+        >>> x = torch.full((1, 3, 8, 8), 0.1)
+        >>> x[:, :, 1:3, 1:4] = 20.0                          # a 2x3 light
+        >>> x[:, :, 6, 6] = 30.0                              # a firefly
+        >>> d = torch.ones(1, 1, 8, 8); n = torch.zeros(1, 3, 8, 8); n[:, 2] = 1
+        >>> m = find_emitters(x, d, n)
+        >>> int(m.sum()), bool(m[0, 0, 6, 6])
+        (6, False)
+    """
+    check_blur_inputs(radiance, depth, normal)
+    ratio, min_neighbours = _check_params(ratio, min_neighbours)
+    return _core(radiance, depth, normal, ratio, min_neighbours)
+
+
+class FindEmitters(nn.Module):
+    """Module form of :func:`find_emitters`.
+
+    Args:
+        ratio: times the frame's median luminance (default :data:`EMITTER_RATIO`).
+        min_neighbours: bright neighbours of 8 (default :data:`MIN_EMITTER_NEIGHBOURS`).
+
+    Shape:
+        - radiance ``(B, C, H, W)``, depth ``(B, 1, H, W)``, normal ``(B, 3, H, W)``
+        - output ``(B, 1, H, W)`` bool
+
+    Example:
+        >>> import torch
+        >>> x, d = torch.rand(1, 3, 8, 10), torch.ones(1, 1, 8, 10)
+        >>> n = torch.zeros(1, 3, 8, 10); n[:, 2] = 1
+        >>> FindEmitters(ratio=8.0)(x, d, n).shape
+        torch.Size([1, 1, 8, 10])
+    """
+
+    def __init__(self, ratio: float = EMITTER_RATIO, min_neighbours: int = MIN_EMITTER_NEIGHBOURS) -> None:
+        super().__init__()
+        self.ratio, self.min_neighbours = _check_params(ratio, min_neighbours)
+
+    def forward(self, radiance: Tensor, depth: Tensor, normal: Tensor) -> Tensor:
+        return find_emitters(radiance, depth, normal, ratio=self.ratio, min_neighbours=self.min_neighbours)
+
+    def extra_repr(self) -> str:
+        return f"ratio={self.ratio}, min_neighbours={self.min_neighbours}"
