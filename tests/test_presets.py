@@ -12,10 +12,11 @@ from conftest import make_gbuffer
 
 from torch_ssgi import SSGIDenoiser, TemporalAccumulation, bilateral_blur
 from torch_ssgi.atrous import atrous_filter
+from torch_ssgi.emitters import find_emitters
 from torch_ssgi.pipeline import PRESETS
 from torch_ssgi.scenes import builtin_scene, simulate
 from torch_ssgi.scenes.metrics import display, exposure_for
-from torch_ssgi.variance import luminance_moments, moments_variance
+from torch_ssgi.variance import luminance_moments, moments_variance, spatial_variance
 
 
 def test_seed_preset_is_the_default_and_exact():
@@ -29,10 +30,11 @@ def test_seed_preset_is_the_default_and_exact():
         torch.testing.assert_close(b(x, d, n), want, rtol=0, atol=0)
 
 
-def test_quality_preset_is_firefly_off_atrous_then_temporal():
+def test_quality_preset_without_the_new_stages_is_atrous_then_temporal():
     cfg = PRESETS["quality"]
     frames = [make_gbuffer(1, 3, 12, 16, seed=s) for s in range(6)]
-    den = SSGIDenoiser(preset="quality")
+    den = SSGIDenoiser(preset="quality", emitters=False, accumulate_first=False)
+    assert den.passes == ("blur", "temporal")
     manual, moments = TemporalAccumulation(0.1), TemporalAccumulation(0.1)
     kw = dict(passes=cfg["passes"], kernel_size=cfg["kernel_size"], sigma_luminance=cfg["sigma_luminance"])
     for i, (x, d, n) in enumerate(frames):
@@ -43,6 +45,73 @@ def test_quality_preset_is_firefly_off_atrous_then_temporal():
         torch.testing.assert_close(den(x, d, n), want, rtol=0, atol=0)
     den.reset()
     assert den.moments.history is None and den.temporal.history is None
+
+
+@pytest.mark.parametrize("moving", [False, True])
+def test_quality_preset_accumulates_the_samples_then_filters(moving):
+    # SVGF's order: emitters found on the raw frame, the samples accumulated (moving mode; zero motion for
+    # a static camera), the temporal moments' variance over the frames the mean holds, then the filter.
+    cfg = PRESETS["quality"]
+    assert cfg["accumulate_first"] and cfg["emitters"] and not cfg["firefly"]
+    frames = [make_gbuffer(1, 3, 12, 16, seed=s) for s in range(6)]
+    for x, *_ in frames:
+        x[:, :, 2:4, 2:5] = 80.0  # a light
+    den = SSGIDenoiser(preset="quality")
+    assert den.passes == ("temporal", "blur")
+    manual, moments = TemporalAccumulation(0.1), TemporalAccumulation(0.1)
+    kw = dict(
+        passes=cfg["passes"],
+        kernel_size=cfg["kernel_size"],
+        sigma_luminance=cfg["sigma_luminance"],
+        variance_kernel_size=cfg["variance_kernel_size"],
+    )
+    for i, (x, d, n) in enumerate(frames):
+        motion = torch.full((1, 2, 12, 16), 0.25 * i) if moving else torch.zeros(1, 2, 12, 16)
+        exclude = find_emitters(x, d, n)
+        assert exclude.sum() == 6
+        acc = manual(x, motion=motion, depth=d, normal=n)
+        m = moments(luminance_moments(x), motion=motion, depth=d, normal=n)
+        length = moments.history_length
+        var = None
+        if bool((length >= 4).any()):
+            var = torch.where(
+                length >= 4, moments_variance(m) / length.clamp(1, 19), spatial_variance(acc, d, n)
+            )
+        want = atrous_filter(acc, d, n, var, exclude=exclude, **kw)
+        got = den(x, d, n, motion if moving else None)
+        torch.testing.assert_close(got, want, rtol=0, atol=0)
+        assert torch.equal(got[:, :, 2:4, 2:5], acc[:, :, 2:4, 2:5])  # the light is not filtered
+    assert bool((length >= 4).any()) or moving
+
+
+def test_emission_is_kept_out_of_the_filter():
+    x, d, n = make_gbuffer(1, 3, 12, 16, seed=1)
+    emission = torch.zeros_like(x)
+    emission[:, :, 3:5, 4:8] = 50.0
+    emission[:, :, 3, 3] = 25.0  # a sub-pixel edge: half the samples hit the light
+    for preset in ("seed", "quality"):
+        den = SSGIDenoiser(preset=preset, enable_temporal=False)
+        out = den(x + emission, d, n, emission=emission)
+        torch.testing.assert_close(out - emission, den(x, d, n), rtol=1e-5, atol=1e-5)
+    with pytest.raises(ValueError, match="emission: expected shape"):
+        den(x, d, n, emission=emission[:, :2])
+
+
+def test_new_stage_flags():
+    with pytest.raises(TypeError, match="emitters: expected a bool"):
+        SSGIDenoiser(preset="quality", emitters="yes")
+    with pytest.raises(TypeError, match="accumulate_first: expected a bool"):
+        SSGIDenoiser(preset="quality", accumulate_first=1)
+    with pytest.raises(ValueError, match="accumulate_first: needs the quality preset's a-trous filter"):
+        SSGIDenoiser(accumulate_first=True)
+    # The seed preset with emitters: the blur, with the lights keeping their own values.
+    x, d, n = make_gbuffer(1, 3, 12, 16, seed=2)
+    x[:, :, 2:4, 2:5] = 80.0
+    out = SSGIDenoiser(enable_temporal=False, emitters=True)(x, d, n)
+    assert torch.equal(out[:, :, 2:4, 2:5], x[:, :, 2:4, 2:5])
+    blur = bilateral_blur(x, d, n)
+    keep = ~find_emitters(x, d, n).expand_as(x)
+    torch.testing.assert_close(out[keep], blur[keep], rtol=0, atol=0)
 
 
 def test_quality_moving_mode_and_gradients():

@@ -253,7 +253,7 @@ class SSGIDenoiser(nn.Module):
         for name, t in (("albedo", albedo), ("emission", emission)):
             if t is not None:
                 check_image(name, t)
-                check_same_layout(name, t, "radiance", radiance)
+                check_same_layout(name, t, "radiance", radiance, channels=radiance.shape[1])
         if self.accumulate_first:
             return self._accumulate_first(radiance, depth, normal, motion, albedo, emission)
         out = radiance
