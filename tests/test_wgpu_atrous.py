@@ -114,3 +114,17 @@ def test_bad_input(runners):
         runners[0](x[:, :3], d, n, passes=0)
     with pytest.raises(ValueError, match="k_sigma"):
         runners[1](x[:, :3], d, n, k_sigma=-1.0)
+
+
+@pytest.mark.parametrize("variance_given", [False, True])
+def test_exclude(runners, wgpu_assert_fp16_close, variance_given):
+    x, d, n = _hard()
+    x[:, :, 6:9, 2:6] = 50.0  # a light, kept out
+    m = torch.zeros(1, 1, 13, 15, dtype=torch.bool)
+    m[:, :, 6:9, 2:6] = True
+    var = (0.05 + 0.1 * torch.rand(1, 1, 13, 15)) if variance_given else None
+    out = runners[0](x, d, n, var, passes=3, kernel_size=3, exclude=m)
+    _close(wgpu_assert_fp16_close, out, atrous_filter(x, d, n, var, passes=3, kernel_size=3, exclude=m))
+    assert torch.equal(out[:, :, 6:9, 2:6], x[:, :, 6:9, 2:6])
+    with pytest.raises(TypeError, match="exclude: expected a bool tensor"):
+        runners[0](x, d, n, exclude=m.float())

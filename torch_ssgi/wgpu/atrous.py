@@ -11,6 +11,8 @@ output of the bilateral pass would cancel catastrophically.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import torch
 import wgpu
@@ -19,6 +21,7 @@ from torch import Tensor
 from .._checks import check_image, check_same_layout
 from ..atrous import _check_params as _check_atrous_params
 from ..bilateral import accumulation_dtype, check_blur_inputs
+from ..emitters import check_mask
 from ..firefly import _check_params as _check_firefly_params
 from ..variance import spatial_variance
 from ._bindings import ATROUS_BINDINGS, ATROUS_PARAMS, FIREFLY_BINDINGS, FIREFLY_PARAMS
@@ -105,9 +108,18 @@ class TensorATrousFilter:
         sigma_normal: float = 16.0,
         sigma_luminance: float | None = 4.0,
         variance_kernel_size: int = 3,
+        exclude: Tensor | None = None,
     ) -> Tensor:
-        """Filters ``radiance`` ``(B, C <= 4, H, W)``; see :func:`torch_ssgi.atrous.atrous_filter`."""
+        """Filters ``radiance`` ``(B, C <= 4, H, W)``; see :func:`torch_ssgi.atrous.atrous_filter`.
+
+        ``exclude`` (bool ``(B, 1, H, W)``): pixels kept out of the filter. The torch op treats them as
+        pixels without geometry, so here their depth is uploaded as ``inf`` (the shader's own "no
+        geometry" case): the same rule, with no change to the shader.
+        """
         check_blur_inputs(radiance, depth, normal)
+        if exclude is not None:
+            check_mask("exclude", exclude, radiance)
+            depth = torch.where(exclude, math.inf, depth)
         _check_channels(radiance)
         check_texture_size(self.device, "radiance", radiance)
         _check_atrous_params(
