@@ -89,3 +89,13 @@ def test_render_without_mitsuba_says_how_to_install(tmp_path, monkeypatch):
     monkeypatch.setitem(sys.modules, "mitsuba", None)
     result = invoke("render", "--size", "16x12", "--frames", "1", "--out", tmp_path / "x.npz")
     _one_line_error(result, r"pip install 'torch-ssgi\[render\]'")
+
+
+def test_render_emission_key_on_request(mitsuba, tmp_path):
+    out = tmp_path / "e.npz"
+    args = ("--scene", "emitter", "--frames", "1", "--size", "16x12", "--reference-spp", "4", "--no-cache")
+    result = invoke("render", *args, "--emission", "--out", out)
+    assert result.exit_code == 0, result.stderr
+    with np.load(out) as data:
+        assert data["emission"].shape == data["radiance"].shape == (1, 3, 12, 16)
+        assert (data["emission"] <= data["radiance"] + 1e-4).all()

@@ -187,3 +187,22 @@ def test_box_filter_keeps_the_noise_of_neighbouring_pixels_independent(mitsuba):
     right = (err[:, 1:] * err[:, :-1]).mean().item()
     down = (err[1:] * err[:-1]).mean().item()
     assert abs(right) < 0.1 and abs(down) < 0.1  # a wider (e.g. Gaussian) filter correlates neighbours
+
+
+def test_emission_is_the_directly_seen_part_of_the_noisy_frame(mitsuba):
+    scene = tiny("emitter", 48, 36)
+    plain = quiet_render(scene)[0]
+    f = quiet_render(scene, emission=True)[0]
+    assert plain.emission is None and torch.equal(plain.noisy, f.noisy)  # asking for it changes nothing
+    assert f.emission.shape == f.noisy.shape and "emission" in f.timings_ms
+    reflected = f.noisy - f.emission
+    assert (reflected >= -1e-4 * f.noisy.amax()).all()  # the same samples: never more than the frame
+    panel = f.emission.amax(1) > 0
+    assert 0 < panel.sum() < 0.05 * panel.numel()  # only the ceiling panel emits
+    inner = f.emission.amax(1) > 13.9  # every sample of the pixel hit the panel: (14, 13, 11.5)
+    assert inner.any() and (reflected.amax(1)[inner] < 1.0).all()  # the panel's black surface reflects none
+
+
+def test_emission_must_be_a_bool():
+    with pytest.raises(TypeError, match="emission: expected a bool, got str"):
+        render_scene(tiny("cornell"), emission="yes")

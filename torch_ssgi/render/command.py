@@ -2,7 +2,8 @@
 
 The keys, shapes and conventions are ``simulate``'s (always a leading frame axis): ``radiance`` (the noisy
 render), ``depth`` (linear view depth), ``normal``, ``clean`` (the reference), ``albedo``, and for a moving
-camera ``motion`` and ``valid``; so ``torch-ssgi denoise`` and the benchmarks read either. Registered in
+camera ``motion`` and ``valid``, and with ``--emission`` the directly seen ``emission`` of each noisy frame;
+so ``torch-ssgi denoise`` and the benchmarks read either. Registered in
 :mod:`torch_ssgi.cli` (this module holds the body; the CLI's helpers are imported when it runs).
 """
 
@@ -53,6 +54,13 @@ def render(
         int | None,
         typer.Option("--seed", help="Base seed (default: the scene's noise seed).", show_default=False),
     ] = None,
+    emission: Annotated[
+        bool,
+        typer.Option(
+            "--emission/--no-emission",
+            help="Also write 'emission': the directly seen emitted light of each noisy frame (same samples).",
+        ),
+    ] = False,
     cache: Annotated[
         bool,
         typer.Option(
@@ -94,6 +102,7 @@ def render(
                 reference_spp=reference_spp,
                 seed=seed,
                 cache=cache,
+                emission=emission,
                 progress=lambda _: progress.advance(task),
             )
         for w in caught:
@@ -108,6 +117,8 @@ def render(
             }
             if frame.motion is not None:
                 parts["motion"], parts["valid"] = frame.motion, frame.valid
+            if frame.emission is not None:
+                parts["emission"] = frame.emission
             for key, value in parts.items():
                 keys.setdefault(key, []).append(value)
         path = out if out.suffix == ".npz" else out.with_suffix(".npz")

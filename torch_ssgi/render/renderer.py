@@ -17,6 +17,8 @@ shapes and conventions, so every consumer of simulated frames reads rendered one
   neither linear depth nor Euclidean distance), ``normal`` the world-space shading normal turned towards the
   camera, ``albedo`` the diffuse reflectance (``albedo`` AOV); pixels that hit nothing follow the ``sky``
   effect (depth ``inf`` or ``0``, zero normal and albedo), and without it are an error, as in the simulator;
+- ``emission`` only when asked (``emission=True``): the emitted light that the noisy frame's camera rays
+  hit, from the same samples (a path tracer of depth 1 with the noisy frame's seed);
 - ``motion`` / ``valid`` only for a moving camera: backward motion in pixels (``prev_pixel = pixel +
   motion``) from the two cameras and the linear depth, with the simulator's disocclusion test
   (:func:`torch_ssgi.scenes.motion.motion_vectors`). A static camera renders no motion.
@@ -185,16 +187,18 @@ class _Renderer:
             self.cache.store("reference", key, arrays)
         return torch.from_numpy(arrays["radiance"]).permute(2, 0, 1)[None].contiguous()
 
-    def noisy(self, frame: int) -> torch.Tensor:
+    def noisy(self, frame: int, kind: str = "noisy") -> torch.Tensor:
+        """The noisy frame, or (``kind="emission"``) its directly seen emission: same seed, same samples."""
         view = self.view_index(frame)
         key = {**self._view_key(view), "spp": self.spp, "seed": self.seed, "frame": frame}
         key["size"] = self._size()
-        arrays = self.cache.load("noisy", key)
+        arrays = self.cache.load(kind, key)
         if arrays is None:
-            sensor, integrator = translate.radiance_sensor(self.scene, view), translate.path_integrator()
+            depth = 1 if kind == "emission" else translate.MAX_DEPTH
+            sensor, integrator = translate.radiance_sensor(self.scene, view), translate.path_integrator(depth)
             image = self._render(sensor, integrator, self.spp, _seed(self.seed, "noisy", frame))
             arrays = {"radiance": image}
-            self.cache.store("noisy", key, arrays)
+            self.cache.store(kind, key, arrays)
         return torch.from_numpy(arrays["radiance"]).permute(2, 0, 1)[None].contiguous()
 
     def _size(self) -> list[int]:
@@ -217,6 +221,7 @@ def render_scene(
     frames: int | None = None,
     seed: int | None = None,
     cache: bool | str | Path = True,
+    emission: bool = False,
     progress: Callable[[int], None] | None = None,
 ) -> list[SceneFrame]:
     """Path-traces every frame of ``scene`` with Mitsuba 3 (see the module docstring for the settings).
@@ -231,14 +236,17 @@ def render_scene(
         seed: base seed in [0, 2^31); None takes the scene's noise seed (0 without the noise effect).
             Noisy frames and reference passes draw independent seeds from it.
         cache: True for :func:`~torch_ssgi.render.cache.default_cache_folder`, a folder, or False.
+        emission: also render each frame's directly seen emission (``SceneFrame.emission``): the path
+            tracer stopped at the first hit, with the noisy frame's seed and spp, so its samples are the
+            noisy frame's and ``noisy - emission`` is the reflected light (camera rays only: cheap).
         progress: called with each frame's index once it is done.
 
     Returns:
         ``frames`` :class:`~torch_ssgi.scenes.SceneFrame` objects: ``noisy``, ``clean``, ``normal``,
         ``albedo`` ``(1, 3, H, W)``, ``depth`` ``(1, 1, H, W)``, ``geometry`` ``(1, 1, H, W)`` bool, float32;
         ``motion`` ``(1, 2, H, W)`` and ``valid`` ``(1, 1, H, W)`` for a moving camera, else None;
-        ``timings_ms`` per stage (``gbuffer``, ``reference``, ``noisy``, ``motion``; a cache hit counts
-        its load time).
+        ``emission`` ``(1, 3, H, W)`` with ``emission=True``, else None; ``timings_ms`` per stage
+        (``gbuffer``, ``reference``, ``noisy``, ``emission``, ``motion``; a cache hit counts its load time).
 
     Raises:
         RendererUnavailable: Mitsuba is not installed (an ImportError saying how to install it).
@@ -275,6 +283,8 @@ def render_scene(
     if seed is None:
         seed = scene.effects.noise.seed % (1 << 31) if scene.effects.noise is not None else 0
     _check_int("seed", seed, 0, (1 << 31) - 1)
+    if not isinstance(emission, bool):
+        raise TypeError(f"emission: expected a bool, got {type(emission).__name__}")
     if isinstance(cache, bool):
         store = RenderCache(default_cache_folder() if cache else None)
     elif isinstance(cache, (str, Path)):
@@ -297,6 +307,7 @@ def render_scene(
         depth, normal, albedo, geometry, cam = _timed(timings, "gbuffer", renderer.gbuffer, index)
         clean = _timed(timings, "reference", renderer.reference, index)
         noisy = _timed(timings, "noisy", renderer.noisy, index)
+        emitted = _timed(timings, "emission", renderer.noisy, index, "emission") if emission else None
         motion = valid = None
         if scene.effects.motion is not None:
             start = time.perf_counter()
@@ -319,6 +330,7 @@ def render_scene(
                 geometry=geometry,
                 motion=motion,
                 valid=valid,
+                emission=emitted,
                 timings_ms=timings,
             )
         )

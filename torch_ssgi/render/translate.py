@@ -259,11 +259,12 @@ def gbuffer_sensor(scene: Scene, frame: int):
     return _sensor(mi, scene, frame, {"type": "stratified", "sample_count": 1, "jitter": False})
 
 
-def path_integrator():
-    """Mitsuba's ``path`` integrator, ``max_depth`` :data:`MAX_DEPTH`, emitters visible."""
+def path_integrator(max_depth: int = MAX_DEPTH):
+    """Mitsuba's ``path`` integrator, emitters visible; ``max_depth=1`` keeps only the emitted light that
+    camera rays hit (with the same seed and spp, the same samples as the full render's)."""
     mi, _ = load_mitsuba()
     return mi.load_dict(
-        {"type": "path", "max_depth": MAX_DEPTH, "rr_depth": RR_DEPTH, "hide_emitters": False}
+        {"type": "path", "max_depth": max_depth, "rr_depth": RR_DEPTH, "hide_emitters": False}
     )
 
 

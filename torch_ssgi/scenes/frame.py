@@ -24,6 +24,9 @@ class SceneFrame:
         motion: backward motion vectors ``(1, 2, H, W)`` (``prev_pixel = pixel + motion``, pixels, x then y),
             only with the ``motion`` effect, else None.
         valid: ``(1, 1, H, W)`` bool, False where disoccluded, only with ``motion``, else None.
+        emission: ``(1, 3, H, W)``, the part of ``noisy`` that is emitted light seen directly (its own
+            samples), so ``noisy - emission`` is the reflected light; only from
+            :func:`torch_ssgi.render.render_scene` with ``emission=True``, else None.
         timings_ms: wall-clock milliseconds this frame spent per stage (``geometry``, ``shading``) and per
             effect present (``noise``, ``motion``, ``sky``, ``hdr``, ``thin``); absent effects have no entry.
     """
@@ -37,4 +40,5 @@ class SceneFrame:
     geometry: Tensor
     motion: Tensor | None = None
     valid: Tensor | None = None
+    emission: Tensor | None = None
     timings_ms: dict[str, float] = field(default_factory=dict)

@@ -11,8 +11,8 @@ motion     ``(2, H, W)``  (optional)   ``(T, 2, H, W)``  (optional)    backward 
 
 Channels first, like torch. ``radiance`` decides the layout: 3-D is one frame, 4-D a sequence with a
 leading frame axis. Any real dtype is read and converted to float32. Depth ``inf``/NaN marks pixels without
-geometry (see :mod:`torch_ssgi.bilateral`). Other keys are ignored (``simulate`` also writes ``clean``,
-``albedo`` and, with motion, ``valid``).
+geometry (see :mod:`torch_ssgi.bilateral`). Other keys are ignored (``simulate`` and ``render`` also write
+``clean``, ``albedo`` and, with motion, ``valid``; ``render --emission`` writes ``emission``).
 """
 
 from __future__ import annotations
