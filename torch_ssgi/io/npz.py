@@ -199,7 +199,7 @@ class NpzArrayWriter:
         """Appends one slice of shape ``frame_shape`` (converted to little-endian float32)."""
         array = value.detach().cpu().numpy() if isinstance(value, Tensor) else np.asarray(value)
         array = np.ascontiguousarray(array, dtype="<f4")
-        if array.nbytes != self._slice_bytes or self._written + array.nbytes > self._total:
+        if array.shape != self.frame_shape or self._written + array.nbytes > self._total:
             raise ValueError(f"{self.key}: expected a slice of shape {self.frame_shape}, got {array.shape}")
         self._member.write(array.tobytes())
         self._written += array.nbytes
