@@ -297,6 +297,7 @@ def test_simulate_exr_then_denoise_exr_round_trip(tmp_path):
         (["--fov", "200"], r"--fov: expected degrees in \(0, 180\), got 200.0"),
         (["--fov", "60"], r"f\.npz: --map and --fov apply to EXR input only"),
         (["--albedo", "DiffCol"], r"f\.npz: missing albedo key 'DiffCol' \(--albedo\)"),
+        (["--half"], r"f\.npz: --half applies to EXR output only"),
     ],
 )
 def test_denoise_option_errors_are_one_line(tmp_path, args, pattern):

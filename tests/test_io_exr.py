@@ -438,3 +438,18 @@ def test_a_failure_mid_sequence_keeps_finished_frames_whole(tmp_path):
     # Frames 1 and 2 were complete when the crash came; no temporary file, no frame 3.
     assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["f_1.exr", "f_2.exr"]
     assert read_exr(tmp_path / "out" / "f_2.exr").channel("R").pixels.shape == (7, 11)
+
+
+def test_a_data_window_off_the_origin_is_kept(tmp_path):
+    window = {
+        "dataWindow": (np.array([2, 3], np.int32), np.array([12, 9], np.int32)),  # 11 x 7 pixels at (2, 3)
+        "displayWindow": (np.array([0, 0], np.int32), np.array([19, 14], np.int32)),
+    }
+    (tmp_path / "in").mkdir()
+    plain_frame(tmp_path / "in" / "f_1.exr", header=window)
+    src = ExrSource(tmp_path / "in")
+    assert src.size == (7, 11)
+    denoise_sequence(tmp_path / "in", tmp_path / "out", DenoiseSettings(temporal=False))
+    header = read_exr(tmp_path / "out" / "f_1.exr").parts[0].header
+    for key, value in window.items():
+        np.testing.assert_array_equal(np.stack(header[key]), np.stack(value))

@@ -311,8 +311,8 @@ def denoise_sequence(
     resets: list[int] = []
     last: tuple[InputFrame, Tensor] | None = None
     previous: int | None = None
+    writer = source.writer(out, half=settings.half)  # checks the output before anything is written
     out.mkdir(parents=True, exist_ok=True)
-    writer = source.writer(out, half=settings.half)
     try:
         with torch.inference_mode():
             frame_start = time.perf_counter()

@@ -118,6 +118,8 @@ class NpzSource:
             )
 
     def writer(self, out: Path, *, half: bool = False) -> FrameWriter:
+        if half:
+            raise FramesError(f"{self.path}: --half applies to EXR output only; denoised.npz is float32")
         return _NpzWriter(Path(out), self.frames, tuple(self._data.radiance.shape[1:]), self._data.sequence)
 
 
