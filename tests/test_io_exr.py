@@ -316,11 +316,11 @@ def test_one_file_per_pass_per_frame(tmp_path):
 def test_simulated_exr_reads_back_as_the_simulator_made_it(tmp_path):
     import dataclasses
 
-    from torch_ssgi.cli import _simulate_exr
     from torch_ssgi.scenes import SceneSimulator, builtin_scene
+    from torch_ssgi.scenes.exr_export import write_exr_frames
 
     scene = dataclasses.replace(builtin_scene("moving-camera"), width=40, height=28, frames=3)
-    _simulate_exr(scene, tmp_path / "sim")
+    write_exr_frames(scene, tmp_path / "sim")
     src = ExrSource(tmp_path / "sim", albedo="DiffCol")
     assert src.naming.name == "blender"
     for got, want in zip(src, SceneSimulator(scene), strict=True):

@@ -28,18 +28,11 @@ from typing import Annotated
 import torch
 import typer
 from rich.console import Console
-from rich.progress import (
-    BarColumn,
-    MofNCompleteColumn,
-    Progress,
-    TextColumn,
-    TimeElapsedColumn,
-    TimeRemainingColumn,
-)
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
 from .bilateral import STRATEGIES
-from .cli_options import DeviceOption, StrategyOption, denoise_options, fail, option_name
+from .cli_options import DeviceOption, StrategyOption, denoise_options, fail, frame_progress, option_name
 from .io.errors import FramesError
 from .io.npz import write_frames
 from .pipeline import SSGIDenoiser
@@ -144,21 +137,6 @@ def _progress() -> Progress:
         BarColumn(),
         MofNCompleteColumn(),
         TimeElapsedColumn(),
-        console=stderr,
-        transient=False,
-    )
-
-
-def _frame_progress() -> Progress:
-    """A progress bar with the last frame's time and an ETA (for streaming commands)."""
-    return Progress(
-        TextColumn("[bold]{task.description}"),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TextColumn("{task.fields[frame_ms]}"),
-        TimeElapsedColumn(),
-        TextColumn("ETA"),
-        TimeRemainingColumn(),
         console=stderr,
         transient=False,
     )
@@ -355,7 +333,7 @@ def denoise(
     from .sequence import denoise_sequence
 
     with _user_errors():
-        with _frame_progress() as progress:
+        with frame_progress(stderr) as progress:
             tasks = []  # added at the first frame: an input error ends before any bar is drawn
 
             def on_frame(p):
@@ -442,27 +420,13 @@ def simulate(
 
 
 def _simulate_exr(the_scene: Scene, out: Path) -> None:
-    from .io.exr_blender import write_blender_frame
+    from .scenes.exr_export import write_exr_frames
 
     if out.suffix.lower() in (".npz", ".exr"):
         raise UsageError(f"--out: with --format exr, expected a folder for frame_####.exr, got {out}")
-    out.mkdir(parents=True, exist_ok=True)
     with _progress() as progress:
         task = progress.add_task(f"simulate {the_scene.name}", total=the_scene.frames)
-        for frame in SceneSimulator(the_scene):
-            depth = torch.where(frame.geometry, frame.depth, torch.inf)
-            number = frame.index + 1
-            write_blender_frame(
-                out / f"frame_{number:04d}.exr",
-                frame.noisy,
-                depth,
-                frame.normal,
-                frame.motion,
-                frame.albedo,
-                extra={"Reference": frame.clean},
-                frame=number,
-            )
-            progress.advance(task)
+        write_exr_frames(the_scene, out, on_frame=lambda _: progress.advance(task))
     stdout.print(
         f"wrote {out}/frame_0001.exr ... frame_{the_scene.frames:04d}.exr: "
         f"{the_scene.width}x{the_scene.height}, layers ViewLayer.Combined, Depth, Normal, "

@@ -21,6 +21,15 @@ import typing
 from typing import Annotated
 
 import typer
+from rich.console import Console
+from rich.progress import (
+    BarColumn,
+    MofNCompleteColumn,
+    Progress,
+    TextColumn,
+    TimeElapsedColumn,
+    TimeRemainingColumn,
+)
 
 from .bilateral import STRATEGIES
 from .pipeline import PRESETS
@@ -46,6 +55,7 @@ __all__ = [
     "TemporalOption",
     "denoise_options",
     "fail",
+    "frame_progress",
     "option_name",
     "settings_from_options",
 ]
@@ -147,6 +157,28 @@ _FLAGS = {"layer_map": "--map", "blur": "--blur/--no-blur", "temporal": "--tempo
 def option_name(field: str) -> str:
     """The command-line option of a :class:`DenoiseSettings` field: ``kernel_size`` -> ``--kernel-size``."""
     return _FLAGS.get(field, "--" + field.replace("_", "-"))
+
+
+def frame_progress(console: Console) -> Progress:
+    """A progress bar for streaming commands: frames done, the last frame's time (``frame_ms`` field), ETA.
+
+    Example:
+        >>> import io
+        >>> with frame_progress(Console(file=io.StringIO())) as progress:
+        ...     task = progress.add_task("denoise", total=2, frame_ms="")
+        ...     progress.update(task, completed=1, frame_ms="12 ms/frame")
+    """
+    return Progress(
+        TextColumn("[bold]{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TextColumn("{task.fields[frame_ms]}"),
+        TimeElapsedColumn(),
+        TextColumn("ETA"),
+        TimeRemainingColumn(),
+        console=console,
+        transient=False,
+    )
 
 
 def fail(message: str) -> None:
