@@ -336,3 +336,15 @@ def test_ray_worker_killed_mid_sequence_loses_no_frame(ray_cluster, job, tmp_pat
         assert sorted(p.name for p in (out / name).iterdir()) == ["denoised.npz", DONE_MARKER, "preview.png"]
         assert denoised(out, name).shape[0] == FRAMES
         np.testing.assert_array_equal(denoised(out, name), denoised(tmp_path / "local", name))
+
+
+def test_ray_task_that_cannot_fit_is_an_error_before_any_work(ray_cluster, job):
+    manifest, out = job
+    args = ["denoise-many", str(manifest), "--out", str(out), "--engine", "ray", "--threads-per-task", "3"]
+    result = runner.invoke(app, args)
+    assert result.exit_code == 2, result.output
+    assert result.stderr.strip() == (
+        "torch-ssgi: error: --threads-per-task: each task asks for 3 CPU(s) but the Ray cluster has 2; "
+        "a task could never start"
+    )
+    assert not out.exists()

@@ -5,15 +5,19 @@ torch thread count per task, so their outputs are bitwise equal. Ray does the sc
 placement (no queue or pool of our own): each sequence is one ``ray.remote`` task asking for
 ``threads_per_task`` CPUs (and ``gpus_per_task`` GPUs), retried by Ray up to ``max_retries`` times when its
 worker dies and when it raises :class:`~torch_ssgi.batch.task.TransientError`; any other error (a bad input)
-fails that sequence at once, is reported, and the others go on. The local engine does not retry: a failure
-is recorded and the job goes on; a crash ends the job, and a rerun resumes it.
+fails that sequence at once, is reported, and the others go on. Without ``address`` a new local Ray
+instance is started for the job and stopped after it; a process already connected to Ray (``ray.init``
+called before) keeps its connection and the job's ``address`` and ``workers`` are not applied. The local
+engine does not retry: a failure is recorded and the job goes on; a crash ends the job, and a rerun
+resumes it.
 """
 
 from __future__ import annotations
 
 import logging
 import os
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -169,18 +173,36 @@ def _import_ray():
     return ray
 
 
+@contextmanager
+def _ray_session(options: BatchOptions) -> Iterator:
+    """Yields the ``ray`` module connected (joined or started; a connection made before is kept), with the
+    cluster checked to fit one task; disconnects at the end when it connected."""
+    ray = _import_ray()
+    connected = _start_ray(ray, options)
+    try:
+        _check_resources(ray, options)
+        yield ray
+    finally:
+        if connected:
+            ray.shutdown()
+
+
 def _start_ray(ray, options: BatchOptions) -> bool:
     """Joins or starts Ray unless this process is connected already; True when this call connected."""
     if ray.is_initialized():
         return False
     kwargs: dict = {"include_dashboard": False, "logging_level": logging.WARNING}
     if options.address is None:
+        # "local": a new instance even where RAY_ADDRESS is set or `ray start` runs (--address auto joins)
         workers = options.workers or max(1, (os.cpu_count() or 1) // options.threads_per_task)
-        kwargs["num_cpus"] = workers * options.threads_per_task
+        kwargs.update(address="local", num_cpus=workers * options.threads_per_task)
+    else:
+        kwargs["address"] = options.address
     try:
-        ray.init(address=options.address, **kwargs)
-    except ConnectionError as err:
-        raise EngineError(f"--address {options.address}: cannot join a Ray cluster: {err}") from None
+        ray.init(**kwargs)
+    except (ConnectionError, ValueError, RuntimeError) as err:
+        where = f"--address {options.address}" if options.address else "--engine ray"
+        raise EngineError(f"{where}: cannot start or join Ray: {' '.join(str(err).split())}") from None
     return True
 
 
@@ -198,6 +220,7 @@ def _check_resources(ray, options: BatchOptions) -> None:
 
 
 def _run_ray(
+    ray,
     todo: list[SequenceSpec],
     out_root: Path,
     settings: DenoiseSettings,
@@ -206,43 +229,35 @@ def _run_ray(
     result: EngineResult,
     fault: CrashAfter | None,
 ) -> None:
-    ray = _import_ray()
-    connected = _start_ray(ray, options)
-    try:
-        _check_resources(ray, options)
-        task = ray.remote(denoise_one).options(
-            num_cpus=options.threads_per_task,
-            num_gpus=options.gpus_per_task,
-            max_retries=options.max_retries,
-            retry_exceptions=[TransientError],
-        )
-        refs = {
-            task.remote(spec, out_root, settings, options.threads_per_task, fault=fault): spec
-            for spec in todo
-        }
-        pending = list(refs)
-        while pending:
-            ready, pending = ray.wait(pending, num_returns=1)
-            for ref in ready:
-                spec = refs[ref]
-                try:
-                    outcome = ray.get(ref)
-                except ray.exceptions.RayTaskError as err:  # the task raised: report the original error
-                    cause = err.cause if err.cause is not None else err
-                    failure = Failure(spec.name, str(spec.input), _error_text(cause))
-                except ray.exceptions.RayError as err:  # its worker kept dying (retries spent), or Ray failed
-                    failure = Failure(
-                        spec.name, str(spec.input), f"{type(err).__name__}: {' '.join(str(err).split())}"
-                    )
-                else:
-                    result.done.append(outcome)
-                    reporter.finished(spec, outcome, None)
-                    continue
-                result.failed.append(failure)
-                reporter.finished(spec, None, failure)
-    finally:
-        if connected:
-            ray.shutdown()
+    task = ray.remote(denoise_one).options(
+        num_cpus=options.threads_per_task,
+        num_gpus=options.gpus_per_task,
+        max_retries=options.max_retries,
+        retry_exceptions=[TransientError],
+    )
+    refs = {
+        task.remote(spec, out_root, settings, options.threads_per_task, fault=fault): spec for spec in todo
+    }
+    pending = list(refs)
+    while pending:
+        ready, pending = ray.wait(pending, num_returns=1)
+        for ref in ready:
+            spec = refs[ref]
+            try:
+                outcome = ray.get(ref)
+            except ray.exceptions.RayTaskError as err:  # the task raised: report the original error
+                cause = err.cause if err.cause is not None else err
+                failure = Failure(spec.name, str(spec.input), _error_text(cause))
+            except ray.exceptions.RayError as err:  # its worker kept dying (retries spent), or Ray failed
+                failure = Failure(
+                    spec.name, str(spec.input), f"{type(err).__name__}: {' '.join(str(err).split())}"
+                )
+            else:
+                result.done.append(outcome)
+                reporter.finished(spec, outcome, None)
+                continue
+            result.failed.append(failure)
+            reporter.finished(spec, None, failure)
 
 
 def run_engine(
@@ -256,8 +271,15 @@ def run_engine(
 ) -> EngineResult:
     """Skips the sequences already done, reports missing inputs, and runs the rest on ``options.engine``.
 
+    Ray is started (or joined) only when a sequence is left to do, and before anything is reported or
+    written, so a Ray that cannot start leaves no trace.
+
     Returns:
         The done, skipped and failed sequences (done in the order they finished).
+
+    Raises:
+        EngineError: Ray is missing, cannot start or join ``options.address``, or lacks the resources of
+            one task.
     """
     reporter = reporter or BatchReporter()
     out_root = Path(out_root).resolve()
@@ -272,10 +294,14 @@ def run_engine(
             result.skipped.append(Skipped(spec.name, str(spec.input), int(record.get("frames", 0))))
         else:
             todo.append(spec)
-    reporter.begin(len(specs), result.skipped)
-    for failure in result.failed:
-        reporter.finished(next(s for s in specs if s.name == failure.name), None, failure)
-    if todo:
-        run = _run_local if options.engine == "local" else _run_ray
-        run(todo, out_root, settings, options, reporter, result, fault)
+    with ExitStack() as stack:
+        ray = stack.enter_context(_ray_session(options)) if todo and options.engine == "ray" else None
+        out_root.mkdir(parents=True, exist_ok=True)
+        reporter.begin(len(specs), result.skipped)
+        for failure in result.failed:
+            reporter.finished(next(s for s in specs if s.name == failure.name), None, failure)
+        if ray is not None:
+            _run_ray(ray, todo, out_root, settings, options, reporter, result, fault)
+        elif todo:
+            _run_local(todo, out_root, settings, options, reporter, result, fault)
     return result

@@ -119,7 +119,6 @@ def run_job(
     specs = manifest if isinstance(manifest, list) else read_manifest(manifest)
     source = manifest_path if isinstance(manifest, list) else manifest
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
     result = run_engine(specs, out, settings, options, reporter, fault=fault)
     summary = JobSummary(
