@@ -18,6 +18,7 @@ Run: ``.venv/bin/python benchmarks/bench_batch.py`` (``--quick``: fewer rounds, 
 from __future__ import annotations
 
 import logging
+import os
 import shutil
 import statistics
 import tempfile
@@ -55,6 +56,24 @@ def make_inputs(folder: Path, sequences: int, frames: int, width: int, height: i
     return manifest
 
 
+def _empty_task() -> None:
+    return None
+
+
+def ray_round_trip_ms(ray, calls: int) -> tuple[float, float]:
+    """(ms per empty task called one at a time, ms per empty task when ``calls`` are submitted at once)."""
+    task = ray.remote(_empty_task)
+    ray.get(task.remote())
+    times = []
+    for _ in range(calls):
+        t0 = time.perf_counter()
+        ray.get(task.remote())
+        times.append((time.perf_counter() - t0) * 1e3)
+    t0 = time.perf_counter()
+    ray.get([task.remote() for _ in range(calls)])
+    return statistics.median(times), (time.perf_counter() - t0) * 1e3 / calls
+
+
 def timed_job(manifest: Path, out: Path, options: BatchOptions) -> tuple[float, int]:
     """Seconds and frames of one job into a fresh ``out`` (Ray already started where it is used)."""
     shutil.rmtree(out, ignore_errors=True)
@@ -73,9 +92,9 @@ def main(
 ) -> None:
     import ray
 
-    rounds = 2 if quick else 4
+    rounds = 2 if quick else 5
     sequences, frames, width, height = (4, 6, 96, 72) if quick else (8, 12, 160, 120)
-    tiny = 16 if quick else 32
+    tiny = 16 if quick else 48
     work = Path(tempfile.mkdtemp(prefix="bench_batch_"))
     try:
         manifest = make_inputs(work / "in", sequences, frames, width, height)
@@ -86,6 +105,8 @@ def main(
         tiny_s: dict[str, list[float]] = {"local": [], "ray": []}
         start_s: dict[int, float] = {}
         warm_s: dict[int, float] = {}
+        round_trip: list[tuple[float, float]] = []
+        load_before = os.getloadavg()[0]
         for workers in (1, 2):
             t0 = time.perf_counter()
             ray.init(num_cpus=workers, include_dashboard=False, logging_level=logging.WARNING)
@@ -102,6 +123,8 @@ def main(
                         job_s[workers][name].append(seconds)
                         if workers == 1:
                             tiny_s[name].append(timed_job(tiny_manifest, work / "out_tiny", engines[name])[0])
+                    if workers == 1:
+                        round_trip.append(ray_round_trip_ms(ray, 50))
                     runs = job_s[workers]
                     print(
                         f"{workers} worker(s), round {r + 1}/{rounds}: local {runs['local'][-1]:.2f} s, "
@@ -110,6 +133,7 @@ def main(
                     )
             finally:
                 ray.shutdown()
+        load_after = os.getloadavg()[0]
     finally:
         shutil.rmtree(work, ignore_errors=True)
 
@@ -127,7 +151,13 @@ def main(
     lines = [
         "# denoise-many: local engine vs Ray",
         "",
-        machine_header({"ray": ray.__version__, "torch threads per task": "1"}),
+        machine_header(
+            {
+                "ray": ray.__version__,
+                "torch threads per task": "1",
+                "load average (1 min) before / after": f"{load_before:.1f} / {load_after:.1f}",
+            }
+        ),
         "",
         f"Command: `.venv/bin/python benchmarks/bench_batch.py{' --quick' if quick else ''}`. "
         f"Job: {sequences} sequences x {frames} frames of {width}x{height} (.npz in, streamed denoised.npz "
@@ -152,6 +182,10 @@ def main(
         "denoising costs next to nothing, on Ray with one worker minus the local engine, paired within a "
         f"round, per task; the local engine spends {local_task_ms:.1f} ms on such a sequence: reading, "
         "denoising, writing denoised.npz, preview.png and the marker).",
+        f"- Ray's own cost per task (an empty `ray.remote` function, 1 worker): "
+        f"{statistics.median(r[0] for r in round_trip):.1f} ms called one at a time (submit, schedule, "
+        f"run, fetch the result), {statistics.median(r[1] for r in round_trip):.2f} ms each when 50 are "
+        "submitted at once (what denoise-many does); medians over rounds.",
         f"- Paid once per job: Ray's start (`ray.init`, a local instance) "
         f"{statistics.median(start_s.values()):.1f} s, and the first job on fresh workers "
         "(2 one-frame sequences: each worker imports torch) "

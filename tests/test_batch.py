@@ -43,6 +43,27 @@ def write_sequence(path: Path, seed: int, frames: int = FRAMES, H: int = 19, W: 
     return path
 
 
+def write_exr_sequence(folder: Path, seed: int, frames: int = FRAMES, H: int = 19, W: int = 23) -> Path:
+    """One Blender-style multi-layer EXR per frame, ``folder/frame_0001.exr`` ... (as ``simulate`` writes)."""
+    from torch_ssgi.io.exr_blender import write_blender_frame
+
+    radiance, depth, normal = make_gbuffer(B=frames, H=H, W=W, seed=seed)
+    folder.mkdir(parents=True)
+    for t in range(frames):
+        one = slice(t, t + 1)
+        write_blender_frame(
+            folder / f"frame_{t + 1:04d}.exr", radiance[one], depth[one], normal[one], frame=t + 1
+        )
+    return folder
+
+
+def exr_pixels(path: Path) -> dict[str, np.ndarray]:
+    from torch_ssgi.io.exr import read_exr
+
+    image = read_exr(path)
+    return {name: image.channel(name).pixels for name in image.channel_names}
+
+
 @pytest.fixture
 def job(tmp_path):
     """Three good sequences (a, b, c), a manifest of them, and an out folder."""
@@ -168,6 +189,23 @@ def test_a_marker_for_another_input_is_redone(job, tmp_path):
     assert [d["name"] for d in summary["done"]] == ["a"]
 
 
+def test_a_redo_removes_the_frames_the_new_run_does_not_write(tmp_path):
+    """An EXR sequence that lost its last frame, redone with other settings: the old last frame goes."""
+    write_exr_sequence(tmp_path / "shot", seed=3)
+    manifest = tmp_path / "jobs.txt"
+    manifest.write_text("shot/\n", encoding="utf-8")
+    run_job(manifest, tmp_path / "out", DenoiseSettings())
+    (tmp_path / "shot" / f"frame_{FRAMES:04d}.exr").unlink()
+    summary = run_job(manifest, tmp_path / "out", DenoiseSettings(kernel_size=3)).to_dict()
+    assert summary["done"][0]["frames"] == FRAMES - 1
+    frames = [f"frame_{t + 1:04d}.exr" for t in range(FRAMES - 1)]
+    assert sorted(p.name for p in (tmp_path / "out" / "shot").iterdir()) == [
+        DONE_MARKER,
+        *frames,
+        "preview.png",
+    ]
+
+
 def test_bad_and_missing_inputs_fail_alone(job, tmp_path):
     manifest, out = job
     (tmp_path / "bad.npz").write_bytes(b"not an npz file")
@@ -289,27 +327,6 @@ def test_ray_matches_local_and_a_bad_input_fails_alone(ray_cluster, job, tmp_pat
     assert data["failed"][0]["error"].startswith("FramesError: ") and "bad.npz" in data["failed"][0]["error"]
     for name in "abc":  # the same torch thread count per task: bitwise the same arrays
         np.testing.assert_array_equal(denoised(out, name), denoised(tmp_path / "local", name))
-
-
-def write_exr_sequence(folder: Path, seed: int, frames: int = FRAMES, H: int = 19, W: int = 23) -> Path:
-    """One Blender-style multi-layer EXR per frame, ``folder/frame_0001.exr`` ... (as ``simulate`` writes)."""
-    from torch_ssgi.io.exr_blender import write_blender_frame
-
-    radiance, depth, normal = make_gbuffer(B=frames, H=H, W=W, seed=seed)
-    folder.mkdir(parents=True)
-    for t in range(frames):
-        one = slice(t, t + 1)
-        write_blender_frame(
-            folder / f"frame_{t + 1:04d}.exr", radiance[one], depth[one], normal[one], frame=t + 1
-        )
-    return folder
-
-
-def exr_pixels(path: Path) -> dict[str, np.ndarray]:
-    from torch_ssgi.io.exr import read_exr
-
-    image = read_exr(path)
-    return {name: image.channel(name).pixels for name in image.channel_names}
 
 
 def test_ray_worker_killed_mid_sequence_loses_no_frame(ray_cluster, job, tmp_path):

@@ -7,7 +7,8 @@ count and the output files) is written atomically **only after all frames are**.
 leaves no marker, so it is run again from the first frame (the temporal history is per sequence), rewriting
 the frames it had written under the same names. A rerun skips a sequence whose marker records the same input
 and settings and redoes one whose marker records others (the old marker is removed first, so a crash while
-redoing never leaves a marker that claims the new settings).
+redoing never leaves a marker that claims the new settings); the files the old marker lists and the redo
+did not write again (a sequence that lost frames) are removed after it.
 """
 
 from __future__ import annotations
@@ -124,6 +125,20 @@ def _remove_stale_temps(folder: Path) -> None:
             path.unlink(missing_ok=True)
 
 
+def _recorded_outputs(marker: Path) -> set[str]:
+    """The output names a (previous) marker lists, only plain names inside the folder; empty if none."""
+    try:
+        record = json.loads(marker.read_text(encoding="utf-8"))
+        names = record.get("outputs", []) if isinstance(record, dict) else []
+    except (OSError, ValueError):
+        return set()
+    return {
+        n
+        for n in names
+        if isinstance(n, str) and n not in ("", ".", "..", DONE_MARKER) and "/" not in n and "\\" not in n
+    }
+
+
 def _relative(paths, folder: Path) -> tuple[str, ...]:
     out = []
     for p in paths:
@@ -171,6 +186,7 @@ def denoise_one(
     start = time.perf_counter()
     try:
         folder.mkdir(parents=True, exist_ok=True)
+        old_outputs = _recorded_outputs(marker)
         marker.unlink(missing_ok=True)  # other settings, or a stale marker: not done until redone
         _remove_stale_temps(folder)
         written = 0
@@ -194,6 +210,9 @@ def denoise_one(
         torch.set_num_threads(previous_threads)
     seconds = time.perf_counter() - start
     outputs = _relative((*result.outputs, result.preview), folder)
+    for name in old_outputs - set(outputs):  # a previous run's file this run did not write (fewer frames)
+        if (folder / name).is_file():
+            (folder / name).unlink()
     outcome = SequenceOutcome(spec.name, str(spec.input), int(result.frames), seconds, outputs)
     _write_marker(
         marker,
