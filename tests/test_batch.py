@@ -10,6 +10,7 @@ import importlib.util
 import json
 import logging
 import os
+import sys
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -287,6 +288,18 @@ def test_cli_bad_options_are_one_line_errors(job, args, match):
     assert result.exit_code == 2, result.output
     assert result.stderr.startswith("torch-ssgi: error: ") and match in result.stderr
     assert len(result.stderr.strip().splitlines()) == 1
+    assert not out.exists()
+
+
+def test_ray_engine_without_ray_says_how_to_install_it(job, monkeypatch):
+    manifest, out = job
+    monkeypatch.setitem(sys.modules, "ray", None)  # `import ray` raises ImportError
+    result = runner.invoke(app, ["denoise-many", str(manifest), "--out", str(out), "--engine", "ray"])
+    assert result.exit_code == 2, result.output
+    assert (
+        result.stderr.strip()
+        == "torch-ssgi: error: --engine ray needs Ray: pip install 'torch-ssgi[distributed]'"
+    )
     assert not out.exists()
 
 
