@@ -182,6 +182,15 @@ def main(
         "denoising costs next to nothing, on Ray with one worker minus the local engine, paired within a "
         f"round, per task; the local engine spends {local_task_ms:.1f} ms on such a sequence: reading, "
         "denoising, writing denoised.npz, preview.png and the marker).",
+        *(
+            [
+                "  Negative here: the difference is below this machine's noise (the local engine does all in "
+                "one process, Ray in a driver and a worker process, which on a machine loaded far beyond its "
+                "CPUs likely get a larger share between them); Ray's own cost is the next line."
+            ]
+            if overhead_ms < 0
+            else []
+        ),
         f"- Ray's own cost per task (an empty `ray.remote` function, 1 worker): "
         f"{statistics.median(r[0] for r in round_trip):.1f} ms called one at a time (submit, schedule, "
         f"run, fetch the result), {statistics.median(r[1] for r in round_trip):.2f} ms each when 50 are "
