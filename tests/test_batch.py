@@ -308,6 +308,16 @@ def test_cli_missing_manifest(tmp_path):
     assert result.exit_code == 2 and "nope.txt: manifest not found" in result.stderr
 
 
+def test_local_engine_reports_a_transient_error_as_the_original(job, tmp_path):
+    manifest, out = job
+    fault = CrashAfter("b", frame=0, marker=tmp_path / "eio-once", io_error=True)
+    summary = run_job(manifest, out, DenoiseSettings(), fault=fault).to_dict()
+    assert [f["name"] for f in summary["failed"]] == ["b"]  # no retries on the local engine
+    assert summary["failed"][0]["error"].startswith("OSError: [Errno 5] injected I/O error")
+    assert not (out / "b" / DONE_MARKER).exists()
+    assert [d["name"] for d in run_job(manifest, out, DenoiseSettings()).to_dict()["done"]] == ["b"]
+
+
 # ---- Ray: one local instance with 2 CPUs for the module ----
 
 
@@ -378,3 +388,12 @@ def test_ray_task_that_cannot_fit_is_an_error_before_any_work(ray_cluster, job):
         "a task could never start"
     )
     assert not out.exists()
+
+
+def test_ray_retries_a_transient_io_error(ray_cluster, job, tmp_path):
+    manifest, out = job
+    fault = CrashAfter("b", frame=0, marker=tmp_path / "eio-once", io_error=True)
+    summary = run_job(manifest, out, DenoiseSettings(), BatchOptions(engine="ray"), fault=fault)
+    assert (tmp_path / "eio-once").is_file(), "the fault did not fire"
+    assert summary.exit_code == 0, summary.to_dict()["failed"]
+    assert sorted(d.name for d in summary.result.done) == ["a", "b", "c"]

@@ -76,11 +76,13 @@ class SequenceOutcome:
 class CrashAfter:
     """A fault for tests: the task of sequence ``name`` ends its process (``os._exit``) right after frame
     ``frame`` (0-based) is written, on its first attempt only: the attempt creates ``marker`` first, so the
-    retry (which finds it) runs through."""
+    retry (which finds it) runs through. ``io_error=True``: it raises ``OSError(EIO)`` instead (a transient
+    error, retried by Ray)."""
 
     name: str
     frame: int
     marker: Path
+    io_error: bool = False
 
 
 def _settings_json(settings: DenoiseSettings) -> dict:
@@ -197,6 +199,8 @@ def denoise_one(
             if fault is not None and fault.name == spec.name and written == fault.frame + 1:
                 if not fault.marker.exists():
                     fault.marker.write_text(f"crashed after frame {fault.frame}\n", encoding="utf-8")
+                    if fault.io_error:
+                        raise OSError(errno.EIO, "injected I/O error", str(spec.input))
                     os._exit(70)
             if on_frame is not None:
                 on_frame(written)
