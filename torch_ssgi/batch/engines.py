@@ -48,6 +48,17 @@ class BatchOptions:
         gpus_per_task: Ray only: GPUs each task asks for (needs ``--device cuda``).
         threads_per_task: torch threads per task, both engines (>= 1).
         max_retries: Ray only: how often a task whose worker died or that hit a transient error is run again.
+
+    Raises:
+        EngineError: a value out of range or an option the engine does not take, naming the option.
+
+    Example:
+        >>> BatchOptions(engine="ray", workers=2).threads_per_task
+        1
+        >>> BatchOptions(workers=2)
+        Traceback (most recent call last):
+        ...
+        torch_ssgi.batch.engines.EngineError: --workers: only with --engine ray, got 2 with --engine local
     """
 
     engine: str = "local"

@@ -180,6 +180,16 @@ def denoise_one(
     Raises:
         TransientError: an I/O error worth retrying (the original is its ``__cause__``).
         FramesError, ValueError, OSError: anything else; the input or the setup is at fault.
+
+    Example:
+        >>> import tempfile, numpy as np
+        >>> folder = Path(tempfile.mkdtemp())
+        >>> np.savez(folder / "a.npz", radiance=np.ones((2, 3, 8, 8)), depth=np.ones((2, 8, 8)),
+        ...          normal=np.ones((2, 3, 8, 8)))
+        >>> spec = SequenceSpec("a", folder / "a.npz", "jobs.txt:1")
+        >>> outcome = denoise_one(spec, folder / "out", DenoiseSettings(), threads=1)
+        >>> outcome.frames, outcome.outputs, done_record(spec, folder / "out", DenoiseSettings())["frames"]
+        (2, ('denoised.npz', 'preview.png'), 2)
     """
     folder = Path(out_root) / spec.name
     marker = folder / DONE_MARKER
