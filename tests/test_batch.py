@@ -10,6 +10,7 @@ import importlib.util
 import json
 import logging
 import os
+import sys
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -41,6 +42,27 @@ def write_sequence(path: Path, seed: int, frames: int = FRAMES, H: int = 19, W: 
     radiance, depth, normal = make_gbuffer(B=frames, H=H, W=W, seed=seed)
     np.savez(path, radiance=radiance.numpy(), depth=depth.numpy(), normal=normal.numpy())
     return path
+
+
+def write_exr_sequence(folder: Path, seed: int, frames: int = FRAMES, H: int = 19, W: int = 23) -> Path:
+    """One Blender-style multi-layer EXR per frame, ``folder/frame_0001.exr`` ... (as ``simulate`` writes)."""
+    from torch_ssgi.io.exr_blender import write_blender_frame
+
+    radiance, depth, normal = make_gbuffer(B=frames, H=H, W=W, seed=seed)
+    folder.mkdir(parents=True)
+    for t in range(frames):
+        one = slice(t, t + 1)
+        write_blender_frame(
+            folder / f"frame_{t + 1:04d}.exr", radiance[one], depth[one], normal[one], frame=t + 1
+        )
+    return folder
+
+
+def exr_pixels(path: Path) -> dict[str, np.ndarray]:
+    from torch_ssgi.io.exr import read_exr
+
+    image = read_exr(path)
+    return {name: image.channel(name).pixels for name in image.channel_names}
 
 
 @pytest.fixture
@@ -168,6 +190,23 @@ def test_a_marker_for_another_input_is_redone(job, tmp_path):
     assert [d["name"] for d in summary["done"]] == ["a"]
 
 
+def test_a_redo_removes_the_frames_the_new_run_does_not_write(tmp_path):
+    """An EXR sequence that lost its last frame, redone with other settings: the old last frame goes."""
+    write_exr_sequence(tmp_path / "shot", seed=3)
+    manifest = tmp_path / "jobs.txt"
+    manifest.write_text("shot/\n", encoding="utf-8")
+    run_job(manifest, tmp_path / "out", DenoiseSettings())
+    (tmp_path / "shot" / f"frame_{FRAMES:04d}.exr").unlink()
+    summary = run_job(manifest, tmp_path / "out", DenoiseSettings(kernel_size=3)).to_dict()
+    assert summary["done"][0]["frames"] == FRAMES - 1
+    frames = [f"frame_{t + 1:04d}.exr" for t in range(FRAMES - 1)]
+    assert sorted(p.name for p in (tmp_path / "out" / "shot").iterdir()) == [
+        DONE_MARKER,
+        *frames,
+        "preview.png",
+    ]
+
+
 def test_bad_and_missing_inputs_fail_alone(job, tmp_path):
     manifest, out = job
     (tmp_path / "bad.npz").write_bytes(b"not an npz file")
@@ -252,9 +291,31 @@ def test_cli_bad_options_are_one_line_errors(job, args, match):
     assert not out.exists()
 
 
+def test_ray_engine_without_ray_says_how_to_install_it(job, monkeypatch):
+    manifest, out = job
+    monkeypatch.setitem(sys.modules, "ray", None)  # `import ray` raises ImportError
+    result = runner.invoke(app, ["denoise-many", str(manifest), "--out", str(out), "--engine", "ray"])
+    assert result.exit_code == 2, result.output
+    assert (
+        result.stderr.strip()
+        == "torch-ssgi: error: --engine ray needs Ray: pip install 'torch-ssgi[distributed]'"
+    )
+    assert not out.exists()
+
+
 def test_cli_missing_manifest(tmp_path):
     result = runner.invoke(app, ["denoise-many", str(tmp_path / "nope.txt"), "--out", str(tmp_path / "o")])
     assert result.exit_code == 2 and "nope.txt: manifest not found" in result.stderr
+
+
+def test_local_engine_reports_a_transient_error_as_the_original(job, tmp_path):
+    manifest, out = job
+    fault = CrashAfter("b", frame=0, marker=tmp_path / "eio-once", io_error=True)
+    summary = run_job(manifest, out, DenoiseSettings(), fault=fault).to_dict()
+    assert [f["name"] for f in summary["failed"]] == ["b"]  # no retries on the local engine
+    assert summary["failed"][0]["error"].startswith("OSError: [Errno 5] injected I/O error")
+    assert not (out / "b" / DONE_MARKER).exists()
+    assert [d["name"] for d in run_job(manifest, out, DenoiseSettings()).to_dict()["done"]] == ["b"]
 
 
 # ---- Ray: one local instance with 2 CPUs for the module ----
@@ -291,27 +352,6 @@ def test_ray_matches_local_and_a_bad_input_fails_alone(ray_cluster, job, tmp_pat
         np.testing.assert_array_equal(denoised(out, name), denoised(tmp_path / "local", name))
 
 
-def write_exr_sequence(folder: Path, seed: int, frames: int = FRAMES, H: int = 19, W: int = 23) -> Path:
-    """One Blender-style multi-layer EXR per frame, ``folder/frame_0001.exr`` ... (as ``simulate`` writes)."""
-    from torch_ssgi.io.exr_blender import write_blender_frame
-
-    radiance, depth, normal = make_gbuffer(B=frames, H=H, W=W, seed=seed)
-    folder.mkdir(parents=True)
-    for t in range(frames):
-        one = slice(t, t + 1)
-        write_blender_frame(
-            folder / f"frame_{t + 1:04d}.exr", radiance[one], depth[one], normal[one], frame=t + 1
-        )
-    return folder
-
-
-def exr_pixels(path: Path) -> dict[str, np.ndarray]:
-    from torch_ssgi.io.exr import read_exr
-
-    image = read_exr(path)
-    return {name: image.channel(name).pixels for name in image.channel_names}
-
-
 def test_ray_worker_killed_mid_sequence_loses_no_frame(ray_cluster, job, tmp_path):
     manifest, out = job
     write_exr_sequence(tmp_path / "shot_b", seed=5)
@@ -336,3 +376,24 @@ def test_ray_worker_killed_mid_sequence_loses_no_frame(ray_cluster, job, tmp_pat
         assert sorted(p.name for p in (out / name).iterdir()) == ["denoised.npz", DONE_MARKER, "preview.png"]
         assert denoised(out, name).shape[0] == FRAMES
         np.testing.assert_array_equal(denoised(out, name), denoised(tmp_path / "local", name))
+
+
+def test_ray_task_that_cannot_fit_is_an_error_before_any_work(ray_cluster, job):
+    manifest, out = job
+    args = ["denoise-many", str(manifest), "--out", str(out), "--engine", "ray", "--threads-per-task", "3"]
+    result = runner.invoke(app, args)
+    assert result.exit_code == 2, result.output
+    assert result.stderr.strip() == (
+        "torch-ssgi: error: --threads-per-task: each task asks for 3 CPU(s) but the Ray cluster has 2; "
+        "a task could never start"
+    )
+    assert not out.exists()
+
+
+def test_ray_retries_a_transient_io_error(ray_cluster, job, tmp_path):
+    manifest, out = job
+    fault = CrashAfter("b", frame=0, marker=tmp_path / "eio-once", io_error=True)
+    summary = run_job(manifest, out, DenoiseSettings(), BatchOptions(engine="ray"), fault=fault)
+    assert (tmp_path / "eio-once").is_file(), "the fault did not fire"
+    assert summary.exit_code == 0, summary.to_dict()["failed"]
+    assert sorted(d.name for d in summary.result.done) == ["a", "b", "c"]

@@ -7,7 +7,8 @@ count and the output files) is written atomically **only after all frames are**.
 leaves no marker, so it is run again from the first frame (the temporal history is per sequence), rewriting
 the frames it had written under the same names. A rerun skips a sequence whose marker records the same input
 and settings and redoes one whose marker records others (the old marker is removed first, so a crash while
-redoing never leaves a marker that claims the new settings).
+redoing never leaves a marker that claims the new settings); the files the old marker lists and the redo
+did not write again (a sequence that lost frames) are removed after it.
 """
 
 from __future__ import annotations
@@ -75,11 +76,13 @@ class SequenceOutcome:
 class CrashAfter:
     """A fault for tests: the task of sequence ``name`` ends its process (``os._exit``) right after frame
     ``frame`` (0-based) is written, on its first attempt only: the attempt creates ``marker`` first, so the
-    retry (which finds it) runs through."""
+    retry (which finds it) runs through. ``io_error=True``: it raises ``OSError(EIO)`` instead (a transient
+    error, retried by Ray)."""
 
     name: str
     frame: int
     marker: Path
+    io_error: bool = False
 
 
 def _settings_json(settings: DenoiseSettings) -> dict:
@@ -124,6 +127,20 @@ def _remove_stale_temps(folder: Path) -> None:
             path.unlink(missing_ok=True)
 
 
+def _recorded_outputs(marker: Path) -> set[str]:
+    """The output names a (previous) marker lists, only plain names inside the folder; empty if none."""
+    try:
+        record = json.loads(marker.read_text(encoding="utf-8"))
+        names = record.get("outputs", []) if isinstance(record, dict) else []
+    except (OSError, ValueError):
+        return set()
+    return {
+        n
+        for n in names
+        if isinstance(n, str) and n not in ("", ".", "..", DONE_MARKER) and "/" not in n and "\\" not in n
+    }
+
+
 def _relative(paths, folder: Path) -> tuple[str, ...]:
     out = []
     for p in paths:
@@ -163,6 +180,16 @@ def denoise_one(
     Raises:
         TransientError: an I/O error worth retrying (the original is its ``__cause__``).
         FramesError, ValueError, OSError: anything else; the input or the setup is at fault.
+
+    Example:
+        >>> import tempfile, numpy as np
+        >>> folder = Path(tempfile.mkdtemp())
+        >>> np.savez(folder / "a.npz", radiance=np.ones((2, 3, 8, 8)), depth=np.ones((2, 8, 8)),
+        ...          normal=np.ones((2, 3, 8, 8)))
+        >>> spec = SequenceSpec("a", folder / "a.npz", "jobs.txt:1")
+        >>> outcome = denoise_one(spec, folder / "out", DenoiseSettings(), threads=1)
+        >>> outcome.frames, outcome.outputs, done_record(spec, folder / "out", DenoiseSettings())["frames"]
+        (2, ('denoised.npz', 'preview.png'), 2)
     """
     folder = Path(out_root) / spec.name
     marker = folder / DONE_MARKER
@@ -171,6 +198,7 @@ def denoise_one(
     start = time.perf_counter()
     try:
         folder.mkdir(parents=True, exist_ok=True)
+        old_outputs = _recorded_outputs(marker)
         marker.unlink(missing_ok=True)  # other settings, or a stale marker: not done until redone
         _remove_stale_temps(folder)
         written = 0
@@ -181,6 +209,8 @@ def denoise_one(
             if fault is not None and fault.name == spec.name and written == fault.frame + 1:
                 if not fault.marker.exists():
                     fault.marker.write_text(f"crashed after frame {fault.frame}\n", encoding="utf-8")
+                    if fault.io_error:
+                        raise OSError(errno.EIO, "injected I/O error", str(spec.input))
                     os._exit(70)
             if on_frame is not None:
                 on_frame(written)
@@ -194,6 +224,9 @@ def denoise_one(
         torch.set_num_threads(previous_threads)
     seconds = time.perf_counter() - start
     outputs = _relative((*result.outputs, result.preview), folder)
+    for name in old_outputs - set(outputs):  # a previous run's file this run did not write (fewer frames)
+        if (folder / name).is_file():
+            (folder / name).unlink()
     outcome = SequenceOutcome(spec.name, str(spec.input), int(result.frames), seconds, outputs)
     _write_marker(
         marker,
