@@ -6,12 +6,15 @@ import math
 
 import pytest
 import torch
-from conftest import make_gbuffer, tiny_weight_sum_gbuffer
+from conftest import NATIVE, make_gbuffer, tiny_weight_sum_gbuffer
 from reference import reference_atrous_pass
 
 from torch_ssgi import bilateral_blur
 from torch_ssgi.atrous import ATrousFilter, atrous_filter, prefilter_variance
 from torch_ssgi.variance import spatial_variance
+
+#: The a-trous paths that every hard-case test runs (the native kernel where a compiler exists).
+STRATEGIES = ["fused", NATIVE]
 
 
 def _var(x, seed=0):
@@ -19,10 +22,11 @@ def _var(x, seed=0):
     return (0.05 + 0.2 * torch.rand(x.shape[0], 1, *x.shape[2:], generator=g)).to(x.dtype)
 
 
+@pytest.mark.parametrize("strategy", STRATEGIES)
 @pytest.mark.parametrize("shape", [(1, 1, 1, 1), (2, 3, 7, 5), (1, 4, 17, 33), (1, 2, 1, 12)])
-def test_shapes(shape):
+def test_shapes(shape, strategy):
     x, d, n = make_gbuffer(*shape)
-    out = atrous_filter(x, d, n)
+    out = atrous_filter(x, d, n, strategy=strategy)
     assert out.shape == x.shape and out.dtype == x.dtype and torch.isfinite(out).all()
 
 
@@ -61,8 +65,15 @@ def test_without_luminance_one_pass_is_the_seed_blur():
     torch.testing.assert_close(out, bilateral_blur(x, d, n), rtol=1e-5, atol=1e-6)
 
 
-@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
-def test_default_variance_is_the_spatial_estimate(dtype):
+@pytest.mark.parametrize(
+    ("dtype", "strategy"),
+    [
+        (torch.float32, "fused"),
+        pytest.param(torch.float32, "native", marks=NATIVE.marks),
+        (torch.float64, "fused"),
+    ],
+)
+def test_default_variance_is_the_spatial_estimate(dtype, strategy):
     # The default estimate is computed on the filter's own prepared guides (not by calling
     # spatial_variance), so the two agree to rounding, not bit for bit.
     x, d, n = (t.to(dtype) for t in make_gbuffer(2, 3, 11, 14))
@@ -70,31 +81,33 @@ def test_default_variance_is_the_spatial_estimate(dtype):
     d[1, :, 5, 6] = float("inf")
     var = spatial_variance(x, d, n, kernel_size=3)
     tol = {"rtol": 1e-5, "atol": 1e-6} if dtype == torch.float32 else {"rtol": 1e-12, "atol": 1e-14}
-    own, own_var = atrous_filter(x, d, n, return_variance=True)
-    given, given_var = atrous_filter(x, d, n, var, return_variance=True)
+    own, own_var = atrous_filter(x, d, n, return_variance=True, strategy=strategy)
+    given, given_var = atrous_filter(x, d, n, var, return_variance=True, strategy=strategy)
     torch.testing.assert_close(own, given, **tol)
     torch.testing.assert_close(own_var, given_var, **tol)
 
 
-def test_luminance_term_protects_a_bright_region():
+@pytest.mark.parametrize("strategy", STRATEGIES)
+def test_luminance_term_protects_a_bright_region(strategy):
     # An emitter next to a dim surface with the same geometry: the seed smears it, the filter keeps it.
     x = torch.full((1, 3, 16, 16), 0.5)
     x[:, :, :, 8:] = 10.0
     d, n = torch.ones(1, 1, 16, 16), torch.zeros(1, 3, 16, 16)
     n[:, 2] = 1
     var = torch.full((1, 1, 16, 16), 0.01)
-    out = atrous_filter(x, d, n, var)
+    out = atrous_filter(x, d, n, var, strategy=strategy)
     seed = bilateral_blur(x, d, n)
     assert (out - x).abs().max() < 1e-3 < (seed - x).abs().max()
 
 
-def test_variance_shrinks_through_passes():
+@pytest.mark.parametrize("strategy", STRATEGIES)
+def test_variance_shrinks_through_passes(strategy):
     x, d, n = make_gbuffer(1, 3, 24, 24)
     var = _var(x)
-    _, v1 = atrous_filter(x, d, n, var, passes=1, return_variance=True)
-    _, v3 = atrous_filter(x, d, n, var, passes=3, return_variance=True)
+    _, v1 = atrous_filter(x, d, n, var, passes=1, return_variance=True, strategy=strategy)
+    _, v3 = atrous_filter(x, d, n, var, passes=3, return_variance=True, strategy=strategy)
     assert v1.mean() < var.mean() and v3.mean() < v1.mean()
-    _, none = atrous_filter(x, d, n, passes=1, sigma_luminance=None, return_variance=True)
+    _, none = atrous_filter(x, d, n, passes=1, sigma_luminance=None, return_variance=True, strategy=strategy)
     assert none is None
 
 
@@ -182,25 +195,27 @@ def test_gradcheck():
 
 def test_grad_path_equals_no_grad_path():
     x, d, n = make_gbuffer(1, 3, 9, 11)
-    with torch.no_grad():
-        fast = atrous_filter(x, d, n)
-    slow = atrous_filter(x.requires_grad_(), d, n)
+    with torch.no_grad():  # the torch path's in-place form against its autograd form
+        fast = atrous_filter(x, d, n, strategy="fused")
+    slow = atrous_filter(x.requires_grad_(), d, n, strategy="fused")
     torch.testing.assert_close(slow.detach(), fast, rtol=1e-6, atol=1e-7)
 
 
 # --- hard cases --------------------------------------------------------------------------------------
 
 
-def test_flat_noise_free_image_is_unchanged():
+@pytest.mark.parametrize("strategy", STRATEGIES)
+def test_flat_noise_free_image_is_unchanged(strategy):
     x = torch.full((1, 3, 12, 14), 0.7)
     d, n = torch.ones(1, 1, 12, 14), torch.zeros(1, 3, 12, 14)
     n[:, 2] = 1
-    out, var = atrous_filter(x, d, n, passes=3, return_variance=True)
+    out, var = atrous_filter(x, d, n, passes=3, return_variance=True, strategy=strategy)
     torch.testing.assert_close(out, x, rtol=1e-6, atol=0)
     assert torch.isfinite(var).all() and var.abs().max() < 1e-10
 
 
-def test_nan_inf_sky_and_fp16_hdr_stay_finite():
+@pytest.mark.parametrize("strategy", STRATEGIES)
+def test_nan_inf_sky_and_fp16_hdr_stay_finite(strategy):
     x, d, n = make_gbuffer(1, 3, 16, 18, seed=9)
     d[:, :, 0:4, :] = math.inf  # sky rows
     n[:, :, 0:4, :] = 0.0
@@ -209,24 +224,27 @@ def test_nan_inf_sky_and_fp16_hdr_stay_finite():
     x[:, :, 9, 3] = math.inf
     x[:, :, 12, 12] = 6e4  # near float16 max
     for dtype in (torch.float32, torch.float16):
-        out = atrous_filter(x.to(dtype), d.to(dtype), n.to(dtype), passes=3)
+        out = atrous_filter(x.to(dtype), d.to(dtype), n.to(dtype), passes=3, strategy=strategy)
         assert torch.isfinite(out).all()
         torch.testing.assert_close(out[:, :, 0:4].float(), x[:, :, 0:4])  # sky keeps its own value
         assert out[:, 0, 8, 8].float().item() < 2.1  # healed from neighbours in [0, 2]
         # a variance that is NaN / negative counts as 0
     var = torch.full((1, 1, 16, 18), math.nan)
-    assert torch.isfinite(atrous_filter(x, d, n, var)).all()
+    assert torch.isfinite(atrous_filter(x, d, n, var, strategy=strategy)).all()
 
 
-def test_variance_stays_finite_when_a_weight_sum_is_tiny():
+@pytest.mark.parametrize("strategy", STRATEGIES)
+def test_variance_stays_finite_when_a_weight_sum_is_tiny(strategy):
     # The propagated variance (vacc / den / den) must stay finite, where vacc / den^2 gave 0/0.
     x, d, n = tiny_weight_sum_gbuffer()
-    out, var = atrous_filter(x, d, n, passes=2, kernel_size=3, sigma_depth=0.02, return_variance=True)
+    kw = {"passes": 2, "kernel_size": 3, "sigma_depth": 0.02, "return_variance": True, "strategy": strategy}
+    out, var = atrous_filter(x, d, n, **kw)
     assert torch.isfinite(out).all() and torch.isfinite(var).all()
     assert (var >= 0).all()
 
 
-def test_overflowing_pass_output_is_sanitised_by_the_next_pass():
+@pytest.mark.parametrize("strategy", STRATEGIES)
+def test_overflowing_pass_output_is_sanitised_by_the_next_pass(strategy):
     # Two adjacent values near float32's max: pass 0's weighted sums overflow to inf around them. Later
     # passes skip the non-finite sanitising only when a pass's output is checked finite, so these infs are
     # healed from their finite neighbours instead of spreading.
@@ -234,7 +252,7 @@ def test_overflowing_pass_output_is_sanitised_by_the_next_pass():
     d, n = torch.ones(1, 1, 12, 14), torch.zeros(1, 3, 12, 14)
     n[:, 2] = 1  # one flat surface: every neighbour keeps its full weight
     x[0, :, 6, 6:8] = 3e38
-    first = atrous_filter(x, d, n, passes=1, sigma_luminance=None)
+    first = atrous_filter(x, d, n, passes=1, sigma_luminance=None, strategy=strategy)
     assert not torch.isfinite(first).all()  # the case the check exists for
-    out = atrous_filter(x, d, n, passes=3, sigma_luminance=None)
+    out = atrous_filter(x, d, n, passes=3, sigma_luminance=None, strategy=strategy)
     assert torch.isfinite(out).all()  # without the check, inf * 0 in the next pass's select gives NaN

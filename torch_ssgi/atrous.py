@@ -29,6 +29,17 @@ least its own weight. Zero variance (a flat, noise-free region) makes the denomi
 neighbours with the same luminance keep full weight, any other luminance takes ~none, so a flat
 noise-free image passes through unchanged.
 
+Strategies (``strategy=``, :data:`ATROUS_STRATEGIES`; they agree within float32 rounding, cross-checked in
+tests on every hard case): ``"fused"``, the torch path below (row tiles, shifted accumulation, differentiable);
+``"native"``, the C++ kernel ``native/atrous.cpp`` (CPU; float16/bfloat16/float32 with float32 accumulation,
+``C <= 4``, ``sigma_normal`` 0 or a power of two up to 1024, up to 12 passes; other calls raise a
+``ValueError`` naming the argument): the variance estimate and every pass in one call, rows streaming
+through a chain of rings (no pass writes a frame; per thread ``O(2^passes * k * W)`` floats), each symmetric
+pair of taps' depth, normal and luminance differences computed once; gradients flow through the torch path.
+``"auto"`` (default) takes ``"native"`` for CPU calls that need no gradient when the kernel supports them and
+builds (the first call of a process with an empty cache compiles it, a few seconds, cached), else
+``"fused"`` (see :mod:`torch_ssgi.strategy`). Timings: ``benchmarks/results/atrous_cpu.md``.
+
 Parameters (the quality preset's choice is in :data:`torch_ssgi.pipeline.PRESETS`: 4 passes of 3x3):
 ``passes`` (default 2: steps 1, 2), ``kernel_size`` (5), the seed's sigmas, ``sigma_luminance`` (4.0, SVGF's
 value: ``|dl|`` of 4 standard deviations costs a factor ``e``), ``variance_kernel_size`` (3: the window of
@@ -41,7 +52,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
-from ._checks import check_image, check_odd_size, check_positive, check_same_layout
+from ._checks import check_choice, check_image, check_odd_size, check_positive, check_same_layout
 from .bilateral import (
     _dot3,
     _needs_grad,
@@ -56,9 +67,18 @@ from .bilateral import (
     check_blur_params,
     gaussian_weights,
 )
+from .strategy import AUTO, NATIVE, native_op, resolve
 from .variance import luminance, luminance_moments, moments_variance
 
-__all__ = ["ATrousFilter", "LUMINANCE_EPS", "atrous_filter", "prefilter_variance"]
+__all__ = ["ATROUS_STRATEGIES", "ATrousFilter", "LUMINANCE_EPS", "atrous_filter", "prefilter_variance"]
+
+#: ``strategy=`` choices: ``"auto"`` (default: :mod:`torch_ssgi.strategy` decides per call), ``"fused"``
+#: (the torch path below), ``"native"`` (the C++ kernel ``native/atrous.cpp``, CPU only).
+ATROUS_STRATEGIES: tuple[str, ...] = (AUTO, "fused", NATIVE)
+#: The C++ source behind ``strategy="native"``; what ``"auto"`` runs where native does not.
+NATIVE_KERNEL, AUTO_TORCH_PATH = "atrous.cpp", "fused"
+#: The kernel's limits (its registers hold every channel's sums; a pass's rings grow with its step).
+NATIVE_MAX_CHANNELS, NATIVE_MAX_PASSES = 4, 12
 
 #: Pixels per row tile of a pass: twice the seed blur's tiles. A pass runs ~20 small ops per tap, and at
 #: 2 threads their per-op overhead outweighs the cache misses of larger tiles (measured 3.6x-4.0x vs
@@ -321,9 +341,50 @@ def _core(
         )
         # A pass's output is finite unless a weighted sum overflowed (|x| > ~1e37): one sum says which
         # (any inf or NaN makes it non-finite), and the next pass skips the sanitising. Not on other
-        # devices, where the check would be a sync and the sanitising is cheap.
-        finite = i + 1 < passes and x.device.type == "cpu" and bool(torch.isfinite(x.sum()))
+        # devices, where the check would be a sync and the sanitising is cheap; nor where a graph is recorded
+        # (a data-dependent branch that traced backward graphs cannot take; skipping it only saves time).
+        finite = i + 1 < passes and x.device.type == "cpu" and not x.requires_grad
+        finite = finite and bool(torch.isfinite(x.sum()))
     return x.to(radiance.dtype), var
+
+
+def native_unsupported(radiance: Tensor, passes: int, sigma_normal: float) -> str | None:
+    """Why the C++ kernel cannot run this call (a sentence naming the argument), or None when it can."""
+    if radiance.device.type != "cpu":
+        return f"radiance: strategy='native' runs on CPU tensors, got device {radiance.device}"
+    if radiance.dtype == torch.float64:
+        return "radiance: strategy='native' computes in float32, got float64 (the torch path keeps float64)"
+    if radiance.shape[1] > NATIVE_MAX_CHANNELS:
+        return (
+            f"radiance: strategy='native' filters up to {NATIVE_MAX_CHANNELS} channels, "
+            f"got {radiance.shape[1]}"
+        )
+    if passes > NATIVE_MAX_PASSES:
+        return f"passes: strategy='native' runs up to {NATIVE_MAX_PASSES} passes, got {passes}"
+    powers = {0.0, *(float(2**i) for i in range(11))}
+    if sigma_normal not in powers:
+        return f"sigma_normal: strategy='native' needs 0 or a power of two up to 1024, got {sigma_normal}"
+    return None
+
+
+def _core_native(radiance, depth, normal, variance, *params):
+    """:func:`_core` through the C++ kernel (one custom op: torch.compile sees one opaque call)."""
+    out, var = native_op("atrous_native")(radiance, depth, normal, variance, *params)
+    return out, (var if var.numel() else None)
+
+
+def atrous_path(strategy, radiance, depth, normal, variance, passes, sigma_normal) -> str:
+    """The path one call runs: ``strategy``, with ``"auto"`` resolved (:mod:`torch_ssgi.strategy`; the
+    torch path where the kernel does not support the call). Raises ``ValueError`` for ``"native"`` with
+    what the kernel does not support."""
+    check_choice("strategy", strategy, ATROUS_STRATEGIES)
+    if strategy == AUTO or strategy == NATIVE:
+        why = native_unsupported(radiance, passes, float(sigma_normal))
+        if why is not None:
+            if strategy == NATIVE:
+                raise ValueError(f"{why}; use strategy='fused' or 'auto'")
+            return AUTO_TORCH_PATH
+    return resolve(strategy, AUTO_TORCH_PATH, NATIVE_KERNEL, radiance, depth, normal, variance)
 
 
 def atrous_filter(
@@ -340,6 +401,7 @@ def atrous_filter(
     sigma_luminance: float | None = 4.0,
     variance_kernel_size: int = 3,
     return_variance: bool = False,
+    strategy: str = AUTO,
 ) -> Tensor | tuple[Tensor, Tensor | None]:
     """Variance-guided edge-aware a-trous filter (see the module docstring for the formula and policy).
 
@@ -360,6 +422,11 @@ def atrous_filter(
         sigma_luminance: luminance scale in standard deviations, > 0; None switches the term off.
         variance_kernel_size: odd window of the default spatial variance estimate.
         return_variance: also return the variance of the output (propagated through the passes).
+        strategy: ``"auto"`` (default), ``"fused"`` or ``"native"``, see :data:`ATROUS_STRATEGIES`.
+            ``"native"`` (CPU, float16/bfloat16/float32, ``C <= 4``, ``sigma_normal`` 0 or a power of two
+            up to 1024) runs the whole filter in one C++ call (rows streaming through rings, each
+            symmetric pair of taps computed once); it raises ``ValueError`` naming the argument it does
+            not support, where ``"auto"`` takes the torch path. Gradients flow through the torch path.
 
     Returns:
         The filtered radiance ``(B, C, H, W)`` in the dtype of ``radiance``; with ``return_variance``, the
@@ -384,7 +451,9 @@ def atrous_filter(
     if variance is not None:
         check_image("variance", variance, channels=1)
         check_same_layout("variance", variance, "radiance", radiance, channels=1, same_dtype=False)
-    out, var = _core(
+    path = atrous_path(strategy, radiance, depth, normal, variance, passes, sigma_normal)
+    core = _core_native if path == NATIVE else _core
+    out, var = core(
         radiance,
         depth,
         normal,
@@ -410,6 +479,10 @@ class ATrousFilter(nn.Module):
         sigma_spatial, sigma_depth, sigma_normal: the seed's weight (defaults 2.0, 0.1, 16.0).
         sigma_luminance: luminance scale in standard deviations (default 4.0; None: off).
         variance_kernel_size: window of the default spatial variance estimate (default 3).
+        strategy: ``"auto"`` (default), ``"fused"`` or ``"native"`` (see :func:`atrous_filter`).
+
+    Attributes:
+        last_path: the strategy the last call ran (``"auto"`` resolved), None before the first call.
 
     Shape:
         - radiance ``(B, C, H, W)``, depth ``(B, 1, H, W)``, normal ``(B, 3, H, W)``, optional variance
@@ -434,8 +507,11 @@ class ATrousFilter(nn.Module):
         sigma_normal: float = 16.0,
         sigma_luminance: float | None = 4.0,
         variance_kernel_size: int = 3,
+        *,
+        strategy: str = AUTO,
     ) -> None:
         super().__init__()
+        check_choice("strategy", strategy, ATROUS_STRATEGIES)
         _check_params(
             passes,
             kernel_size,
@@ -452,10 +528,16 @@ class ATrousFilter(nn.Module):
         self.sigma_normal = float(sigma_normal)
         self.sigma_luminance = None if sigma_luminance is None else float(sigma_luminance)
         self.variance_kernel_size = variance_kernel_size
+        self.strategy = strategy
+        self.last_path: str | None = None
 
     def forward(
         self, radiance: Tensor, depth: Tensor, normal: Tensor, variance: Tensor | None = None
     ) -> Tensor:
+        check_blur_inputs(radiance, depth, normal)
+        self.last_path = atrous_path(
+            self.strategy, radiance, depth, normal, variance, self.passes, self.sigma_normal
+        )
         return atrous_filter(
             radiance,
             depth,
@@ -468,11 +550,13 @@ class ATrousFilter(nn.Module):
             sigma_normal=self.sigma_normal,
             sigma_luminance=self.sigma_luminance,
             variance_kernel_size=self.variance_kernel_size,
+            strategy=self.last_path,
         )
 
     def extra_repr(self) -> str:
         return (
             f"passes={self.passes}, kernel_size={self.kernel_size}, sigma_spatial={self.sigma_spatial}, "
             f"sigma_depth={self.sigma_depth}, sigma_normal={self.sigma_normal}, "
-            f"sigma_luminance={self.sigma_luminance}, variance_kernel_size={self.variance_kernel_size}"
+            f"sigma_luminance={self.sigma_luminance}, variance_kernel_size={self.variance_kernel_size}, "
+            f"strategy={self.strategy!r}"
         )

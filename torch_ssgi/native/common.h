@@ -14,6 +14,9 @@
 #include <cmath>
 #include <cstdint>
 #include <cstring>
+#if defined(__AVX512F__)
+#include <immintrin.h>
+#endif
 #include <thread>
 #include <vector>
 
@@ -33,12 +36,11 @@ constexpr int kLanes = 4;  // SSE2, NEON
 typedef float vf __attribute__((vector_size(kLanes * sizeof(float))));
 typedef int32_t vi __attribute__((vector_size(kLanes * sizeof(int32_t))));
 
-inline vf load(const float* p) {
-    vf v;
-    std::memcpy(&v, p, sizeof v);
-    return v;
-}
-inline void store(float* p, vf v) { std::memcpy(p, &v, sizeof v); }
+// Unaligned vector loads and stores as float accesses (an under-aligned vector type, not memcpy): memcpy
+// accesses may alias anything, so after each one the compiler reloaded every pointer and size from memory.
+typedef float vf_unaligned __attribute__((vector_size(kLanes * sizeof(float)), aligned(alignof(float))));
+inline vf load(const float* p) { return *reinterpret_cast<const vf_unaligned*>(p); }
+inline void store(float* p, vf v) { *reinterpret_cast<vf_unaligned*>(p) = v; }
 inline vf splat(float s) { return vf{} + s; }
 // The first n (<= kLanes) lanes of v into p.
 inline void store_first(float* p, vf v, int64_t n) { std::memcpy(p, &v, n * sizeof(float)); }
@@ -99,6 +101,27 @@ inline V exp_approx(V x) {
     const auto n2 = ni - n1;
     return p * from_bits((n1 + 127) << 23) * from_bits((n2 + 127) << 23);
 }
+
+#if defined(__AVX512F__)
+// The same exp on an AVX-512 register, with the same bits (the same reduction and polynomial): max/min in one
+// instruction each (the operand order keeps NaN), and 2^n applied by vscalefps, whose single rounding is
+// that of the two-halves product (both exact for normal results). About a third fewer instructions.
+inline vf exp_approx(vf x) {
+    const __m512 xm = _mm512_min_ps(_mm512_set1_ps(kExpHi), _mm512_max_ps(_mm512_set1_ps(kExpLo), (__m512)x));
+    x = (vf)xm;
+    const vf shifted = x * kLog2e + kRound;  // round(x / ln 2) in the low mantissa bits
+    const vf n = shifted - kRound;
+    const vf r = (x - n * kLn2Hi) - n * kLn2Lo;
+    vf p = splat(kP0);
+    p = p * r + kP1;
+    p = p * r + kP2;
+    p = p * r + kP3;
+    p = p * r + kP4;
+    p = p * r + kP5;
+    p = p * r * r + r + 1.0f;
+    return (vf)_mm512_scalef_ps((__m512)p, (__m512)n);
+}
+#endif
 
 inline float exp_of(float x) { return exp_approx(x); }
 inline double exp_of(double x) { return std::exp(x); }

@@ -7,6 +7,7 @@ torch path); this module only gathers them, so that the torch ops reach native c
 
 from __future__ import annotations
 
+from .atrous_op import atrous_native
 from .bilateral_op import bilateral_blur_native
 
-__all__ = ["bilateral_blur_native"]
+__all__ = ["atrous_native", "bilateral_blur_native"]

@@ -1,0 +1,152 @@
+"""CPU benchmark of the quality preset's spatial filter: the native a-trous kernel against the torch path and
+kornia's joint bilateral blur, same inputs, same rounds.
+
+The filter is ``atrous_filter`` with the quality preset's settings (``PRESETS["quality"]``: 4 passes of 3x3,
+steps 1, 2, 4, 8, ``sigma_luminance`` 4, the 3x3 spatial variance estimate computed by the filter), on a
+1920x1080 float32 G-buffer, ``torch.get_num_threads()`` threads (2 on the project's machine). Cases, timed
+round-robin (each round runs every case as a block of one untimed and 3 timed calls): ``native`` (one C++
+call), ``fused`` (the torch path), the native seed blur 5x5 and ``kornia.filters.joint_bilateral_blur`` 5x5
+(the issue's yardstick). Ratios are paired per round (median over rounds of the two block medians' ratio),
+since this shared VM's speed drifts between phases. Then the native kernel alone at 512x512 to 3840x2160 for
+the scaling exponent (log-log slope of time against pixels).
+
+Run: ``.venv/bin/python benchmarks/bench_atrous.py`` (``--repeats``; ``--quick``: 1920x1080 only, fewer
+repeats, no file). Writes ``benchmarks/results/atrous_cpu.md``. Targets (issue 14, 1920x1080 float32, 2
+threads): the quality preset's spatial filter <= 45 ms, i.e. >= 4.8x kornia at the ~215 ms the issue assumes
+for it; time linear in pixels (exponent 0.9-1.1).
+"""
+
+from __future__ import annotations
+
+import math
+import statistics
+
+import kornia
+import torch
+import typer
+from _common import RESULTS, machine_header
+from bench_blur import gbuffer
+
+from torch_ssgi import bilateral_blur
+from torch_ssgi.atrous import atrous_filter
+from torch_ssgi.benchtools import interleaved_rounds, paired_ratio
+from torch_ssgi.pipeline import PRESETS
+
+app = typer.Typer(add_completion=False)
+#: The issue's kornia figure (ms, 1920x1080 5x5: the middle of its 180-250 ms) the 45 ms target assumes.
+KORNIA_ASSUMED_MS, TARGET_MS = 215.0, 45.0
+KORNIA = "kornia joint_bilateral_blur 5x5"
+
+
+def _quality_kwargs() -> dict:
+    q = PRESETS["quality"]
+    return {
+        k: q[k] for k in ("passes", "kernel_size", "sigma_spatial", "sigma_luminance", "variance_kernel_size")
+    }
+
+
+def _flat(rounds, name):
+    return [t for r in rounds[name] for t in r]
+
+
+def _verdict(ok: bool) -> str:
+    return "met" if ok else "NOT met"
+
+
+@app.command()
+def main(
+    repeats: int = 7, quick: bool = typer.Option(False, help="1920x1080 only, 3 rounds, no file")
+) -> None:
+    kw = _quality_kwargs()
+    x, d, n = gbuffer(1080, 1920)
+    guide = torch.cat([d, n], dim=1)
+    cases = {
+        "native (one C++ call)": lambda: atrous_filter(x, d, n, strategy="native", **kw),
+        "fused (torch path)": lambda: atrous_filter(x, d, n, strategy="fused", **kw),
+        "native seed blur 5x5": lambda: bilateral_blur(x, d, n, strategy="native"),
+        KORNIA: lambda: kornia.filters.joint_bilateral_blur(
+            x, guide, 5, 0.1, (2.0, 2.0), border_type="replicate"
+        ),
+    }
+    with torch.no_grad():
+        a = atrous_filter(x, d, n, strategy="native", **kw)
+        b = atrous_filter(x, d, n, strategy="fused", **kw)
+        max_diff = float((a - b).abs().max())
+        rounds = interleaved_rounds(cases, repeats=3 if quick else repeats, warmup=1, block=3)
+    rows = []
+    for name in cases:
+        t = _flat(rounds, name)
+        vs_native = paired_ratio(rounds, name, "native (one C++ call)")
+        rows.append(
+            (name, statistics.median(t), min(t), max(t), paired_ratio(rounds, KORNIA, name), vs_native)
+        )
+    lines = [
+        "| path (1920x1080, fp32, C = 3) | median ms | min-max ms | speed-up vs kornia | time / native |",
+        "|---|---|---|---|---|",
+    ]
+    lines += [
+        f"| {name} | {med:.1f} | {lo:.1f}-{hi:.1f} | {vk:.2f}x | {vn:.2f}x |"
+        for name, med, lo, hi, vk, vn in rows
+    ]
+    native = rows[0]
+    ratio_target = KORNIA_ASSUMED_MS / TARGET_MS
+    targets = [
+        f"- <= {TARGET_MS:.0f} ms: median {native[1]:.1f} ms ({_verdict(native[1] <= TARGET_MS)}), fastest "
+        f"{native[2]:.1f} ms ({_verdict(native[2] <= TARGET_MS)})",
+        f"- >= {ratio_target:.1f}x kornia (the same target at the issue's {KORNIA_ASSUMED_MS:.0f} ms for "
+        f"kornia), paired: {native[4]:.2f}x ({_verdict(native[4] >= ratio_target)})",
+        f"- native vs the torch path: {rows[1][5]:.1f}x faster (paired); outputs differ by at most "
+        f"{max_diff:.1e}",
+    ]
+    scaling = []
+    if not quick:
+        sizes = [(512, 512), (1080, 1920), (2160, 3840)]
+        timings = {}
+        for H, W in sizes:
+            xs, ds, ns = gbuffer(H, W)
+            with torch.no_grad():
+                r = interleaved_rounds(
+                    {"n": lambda xs=xs, ds=ds, ns=ns: atrous_filter(xs, ds, ns, strategy="native", **kw)},
+                    repeats=3,
+                    warmup=1,
+                    block=3,
+                )
+            timings[(H, W)] = statistics.median(_flat(r, "n"))
+        (h0, w0), (h1, w1) = sizes[0], sizes[-1]
+        slope = math.log(timings[sizes[-1]] / timings[sizes[0]]) / math.log((h1 * w1) / (h0 * w0))
+        scaling = ["| size | native median ms | ns / pixel |", "|---|---|---|"]
+        scaling += [f"| {W}x{H} | {t:.1f} | {t * 1e6 / (H * W):.1f} |" for (H, W), t in timings.items()]
+        targets.append(
+            f"- time linear in pixels (log-log exponent 0.9-1.1, {w0}x{h0} to {w1}x{h1}): {slope:.2f} "
+            f"({_verdict(0.9 <= slope <= 1.1)}; timed after the rounds above, so its milliseconds are of "
+            "another phase)"
+        )
+    print("\n".join(lines + [""] + scaling + [""] + targets))
+    if quick:
+        return
+    RESULTS.mkdir(exist_ok=True)
+    text = (
+        "# The quality preset's spatial filter on the CPU (native a-trous kernel)\n\n"
+        + machine_header(
+            {"filter": f"atrous_filter(**PRESETS['quality'] settings) = {kw}", "kornia peer": KORNIA}
+        )
+        + "\n\nCommand: `.venv/bin/python benchmarks/bench_atrous.py`. One call of the native kernel runs "
+        "the whole spatial stage (the 3x3 spatial variance estimate, 4 a-trous passes with the variance "
+        "propagated). The paths are timed round-robin: each round runs every path as a block of one untimed "
+        "and 3 timed calls, medians over all rounds; the ratios are paired per round (this VM is shared by "
+        "several jobs and its speed drifts by 2-7x between phases, so milliseconds of different runs do not "
+        "compare; the ratios to the peers of the same round do). Time / native: how many times the native "
+        "call's time each path takes.\n\n"
+        + "\n".join(lines)
+        + "\n\n"
+        + ("## Scaling (native)\n\n" + "\n".join(scaling) + "\n\n" if scaling else "")
+        + "## Targets (1920x1080)\n\n"
+        + "\n".join(targets)
+        + "\n"
+    )
+    (RESULTS / "atrous_cpu.md").write_text(text)
+    print(f"wrote {RESULTS / 'atrous_cpu.md'}")
+
+
+if __name__ == "__main__":
+    app()

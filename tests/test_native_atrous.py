@@ -1,0 +1,231 @@
+"""Tests for torch_ssgi.native.atrous_op: the C++ kernel behind ``atrous_filter(strategy="native")``.
+
+The strategy also runs through the strategy-parametrised hard-case tests of test_atrous.py; these tests cover
+what is particular to the kernel: its stage chain for every option (against the torch path and the float64
+reference), its vector blocks and rings at the seams, its threading, the custom operator, its limits and
+what "auto" does with them.
+"""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+import torch
+from conftest import make_gbuffer, needs_native, tiny_weight_sum_gbuffer
+from reference import reference_atrous_pass
+
+from torch_ssgi.atrous import ATrousFilter, atrous_filter
+from torch_ssgi.native.atrous_op import atrous_native
+
+pytestmark = needs_native
+
+TOL = {"rtol": 2e-5, "atol": 2e-6}  # float32 rounding, through up to 4 passes and the variance estimate
+
+
+def _var(x, seed=0):
+    g = torch.Generator().manual_seed(seed)
+    return 0.05 + 0.2 * torch.rand(x.shape[0], 1, *x.shape[2:], generator=g)
+
+
+def _both(x, d, n, var=None, **kw):
+    """(native, fused) results with the variance."""
+    a = atrous_filter(x, d, n, var, strategy="native", return_variance=True, **kw)
+    b = atrous_filter(x, d, n, var, strategy="fused", return_variance=True, **kw)
+    return a, b
+
+
+def _close(a, b):
+    (out_a, var_a), (out_b, var_b) = a, b
+    torch.testing.assert_close(out_a, out_b, **TOL)
+    if var_b is None:
+        assert var_a is None
+    else:
+        torch.testing.assert_close(var_a, var_b, **TOL)
+
+
+@pytest.mark.parametrize("channels", [1, 2, 3, 4])
+@pytest.mark.parametrize(
+    "options",
+    [
+        {},
+        {"passes": 4, "kernel_size": 3},  # the quality preset
+        {"passes": 3, "kernel_size": 5, "variance_kernel_size": 5},
+        {"passes": 2, "kernel_size": 1, "variance_kernel_size": 1},
+        {"passes": 3, "kernel_size": 3, "sigma_luminance": None},
+        {"passes": 2, "kernel_size": 7, "sigma_normal": 0.0, "sigma_luminance": 1.0},
+        {"passes": 2, "kernel_size": 3, "sigma_normal": 1.0, "variance_kernel_size": 7},
+    ],
+)
+def test_every_stage_chain_matches_the_torch_path(channels, options):
+    x, d, n = make_gbuffer(2, channels, 23, 37, seed=channels)
+    _close(*_both(x, d, n, **options))
+    _close(*_both(x, d, n, _var(x), **options))  # a given variance: no moments stage
+
+
+@pytest.mark.parametrize("C", [1, 3])
+def test_passes_match_the_float64_reference(C):
+    x, d, n = make_gbuffer(1, C, 6, 19, seed=C)
+    d[:, :, 0:2, 0:3] = math.inf
+    n[:, :, 0:2, 0:3] = 0.0
+    x[:, 0, 4, 4] = math.nan
+    n[:, :, 5, 1] = 0.0
+    var = _var(x)
+    ref, ref_var = reference_atrous_pass(x, d, n, var, step=1, kernel_size=3)
+    ref, ref_var = reference_atrous_pass(ref, d, n, ref_var, step=2, kernel_size=3)
+    kw = {"passes": 2, "kernel_size": 3, "return_variance": True, "strategy": "native"}
+    out, out_var = atrous_filter(x, d, n, var, **kw)
+    torch.testing.assert_close(out.double(), ref, rtol=2e-6, atol=2e-6)
+    torch.testing.assert_close(out_var.double(), ref_var, rtol=2e-5, atol=1e-8)
+
+
+@pytest.mark.parametrize("size", [(1, 1), (1, 17), (3, 2), (9, 15), (9, 16), (5, 33), (40, 47)])
+def test_odd_sizes_rows_narrower_than_a_block_and_steps_past_the_border(size):
+    # Blocks are one vector register wide (the last one overlaps its neighbour, narrower rows are padded);
+    # steps 4 and 8 reach past the border of small images (clamped coordinates).
+    x, d, n = make_gbuffer(1, 3, *size, seed=sum(size))
+    _close(*_both(x, d, n, passes=4, kernel_size=3))
+
+
+@pytest.mark.parametrize("width", [15, 16, 17, 31, 33, 48])
+def test_hard_pixels_on_block_seams(width):
+    x, d, n = make_gbuffer(2, 3, 13, width, seed=width)
+    for col in {0, 7, 8, 15, 16, 31, 32, width - 1} & set(range(width)):
+        x[0, 1, 3, col] = math.nan
+        d[1, 0, 5, col] = math.inf
+        n[0, :, 8, col] = 0.0
+        x[1, :, 10, col] = math.inf
+    a, b = _both(x, d, n, passes=4, kernel_size=3)
+    assert torch.isfinite(a[0]).all() and torch.isfinite(a[1]).all()
+    _close(a, b)
+
+
+@pytest.mark.parametrize("size", [(1, 1), (1, 9), (2, 5), (7, 3), (31, 17), (64, 20)])
+def test_result_does_not_depend_on_the_thread_count(size):
+    # Every stage row is computed the same way by whichever band (thread) computes it, including the rows a
+    # band computes again at its start for the stages it feeds.
+    x, d, n = make_gbuffer(2, 3, *size, seed=3)
+    threads = torch.get_num_threads()
+    try:
+        outs = []
+        for t in (1, 2, 3, 8):
+            torch.set_num_threads(t)
+            kw = {"passes": 4, "kernel_size": 3, "return_variance": True, "strategy": "native"}
+            outs.append(atrous_filter(x, d, n, **kw))
+    finally:
+        torch.set_num_threads(threads)
+    for out, var in outs[1:]:
+        assert torch.equal(out, outs[0][0]) and torch.equal(var, outs[0][1])
+
+
+def test_batch_equals_one_image_at_a_time():
+    x, d, n = make_gbuffer(3, 3, 11, 21, seed=6)
+    kw = {"passes": 3, "kernel_size": 3, "strategy": "native"}
+    whole = atrous_filter(x, d, n, **kw)
+    for b in range(3):
+        one = atrous_filter(x[b : b + 1], d[b : b + 1], n[b : b + 1], **kw)
+        assert torch.equal(whole[b : b + 1], one)
+
+
+def test_tiny_weight_sum_and_overflow():
+    x, d, n = tiny_weight_sum_gbuffer()
+    kw = {"passes": 2, "kernel_size": 3, "sigma_depth": 0.02}
+    a, b = _both(x, d, n, **kw)
+    assert torch.isfinite(a[0]).all() and torch.isfinite(a[1]).all() and (a[1] >= 0).all()
+    _close(a, b)
+    # Pass 0's sums overflow next to two values near float32's max; the next passes heal them.
+    x = make_gbuffer(1, 3, 12, 14, seed=5)[0]
+    d, n = torch.ones(1, 1, 12, 14), torch.zeros(1, 3, 12, 14)
+    n[:, 2] = 1
+    x[0, :, 6, 6:8] = 3e38
+    out = atrous_filter(x, d, n, passes=3, sigma_luminance=None, strategy="native")
+    assert torch.isfinite(out).all()
+
+
+def test_half_precision_is_accumulated_in_float32():
+    x, d, n = make_gbuffer(1, 3, 11, 13)
+    for dtype in (torch.float16, torch.bfloat16):
+        args = [t.to(dtype) for t in (x, d, n)]
+        out = atrous_filter(*args, passes=4, kernel_size=3, strategy="native")
+        ref = atrous_filter(*args, passes=4, kernel_size=3, strategy="fused")
+        assert out.dtype == dtype
+        torch.testing.assert_close(out.float(), ref.float(), rtol=1e-2, atol=1e-2)  # one rounding to dtype
+    var16 = _var(x).half()  # a variance in another dtype is accumulated in float32 too
+    _close(*_both(x, d, n, var16, passes=2, kernel_size=3))
+
+
+def test_non_contiguous_inputs():
+    x, d, n = make_gbuffer(1, 3, 12, 10)
+    xt, dt, nt = (t.transpose(2, 3).contiguous().transpose(2, 3) for t in (x, d, n))
+    want = atrous_filter(x, d, n, strategy="native")
+    assert torch.equal(atrous_filter(xt, dt, nt, strategy="native"), want)
+
+
+def test_gradients_equal_the_torch_path():
+    x, d, n = (t.requires_grad_() for t in make_gbuffer(1, 3, 10, 12, seed=5))
+    var = _var(x).requires_grad_()
+    g = torch.Generator().manual_seed(1)
+    w_out, w_var = torch.rand(x.shape, generator=g), torch.rand(var.shape, generator=g)
+    grads = {}
+    for strategy in ("native", "fused"):
+        out, v = atrous_filter(x, d, n, var, passes=2, kernel_size=3, return_variance=True, strategy=strategy)
+        grads[strategy] = torch.autograd.grad((out * w_out).sum() + (v * w_var).sum(), (x, d, n, var))
+    for a, b in zip(grads["native"], grads["fused"], strict=True):
+        torch.testing.assert_close(a, b, rtol=0, atol=0)  # the same torch graph differentiated
+    x2 = x.detach().requires_grad_()  # only the inputs that ask for a gradient get one
+    (gx,) = torch.autograd.grad(atrous_filter(x2, d.detach(), n.detach(), strategy="native").sum(), (x2,))
+    assert torch.isfinite(gx).all()
+
+
+@pytest.mark.filterwarnings("ignore:`torch.jit.script_method` is deprecated:DeprecationWarning")  # opcheck's
+def test_custom_op_registration_passes_opcheck():
+    x, d, n = make_gbuffer(1, 2, 6, 7, seed=9)
+    x.requires_grad_()
+    for var, lum in ((None, 4.0), (_var(x), 4.0), (None, None)):
+        torch.library.opcheck(atrous_native, (x, d, n, var, 2, 3, 2.0, 0.1, 16.0, lum, 3, True))
+
+
+@pytest.mark.parametrize(
+    ("change", "match"),
+    [
+        ({"dtype": torch.float64}, r"radiance: strategy='native' computes in float32, got float64"),
+        ({"channels": 5}, r"radiance: strategy='native' filters up to 4 channels, got 5"),
+        ({"sigma_normal": 3.0}, r"sigma_normal: strategy='native' needs 0 or a power of two up to 1024"),
+        ({"passes": 13}, r"passes: strategy='native' runs up to 12 passes, got 13"),
+        ({"device": "meta"}, r"radiance: strategy='native' runs on CPU tensors, got device meta"),
+    ],
+)
+def test_unsupported_calls_raise_for_native_and_fall_back_for_auto(change, match):
+    x, d, n = make_gbuffer(1, change.get("channels", 3), 5, 6)
+    dtype, device = change.get("dtype", torch.float32), change.get("device", "cpu")
+    x, d, n = (t.to(dtype=dtype, device=device) for t in (x, d, n))
+    kw = {k: v for k, v in change.items() if k in ("sigma_normal", "passes")}
+    with pytest.raises(ValueError, match=match + r".*use strategy='fused' or 'auto'"):
+        atrous_filter(x, d, n, strategy="native", **kw)
+    if x.device.type == "meta":
+        return
+    f = ATrousFilter(**kw)
+    torch.testing.assert_close(f(x, d, n), atrous_filter(x, d, n, strategy="fused", **kw), rtol=0, atol=0)
+    assert f.last_path == "fused"
+
+
+def test_module_auto_takes_native_for_inference_and_shows_it():
+    x, d, n = make_gbuffer(2, 3, 11, 19, seed=13)
+    f = ATrousFilter(passes=4, kernel_size=3)
+    assert f.strategy == "auto" and "strategy='auto'" in repr(f) and f.last_path is None
+    out = f(x, d, n)
+    assert f.last_path == "native"
+    assert torch.equal(out, atrous_filter(x, d, n, passes=4, kernel_size=3, strategy="native"))
+    f(x.requires_grad_(), d, n)  # a gradient flows: the torch path
+    assert f.last_path == "fused"
+    assert "strategy='native'" in repr(ATrousFilter(strategy="native"))
+    with pytest.raises(ValueError, match="strategy"):
+        ATrousFilter(strategy="compiled")
+
+
+@pytest.mark.slow
+def test_runs_inside_a_full_torch_compile_graph():
+    x, d, n = make_gbuffer(1, 3, 12, 20, seed=8)
+    f = ATrousFilter(passes=4, kernel_size=3, strategy="native")
+    compiled = torch.compile(f, fullgraph=True)  # fullgraph: the custom op must trace, no graph break
+    torch.testing.assert_close(compiled(x, d, n), f(x, d, n), rtol=0, atol=0)

@@ -1,0 +1,507 @@
+// CPU kernel of torch_ssgi.atrous_filter(strategy="native"): the quality preset's whole spatial stage in one
+// call, with the formula and hard-case policy of torch_ssgi/atrous.py (see its module docstring): the spatial
+// variance estimate (the seed blur of the luminance moments (l, l^2) over a vks x vks window, or a given
+// variance, sanitised), then every a-trous pass (step 2^i, the seed weight times the luminance term
+// exp(-|l(q) - l(p)| / (sigma_l sqrt(g3(var)(p)) + eps)), the variance propagated as
+// sum w^2 var / (sum w)^2).
+//
+// Rows stream through a chain of rings, so no stage writes a frame it does not need: each thread owns a band
+// of output rows and advances every stage one row per tick, stage j computing row t + F_j (F_j: the rows that
+// the later stages read ahead of it). A pass of step s reads the rows of its input within +-s r (the
+// prefiltered variance +-1), so its input ring holds 2 max(s r, 1) + 1 rows; the guides (depth, normals,
+// geometry: prepared once, shared by every stage) hold F_in + max reach + 1 rows. Only the last pass writes
+// the output frame (and the variance, when asked for).
+//
+// Each pass sums its taps on blocks of kLanes pixels (one vector register), all taps per block, accumulators
+// in registers, as the blur's pair path does. The symmetric part of a tap's weight, for the pair
+// (u, u + s o) of a forward offset o, is computed once and read twice (tap +o of row u, tap -o of row
+// u + s dy at column shift -s dx): -|d(u + so) - d(u)|, spatial * normal term, and |l(u + so) - l(u)| (the
+// luminance scale differs between the two taps, so each tap runs one exp). Without the luminance term (the
+// moments blur, sigma_luminance None) the whole weight is symmetric: one exp per pair.
+//
+// float32 only (float16/bfloat16 are accumulated in float32 by the caller); C = 1..4; sigma_normal 0 or a
+// power of two up to 1024. Built by build.py with the host compiler; the C entry point at the end takes
+// contiguous NCHW arrays.
+
+#include <limits>
+#include <utility>
+#include <vector>
+
+#include "common.h"
+
+namespace {
+
+using namespace ssgi;
+
+constexpr int kMaxChannels = 4;
+
+struct Params {
+    const float *x, *depth, *normal, *variance;  // (B, C, H, W), (B, 1, H, W), (B, 3, H, W); variance or null
+    float *out, *var_out;                         // (B, C, H, W); (B, 1, H, W) or null
+    int64_t B, C, H, W;
+    int passes, r, rv;                   // pass window radius (taps), moments window radius
+    const float *spatial, *spatial_v;    // (2r + 1)^2 and (2rv + 1)^2 spatial weights, row-major
+    float inv_sigma_depth, sigma_normal;
+    float sigma_luminance, eps;  // sigma_luminance <= 0: no luminance term (and no variance)
+    const float* luma;           // the 3 luminance weights for C = 3
+};
+
+// The luminance the edge-stopping term reads (torch_ssgi.variance.luminance): Rec.709 weights for C = 3,
+// else the channel mean. The one place that defines the transform.
+void luminance_row(float* __restrict l, const float* __restrict x, int64_t C, int64_t stride, int64_t n,
+                   const float* luma) {
+    if (C == 3) {
+        const float a = luma[0], b = luma[1], c = luma[2];
+        for (int64_t i = 0; i < n; ++i) l[i] = (x[i] * a + x[stride + i] * b) + x[2 * stride + i] * c;
+        return;
+    }
+    for (int64_t i = 0; i < n; ++i) l[i] = x[i];
+    for (int64_t ch = 1; ch < C; ++ch)
+        for (int64_t i = 0; i < n; ++i) l[i] += x[ch * stride + i];
+    if (C > 1)
+        for (int64_t i = 0; i < n; ++i) l[i] /= static_cast<float>(C);
+}
+
+// Rows of `fields` fields of padded width Wp in a ring; row pointers are at image column 0 of field 0 (field
+// f at + f * Wp; the padding, `pad` columns each side, replicates the border columns).
+struct Ring {
+    std::vector<float> data;
+    int64_t rows = 1, fields = 0, Wp = 0, pad = 0;
+    void init(int64_t rows_, int64_t fields_, int64_t Wp_, int64_t pad_) {
+        rows = rows_, fields = fields_, Wp = Wp_, pad = pad_;
+        data.assign(rows * fields * Wp, 0.0f);
+    }
+    float* row(int64_t u) { return data.data() + ring_slot(u, rows) * fields * Wp + pad; }
+};
+
+// Fields of a guides row, and of the rows a pass reads (the input ring, then each pass's output ring): the C
+// sanitised channels (non-finite pixels: 0), the 0/1 sample gate (finite radiance and geometry), the
+// luminance of the sanitised channels, the variance going into the pass. Input rows also hold the moments
+// blur's inputs: (l, l^2) of the radiance, sanitised, and their gate.
+enum Guide : int64_t { kD = 0, kN0, kN1, kN2, kGeom, kGuideFields };
+inline int64_t f_gate(int64_t C) { return C; }
+inline int64_t f_lum(int64_t C) { return C + 1; }
+inline int64_t f_var(int64_t C) { return C + 2; }
+inline int64_t f_m(int64_t C) { return C + 3; }  // l, then l^2
+inline int64_t f_mgate(int64_t C) { return C + 5; }
+inline int64_t pass_fields(int64_t C) { return C + 3; }
+inline int64_t input_fields(int64_t C) { return C + 6; }
+
+// One forward offset's pointers for the current row, at image column 0 plus its column shift: the guides and
+// input fields at +s o, the input fields at -s o, its g row here (written) and s dy rows back (read at -s dx).
+struct TapPtrs {
+    const float *qd, *qn0, *qn1, *qn2, *ql, *qg, *qv, *rg, *rv, *ba, *bh, *bdl;
+    const float *qx[kMaxChannels], *rx[kMaxChannels];
+    float *ha, *hh, *hdl;
+    float s;
+};
+
+// One filter stage (a pass, or the moments blur): what it reads, its pair rows and per-row lookups.
+struct Stage {
+    int64_t cc = 1;                 // channels filtered
+    int64_t s = 1;                  // step in pixels
+    int r = 1;                      // window radius in taps
+    bool lum = false, var = false;  // luminance term; propagate the variance
+    int64_t reach = 1;              // input rows read on each side: max(s r, 1)
+    int64_t F = 0;                  // rows the later stages read ahead of this one
+    int64_t start = 0, end = 0;     // this band's rows of the stage
+    Ring* in = nullptr;             // its input rows, with the fields:
+    int64_t fx = 0, fg = 0, fl = -1, fv = -1;  // first channel, gate, luminance, variance (-1: none)
+    std::vector<std::pair<int, int>> offsets;  // forward offsets (dy > 0, or dy = 0 and dx > 0), in taps
+    std::vector<float> spatial_fwd;            // their spatial weights
+    int64_t gf = 1;  // pair fields per offset in g: 3 (a, h, dl) with the luminance term, else 1 (w)
+    Ring g;          // per forward offset, the last s r + 1 rows of its pair fields
+    std::vector<float> inv;      // the luminance scale of the current row
+    std::vector<TapPtrs> taps;  // per forward offset, for the current row
+};
+
+// Pair parts of (P, Q), depth already divided by sigma_depth, for a float or a vf: a = -|d_Q - d_P|,
+// h = spatial * max(n_P . n_Q, 0)^(2^sq), dl = |l_Q - l_P|.
+template <typename V>
+inline void pair_parts(V pd, V pn0, V pn1, V pn2, V pl, V qd, V qn0, V qn1, V qn2, V ql, float s, int sq, V& a,
+                       V& h, V& dl) {
+    a = -abs_of(qd - pd);
+    h = sq >= 0 ? s * normal_power(pn0, pn1, pn2, qn0, qn1, qn2, sq) : V{} + s;
+    dl = abs_of(ql - pl);
+}
+
+// The luminance term's 1 / (sigma_l sqrt(g3(var)) + eps) over columns [0, n): g3 is the 3x3 [1, 2, 1]^2 / 16
+// blur of the variance rows above, at and below (clamped; padded columns), summed along rows first as
+// prefilter_variance does.
+void inverse_scale_row(float* __restrict inv, const float* __restrict up, const float* __restrict mid,
+                       const float* __restrict down, int64_t n, float sl, float eps) {
+    for (int64_t i = 0; i < n; ++i) {
+        const float a = (up[i - 1] + up[i + 1]) + 2.0f * up[i];
+        const float b = (mid[i - 1] + mid[i + 1]) + 2.0f * mid[i];
+        const float c = (down[i - 1] + down[i + 1]) + 2.0f * down[i];
+        const float g3 = ((a + c) + 2.0f * b) * (1.0f / 16.0f);
+        inv[i] = 1.0f / (std::sqrt(g3) * sl + eps);
+    }
+}
+
+// Output pointers of one stage row: CC channels and the variance (null: not wanted), columns [0, W).
+template <int CC>
+struct RowOut {
+    float* x[CC];
+    float* var;
+};
+
+// Row u of a filter stage: its pair rows g(u) always, its output when `output` (u in the image and in the
+// band's rows of the stage; the g rows of u < start only feed the taps -o of later rows).
+// kSq: the normal term's squarings as a constant (the default sigma_normal = 16: 4), or kAnySq (at run time).
+constexpr int kAnySq = -3;
+
+template <int CC, bool kLum, bool kVar, int kSq>
+void stage_row(const Params& p, Stage& st, Ring& guides, int64_t u, bool output, const RowOut<CC>& o) {
+    const int64_t H = p.H, W = p.W, Wv = std::max<int64_t>(W, kLanes), Wp = guides.Wp, s = st.s;
+    const int sq = kSq == kAnySq ? squarings(p.sigma_normal) : kSq;
+    const size_t J = st.offsets.size();
+    const float* P = guides.row(clamp_index(u, H));
+    const float* I = st.in->row(clamp_index(u, H));
+    const float* pl = kLum ? I + st.fl * Wp : nullptr;
+    for (size_t j = 0; j < J; ++j) {  // once per row, not per block: the ring lookups divide
+        const auto [dy, dx] = st.offsets[j];
+        const int64_t sdx = s * dx;
+        const float* Q = guides.row(clamp_index(u + s * dy, H));
+        const float* QI = st.in->row(clamp_index(u + s * dy, H));
+        const float* R = st.in->row(clamp_index(u - s * dy, H));
+        float* gh = st.g.row(u) + j * st.gf * Wp;
+        const float* gb = st.g.row(u - s * dy) + j * st.gf * Wp - sdx;
+        TapPtrs& t = st.taps[j];
+        t.qd = Q + kD * Wp + sdx, t.qn0 = Q + kN0 * Wp + sdx, t.qn1 = Q + kN1 * Wp + sdx, t.qn2 = Q + kN2 * Wp + sdx;
+        t.ql = kLum ? QI + st.fl * Wp + sdx : nullptr;
+        t.qg = QI + st.fg * Wp + sdx, t.rg = R + st.fg * Wp - sdx;
+        t.qv = kVar ? QI + st.fv * Wp + sdx : nullptr, t.rv = kVar ? R + st.fv * Wp - sdx : nullptr;
+        for (int ch = 0; ch < CC; ++ch) t.qx[ch] = QI + (st.fx + ch) * Wp + sdx, t.rx[ch] = R + (st.fx + ch) * Wp - sdx;
+        t.ha = gh, t.hh = gh + Wp, t.hdl = gh + 2 * Wp;
+        t.ba = gb, t.bh = gb + Wp, t.bdl = gb + 2 * Wp;
+        t.s = st.spatial_fwd[j];
+        // The columns of g_o(u) outside [0, Wv) that tap -o reads: [-s dx, 0) for dx > 0, [Wv, Wv - s dx)
+        // for dx < 0, one pixel at a time with the same arithmetic as the blocks.
+        const int64_t c0 = dx > 0 ? -sdx : Wv, c1 = dx > 0 ? 0 : Wv - sdx;
+        for (int64_t c = c0; c < c1; ++c) {
+            float a, h, dl;
+            pair_parts(P[kD * Wp + c], P[kN0 * Wp + c], P[kN1 * Wp + c], P[kN2 * Wp + c], kLum ? pl[c] : 0.0f,
+                       t.qd[c], t.qn0[c], t.qn1[c], t.qn2[c], kLum ? t.ql[c] : 0.0f, t.s, sq, a, h, dl);
+            if (kLum) {
+                gh[c] = a, gh[Wp + c] = h, gh[2 * Wp + c] = dl;
+            } else {
+                gh[c] = exp_approx(a) * h;
+            }
+        }
+    }
+    const float tiny = std::numeric_limits<float>::min();
+    if (kLum && output)
+        inverse_scale_row(st.inv.data(), st.in->row(clamp_index(u - 1, H)) + st.fv * Wp, I + st.fv * Wp,
+                          st.in->row(clamp_index(u + 1, H)) + st.fv * Wp, Wv, p.sigma_luminance, p.eps);
+    for (int64_t xb = 0; xb < Wv; xb += kLanes) {
+        const int64_t xs = std::min<int64_t>(xb, Wv - kLanes);  // the last block overlaps its neighbour
+        const vf pd = load(P + kD * Wp + xs), pn0 = load(P + kN0 * Wp + xs), pn1 = load(P + kN1 * Wp + xs),
+                 pn2 = load(P + kN2 * Wp + xs);
+        const vf plv = kLum ? load(pl + xs) : vf{};
+        vf inv{}, den{}, vacc{}, num[CC];
+        for (int ch = 0; ch < CC; ++ch) num[ch] = vf{};
+        if (output) {
+            if (kLum) inv = load(st.inv.data() + xs);
+            // The centre tap: depth and luminance differences are exactly 0, so its weight is the normal term
+            // of n(p) with itself.
+            const vf self = sq >= 0 ? normal_power(pn0, pn1, pn2, pn0, pn1, pn2, sq) : splat(1.0f);
+            const vf wg = self * load(I + st.fg * Wp + xs);
+            den = wg;
+            for (int ch = 0; ch < CC; ++ch) num[ch] = wg * load(I + (st.fx + ch) * Wp + xs);
+            if (kVar) vacc = (wg * self) * load(I + st.fv * Wp + xs);
+        }
+        for (size_t j = 0; j < J; ++j) {
+            const TapPtrs& t = st.taps[j];
+            vf a, h, dl, w;
+            pair_parts(pd, pn0, pn1, pn2, plv, load(t.qd + xs), load(t.qn0 + xs), load(t.qn1 + xs), load(t.qn2 + xs),
+                       kLum ? load(t.ql + xs) : vf{}, t.s, sq, a, h, dl);
+            if (kLum) {
+                store(t.ha + xs, a), store(t.hh + xs, h), store(t.hdl + xs, dl);
+            } else {
+                w = exp_approx(a) * h;
+                store(t.ha + xs, w);
+            }
+            if (!output) continue;
+            // tap +o
+            if (kLum) w = exp_approx(a - dl * inv) * h;
+            vf wg = w * load(t.qg + xs);
+            den += wg;
+            for (int ch = 0; ch < CC; ++ch) num[ch] += wg * load(t.qx[ch] + xs);
+            if (kVar) vacc += (wg * w) * load(t.qv + xs);
+            // tap -o: g_o(u - s dy) at column x - s dx (for dy = 0 stored by this block or the ones before)
+            w = kLum ? exp_approx(load(t.ba + xs) - load(t.bdl + xs) * inv) * load(t.bh + xs) : load(t.ba + xs);
+            wg = w * load(t.rg + xs);
+            den += wg;
+            for (int ch = 0; ch < CC; ++ch) num[ch] += wg * load(t.rx[ch] + xs);
+            if (kVar) vacc += (wg * w) * load(t.rv + xs);
+        }
+        if (!output) continue;
+        // num / den where the pixel has geometry and den does not underflow, else the centre value.
+        // One division per block: x * (1 / den) is within an ulp of x / den. The variance takes two factors of
+        // 1 / den (den^2 underflows for den < 1e-19, 1 / den <= 1 / FLT_MIN does not overflow).
+        const auto ok = (load(P + kGeom * Wp + xs) > 0.0f) & (den >= tiny);
+        const vf rcp = 1.0f / (ok ? den : splat(1.0f));
+        const int64_t n = std::min<int64_t>(kLanes, W - xs);  // rows narrower than kLanes
+        for (int ch = 0; ch < CC; ++ch)
+            store_first(o.x[ch] + xs, ok ? num[ch] * rcp : load(I + (st.fx + ch) * Wp + xs), n);
+        if (kVar && o.var != nullptr)
+            store_first(o.var + xs, ok ? (vacc * rcp) * rcp : load(I + st.fv * Wp + xs), n);
+    }
+}
+
+using RowFn = void (*)(const Params&, Stage&, Ring&, int64_t, bool, const RowOut<kMaxChannels>&);
+
+template <int CC, bool kLum, bool kVar, int kSq>
+void stage_row_any(const Params& p, Stage& st, Ring& guides, int64_t u, bool output, const RowOut<kMaxChannels>& o) {
+    RowOut<CC> oc;
+    for (int ch = 0; ch < CC; ++ch) oc.x[ch] = o.x[ch];
+    oc.var = o.var;
+    stage_row<CC, kLum, kVar, kSq>(p, st, guides, u, output, oc);
+}
+
+// The row function of a stage of C channels, with or without the luminance term and the variance.
+template <int CC, int kSq>
+RowFn pick_row(bool lum, bool var) {
+    if (!lum) return stage_row_any<CC, false, false, kSq>;
+    return var ? stage_row_any<CC, true, true, kSq> : stage_row_any<CC, true, false, kSq>;
+}
+
+template <int kSq>
+RowFn pick_row(int64_t C, bool lum, bool var) {
+    switch (C) {
+        case 1: return pick_row<1, kSq>(lum, var);
+        case 2: return pick_row<2, kSq>(lum, var);
+        case 3: return pick_row<3, kSq>(lum, var);
+        default: return pick_row<4, kSq>(lum, var);
+    }
+}
+
+// The default sigma_normal = 16 with its squarings unrolled at compile time (a tenth of a pass's
+// instructions were the run-time count's compares and branches); any other exponent at run time.
+RowFn pick_row(int64_t C, bool lum, bool var, float sigma_normal) {
+    return squarings(sigma_normal) == 4 ? pick_row<4>(C, lum, var) : pick_row<kAnySq>(C, lum, var);
+}
+
+struct Workspace {
+    Ring guides, input;
+    std::vector<Ring> outs;     // the output rings of the passes but the last (outs[j]: stage j's)
+    std::vector<Stage> stages;  // [the moments blur], the passes
+    std::vector<RowFn> fns;     // each stage's row function
+    std::vector<float> probe, m1, m2;
+};
+
+// ---- the input stage: guides, sanitised radiance, its luminance and moments, the given variance ----------
+
+void replicate_row(float* row, int64_t fields, int64_t Wp, int64_t pad, int64_t W) {
+    for (int64_t f = 0; f < fields; ++f) replicate_edges(row - pad + f * Wp, pad, pad + W, Wp);
+}
+
+void input_row(const Params& p, Workspace& ws, int64_t b, int64_t u, bool moments) {
+    const int64_t C = p.C, W = p.W, HW = p.H * W, Wp = ws.guides.Wp, pad = ws.guides.pad;
+    float* G = ws.guides.row(u);
+    float* I = ws.input.row(u);
+    float* probe = ws.probe.data();
+    const float* rad = p.x + b * C * HW + u * W;
+    const float* nor = p.normal + b * 3 * HW + u * W;
+    prepare_guides(G + kD * Wp, G + kN0 * Wp, G + kN1 * Wp, G + kN2 * Wp, G + kGeom * Wp, p.depth + b * HW + u * W,
+                   nor, nor + HW, nor + 2 * HW, p.inv_sigma_depth, W);
+    nonfinite_probe(probe, rad, C, HW, W);
+    for (int64_t ch = 0; ch < C; ++ch) {
+        const float* __restrict src = rad + ch * HW;
+        float* __restrict x0 = I + ch * Wp;
+        for (int64_t i = 0; i < W; ++i) x0[i] = probe[i] == 0.0f ? src[i] : 0.0f;
+    }
+    const float* geom = G + kGeom * Wp;
+    float* gate = I + f_gate(C) * Wp;
+    for (int64_t i = 0; i < W; ++i) gate[i] = probe[i] == 0.0f && geom[i] > 0.0f ? 1.0f : 0.0f;
+    luminance_row(I + f_lum(C) * Wp, I, C, Wp, W, p.luma);
+    if (moments) {  // (l, l^2) of the radiance as given, sanitised as a 2-channel signal of its own
+        float *l = I + f_m(C) * Wp, *l2 = l + Wp, *mg = I + f_mgate(C) * Wp;
+        luminance_row(l, rad, C, HW, W, p.luma);
+        for (int64_t i = 0; i < W; ++i) {
+            const float v = l[i], v2 = v * v;
+            const bool ok = is_finite(v) && is_finite(v2);
+            l[i] = ok ? v : 0.0f;
+            l2[i] = ok ? v2 : 0.0f;
+            mg[i] = ok && geom[i] > 0.0f ? 1.0f : 0.0f;
+        }
+    } else if (p.variance != nullptr) {  // non-finite or negative counts as 0
+        const float* __restrict v = p.variance + b * HW + u * W;
+        float* __restrict var = I + f_var(C) * Wp;
+        for (int64_t i = 0; i < W; ++i) var[i] = is_finite(v[i]) && v[i] > 0.0f ? v[i] : 0.0f;
+    }
+    replicate_row(G, kGuideFields, Wp, pad, W);
+    replicate_row(I, input_fields(C), Wp, pad, W);
+}
+
+// A pass's output row in its ring becomes the next pass's input: sanitised (an overflowed weighted sum is
+// non-finite), gated, its luminance.
+void sanitise_row(const Params& p, Workspace& ws, float* row, const float* geom) {
+    const int64_t C = p.C, W = p.W, Wp = ws.guides.Wp;
+    float* probe = ws.probe.data();
+    nonfinite_probe(probe, row, C, Wp, W);
+    for (int64_t ch = 0; ch < C; ++ch) {
+        float* __restrict x = row + ch * Wp;
+        for (int64_t i = 0; i < W; ++i) x[i] = probe[i] == 0.0f ? x[i] : 0.0f;
+    }
+    float* gate = row + f_gate(C) * Wp;
+    for (int64_t i = 0; i < W; ++i) gate[i] = probe[i] == 0.0f && geom[i] > 0.0f ? 1.0f : 0.0f;
+    luminance_row(row + f_lum(C) * Wp, row, C, Wp, W, p.luma);
+    replicate_row(row, pass_fields(C), Wp, ws.guides.pad, W);
+}
+
+// ---- the chain ---------------------------------------------------------------------------------------------
+
+std::vector<std::pair<int, int>> forward_offsets(int r) {
+    std::vector<std::pair<int, int>> offsets;
+    for (int dy = 0; dy <= r; ++dy)
+        for (int dx = -r; dx <= r; ++dx)
+            if (dy > 0 || dx > 0) offsets.emplace_back(dy, dx);
+    return offsets;
+}
+
+// Builds a band's stages and rings (before any thread starts: threads never allocate).
+void build_workspace(const Params& p, Workspace& ws) {
+    const bool lum = p.sigma_luminance > 0.0f, moments = lum && p.variance == nullptr;
+    const int64_t C = p.C, Wv = std::max<int64_t>(p.W, kLanes);
+    if (moments) {
+        Stage m;
+        m.cc = 2, m.s = 1, m.r = p.rv, m.reach = std::max(p.rv, 1);
+        m.fx = f_m(C), m.fg = f_mgate(C);
+        m.offsets = forward_offsets(p.rv);
+        for (auto [dy, dx] : m.offsets) m.spatial_fwd.push_back(p.spatial_v[(dy + p.rv) * (2 * p.rv + 1) + dx + p.rv]);
+        ws.stages.push_back(std::move(m));
+    }
+    for (int i = 0; i < p.passes; ++i) {
+        Stage st;
+        st.cc = C, st.s = int64_t(1) << i, st.r = p.r, st.lum = lum;
+        st.var = lum && (i + 1 < p.passes || p.var_out != nullptr);
+        st.reach = std::max<int64_t>(st.s * p.r, 1);
+        st.fx = 0, st.fg = f_gate(C), st.fl = lum ? f_lum(C) : -1, st.fv = lum ? f_var(C) : -1;
+        st.offsets = forward_offsets(p.r);
+        for (auto [dy, dx] : st.offsets) st.spatial_fwd.push_back(p.spatial[(dy + p.r) * (2 * p.r + 1) + dx + p.r]);
+        ws.stages.push_back(std::move(st));
+    }
+    // Rows read ahead: F of the last stage is 0, each earlier one adds its successor's reach.
+    const size_t S = ws.stages.size();
+    int64_t max_reach = 1;
+    for (size_t j = S; j-- > 0;) {
+        ws.stages[j].F = j + 1 < S ? ws.stages[j + 1].F + ws.stages[j + 1].reach : 0;
+        max_reach = std::max(max_reach, ws.stages[j].reach);
+    }
+    const int64_t F_in = ws.stages[0].F + ws.stages[0].reach;
+    const int64_t pad = max_reach, Wp = Wv + 2 * pad;
+    ws.guides.init(F_in + max_reach + 1, kGuideFields, Wp, pad);
+    // The input rows are read by the first stage (within +-reach of row t + F_0) and, after the moments blur,
+    // by pass 0 (within +-reach of row t + F_1): from the lower of t + F_j - reach_j up to t + F_in.
+    int64_t lowest = ws.stages[0].F - ws.stages[0].reach;
+    if (moments) lowest = std::min(lowest, ws.stages[1].F - ws.stages[1].reach);
+    ws.input.init(F_in - lowest + 1, input_fields(C), Wp, pad);
+    const size_t first_pass = moments ? 1 : 0;
+    ws.outs.resize(S);
+    for (size_t j = 0; j < S; ++j) {
+        Stage& st = ws.stages[j];
+        const size_t J = st.offsets.size();
+        st.gf = st.lum ? 3 : 1;
+        st.g.init(st.s * st.r + 1, J * st.gf, Wp, pad);
+        st.taps.resize(J);
+        if (st.lum) st.inv.resize(Wv);
+        if (j <= first_pass) {
+            st.in = &ws.input;
+        } else {  // the previous pass's output ring
+            ws.outs[j - 1].init(2 * st.reach + 1, pass_fields(C), Wp, pad);
+            st.in = &ws.outs[j - 1];
+        }
+    }
+    ws.probe.resize(Wp);
+    ws.m1.resize(Wv);
+    ws.m2.resize(Wv);
+}
+
+void run_band(const Params& p, Workspace& ws, int64_t b, int64_t y0, int64_t y1) {
+    const bool lum = p.sigma_luminance > 0.0f, moments = lum && p.variance == nullptr;
+    const int64_t H = p.H, W = p.W, C = p.C, HW = H * W;
+    const size_t S = ws.stages.size();
+    // Rows of each stage in this band: the later stages' reaches behind y0, F_j ahead of y1.
+    int64_t back = 0;
+    for (size_t j = S; j-- > 0;) {
+        Stage& st = ws.stages[j];
+        st.start = std::max<int64_t>(0, y0 - back);
+        st.end = std::min<int64_t>(H, y1 + st.F);
+        back += st.reach;
+    }
+    const int64_t in_F = ws.stages[0].F + ws.stages[0].reach;
+    const int64_t in_start = std::max<int64_t>(0, y0 - back), in_end = std::min<int64_t>(H, y1 + in_F);
+    std::vector<RowFn>& fns = ws.fns;
+    int64_t t0 = in_start - in_F;
+    for (size_t j = 0; j < S; ++j) t0 = std::min(t0, ws.stages[j].start - ws.stages[j].F);
+    for (int64_t t = t0; t < y1; ++t) {
+        const int64_t u_in = t + in_F;
+        if (u_in >= in_start && u_in < in_end) input_row(p, ws, b, u_in, moments);
+        for (size_t j = 0; j < S; ++j) {
+            Stage& st = ws.stages[j];
+            const int64_t v = t + st.F;
+            if (v < st.start || v >= st.end) continue;
+            RowOut<kMaxChannels> o{};
+            if (v == st.start)  // the g rows that the taps -o of the first rows read back
+                for (int64_t u = v - st.s * st.r; u < v; ++u) fns[j](p, st, ws.guides, u, false, o);
+            const bool is_moments = moments && j == 0, last = j + 1 == S;
+            float* next = nullptr;
+            if (is_moments) {
+                o.x[0] = ws.m1.data(), o.x[1] = ws.m2.data();
+            } else if (last) {
+                for (int64_t ch = 0; ch < C; ++ch) o.x[ch] = p.out + (b * C + ch) * HW + v * W;
+                o.var = p.var_out != nullptr ? p.var_out + b * HW + v * W : nullptr;
+            } else {
+                next = ws.outs[j].row(v);
+                for (int64_t ch = 0; ch < C; ++ch) o.x[ch] = next + ch * ws.guides.Wp;
+                o.var = next + f_var(C) * ws.guides.Wp;
+            }
+            fns[j](p, st, ws.guides, v, true, o);
+            if (is_moments) {  // var = max(m2 - m1^2, 0), non-finite: 0, into the input row's variance
+                float* var = ws.input.row(v) + f_var(C) * ws.input.Wp;
+                const float *m1 = ws.m1.data(), *m2 = ws.m2.data();
+                for (int64_t i = 0; i < W; ++i) {
+                    const float d = m2[i] - m1[i] * m1[i];
+                    var[i] = is_finite(d) && d > 0.0f ? d : 0.0f;
+                }
+                replicate_edges(var - ws.input.pad, ws.input.pad, ws.input.pad + W, ws.input.Wp);
+            } else if (next != nullptr) {
+                sanitise_row(p, ws, next, ws.guides.row(v) + kGeom * ws.guides.Wp);
+            }
+        }
+    }
+}
+
+void run(const Params& p, int threads) {
+    const int64_t bands = band_count(threads, p.H);
+    std::vector<Workspace> spaces(bands);
+    for (auto& ws : spaces) {
+        build_workspace(p, ws);
+        for (const Stage& st : ws.stages) ws.fns.push_back(pick_row(st.cc, st.lum, st.var, p.sigma_normal));
+    }
+    run_bands(bands, [&](int64_t t) {
+        const int64_t y0 = band_start(t, bands, p.H), y1 = band_start(t + 1, bands, p.H);
+        for (int64_t b = 0; b < p.B; ++b) run_band(p, spaces[t], b, y0, y1);
+    });
+}
+
+}  // namespace
+
+extern "C" {
+
+// Returns 0 on success, 1 for invalid sizes or options, 2 when memory or threads could not be had.
+int ssgi_atrous_f32(const float* x, const float* depth, const float* normal, const float* variance, float* out,
+                    float* var_out, int64_t B, int64_t C, int64_t H, int64_t W, int passes, int r, int rv,
+                    const float* spatial, const float* spatial_v, float inv_sigma_depth, float sigma_normal,
+                    float sigma_luminance, float eps, const float* luma, int threads) {
+    if (B < 1 || C < 1 || C > kMaxChannels || H < 1 || W < 1 || passes < 1 || passes > 16 || r < 0 || rv < 0 ||
+        threads < 1 || squarings(sigma_normal) < -1)
+        return 1;
+    const Params p{x,      depth,     normal,          variance,     out, var_out, B, C, H, W, passes, r, rv,
+                   spatial, spatial_v, inv_sigma_depth, sigma_normal, sigma_luminance, eps, luma};
+    return guarded([&] { run(p, threads); });
+}
+
+}  // extern "C"

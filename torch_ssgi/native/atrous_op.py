@@ -1,0 +1,181 @@
+"""``torch_ssgi::atrous_native``: the C++ a-trous kernel (``atrous.cpp``) as a ``torch.library`` custom op.
+
+One call runs the whole filter of :func:`torch_ssgi.atrous_filter` on CPU tensors: the spatial variance
+estimate (or the given variance, sanitised), every pass, the variance propagation; float16/bfloat16 are
+accumulated in float32 as in the torch path, with ``torch.get_num_threads()`` threads (the kernel releases
+the GIL). What it supports: :func:`torch_ssgi.atrous.native_unsupported` (float64 and the other cases run
+on the torch path). Backward recomputes the filter through the torch path and differentiates that: the same
+function within float32 rounding. A custom operator with a fake (meta) implementation, so it runs inside
+``torch.compile`` graphs as one opaque call.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import functools
+
+import torch
+from torch import Tensor
+
+from ..atrous import NATIVE_KERNEL
+from .build import load_kernel
+
+__all__ = ["atrous_native"]
+
+_P, _I, _F, _C = ctypes.c_void_p, ctypes.c_int64, ctypes.c_float, ctypes.c_int
+
+
+@functools.cache
+def _entry():
+    fn = load_kernel(NATIVE_KERNEL).ssgi_atrous_f32
+    fn.argtypes = [_P, _P, _P, _P, _P, _P, _I, _I, _I, _I, _C, _C, _C, _P, _P, _F, _F, _F, _F, _P, _C]
+    fn.restype = ctypes.c_int
+    return fn
+
+
+def _kernel_call(
+    radiance,
+    depth,
+    normal,
+    variance,
+    passes,
+    kernel_size,
+    sigma_spatial,
+    sigma_depth,
+    sigma_normal,
+    sigma_luminance,
+    variance_kernel_size,
+    return_variance,
+) -> tuple[Tensor, Tensor]:
+    from ..atrous import LUMINANCE_EPS  # noqa: PLC0415
+    from ..bilateral import gaussian_weights
+    from ..variance import LUMA_WEIGHTS
+
+    f32 = torch.float32
+    x, d, n = (t.to(f32).contiguous() for t in (radiance, depth, normal))
+    v = variance.to(f32).contiguous() if variance is not None and sigma_luminance is not None else None
+    B, C, H, W = x.shape
+    out = torch.empty(x.shape, dtype=f32)
+    want_var = return_variance and sigma_luminance is not None
+    var_out = torch.empty((B, 1, H, W), dtype=f32) if want_var else torch.empty(0, dtype=f32)
+    spatial = torch.tensor(gaussian_weights(kernel_size, sigma_spatial), dtype=f32)
+    spatial_v = torch.tensor(gaussian_weights(variance_kernel_size, sigma_spatial), dtype=f32)
+    luma = torch.tensor(LUMA_WEIGHTS, dtype=f32)
+    rc = _entry()(
+        x.data_ptr(),
+        d.data_ptr(),
+        n.data_ptr(),
+        v.data_ptr() if v is not None else None,
+        out.data_ptr(),
+        var_out.data_ptr() if want_var else None,
+        B,
+        C,
+        H,
+        W,
+        passes,
+        kernel_size // 2,
+        variance_kernel_size // 2,
+        spatial.data_ptr(),
+        spatial_v.data_ptr(),
+        1.0 / sigma_depth,
+        sigma_normal,
+        sigma_luminance if sigma_luminance is not None else 0.0,
+        LUMINANCE_EPS,
+        luma.data_ptr(),
+        torch.get_num_threads(),
+    )
+    if rc != 0:
+        raise RuntimeError(
+            f"native a-trous kernel failed (code {rc}: "
+            f"{'invalid sizes or options' if rc == 1 else 'out of memory or threads'}) "
+            f"on radiance {tuple(x.shape)}"
+        )
+    return out.to(radiance.dtype), var_out
+
+
+@torch.library.custom_op("torch_ssgi::atrous_native", mutates_args=(), device_types="cpu")
+def atrous_native(
+    radiance: Tensor,
+    depth: Tensor,
+    normal: Tensor,
+    variance: Tensor | None,
+    passes: int,
+    kernel_size: int,
+    sigma_spatial: float,
+    sigma_depth: float,
+    sigma_normal: float,
+    sigma_luminance: float | None,
+    variance_kernel_size: int,
+    return_variance: bool,
+) -> tuple[Tensor, Tensor]:
+    """The filter of :func:`torch_ssgi.atrous_filter` (inputs checked and supported) in C++.
+
+    Shapes: radiance ``(B, C, H, W)``, depth ``(B, 1, H, W)``, normal ``(B, 3, H, W)``, variance
+    ``(B, 1, H, W)`` or None, all on the CPU. Returns ``(out, var)``: ``out`` ``(B, C, H, W)`` in
+    radiance's dtype; ``var`` the propagated variance ``(B, 1, H, W)`` float32 when ``return_variance``
+    and the luminance term is on, else an empty tensor.
+    """
+    return _kernel_call(
+        radiance,
+        depth,
+        normal,
+        variance,
+        passes,
+        kernel_size,
+        sigma_spatial,
+        sigma_depth,
+        sigma_normal,
+        sigma_luminance,
+        variance_kernel_size,
+        return_variance,
+    )
+
+
+@atrous_native.register_fake
+def _(
+    radiance,
+    depth,
+    normal,
+    variance,
+    passes,
+    kernel_size,
+    sigma_spatial,
+    sigma_depth,
+    sigma_normal,
+    sigma_luminance,
+    variance_kernel_size,
+    return_variance,
+):
+    B, _, H, W = radiance.shape
+    want_var = return_variance and sigma_luminance is not None
+    var_shape = (B, 1, H, W) if want_var else (0,)
+    return radiance.new_empty(radiance.shape), radiance.new_empty(var_shape, dtype=torch.float32)
+
+
+def _setup_context(ctx, inputs, output):
+    radiance, depth, normal, variance, *params = inputs
+    ctx.save_for_backward(radiance, depth, normal, variance)
+    ctx.params = params
+
+
+def _backward(ctx, grad_out, grad_var):
+    from ..atrous import _core
+
+    leaves = [
+        None if t is None else t.detach().requires_grad_(need)
+        for t, need in zip(ctx.saved_tensors, ctx.needs_input_grad[:4], strict=True)
+    ]
+    wanted = [t for t in leaves if t is not None and t.requires_grad]
+    if not wanted:
+        return (None,) * 12
+    with torch.enable_grad():
+        out, var = _core(*leaves, *ctx.params)
+        outputs, grads_in = [out], [grad_out]
+        if var is not None and grad_var is not None and grad_var.numel():
+            outputs.append(var)
+            grads_in.append(grad_var)
+        grads = iter(torch.autograd.grad(outputs, wanted, grads_in, allow_unused=True))
+    return (*(next(grads) if t is not None and t.requires_grad else None for t in leaves), *(None,) * 8)
+
+
+atrous_native.register_autograd(_backward, setup_context=_setup_context)
