@@ -6,10 +6,17 @@ import math
 
 import pytest
 import torch
+from conftest import NATIVE
 
 from torch_ssgi import TemporalAccumulation
 from torch_ssgi.clamping import clip_box, clip_history, rgb_to_ycocg
 from torch_ssgi.reprojection import reproject, unit_normals
+
+
+@pytest.fixture(params=["eager", NATIVE])
+def strategy(request):
+    """Every test that runs the torch temporal path on a hard case runs the native kernels too."""
+    return request.param
 
 
 def _flat_gbuffer(B=1, H=16, W=20, depth=5.0):
@@ -27,22 +34,22 @@ def _texture(H, W, shift_x=0.0, C=3):
     return torch.cat(chans, dim=1)
 
 
-def test_static_moving_mode_without_features_equals_seed_mode():
+def test_static_moving_mode_without_features_equals_seed_mode(strategy):
     g = torch.Generator().manual_seed(0)
     frames = [torch.rand(1, 3, 9, 11, generator=g) for _ in range(8)]
     d, n = _flat_gbuffer(H=9, W=11)
-    seed = TemporalAccumulation(0.1)
-    moving = TemporalAccumulation(0.1, history_length=False, clamp=False)
+    seed = TemporalAccumulation(0.1, strategy=strategy)
+    moving = TemporalAccumulation(0.1, history_length=False, clamp=False, strategy=strategy)
     zero = torch.zeros(1, 2, 9, 11)
     for f in frames:
         torch.testing.assert_close(moving(f, motion=zero, depth=d, normal=n), seed(f), rtol=1e-6, atol=1e-7)
 
 
-def test_history_length_gives_running_mean_then_blend_factor():
+def test_history_length_gives_running_mean_then_blend_factor(strategy):
     g = torch.Generator().manual_seed(1)
     frames = [torch.rand(1, 3, 6, 7, generator=g) for _ in range(14)]
     d, n = _flat_gbuffer(H=6, W=7)
-    temporal = TemporalAccumulation(0.1, clamp=False)
+    temporal = TemporalAccumulation(0.1, clamp=False, strategy=strategy)
     zero = torch.zeros(1, 2, 6, 7)
     expected = None
     for i, f in enumerate(frames):
@@ -53,7 +60,7 @@ def test_history_length_gives_running_mean_then_blend_factor():
         if i < 9:  # 1/(n+1) >= 0.1: exactly the running mean so far
             torch.testing.assert_close(out, torch.stack(frames[: i + 1]).mean(0), rtol=1e-5, atol=1e-6)
     assert temporal.history_length.unique().tolist() == [14.0]
-    capped = TemporalAccumulation(max_history=4)
+    capped = TemporalAccumulation(max_history=4, strategy=strategy)
     for f in frames[:6]:
         capped(f, motion=zero, depth=d, normal=n)
     assert capped.history_length.unique().tolist() == [4.0]
@@ -88,8 +95,8 @@ def _box_scene(x0, H=20, W=40, box_w=10):
     return radiance, depth, n
 
 
-def test_disocclusion_restarts_and_leaves_no_trail():
-    temporal = TemporalAccumulation(0.1)
+def test_disocclusion_restarts_and_leaves_no_trail(strategy):
+    temporal = TemporalAccumulation(0.1, strategy=strategy)
     for step in range(4):
         x0 = 10 + 3 * step
         radiance, depth, n = _box_scene(x0)
@@ -104,16 +111,16 @@ def test_disocclusion_restarts_and_leaves_no_trail():
     assert temporal.history_length[..., 0, 0].item() == 4  # background kept accumulating
 
 
-def test_seed_mode_smears_under_the_same_motion():
+def test_seed_mode_smears_under_the_same_motion(strategy):
     # The reason the moving mode exists: the seed blend leaves a trail of the box behind it.
-    temporal = TemporalAccumulation(0.1)
+    temporal = TemporalAccumulation(0.1, strategy=strategy)
     for step in range(2):
         radiance, _, _ = _box_scene(10 + 3 * step)
         out = temporal(radiance)
     assert (out[..., 5:15, 10:13] - 0.2).abs().min() > 0.5
 
 
-def test_clipped_history_stays_in_the_clip_box():
+def test_clipped_history_stays_in_the_clip_box(strategy):
     g = torch.Generator().manual_seed(3)
     current = torch.rand(2, 3, 12, 15, generator=g)
     valid = torch.rand(2, 1, 12, 15, generator=g) > 0.1
@@ -125,7 +132,9 @@ def test_clipped_history_stays_in_the_clip_box():
         assert (inner >= low - 1e-5).all() and (inner <= high + 1e-5).all()
     # In the module: the output lies between the clipped history and the current sample.
     d, n = _flat_gbuffer(2, 12, 15)
-    temporal = TemporalAccumulation(0.1, clamp_space="rgb", clamp_gamma=1.0, history_length=False)
+    temporal = TemporalAccumulation(
+        0.1, clamp_space="rgb", clamp_gamma=1.0, history_length=False, strategy=strategy
+    )
     zero = torch.zeros(2, 2, 12, 15)
     temporal(history, motion=zero, depth=d, normal=n)
     out = temporal(current, motion=zero, depth=d, normal=n)
@@ -134,11 +143,11 @@ def test_clipped_history_stays_in_the_clip_box():
     assert ((out >= lo) & (out <= hi)).all()
 
 
-def test_clamping_removes_ghosting_of_a_changed_surface():
+def test_clamping_removes_ghosting_of_a_changed_surface(strategy):
     d, n = _flat_gbuffer(H=10, W=10)
     zero = torch.zeros(1, 2, 10, 10)
-    ghosty = TemporalAccumulation(0.1, clamp=False, history_length=False)
-    clamped = TemporalAccumulation(0.1, clamp=True, history_length=False)
+    ghosty = TemporalAccumulation(0.1, clamp=False, history_length=False, strategy=strategy)
+    clamped = TemporalAccumulation(0.1, clamp=True, history_length=False, strategy=strategy)
     for t in (ghosty, clamped):
         for _ in range(5):
             t(torch.full((1, 3, 10, 10), 1.0), motion=zero, depth=d, normal=n)
@@ -147,9 +156,9 @@ def test_clamping_removes_ghosting_of_a_changed_surface():
     torch.testing.assert_close(clamped(after, motion=zero, depth=d, normal=n), after, rtol=0, atol=1e-4)
 
 
-def test_nan_motion_restarts_and_is_not_propagated():
+def test_nan_motion_restarts_and_is_not_propagated(strategy):
     d, n = _flat_gbuffer(H=8, W=8)
-    temporal = TemporalAccumulation(0.1, clamp=False)
+    temporal = TemporalAccumulation(0.1, clamp=False, strategy=strategy)
     motion = torch.zeros(1, 2, 8, 8)
     temporal(torch.full((1, 3, 8, 8), 1.0), motion=motion, depth=d, normal=n)
     motion[0, 0, 3, 3] = math.nan
@@ -160,11 +169,11 @@ def test_nan_motion_restarts_and_is_not_propagated():
     assert out[0, 0, 0, 0].item() == pytest.approx(0.75)  # elsewhere: mean of two frames (length 1 -> 1/2)
 
 
-def test_sky_accumulates_with_sky_and_not_with_geometry():
+def test_sky_accumulates_with_sky_and_not_with_geometry(strategy):
     d, n = _flat_gbuffer(H=6, W=6)
     d[..., :, :3] = math.inf
     n[..., :, :3] = 0.0
-    temporal = TemporalAccumulation(0.1, clamp=False, history_length=False)
+    temporal = TemporalAccumulation(0.1, clamp=False, history_length=False, strategy=strategy)
     zero = torch.zeros(1, 2, 6, 6)
     temporal(torch.ones(1, 3, 6, 6), motion=zero, depth=d, normal=n)
     out = temporal(torch.zeros(1, 3, 6, 6), motion=zero, depth=d, normal=n)
@@ -175,10 +184,10 @@ def test_sky_accumulates_with_sky_and_not_with_geometry():
     assert (out[..., :3] == 0).all() and (out[..., 3:] > 0.8).all()
 
 
-def test_gradcheck_moving_mode():
+def test_gradcheck_moving_mode(strategy):
     d, n = (t.double() for t in _flat_gbuffer(H=4, W=5))
     motion = torch.full((1, 2, 4, 5), 0.3, dtype=torch.float64)
-    temporal = TemporalAccumulation(0.2)
+    temporal = TemporalAccumulation(0.2, strategy=strategy)
     temporal(torch.rand(1, 3, 4, 5, dtype=torch.float64), motion=motion, depth=d, normal=n)
     x = torch.rand(1, 3, 4, 5, dtype=torch.float64, requires_grad=True)
 
@@ -189,14 +198,14 @@ def test_gradcheck_moving_mode():
 
 
 @pytest.mark.skipif(not __import__("os").path.exists("/proc/self/statm"), reason="needs /proc (Linux)")
-def test_long_random_motion_run_stays_finite_and_flat():
+def test_long_random_motion_run_stays_finite_and_flat(strategy):
     g = torch.Generator().manual_seed(5)
     H, W = 48, 64
     d = 1.0 + torch.rand(1, 1, H, W, generator=g)
     n = torch.nn.functional.normalize(
         torch.randn(1, 3, H, W, generator=g) + torch.tensor([0, 0, 3.0]).view(1, 3, 1, 1), dim=1
     )
-    temporal = TemporalAccumulation(0.1)
+    temporal = TemporalAccumulation(0.1, strategy=strategy)
     rss = []
     for i in range(1000):
         x = torch.rand(1, 3, H, W, generator=g).requires_grad_()
@@ -209,10 +218,10 @@ def test_long_random_motion_run_stays_finite_and_flat():
     assert rss[1] - rss[0] < 32 * 2**20
 
 
-def test_bad_moving_inputs():
+def test_bad_moving_inputs(strategy):
     d, n = _flat_gbuffer(H=8, W=8)
     x = torch.rand(1, 3, 8, 8)
-    temporal = TemporalAccumulation()
+    temporal = TemporalAccumulation(strategy=strategy)
     temporal(x, motion=torch.zeros(1, 2, 8, 8), depth=d, normal=n)
     before = temporal.history.clone()
     with pytest.raises(
@@ -237,12 +246,12 @@ def test_bad_moving_inputs():
         ({"normal_threshold": 2}, r"normal_threshold: expected a number in \[-1, 1\], got 2"),
     ]:
         with pytest.raises(ValueError, match=pattern):
-            TemporalAccumulation(**kwargs)
+            TemporalAccumulation(**kwargs, strategy=strategy)
 
 
-def test_switching_modes_restarts_history():
+def test_switching_modes_restarts_history(strategy):
     d, n = _flat_gbuffer(H=4, W=4)
-    temporal = TemporalAccumulation()
+    temporal = TemporalAccumulation(strategy=strategy)
     temporal(torch.ones(1, 3, 4, 4))
     out = temporal(torch.zeros(1, 3, 4, 4), motion=torch.zeros(1, 2, 4, 4), depth=d, normal=n)
     assert (out == 0).all() and temporal.frames_accumulated == 1

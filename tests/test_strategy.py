@@ -63,7 +63,9 @@ def test_auto_takes_the_torch_path_on_cuda():
 def test_without_a_compiler_auto_falls_back_with_one_warning(no_compiler):
     x, d, n = make_gbuffer(1, 3, 7, 10)
     blur = BilateralBlur()
-    with pytest.warns(strategy.NativeFallbackWarning, match=r"install a C\+\+ compiler .*apt-get install g\+\+"):
+    with pytest.warns(
+        strategy.NativeFallbackWarning, match=r"install a C\+\+ compiler .*apt-get install g\+\+"
+    ):
         out = blur(x, d, n)
     assert blur.last_path == "fused"
     torch.testing.assert_close(out, bilateral_blur(x, d, n, strategy="fused"), rtol=0, atol=0)
@@ -140,8 +142,7 @@ def test_denoiser_default_paths_on_cpu():
 
 def test_import_builds_and_loads_nothing_native():
     code = (
-        "import sys, torch_ssgi; "
-        "print(sorted(m for m in sys.modules if m.startswith('torch_ssgi.native')))"
+        "import sys, torch_ssgi; print(sorted(m for m in sys.modules if m.startswith('torch_ssgi.native')))"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[]"

@@ -6,10 +6,17 @@ import math
 
 import pytest
 import torch
+from conftest import NATIVE
 
 from torch_ssgi import TemporalAccumulation, temporal_blend
 
 # --- the seed's tests: the pure blend --------------------------------------------------------------
+
+
+@pytest.fixture(params=["eager", NATIVE])
+def strategy(request):
+    """Every test that runs the torch temporal path on a hard case runs the native kernels too."""
+    return request.param
 
 
 def test_blend_factor_endpoints_and_seed_value():
@@ -50,9 +57,9 @@ def _expected_sequence(frames, blend):
     return out
 
 
-def test_first_frame_returns_current_then_recurrence():
+def test_first_frame_returns_current_then_recurrence(strategy):
     frames = _frames(12)
-    temporal = TemporalAccumulation(0.1)
+    temporal = TemporalAccumulation(0.1, strategy=strategy)
     first = temporal(frames[0])
     torch.testing.assert_close(first, frames[0], rtol=0, atol=0)
     outs = [first] + [temporal(f) for f in frames[1:]]
@@ -61,9 +68,9 @@ def test_first_frame_returns_current_then_recurrence():
     assert temporal.frames_accumulated == 12
 
 
-def test_ping_pong_alternates_buffers_without_copies():
+def test_ping_pong_alternates_buffers_without_copies(strategy):
     frames = _frames(4)
-    temporal = TemporalAccumulation()
+    temporal = TemporalAccumulation(strategy=strategy)
     assert temporal.history is None
     temporal(frames[0])  # frame 0: reads A (empty), writes B
     assert temporal.history is temporal.history_b and temporal.history_a is None
@@ -80,9 +87,9 @@ def test_ping_pong_alternates_buffers_without_copies():
     torch.testing.assert_close(out2, kept, rtol=0, atol=0)
 
 
-def test_advance_false_then_swap_history_equals_forward():
+def test_advance_false_then_swap_history_equals_forward(strategy):
     frames = _frames(3)
-    a, b = TemporalAccumulation(0.3), TemporalAccumulation(0.3)
+    a, b = TemporalAccumulation(0.3, strategy=strategy), TemporalAccumulation(0.3, strategy=strategy)
     for f in frames:
         out_a = a(f)
         out_b = b(f, advance=False)
@@ -92,11 +99,11 @@ def test_advance_false_then_swap_history_equals_forward():
         torch.testing.assert_close(out_b2, out_b, rtol=0, atol=0)
     torch.testing.assert_close(a.history, b.history, rtol=0, atol=0)
     with pytest.raises(RuntimeError, match="swap_history: no frame has been written"):
-        TemporalAccumulation().swap_history()
+        TemporalAccumulation(strategy=strategy).swap_history()
 
 
-def test_reset_and_layout_changes_reset_history():
-    temporal = TemporalAccumulation(0.5)
+def test_reset_and_layout_changes_reset_history(strategy):
+    temporal = TemporalAccumulation(0.5, strategy=strategy)
     temporal(torch.zeros(1, 3, 4, 4))
     temporal.reset()
     assert temporal.history is None and temporal.frames_accumulated == 0
@@ -115,8 +122,8 @@ def test_reset_and_layout_changes_reset_history():
     assert temporal(torch.zeros_like(f64)).mean().item() == 2.0
 
 
-def test_history_not_in_state_dict_and_moves_with_module():
-    temporal = TemporalAccumulation()
+def test_history_not_in_state_dict_and_moves_with_module(strategy):
+    temporal = TemporalAccumulation(strategy=strategy)
     temporal(torch.rand(1, 3, 4, 4))
     assert temporal.state_dict() == {}
     assert "blend_factor=0.1" in repr(temporal)
@@ -126,9 +133,9 @@ def test_history_not_in_state_dict_and_moves_with_module():
 
 
 @pytest.mark.parametrize("dtype", [torch.float16, torch.bfloat16, torch.float32, torch.float64])
-def test_dtypes_and_devices(dtype, device):
+def test_dtypes_and_devices(dtype, device, strategy):
     frames = [f.to(device) for f in _frames(6, dtype=dtype)]
-    temporal = TemporalAccumulation(0.2).to(device)
+    temporal = TemporalAccumulation(0.2, strategy=strategy).to(device)
     outs = [temporal(f) for f in frames]
     assert all(o.dtype == dtype and o.device == frames[0].device for o in outs)
     assert temporal.history.dtype == (torch.float64 if dtype == torch.float64 else torch.float32)
@@ -137,9 +144,9 @@ def test_dtypes_and_devices(dtype, device):
     torch.testing.assert_close(outs[-1].cpu().double(), want, rtol=tol, atol=tol)
 
 
-def test_non_contiguous_input():
+def test_non_contiguous_input(strategy):
     frames = _frames(3, shape=(1, 3, 7, 5))
-    a, b = TemporalAccumulation(), TemporalAccumulation()
+    a, b = TemporalAccumulation(strategy=strategy), TemporalAccumulation(strategy=strategy)
     for f in frames:
         ft = f.transpose(2, 3).contiguous().transpose(2, 3)
         assert not ft.is_contiguous()
@@ -149,8 +156,8 @@ def test_non_contiguous_input():
 # --- gradients and memory --------------------------------------------------------------------------
 
 
-def test_gradcheck_current_frame():
-    temporal = TemporalAccumulation(0.25)
+def test_gradcheck_current_frame(strategy):
+    temporal = TemporalAccumulation(0.25, strategy=strategy)
     temporal(torch.rand(1, 2, 3, 4, dtype=torch.float64))
     x = torch.rand(1, 2, 3, 4, dtype=torch.float64, requires_grad=True)
 
@@ -166,8 +173,8 @@ def _rss_bytes() -> int:
 
 
 @pytest.mark.skipif(not __import__("os").path.exists("/proc/self/statm"), reason="needs /proc (Linux)")
-def test_history_keeps_no_graph_memory_flat_over_1000_frames():
-    temporal = TemporalAccumulation()
+def test_history_keeps_no_graph_memory_flat_over_1000_frames(strategy):
+    temporal = TemporalAccumulation(strategy=strategy)
     g = torch.Generator().manual_seed(1)
     base = torch.rand(1, 3, 128, 128, generator=g)
     rss = []
@@ -184,10 +191,12 @@ def test_history_keeps_no_graph_memory_flat_over_1000_frames():
 # --- hard cases ----------------------------------------------------------------------------------------
 
 
-def test_non_finite_pixel_does_not_poison_history():
+def test_non_finite_pixel_does_not_poison_history(strategy):
     frames = _frames(110, shape=(1, 3, 8, 8), seed=3)
-    clean, dirty = TemporalAccumulation(), TemporalAccumulation()
-    skipped = TemporalAccumulation()  # the bad pixel's expected history: frame 5 never happened there
+    clean, dirty = TemporalAccumulation(strategy=strategy), TemporalAccumulation(strategy=strategy)
+    skipped = TemporalAccumulation(
+        strategy=strategy
+    )  # the bad pixel's expected history: frame 5 never happened there
     for i, f in enumerate(frames):
         bad = f.clone()
         if i == 5:
@@ -207,8 +216,8 @@ def test_non_finite_pixel_does_not_poison_history():
     torch.testing.assert_close(out_dirty[..., ~mask], out_skipped[..., ~mask], rtol=0, atol=0)
 
 
-def test_non_finite_first_frame_pixel_stays_empty_until_a_valid_sample():
-    temporal = TemporalAccumulation(0.1)
+def test_non_finite_first_frame_pixel_stays_empty_until_a_valid_sample(strategy):
+    temporal = TemporalAccumulation(0.1, strategy=strategy)
     first = torch.ones(1, 3, 2, 2)
     first[0, 0, 0, 0] = math.nan
     out = temporal(first)
@@ -219,11 +228,11 @@ def test_non_finite_first_frame_pixel_stays_empty_until_a_valid_sample():
     assert out[0, 0, 1, 1].item() == pytest.approx(1.4)
 
 
-def test_float16_history_stall_is_avoided():
+def test_float16_history_stall_is_avoided(strategy):
     # 10,000 frames of a constant after a different first frame converge to the constant exactly,
     # while a float16 history with the same recurrence stalls several ulp away.
     target = torch.full((1, 4, 2, 2), 0.3, dtype=torch.float16)
-    temporal = TemporalAccumulation(0.1)
+    temporal = TemporalAccumulation(0.1, strategy=strategy)
     temporal(torch.zeros_like(target))
     naive = torch.zeros_like(target)
     for _ in range(10_000):
@@ -235,8 +244,8 @@ def test_float16_history_stall_is_avoided():
     assert naive_bias >= 2 * ulp, "a float16 history should stall; this test would not see the problem"
 
 
-def test_constant_input_converges_float32():
-    temporal = TemporalAccumulation(0.1)
+def test_constant_input_converges_float32(strategy):
+    temporal = TemporalAccumulation(0.1, strategy=strategy)
     temporal(torch.full((1, 3, 4, 4), 100.0))
     for _ in range(10_000):
         out = temporal(torch.full((1, 3, 4, 4), 0.7))
@@ -248,10 +257,10 @@ def test_constant_input_converges_float32():
 
 
 @pytest.mark.parametrize("value", [-0.1, 1.01, math.nan])
-def test_bad_blend_factor(value):
+def test_bad_blend_factor(value, strategy):
     with pytest.raises(ValueError, match="blend_factor: expected"):
-        TemporalAccumulation(value)
-    temporal = TemporalAccumulation()
+        TemporalAccumulation(value, strategy=strategy)
+    temporal = TemporalAccumulation(strategy=strategy)
     x = torch.rand(1, 3, 4, 4)
     temporal(x)
     before = temporal.history.clone()
@@ -262,8 +271,8 @@ def test_bad_blend_factor(value):
     assert temporal.frames_accumulated == 1
 
 
-def test_bad_current_leaves_history_untouched():
-    temporal = TemporalAccumulation()
+def test_bad_current_leaves_history_untouched(strategy):
+    temporal = TemporalAccumulation(strategy=strategy)
     x = torch.rand(1, 3, 4, 4)
     temporal(x)
     before = temporal.history.clone()
@@ -277,4 +286,4 @@ def test_bad_current_leaves_history_untouched():
         temporal(x.numpy())
     torch.testing.assert_close(temporal.history, before, rtol=0, atol=0)
     with pytest.raises(TypeError, match="blend_factor: expected a real number"):
-        TemporalAccumulation("0.1")
+        TemporalAccumulation("0.1", strategy=strategy)

@@ -41,14 +41,16 @@ from ._checks import (
     check_unit_interval,
 )
 from ._finite import finite_pixels
-from .strategy import AUTO, resolve
 from .clamping import clip_box, clip_history
 from .reprojection import geometry_mask, reproject, unit_normals
+from .strategy import AUTO, native_op, resolve
 
 __all__ = ["TemporalAccumulation", "temporal_blend", "TEMPORAL_STRATEGIES", "temporal_path"]
 
 #: ``strategy=`` choices of :class:`TemporalAccumulation`.
-TEMPORAL_STRATEGIES: tuple[str, ...] = ("auto", "eager", "compiled")
+TEMPORAL_STRATEGIES: tuple[str, ...] = ("auto", "eager", "compiled", "native")
+#: The C++ source behind ``strategy="native"``.
+NATIVE_KERNEL = "temporal.cpp"
 
 #: Pixels per row tile of the moving mode. Its four row gathers per tile read the whole previous slot;
 #: at 1920x1080 the compiled mode ran 145 ms with 64k-pixel tiles and 232 ms with 256k-pixel ones.
@@ -89,8 +91,8 @@ def temporal_blend(history: Tensor, current: Tensor, blend_factor: float) -> Ten
 
 
 def temporal_path(strategy: str, *tensors: Tensor | None) -> str:
-    """The strategy one temporal call runs: ``strategy``, with ``"auto"`` resolved (:mod:`torch_ssgi.strategy`)."""
-    return resolve(strategy, "eager", None, *tensors)
+    """The strategy one temporal call runs: ``strategy``, ``"auto"`` resolved (:mod:`torch_ssgi.strategy`)."""
+    return resolve(strategy, "eager", NATIVE_KERNEL, *tensors)
 
 
 def _accumulate(history: Tensor | None, current: Tensor, blend_factor: float) -> tuple[Tensor, Tensor]:
@@ -134,20 +136,7 @@ def _accumulate_moving(
     cur = torch.where(valid, cur, 0.0)
     rows_per_tile = min(H, max(1, MOVING_TILE_PIXELS // (W * B)))
     output = torch.empty((B, C, H, W), device=cur.device, dtype=acc)
-    shape = (B, C + 5, H, W)
-    if (
-        out_slot is not None
-        and out_slot is not slot
-        and out_slot.shape == shape
-        and out_slot.dtype == acc
-        and out_slot.device == cur.device
-        and out_slot.is_contiguous(memory_format=torch.channels_last)
-    ):
-        new_slot = out_slot  # the ping-pong's write buffer, reused: no fresh 8-channel frame to fault in
-    else:
-        new_slot = torch.empty(shape, device=cur.device, dtype=acc).contiguous(
-            memory_format=torch.channels_last
-        )
+    new_slot = _write_buffer(out_slot, slot, (B, C + 5, H, W), acc, cur.device, torch.channels_last)
     starts = list(range(0, H, rows_per_tile))
     if cfg["compiled"]:  # equal tiles, the last one overlapping its neighbour: one compiled graph
         starts = list(range(0, H - rows_per_tile, rows_per_tile)) + [H - rows_per_tile]
@@ -160,6 +149,71 @@ def _accumulate_moving(
             output[:, :, y0:y1] = out_t
             new_slot[:, :, y0:y1] = slot_t
     return output.to(current.dtype), new_slot.detach()
+
+
+#: The moving mode's settings, in the order of the native kernel's parameters (after the blend factor).
+MOVING_PARAMS = (
+    "history_length",
+    "max_history",
+    "clamp",
+    "clamp_gamma",
+    "clamp_space",
+    "depth_threshold",
+    "normal_threshold",
+)
+
+
+def _write_buffer(
+    candidate: Tensor | None, read: Tensor | None, shape, dtype, device, memory_format
+) -> Tensor:
+    """The ping-pong's write buffer ``candidate`` when it fits (shape, dtype, device, layout; not the buffer
+    being read), else a fresh one: reusing it saves faulting in a fresh full frame (at 1920x1080 a fresh
+    66 MB slot per frame cost ~16k page faults)."""
+    if (
+        candidate is not None
+        and candidate is not read
+        and tuple(candidate.shape) == tuple(shape)
+        and candidate.dtype == dtype
+        and candidate.device == device
+        and candidate.is_contiguous(memory_format=memory_format)
+    ):
+        return candidate
+    return torch.empty(shape, device=device, dtype=dtype).contiguous(memory_format=memory_format)
+
+
+def _check_native_device(current: Tensor) -> None:
+    if current.device.type != "cpu":
+        raise ValueError(
+            f"current: strategy='native' runs on CPU tensors, got device {current.device}; "
+            "use strategy='eager' or 'compiled' there"
+        )
+
+
+def _accumulate_native(history, current, blend_factor, write) -> tuple[Tensor, Tensor]:
+    """The seed blend through the C++ kernel: ``(output, new_history)``, the new history in ``write`` when
+    it fits (a fresh buffer, through the differentiable op, where a gradient is needed)."""
+    _check_native_device(current)
+    acc = history_dtype(current.dtype)
+    if torch.is_grad_enabled() and current.requires_grad:
+        out, buf = native_op("temporal_seed_native")(history, current, blend_factor)
+    else:
+        buf = _write_buffer(write, history, current.shape, acc, current.device, torch.contiguous_format)
+        out = native_op("temporal_seed_native_")(history, current, buf, blend_factor)
+    return out.to(current.dtype), buf.detach()
+
+
+def _accumulate_moving_native(slot, current, motion, depth, normal, blend_factor, cfg, write):
+    """The moving mode through the C++ kernel: ``(output, new slot)``, as :func:`_accumulate_moving`."""
+    _check_native_device(current)
+    acc = history_dtype(current.dtype)
+    B, C, H, W = current.shape
+    params = (blend_factor, *(cfg[k] for k in MOVING_PARAMS))
+    if torch.is_grad_enabled() and current.requires_grad:
+        out, buf = native_op("temporal_moving_native")(slot, current, motion, depth, normal, *params)
+    else:
+        buf = _write_buffer(write, slot, (B, C + 5, H, W), acc, current.device, torch.channels_last)
+        out = native_op("temporal_moving_native_")(slot, current, motion, depth, normal, buf, *params)
+    return out.to(current.dtype), buf.detach()
 
 
 _compiled_tile_fn: Callable | None = None
@@ -447,7 +501,14 @@ class TemporalAccumulation(nn.Module):
         path = temporal_path(self.strategy, current, motion, depth, normal)
         write = self.history_a if self._read_b else self.history_b
         if mode == "seed":
-            output, new_history = _accumulate(self._read_slot, current, blend)
+            if path == "native":
+                output, new_history = _accumulate_native(self._read_slot, current, blend, write)
+            else:
+                output, new_history = _accumulate(self._read_slot, current, blend)
+        elif path == "native":
+            output, new_history = _accumulate_moving_native(
+                self._read_slot, current, motion, depth, normal, blend, self.moving, write
+            )
         else:
             cfg = {**self.moving, "compiled": path == "compiled"}
             output, new_history = _accumulate_moving(

@@ -8,5 +8,17 @@ torch path); this module only gathers them, so that the torch ops reach native c
 from __future__ import annotations
 
 from .bilateral_op import bilateral_blur_native
+from .temporal_op import (
+    temporal_moving_native,
+    temporal_moving_native_,
+    temporal_seed_native,
+    temporal_seed_native_,
+)
 
-__all__ = ["bilateral_blur_native"]
+__all__ = [
+    "bilateral_blur_native",
+    "temporal_moving_native",
+    "temporal_moving_native_",
+    "temporal_seed_native",
+    "temporal_seed_native_",
+]

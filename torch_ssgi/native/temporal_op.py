@@ -1,0 +1,277 @@
+"""The C++ temporal kernels as ``torch.library`` custom ops: the seed blend and the moving mode.
+
+Each comes twice: ``torch_ssgi::temporal_*_native_`` writes the new history into a buffer the caller passes
+(the module's ping-pong write buffer: no fresh full-frame slot per frame) and has no autograd (torch
+registers none for mutating ops); ``torch_ssgi::temporal_*_native`` returns ``(output, new_history)`` in
+fresh tensors, with autograd. Both run ``temporal.cpp`` on CPU tensors (float16/bfloat16 input is carried
+in float32, as the torch paths keep their history) with ``torch.get_num_threads()`` threads over the
+batch's rows. Backward recomputes the frame through the torch path of :mod:`torch_ssgi.temporal` and
+differentiates that with respect to ``current`` (the history carries no gradient). Being custom operators
+with fake implementations, they run inside ``torch.compile`` graphs as opaque calls.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import functools
+
+import torch
+from torch import Tensor
+
+from .build import load_kernel
+
+__all__ = [
+    "temporal_seed_native",
+    "temporal_seed_native_",
+    "temporal_moving_native",
+    "temporal_moving_native_",
+]
+
+_P, _I = ctypes.c_void_p, ctypes.c_int64
+_NAMES = {torch.float32: ("f32", ctypes.c_float), torch.float64: ("f64", ctypes.c_double)}
+
+
+@functools.cache
+def _entry(kind: str, dtype: torch.dtype):
+    lib = load_kernel("temporal.cpp")
+    name, real = _NAMES[dtype]
+    fn = getattr(lib, f"ssgi_temporal_{kind}_{name}")
+    if kind == "seed":
+        fn.argtypes = [_P, _P, _P, _P, _I, _I, _I, _I, real, ctypes.c_int]
+    else:
+        fn.argtypes = [_P, _P, _P, _P, _P, _P, _P, _I, _I, _I, _I, _P, ctypes.c_int, ctypes.c_int]
+    fn.restype = ctypes.c_int
+    return fn
+
+
+def _check_rc(rc: int, what: str, shape) -> None:
+    if rc != 0:
+        reason = "invalid sizes" if rc == 1 else "out of memory or threads"
+        raise RuntimeError(
+            f"native temporal {what} kernel failed (code {rc}: {reason}) on current {tuple(shape)}"
+        )
+
+
+def _ptr(t: Tensor | None) -> int | None:
+    return None if t is None else t.data_ptr()
+
+
+def _history_dtype(dtype: torch.dtype) -> torch.dtype:
+    return torch.float64 if dtype == torch.float64 else torch.float32
+
+
+def _check_buffer(name: str, t: Tensor, shape, dtype, channels_last: bool) -> None:
+    fmt = torch.channels_last if channels_last else torch.contiguous_format
+    if tuple(t.shape) != tuple(shape) or t.dtype != dtype or not t.is_contiguous(memory_format=fmt):
+        raise ValueError(
+            f"{name}: expected a {'channels_last' if channels_last else 'contiguous'} {dtype} buffer of "
+            "shape "
+            f"{tuple(shape)}, got {t.dtype} {tuple(t.shape)} with strides {t.stride()}"
+        )
+
+
+# ---- the seed blend -------------------------------------------------------------------------------------
+
+
+def _seed_kernel(
+    history: Tensor | None, current: Tensor, next_history: Tensor, blend_factor: float
+) -> Tensor:
+    acc = _history_dtype(current.dtype)
+    cur = current.to(acc).contiguous()
+    hist = None if history is None else history.to(acc).contiguous()
+    _check_buffer("next_history", next_history, cur.shape, acc, False)
+    out = torch.empty_like(cur)
+    B, C, H, W = cur.shape
+    rc = _entry("seed", acc)(
+        _ptr(hist),
+        cur.data_ptr(),
+        out.data_ptr(),
+        next_history.data_ptr(),
+        B,
+        C,
+        H,
+        W,
+        blend_factor,
+        torch.get_num_threads(),
+    )
+    _check_rc(rc, "seed blend", cur.shape)
+    return out
+
+
+@torch.library.custom_op(
+    "torch_ssgi::temporal_seed_native_", mutates_args=("next_history",), device_types="cpu"
+)
+def temporal_seed_native_(
+    history: Tensor | None, current: Tensor, next_history: Tensor, blend_factor: float
+) -> Tensor:
+    """One frame of the seed blend (policy of :mod:`torch_ssgi.temporal`), inputs already checked; no
+    autograd (see :func:`temporal_seed_native`).
+
+    Shapes: ``history`` ``(B, C, H, W)`` in the history dtype (NaN = empty) or None on the first frame;
+    ``current`` ``(B, C, H, W)``; ``next_history`` a contiguous ``(B, C, H, W)`` buffer of the history
+    dtype (not ``history`` itself), overwritten with the new history. Returns the output ``(B, C, H, W)``
+    in the history dtype.
+    """
+    return _seed_kernel(history, current, next_history, blend_factor)
+
+
+@temporal_seed_native_.register_fake
+def _(history, current, next_history, blend_factor):
+    return current.new_empty(current.shape, dtype=_history_dtype(current.dtype))
+
+
+@torch.library.custom_op("torch_ssgi::temporal_seed_native", mutates_args=(), device_types="cpu")
+def temporal_seed_native(
+    history: Tensor | None, current: Tensor, blend_factor: float
+) -> tuple[Tensor, Tensor]:
+    """:func:`temporal_seed_native_` into a fresh history buffer, with autograd: ``(output, new_history)``."""
+    acc = _history_dtype(current.dtype)
+    next_history = torch.empty(current.shape, dtype=acc)
+    return _seed_kernel(history, current, next_history, blend_factor), next_history
+
+
+@temporal_seed_native.register_fake
+def _(history, current, blend_factor):
+    acc = _history_dtype(current.dtype)
+    return current.new_empty(current.shape, dtype=acc), current.new_empty(current.shape, dtype=acc)
+
+
+def _seed_setup(ctx, inputs, output):
+    history, current, blend = inputs
+    ctx.save_for_backward(history, current)
+    ctx.blend = blend
+
+
+def _seed_backward(ctx, grad, _grad_history):
+    from ..temporal import _accumulate
+
+    history, current = ctx.saved_tensors
+    leaf = current.detach().requires_grad_()
+    with torch.enable_grad():
+        out, _ = _accumulate(history, leaf, ctx.blend)
+        (g,) = torch.autograd.grad(out, leaf, grad.to(out.dtype))
+    return None, g, None
+
+
+temporal_seed_native.register_autograd(_seed_backward, setup_context=_seed_setup)
+
+
+# ---- the moving mode ------------------------------------------------------------------------------------
+
+
+_MOVING_PARAMS = (
+    "float blend_factor, bool history_length, int max_history, bool clamp, float clamp_gamma, "
+    "str clamp_space, float depth_threshold, float normal_threshold"
+)
+
+
+def _moving_kernel(prev_slot, current, motion, depth, normal, next_slot, *params) -> Tensor:
+    blend, history_length, max_history, clamp, gamma, space, depth_thr, normal_thr = params
+    acc = _history_dtype(current.dtype)
+    cur, mot, dep, nor = (t.to(acc).contiguous() for t in (current, motion, depth, normal))
+    B, C, H, W = cur.shape
+    prev = None if prev_slot is None else prev_slot.to(acc).contiguous(memory_format=torch.channels_last)
+    _check_buffer("next_slot", next_slot, (B, C + 5, H, W), acc, True)
+    out = torch.empty_like(cur)
+    values = torch.tensor([blend, depth_thr, normal_thr, gamma, float(max_history)], dtype=acc)
+    flags = int(history_length) | 2 * int(clamp) | 4 * int(space == "ycocg")
+    rc = _entry("moving", acc)(
+        _ptr(prev),
+        cur.data_ptr(),
+        mot.data_ptr(),
+        dep.data_ptr(),
+        nor.data_ptr(),
+        out.data_ptr(),
+        next_slot.data_ptr(),
+        B,
+        C,
+        H,
+        W,
+        values.data_ptr(),
+        flags,
+        torch.get_num_threads(),
+    )
+    _check_rc(rc, "moving", cur.shape)
+    return out
+
+
+def _new_slot(current: Tensor) -> Tensor:
+    B, C, H, W = current.shape
+    acc = _history_dtype(current.dtype)
+    return current.new_empty((B, C + 5, H, W), dtype=acc).contiguous(memory_format=torch.channels_last)
+
+
+@torch.library.custom_op(
+    "torch_ssgi::temporal_moving_native_",
+    mutates_args=("next_slot",),
+    device_types="cpu",
+    schema="(Tensor? prev_slot, Tensor current, Tensor motion, Tensor depth, Tensor normal, "
+    f"Tensor(a!) next_slot, {_MOVING_PARAMS}) -> Tensor",
+)
+def temporal_moving_native_(prev_slot, current, motion, depth, normal, next_slot, *params):
+    """One frame of the moving mode (policy of :mod:`torch_ssgi.reprojection` and
+    :class:`torch_ssgi.TemporalAccumulation`), inputs already checked; no autograd (see
+    :func:`temporal_moving_native`).
+
+    Shapes: ``prev_slot`` the previous slot ``(B, C + 5, H, W)`` (``channels_last``, history dtype) or None
+    on the first frame; ``current`` ``(B, C, H, W)``; ``motion`` ``(B, 2, H, W)``; ``depth``
+    ``(B, 1, H, W)``; ``normal`` ``(B, 3, H, W)``; ``next_slot`` a ``channels_last`` ``(B, C + 5, H, W)``
+    buffer of the history dtype (not ``prev_slot``), overwritten with the new slot. ``params``: blend
+    factor, history length (bool), max history, clamp (bool), clamp gamma, clamp space, depth and normal
+    thresholds. Returns the output ``(B, C, H, W)`` in the history dtype.
+    """
+    return _moving_kernel(prev_slot, current, motion, depth, normal, next_slot, *params)
+
+
+@temporal_moving_native_.register_fake
+def _(prev_slot, current, motion, depth, normal, next_slot, *params):
+    return current.new_empty(current.shape, dtype=_history_dtype(current.dtype))
+
+
+@torch.library.custom_op(
+    "torch_ssgi::temporal_moving_native",
+    mutates_args=(),
+    device_types="cpu",
+    schema="(Tensor? prev_slot, Tensor current, Tensor motion, Tensor depth, Tensor normal, "
+    f"{_MOVING_PARAMS}) -> (Tensor, Tensor)",
+)
+def temporal_moving_native(prev_slot, current, motion, depth, normal, *params):
+    """:func:`temporal_moving_native_` into a fresh slot, with autograd: ``(output, new_slot)``."""
+    slot = _new_slot(current)
+    return _moving_kernel(prev_slot, current, motion, depth, normal, slot, *params), slot
+
+
+@temporal_moving_native.register_fake
+def _(prev_slot, current, motion, depth, normal, *params):
+    return current.new_empty(current.shape, dtype=_history_dtype(current.dtype)), _new_slot(current)
+
+
+def _moving_setup(ctx, inputs, output):
+    prev_slot, current, motion, depth, normal, *params = inputs
+    ctx.save_for_backward(prev_slot, current, motion, depth, normal)
+    ctx.params = params
+
+
+def _moving_backward(ctx, grad, _grad_slot):
+    from ..temporal import _accumulate_moving
+
+    prev_slot, current, motion, depth, normal = ctx.saved_tensors
+    blend, history_length, max_history, clamp, gamma, space, depth_thr, normal_thr = ctx.params
+    cfg = {
+        "history_length": history_length,
+        "max_history": max_history,
+        "clamp": clamp,
+        "clamp_gamma": gamma,
+        "clamp_space": space,
+        "depth_threshold": depth_thr,
+        "normal_threshold": normal_thr,
+        "compiled": False,
+    }
+    leaf = current.detach().requires_grad_()
+    with torch.enable_grad():
+        out, _ = _accumulate_moving(prev_slot, leaf, motion, depth, normal, blend, cfg)
+        (g,) = torch.autograd.grad(out, leaf, grad.to(out.dtype))
+    return (None, g, *([None] * 11))
+
+
+temporal_moving_native.register_autograd(_moving_backward, setup_context=_moving_setup)
