@@ -26,7 +26,6 @@ native ops (``torch_ssgi.native.ops``) import the torch ops for their backward.
 
 from __future__ import annotations
 
-import importlib
 import threading
 import warnings
 from collections.abc import Callable
@@ -132,5 +131,6 @@ def native_op(name: str) -> Callable:
         >>> callable(native_op("bilateral_blur_native"))
         True
     """
-    ops = importlib.import_module(".native.ops", __package__)
+    from .native import ops  # an import statement, not importlib: torch.compile traces it
+
     return getattr(ops, name)

@@ -30,32 +30,22 @@
 #include <cmath>
 #include <cstdint>
 #include <limits>
-#include <thread>
 #include <vector>
+
+#include "common.h"
 
 namespace {
 
-// ---- threads ----------------------------------------------------------------------------------------------
+using ssgi::is_finite;
+using ssgi::nonfinite_probe;
 
-// Runs fn(first_row, end_row, thread) over `rows` rows split into nearly equal bands, one per thread.
+// Runs fn(first_row, end_row, band) over `rows` rows (the B * H rows of a batch) in `bands` nearly equal
+// bands, one per thread (ssgi::run_bands).
 template <typename Fn>
-void parallel_bands(int64_t rows, int threads, Fn fn) {
-    const int64_t bands = std::max<int64_t>(1, std::min<int64_t>(threads, rows));
-    auto work = [&](int64_t t) { fn(rows * t / bands, rows * (t + 1) / bands, t); };
-    std::vector<std::thread> pool;
-    try {
-        for (int64_t t = 1; t < bands; ++t) pool.emplace_back(work, t);
-    } catch (...) {  // could not start every thread: let the started ones finish, then report
-        for (auto& th : pool) th.join();
-        throw;
-    }
-    work(0);
-    for (auto& th : pool) th.join();
-}
-
-template <typename T>
-inline bool finite(T v) {
-    return v - v == T(0);
+void parallel_rows(int64_t rows, int64_t bands, const Fn& fn) {
+    ssgi::run_bands(bands, [&](int64_t t) {
+        fn(ssgi::band_start(t, bands, rows), ssgi::band_start(t + 1, bands, rows), t);
+    });
 }
 
 // torch.lerp's formula (ATen's lerp): exact at both ends and monotonic. Both branches are computed and one
@@ -83,11 +73,7 @@ template <typename T>
 void seed_row(const Seed<T>& p, int64_t row, T* __restrict ok, T* __restrict filled) {
     const int64_t b = row / p.H, y = row % p.H, W = p.W, HW = p.H * W;
     const int64_t base = b * p.C * HW + y * W;
-    for (int64_t i = 0; i < W; ++i) ok[i] = T(0);
-    for (int64_t c = 0; c < p.C; ++c) {
-        const T* __restrict x = p.cur + base + c * HW;
-        for (int64_t i = 0; i < W; ++i) ok[i] += x[i] * T(0);  // 0 when finite, NaN otherwise
-    }
+    nonfinite_probe(ok, p.cur + base, p.C, HW, W);  // 0 where every channel is finite, NaN otherwise
     if (p.history) {
         const T* __restrict h0 = p.history + base;
         for (int64_t i = 0; i < W; ++i) filled[i] = h0[i] == h0[i] ? T(1) : T(0);
@@ -121,8 +107,9 @@ void seed_row(const Seed<T>& p, int64_t row, T* __restrict ok, T* __restrict fil
 
 template <typename T>
 void run_seed(const Seed<T>& p, int threads) {
-    std::vector<std::vector<T>> scratch(std::max(1, threads), std::vector<T>(2 * p.W));
-    parallel_bands(p.B * p.H, threads, [&](int64_t r0, int64_t r1, int64_t t) {
+    const int64_t bands = ssgi::band_count(threads, p.B * p.H);
+    std::vector<std::vector<T>> scratch(bands, std::vector<T>(2 * p.W));
+    parallel_rows(p.B * p.H, bands, [&](int64_t r0, int64_t r1, int64_t t) {
         T* ok = scratch[t].data();
         for (int64_t row = r0; row < r1; ++row) seed_row(p, row, ok, ok + p.W);
     });
@@ -185,9 +172,7 @@ void prepare_clip_row(const Moving<T>& p, MovingSpace<T>& s, int64_t b, int64_t 
     T* dst = s.ring_slot(k);
     const T* x = p.cur + b * C * HW + y * W;
     T* v = dst;
-    for (int64_t i = 0; i < W; ++i) v[i + 1] = T(0);
-    for (int64_t c = 0; c < C; ++c)
-        for (int64_t i = 0; i < W; ++i) v[i + 1] += x[c * HW + i] * T(0);
+    nonfinite_probe(v + 1, x, C, HW, W);
     for (int64_t i = 0; i < W; ++i) v[i + 1] = v[i + 1] == T(0) ? T(1) : T(0);
     auto field = [&](int64_t f) { return dst + f * Wp + 1; };
     if (p.ycocg) {
@@ -214,11 +199,7 @@ void prepare_clip_row(const Moving<T>& p, MovingSpace<T>& s, int64_t b, int64_t 
         // x * (x v): with v = 0 it is x * 0 = 0 (x finite), the same as torch's.
         for (int64_t i = 0; i < W; ++i) x2v[i] = (v[i + 1] != T(0) ? xv[i] : T(0)) * xv[i];
     }
-    for (int64_t f = 0; f < s.F; ++f) {  // replicated border columns
-        T* row = dst + f * Wp;
-        row[0] = row[1];
-        row[W + 1] = row[W];
-    }
+    for (int64_t f = 0; f < s.F; ++f) ssgi::replicate_edges(dst + f * Wp, 1, W + 1, Wp);
 }
 
 // The clip box [lo, hi] (C x W, clipping space) of image row y, its rows y - 1, y, y + 1 in the ring.
@@ -228,7 +209,7 @@ void clip_box_row(const Moving<T>& p, MovingSpace<T>& s, int64_t b, int64_t y) {
     const int64_t rows[3] = {std::max<int64_t>(0, y - 1), y, std::min<int64_t>(H - 1, y + 1)};
     const T* src[3];
     for (int k = 0; k < 3; ++k) {
-        const int64_t slot = rows[k] % 3;
+        const int64_t slot = ssgi::ring_slot(rows[k], 3);
         if (s.ring_row[slot] != rows[k]) {
             prepare_clip_row(p, s, b, rows[k], slot);
             s.ring_row[slot] = rows[k];
@@ -328,26 +309,19 @@ void moving_row(const Moving<T>& p, MovingSpace<T>& s, int64_t row) {
     // Sanitised current row and its validity.
     const T* x = p.cur + b * C * HW + y * W;
     T* ok = s.ok.data();
-    for (int64_t i = 0; i < W; ++i) ok[i] = T(0);
-    for (int64_t c = 0; c < C; ++c)
-        for (int64_t i = 0; i < W; ++i) ok[i] += x[c * HW + i] * T(0);
+    nonfinite_probe(ok, x, C, HW, W);
     for (int64_t i = 0; i < W; ++i) ok[i] = ok[i] == T(0) ? T(1) : T(0);
     for (int64_t c = 0; c < C; ++c)
         for (int64_t i = 0; i < W; ++i) s.cur[c * W + i] = ok[i] != T(0) ? x[c * HW + i] : T(0);
-    // Unit normals and geometry (reprojection.unit_normals, geometry_mask).
+    // Unit normals and geometry (reprojection.unit_normals, geometry_mask): the shared sanitising (its
+    // depth output, sanitised, is scratch: the tests read the raw depth), then |unit normal|^2 > 1/4.
     const T* d = p.depth + b * HW + y * W;
     const T* n = p.normal + b * 3 * HW + y * W;
     T *u0 = s.unit.data(), *u1 = u0 + W, *u2 = u1 + W, *geom = s.geom.data();
+    ssgi::prepare_guides(s.len.data(), u0, u1, u2, geom, d, n, n + HW, n + 2 * HW, T(1), W);
     for (int64_t i = 0; i < W; ++i) {
-        const T a = n[i], bb = n[HW + i], cc = n[2 * HW + i];
-        const bool n_ok = (a * T(0) + bb * T(0)) + cc * T(0) == T(0);
-        const T a0 = n_ok ? a : T(0), a1 = n_ok ? bb : T(0), a2 = n_ok ? cc : T(0);
-        const T inv = T(1) / std::sqrt(std::max((a0 * a0 + a1 * a1) + a2 * a2, T(kNormalEps2)));
-        u0[i] = a0 * inv;
-        u1[i] = a1 * inv;
-        u2[i] = a2 * inv;
         const T len2 = (u0[i] * u0[i] + u1[i] * u1[i]) + u2[i] * u2[i];
-        geom[i] = finite(d[i]) && len2 > T(0.25) ? T(1) : T(0);
+        geom[i] = geom[i] != T(0) && len2 > T(0.25) ? T(1) : T(0);
     }
     // Reprojection (reprojection.reproject): four tested bilinear taps of the previous slot, branch-free
     // (a rejected tap adds 0 times its finite values, as the torch ops do).
@@ -408,11 +382,11 @@ void moving_row(const Moving<T>& p, MovingSpace<T>& s, int64_t row) {
 
 template <typename T>
 void run_moving(const Moving<T>& p, int threads) {
-    const int64_t bands = std::max<int64_t>(1, std::min<int64_t>(threads, p.B * p.H));
+    const int64_t bands = ssgi::band_count(threads, p.B * p.H);
     std::vector<MovingSpace<T>> spaces;
     spaces.reserve(bands);
     for (int64_t t = 0; t < bands; ++t) spaces.emplace_back(p.C, p.W);
-    parallel_bands(p.B * p.H, threads, [&](int64_t r0, int64_t r1, int64_t t) {
+    parallel_rows(p.B * p.H, bands, [&](int64_t r0, int64_t r1, int64_t t) {
         MovingSpace<T>& s = spaces[t];
         for (int64_t row = r0; row < r1; ++row) {
             if (row % p.H == 0) s.ring_row[0] = s.ring_row[1] = s.ring_row[2] = -1;  // a new image
@@ -421,21 +395,11 @@ void run_moving(const Moving<T>& p, int threads) {
     });
 }
 
-template <typename F>
-int guarded(F fn) {
-    try {
-        fn();
-    } catch (...) {  // std::bad_alloc, std::system_error from std::thread: never unwind into ctypes
-        return 2;
-    }
-    return 0;
-}
-
 template <typename T>
 int seed_entry(const T* history, const T* cur, T* out, T* next, int64_t B, int64_t C, int64_t H, int64_t W,
                T blend, int threads) {
     if (B < 1 || C < 1 || H < 1 || W < 1 || threads < 1) return 1;
-    return guarded([&] { run_seed(Seed<T>{history, cur, out, next, B, C, H, W, blend}, threads); });
+    return ssgi::guarded([&] { run_seed(Seed<T>{history, cur, out, next, B, C, H, W, blend}, threads); });
 }
 
 template <typename T>
@@ -445,7 +409,7 @@ int moving_entry(const T* prev, const T* cur, const T* motion, const T* depth, c
     const Moving<T> p{prev,      cur,       motion,    depth,     normal,    out,          slot,
                       B,         C,         H,         W,         params[0], params[1],    params[2],
                       params[3], params[4], (flags & 1) != 0, (flags & 2) != 0, (flags & 4) != 0 && C == 3};
-    return guarded([&] { run_moving(p, threads); });
+    return ssgi::guarded([&] { run_moving(p, threads); });
 }
 
 }  // namespace

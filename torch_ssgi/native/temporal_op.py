@@ -44,16 +44,16 @@ def _entry(kind: str, dtype: torch.dtype):
     return fn
 
 
-def _check_rc(rc: int, what: str, shape) -> None:
+def _run(kind: str, dtype: torch.dtype, shape, *args) -> None:
+    """Calls kernel ``kind`` with ``args`` (tensors as their data pointers, None as a null pointer) and
+    ``torch.get_num_threads()`` threads; raises on its error codes."""
+    ptrs = [a.data_ptr() if isinstance(a, Tensor) else a for a in args]
+    rc = _entry(kind, dtype)(*ptrs, torch.get_num_threads())
     if rc != 0:
         reason = "invalid sizes" if rc == 1 else "out of memory or threads"
         raise RuntimeError(
-            f"native temporal {what} kernel failed (code {rc}: {reason}) on current {tuple(shape)}"
+            f"native temporal {kind} kernel failed (code {rc}: {reason}) on current {tuple(shape)}"
         )
-
-
-def _ptr(t: Tensor | None) -> int | None:
-    return None if t is None else t.data_ptr()
 
 
 def _history_dtype(dtype: torch.dtype) -> torch.dtype:
@@ -82,19 +82,7 @@ def _seed_kernel(
     _check_buffer("next_history", next_history, cur.shape, acc, False)
     out = torch.empty_like(cur)
     B, C, H, W = cur.shape
-    rc = _entry("seed", acc)(
-        _ptr(hist),
-        cur.data_ptr(),
-        out.data_ptr(),
-        next_history.data_ptr(),
-        B,
-        C,
-        H,
-        W,
-        blend_factor,
-        torch.get_num_threads(),
-    )
-    _check_rc(rc, "seed blend", cur.shape)
+    _run("seed", acc, cur.shape, hist, cur, out, next_history, B, C, H, W, blend_factor)
     return out
 
 
@@ -175,23 +163,7 @@ def _moving_kernel(prev_slot, current, motion, depth, normal, next_slot, *params
     out = torch.empty_like(cur)
     values = torch.tensor([blend, depth_thr, normal_thr, gamma, float(max_history)], dtype=acc)
     flags = int(history_length) | 2 * int(clamp) | 4 * int(space == "ycocg")
-    rc = _entry("moving", acc)(
-        _ptr(prev),
-        cur.data_ptr(),
-        mot.data_ptr(),
-        dep.data_ptr(),
-        nor.data_ptr(),
-        out.data_ptr(),
-        next_slot.data_ptr(),
-        B,
-        C,
-        H,
-        W,
-        values.data_ptr(),
-        flags,
-        torch.get_num_threads(),
-    )
-    _check_rc(rc, "moving", cur.shape)
+    _run("moving", acc, cur.shape, prev, cur, mot, dep, nor, out, next_slot, B, C, H, W, values, flags)
     return out
 
 
