@@ -131,6 +131,8 @@ def native_op(name: str) -> Callable:
         >>> callable(native_op("bilateral_blur_native"))
         True
     """
-    from .native import ops  # an import statement, not importlib: torch.compile traces it
+    # A plain import statement, not importlib: torch.compile traces it (importlib.import_module is skipped,
+    # a graph break that fullgraph=True refuses).
+    from .native import ops
 
     return getattr(ops, name)
