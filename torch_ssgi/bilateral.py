@@ -54,6 +54,10 @@ Strategies (selectable with ``strategy=``; all agree within float32 rounding, cr
   CPU (1920x1080: ~25 ms, ~5x ``"fused"``, ~9x kornia in ``benchmarks/bench_blur.py``), with no per-shape
   compile. Backward recomputes the blur through ``"fused"`` and differentiates that. A custom
   ``torch.library`` operator, so it also runs inside ``torch.compile`` graphs.
+* Under ``torch.compile`` every strategy is one opaque call: ``"native"`` is a custom operator, and the
+  torch strategies' row-tile loops are ``torch.compiler.disable`` boundaries (they run as they do eagerly).
+  Traced, each tile became part of one graph that grows with the image (480x270 was still in inductor's
+  code generation after 10 minutes).
 * ``"unfold"``: neighbourhoods from ``F.unfold``, in row tiles so that the unfolded neighbourhoods of one
   tile stay within ``tile_bytes`` (32 MiB default: every temporary then stays under glibc's 32 MiB mmap
   threshold and is reused from the heap; at 64 MiB each tile page-faulted fresh memory, 410k faults and
@@ -431,6 +435,7 @@ def _needs_grad(*tensors: Tensor) -> bool:
     return torch.is_grad_enabled() and any(t.requires_grad for t in tensors)
 
 
+@torch.compiler.disable  # an eager tile loop (see "Under torch.compile" in the module docstring)
 def _core_fused(radiance, depth, normal, kernel_size, sigma_spatial, sigma_depth, sigma_normal):
     spatial = gaussian_weights(kernel_size, sigma_spatial)
     B, W = radiance.shape[0], radiance.shape[3]
@@ -443,6 +448,7 @@ def _core_fused(radiance, depth, normal, kernel_size, sigma_spatial, sigma_depth
     return _run_tiled(radiance, depth, normal, kernel_size, sigma_depth, rows_per_tile, accumulate)
 
 
+@torch.compiler.disable  # an eager tile loop (see "Under torch.compile" in the module docstring)
 def _core_unfold(radiance, depth, normal, kernel_size, sigma_spatial, sigma_depth, sigma_normal, tile_bytes):
     B, C, H, W = radiance.shape
     k, kk = kernel_size, kernel_size * kernel_size
@@ -509,6 +515,7 @@ def _compiled_rows(radiance, depth, normal, r, sigma_depth, spatial, kernel_size
     return None
 
 
+@torch.compiler.disable  # an eager tile loop (see "Under torch.compile" in the module docstring)
 def _core_compiled(radiance, depth, normal, kernel_size, sigma_spatial, sigma_depth, sigma_normal):
     """The symmetric accumulation through ``torch.compile``, one graph per row tile.
 

@@ -42,6 +42,7 @@ _lock = threading.Lock()
 #: kernel source name -> None (loads) or the reason it does not (the build error).
 _ready: dict[str, str | None] = {}
 _warned = False
+_UNKNOWN = "not tried yet"
 
 
 class NativeFallbackWarning(RuntimeWarning):
@@ -119,7 +120,10 @@ def resolve(strategy: str, torch_path: str, kernel: str | None, *tensors: Tensor
     """
     if strategy != AUTO:
         return strategy
-    if kernel is not None and wants_native(*tensors) and native_ready(kernel):
+    if kernel is None or not wants_native(*tensors):
+        return torch_path
+    # A kernel known to load is a dict lookup that torch.compile traces (native_ready is a graph break).
+    if _ready.get(kernel, _UNKNOWN) is None or native_ready(kernel):
         return NATIVE
     return torch_path
 

@@ -111,6 +111,7 @@ def _accumulate(history: Tensor | None, current: Tensor, blend_factor: float) ->
     return output.to(current.dtype), new_history.detach()
 
 
+@torch.compiler.disable  # an eager tile loop: one opaque call under torch.compile (as in bilateral.py)
 def _accumulate_moving(
     slot: Tensor | None,
     current: Tensor,
