@@ -9,5 +9,18 @@ from __future__ import annotations
 
 from .atrous_op import atrous_native
 from .bilateral_op import bilateral_blur_native
+from .temporal_op import (
+    temporal_moving_native,
+    temporal_moving_native_,
+    temporal_seed_native,
+    temporal_seed_native_,
+)
 
-__all__ = ["atrous_native", "bilateral_blur_native"]
+__all__ = [
+    "atrous_native",
+    "bilateral_blur_native",
+    "temporal_moving_native",
+    "temporal_moving_native_",
+    "temporal_seed_native",
+    "temporal_seed_native_",
+]
