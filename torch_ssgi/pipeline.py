@@ -60,7 +60,7 @@ PRESETS: dict[str, dict] = {
         "passes": 4,
         "kernel_size": 3,
         "sigma_spatial": 2.0,
-        "sigma_luminance": 4.0,
+        "sigma_luminance": 6.0,
         "variance_kernel_size": 3,
         "temporal_variance": True,
         "firefly": False,
