@@ -127,7 +127,7 @@ def test_settings_round_trip_through_json():
     ("kwargs", "field", "pattern"),
     [
         ({"preset": "best"}, "preset", r"preset: expected one of 'seed', 'quality', got 'best'"),
-        ({"strategy": "magic"}, "strategy", r"strategy: expected one of 'fused'.*got 'magic'"),
+        ({"strategy": "magic"}, "strategy", r"strategy: expected one of .*'fused'.*got 'magic'"),
         ({"kernel_size": 4}, "kernel_size", r"kernel_size: expected an odd int"),
         ({"sigma_spatial": -1.0}, "sigma_spatial", r"sigma_spatial: "),
         ({"blend_factor": 2.0}, "blend_factor", r"blend_factor: "),
