@@ -78,7 +78,8 @@ def main(
             table = "\n".join(
                 [
                     "| scene | size | frames | spp | reference spp | wall s | G-buffer s | reference s "
-                    "| reference s per view | noisy s | noisy s per frame | new cache entries | load avg |",
+                    "| reference s per view | noisy s | noisy s per frame | entries written meanwhile "
+                    "| load avg |",
                     "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
                     *rows,
                 ]
@@ -91,7 +92,8 @@ def main(
                 "centre (aov integrator); static scenes render one reference shared by their frames. "
                 "Written by `benchmarks/bench_render.py`; 2 shared cores (load average per row), so the "
                 "times are this run's, not a speed figure. An entry already in the cache costs its load "
-                "only (new cache entries = what was rendered).\n\n" + table + "\n",
+                "only; entries written meanwhile counts every new file in the folder (other users of the "
+                "cache included).\n\n" + table + "\n",
             )
 
 
