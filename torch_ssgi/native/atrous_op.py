@@ -33,21 +33,29 @@ def _entry():
     return fn
 
 
-def _kernel_call(
-    radiance,
-    depth,
-    normal,
-    variance,
-    passes,
-    kernel_size,
-    sigma_spatial,
-    sigma_depth,
-    sigma_normal,
-    sigma_luminance,
-    variance_kernel_size,
-    return_variance,
+@torch.library.custom_op("torch_ssgi::atrous_native", mutates_args=(), device_types="cpu")
+def atrous_native(
+    radiance: Tensor,
+    depth: Tensor,
+    normal: Tensor,
+    variance: Tensor | None,
+    passes: int,
+    kernel_size: int,
+    sigma_spatial: float,
+    sigma_depth: float,
+    sigma_normal: float,
+    sigma_luminance: float | None,
+    variance_kernel_size: int,
+    return_variance: bool,
 ) -> tuple[Tensor, Tensor]:
-    from ..atrous import LUMINANCE_EPS  # noqa: PLC0415
+    """The filter of :func:`torch_ssgi.atrous_filter` (inputs checked and supported) in C++.
+
+    Shapes: radiance ``(B, C, H, W)``, depth ``(B, 1, H, W)``, normal ``(B, 3, H, W)``, variance
+    ``(B, 1, H, W)`` or None, all on the CPU. Returns ``(out, var)``: ``out`` ``(B, C, H, W)`` in
+    radiance's dtype; ``var`` the propagated variance ``(B, 1, H, W)`` float32 when ``return_variance``
+    and the luminance term is on, else an empty tensor.
+    """
+    from ..atrous import LUMINANCE_EPS
     from ..bilateral import gaussian_weights
     from ..variance import LUMA_WEIGHTS
 
@@ -93,62 +101,11 @@ def _kernel_call(
     return out.to(radiance.dtype), var_out
 
 
-@torch.library.custom_op("torch_ssgi::atrous_native", mutates_args=(), device_types="cpu")
-def atrous_native(
-    radiance: Tensor,
-    depth: Tensor,
-    normal: Tensor,
-    variance: Tensor | None,
-    passes: int,
-    kernel_size: int,
-    sigma_spatial: float,
-    sigma_depth: float,
-    sigma_normal: float,
-    sigma_luminance: float | None,
-    variance_kernel_size: int,
-    return_variance: bool,
-) -> tuple[Tensor, Tensor]:
-    """The filter of :func:`torch_ssgi.atrous_filter` (inputs checked and supported) in C++.
-
-    Shapes: radiance ``(B, C, H, W)``, depth ``(B, 1, H, W)``, normal ``(B, 3, H, W)``, variance
-    ``(B, 1, H, W)`` or None, all on the CPU. Returns ``(out, var)``: ``out`` ``(B, C, H, W)`` in
-    radiance's dtype; ``var`` the propagated variance ``(B, 1, H, W)`` float32 when ``return_variance``
-    and the luminance term is on, else an empty tensor.
-    """
-    return _kernel_call(
-        radiance,
-        depth,
-        normal,
-        variance,
-        passes,
-        kernel_size,
-        sigma_spatial,
-        sigma_depth,
-        sigma_normal,
-        sigma_luminance,
-        variance_kernel_size,
-        return_variance,
-    )
-
-
 @atrous_native.register_fake
-def _(
-    radiance,
-    depth,
-    normal,
-    variance,
-    passes,
-    kernel_size,
-    sigma_spatial,
-    sigma_depth,
-    sigma_normal,
-    sigma_luminance,
-    variance_kernel_size,
-    return_variance,
-):
+def _(radiance, depth, normal, variance, *params):
     B, _, H, W = radiance.shape
-    want_var = return_variance and sigma_luminance is not None
-    var_shape = (B, 1, H, W) if want_var else (0,)
+    sigma_luminance, _, return_variance = params[-3:]
+    var_shape = (B, 1, H, W) if return_variance and sigma_luminance is not None else (0,)
     return radiance.new_empty(radiance.shape), radiance.new_empty(var_shape, dtype=torch.float32)
 
 

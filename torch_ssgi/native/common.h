@@ -75,20 +75,13 @@ constexpr float kExpLo = -104.0f, kExpHi = 88.0f, kRound = 12582912.0f;  // 1.5 
 constexpr float kLog2e = 1.44269504088896341f, kLn2Hi = 0.693359375f, kLn2Lo = -2.12194440e-4f;
 constexpr float kP0 = 1.9875691500e-4f, kP1 = 1.3981999507e-3f, kP2 = 8.3334519073e-3f;
 constexpr float kP3 = 4.1665795894e-2f, kP4 = 1.6666665459e-1f, kP5 = 5.0000001201e-1f;
-constexpr int32_t kRoundBits = 0x4B400000;  // the bits of kRound
 
-// exp(x) for a float or a vf: Cody-Waite range reduction and the Cephes polynomial (within ~2 ulp of expf
-// in the normal range); 2^n is applied in two halves so that results down to the denormals (x >= -103.9)
-// fall off as gradually as expf's. NaN stays NaN; -inf gives 0. Branch-free, so the loops calling it
-// vectorise; scalar and vector calls run the same operations and give the same bits.
+// The Cody-Waite range reduction and the Cephes polynomial, for a float or a vf: exp(x) = p * 2^n for x in
+// [kExpLo, kExpHi], n integral (within ~2 ulp of expf in the normal range).
 template <typename V>
-inline V exp_approx(V x) {
-    const V lo = V{} + kExpLo, hi = V{} + kExpHi;
-    x = x < lo ? lo : x;
-    x = x > hi ? hi : x;
+inline V exp_poly(V x, V& n) {
     const V shifted = x * kLog2e + kRound;  // round(x / ln 2) in the low mantissa bits
-    const V n = shifted - kRound;
-    const auto ni = bits_of(shifted) - kRoundBits;
+    n = shifted - kRound;
     const V r = (x - n * kLn2Hi) - n * kLn2Lo;
     V p = V{} + kP0;
     p = p * r + kP1;
@@ -96,29 +89,36 @@ inline V exp_approx(V x) {
     p = p * r + kP3;
     p = p * r + kP4;
     p = p * r + kP5;
-    p = p * r * r + r + 1.0f;
+    return p * r * r + r + 1.0f;
+}
+
+inline int32_t to_int(float v) { return static_cast<int32_t>(v); }
+inline vi to_int(vf v) { return __builtin_convertvector(v, vi); }
+
+// exp(x) for a float or a vf: 2^n is applied in two halves so that results down to the denormals
+// (x >= -103.9) fall off as gradually as expf's. NaN stays NaN; -inf gives 0. Branch-free, so the loops
+// calling it vectorise; scalar and vector calls run the same operations and give the same bits.
+template <typename V>
+inline V exp_approx(V x) {
+    const V lo = V{} + kExpLo, hi = V{} + kExpHi;
+    x = x < lo ? lo : x;
+    x = x > hi ? hi : x;
+    V n;
+    const V p = exp_poly(x, n);
+    const auto ni = to_int(n);
     const auto n1 = ni >> 1;
     const auto n2 = ni - n1;
     return p * from_bits((n1 + 127) << 23) * from_bits((n2 + 127) << 23);
 }
 
 #if defined(__AVX512F__)
-// The same exp on an AVX-512 register, with the same bits (the same reduction and polynomial): max/min in one
-// instruction each (the operand order keeps NaN), and 2^n applied by vscalefps, whose single rounding is
-// that of the two-halves product (both exact for normal results). About a third fewer instructions.
+// The same exp on an AVX-512 register, with the same bits: max/min in one instruction each (the operand
+// order keeps NaN), and 2^n applied by vscalefps, whose single rounding is that of the two-halves product
+// (both exact for normal results). About a third fewer instructions.
 inline vf exp_approx(vf x) {
-    const __m512 xm = _mm512_min_ps(_mm512_set1_ps(kExpHi), _mm512_max_ps(_mm512_set1_ps(kExpLo), (__m512)x));
-    x = (vf)xm;
-    const vf shifted = x * kLog2e + kRound;  // round(x / ln 2) in the low mantissa bits
-    const vf n = shifted - kRound;
-    const vf r = (x - n * kLn2Hi) - n * kLn2Lo;
-    vf p = splat(kP0);
-    p = p * r + kP1;
-    p = p * r + kP2;
-    p = p * r + kP3;
-    p = p * r + kP4;
-    p = p * r + kP5;
-    p = p * r * r + r + 1.0f;
+    x = (vf)_mm512_min_ps(_mm512_set1_ps(kExpHi), _mm512_max_ps(_mm512_set1_ps(kExpLo), (__m512)x));
+    vf n;
+    const vf p = exp_poly(x, n);
     return (vf)_mm512_scalef_ps((__m512)p, (__m512)n);
 }
 #endif
