@@ -259,6 +259,9 @@ class SSGIDenoiser(nn.Module):
                 out = self._timed("temporal", self._moving_temporal, out, depth, normal, motion)
         return out
 
+    # Under torch.compile the spatial stage runs as it does eagerly: its filters are opaque calls anyway, and
+    # inductor's reordering of the variance glue (E[l^2] - E[l]^2 cancels) moved outputs by 5e-5 relative.
+    @torch.compiler.disable
     def _spatial(self, x: Tensor, depth: Tensor, normal: Tensor, motion, albedo) -> Tensor:
         """The spatial stage beyond the seed: demodulation, firefly clamp, variance, a-trous."""
         if albedo is not None:

@@ -471,6 +471,10 @@ class TemporalAccumulation(nn.Module):
             and h.dtype == history_dtype(current.dtype)
         )
 
+    # The ping-pong and the frame count are Python state that changes every frame: traced, each frame would
+    # fail torch.compile's guards and recompile. Both paths' work is one opaque call anyway (a native op, or
+    # the eager tile loop), so under torch.compile the module runs as it does eagerly.
+    @torch.compiler.disable
     def forward(
         self,
         current: Tensor,
