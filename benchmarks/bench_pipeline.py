@@ -81,7 +81,7 @@ FLOOR_BYTES["SSGIDenoiser(quality) + motion"] = (
     FLOOR_BYTES["quality spatial filter"] + FLOOR_BYTES["moving temporal + moments"]
 )
 FLOOR_BYTES["SSGIDenoiser() + motion"] = FLOOR_BYTES["seed blur"] + 4 * (3 + 2 + 1 + 3 + 8 + 3 + 8)
-SIZES = [(256, 256), (640, 360), (1280, 720), (1920, 1080), (3840, 2160)]
+SIZES = [(256, 256), (360, 640), (720, 1280), (1080, 1920), (2160, 3840)]  # (H, W)
 
 
 def gbuffer(H: int, W: int, seed: int = 0):
