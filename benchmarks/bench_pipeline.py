@@ -250,6 +250,14 @@ def report(full: dict[str, float], scaling: dict[str, list], compiles: list[dict
             f"| {name} | {ms:.1f} | {k / ms:.1f} | {scaled:.1f} | {'yes' if ms <= scaled else 'no'} | "
             f"{floor:.1f} ms ({FLOOR_BYTES[name]} B/px) | {ms / floor:.1f} | {exp:.2f} |"
         )
+    lines += [
+        "",
+        "`x kornia`: kornia's time over the stage's in the same rounds (higher: faster). `memory floor`: the",
+        "bytes the stage must move once at this run's `copy_` bandwidth; the blur and the a-trous filter are",
+        "bound by their weights' arithmetic (an exp per tap pair), the temporal modes by their gathers and",
+        "traffic. When this shared VM is loaded, kornia (large unfold temporaries) slows down more than the",
+        "streaming kernels, which inflates `x kornia`: read it with `ms / floor` and the `lerp_` peer.",
+    ]
     lines += ["", "## Scaling (ms, medians)", ""]
     sizes = sorted({p for pts in scaling.values() for p, _ in pts})
     lines.append("| stage | " + " | ".join(f"{p / 1e6:.2f} MP" for p in sizes) + " |")
