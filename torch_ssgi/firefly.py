@@ -57,6 +57,7 @@ def _check_params(k_sigma: float, kernel_size: int) -> tuple[float, int]:
     return k_sigma, kernel_size
 
 
+@torch.compiler.disable  # under torch.compile as eagerly: the traced full-frame graph compiled for ~40 s
 def _core(radiance: Tensor, depth: Tensor, normal: Tensor, k_sigma: float, kernel_size: int) -> Tensor:
     acc = accumulation_dtype(radiance.dtype)
     x = radiance.to(acc)

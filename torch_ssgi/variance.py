@@ -95,6 +95,9 @@ def moments_variance(moments: Tensor) -> Tensor:
     return torch.nan_to_num(var, nan=0.0, posinf=0.0, neginf=0.0)
 
 
+# Under torch.compile this runs as it does eagerly: inductor reordered E[l^2] - E[l]^2 (which cancels) by up
+# to 5e-5 relative, and the blur inside is an opaque call anyway.
+@torch.compiler.disable
 def spatial_variance(
     radiance: Tensor,
     depth: Tensor,
