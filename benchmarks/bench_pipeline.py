@@ -81,7 +81,7 @@ FLOOR_BYTES["SSGIDenoiser(quality) + motion"] = (
     FLOOR_BYTES["quality spatial filter"] + FLOOR_BYTES["moving temporal + moments"]
 )
 FLOOR_BYTES["SSGIDenoiser() + motion"] = FLOOR_BYTES["seed blur"] + 4 * (3 + 2 + 1 + 3 + 8 + 3 + 8)
-SIZES = [(256, 256), (640, 360), (1280, 720), (1920, 1080), (3840, 2160)]
+SIZES = [(256, 256), (360, 640), (720, 1280), (1080, 1920), (2160, 3840)]  # (H, W)
 
 
 def gbuffer(H: int, W: int, seed: int = 0):
@@ -250,6 +250,14 @@ def report(full: dict[str, float], scaling: dict[str, list], compiles: list[dict
             f"| {name} | {ms:.1f} | {k / ms:.1f} | {scaled:.1f} | {'yes' if ms <= scaled else 'no'} | "
             f"{floor:.1f} ms ({FLOOR_BYTES[name]} B/px) | {ms / floor:.1f} | {exp:.2f} |"
         )
+    lines += [
+        "",
+        "`x kornia`: kornia's time over the stage's in the same rounds (higher: faster). `memory floor`: the",
+        "bytes the stage must move once at this run's `copy_` bandwidth; the blur and the a-trous filter are",
+        "bound by their weights' arithmetic (an exp per tap pair), the temporal modes by their gathers and",
+        "traffic. When this shared VM is loaded, kornia (large unfold temporaries) slows down more than the",
+        "streaming kernels, which inflates `x kornia`: read it with `ms / floor` and the `lerp_` peer.",
+    ]
     lines += ["", "## Scaling (ms, medians)", ""]
     sizes = sorted({p for pts in scaling.values() for p, _ in pts})
     lines.append("| stage | " + " | ".join(f"{p / 1e6:.2f} MP" for p in sizes) + " |")

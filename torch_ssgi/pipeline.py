@@ -308,6 +308,9 @@ class SSGIDenoiser(nn.Module):
 
         return x, exclude, restore
 
+    # Under torch.compile the spatial stages run as they do eagerly: their filters are opaque calls anyway,
+    # and inductor's reordering of the variance glue (E[l^2] - E[l]^2 cancels) moved outputs by 5e-5 relative.
+    @torch.compiler.disable
     def _spatial(self, x: Tensor, depth: Tensor, normal: Tensor, motion, albedo, emission=None) -> Tensor:
         """The spatial stage beyond the seed: demodulation, emitters, firefly clamp, variance, a-trous."""
         x, exclude, restore = self._demodulate(x, depth, normal, albedo, emission)
@@ -321,6 +324,7 @@ class SSGIDenoiser(nn.Module):
             out = self.atrous(x, depth, normal, var, exclude=exclude)
         return restore(out)
 
+    @torch.compiler.disable  # as _spatial: the SVGF order's variance glue stays eager under compile
     def _accumulate_first(self, radiance, depth, normal, motion, albedo, emission) -> Tensor:
         """SVGF's order: the demodulated samples are accumulated in the reprojected history, then filtered.
 
