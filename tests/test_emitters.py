@@ -129,3 +129,18 @@ def test_bad_mask_for_atrous():
         atrous_filter(x, d, n, exclude=torch.zeros(1, 1, 13, 19))
     with pytest.raises(ValueError, match=r"exclude: expected shape \(1, 1, 13, 19\)"):
         atrous_filter(x, d, n, exclude=torch.zeros(1, 3, 13, 19, dtype=torch.bool))
+
+
+def test_bright_noisy_surface_is_not_a_light():
+    # A lit patch 100-300x the median but noisy (no two neighbours within 5%) is left to the filter;
+    # the same patch flat is a light.
+    x, d, n = make_gbuffer(1, 3, 13, 19, seed=5)
+    x = x * 0.1 + 0.1
+    g = torch.Generator().manual_seed(1)
+    x[:, :, 3:9, 4:12] = 20.0 + 40.0 * torch.rand(1, 1, 6, 8, generator=g)
+    assert find_emitters(x, d, n).sum() <= 12  # a few chance pairs of 48
+    x[:, :, 3:9, 4:12] = 30.0
+    assert find_emitters(x, d, n).sum() == 48
+    # A wide tolerance takes the noisy patch too.
+    with pytest.raises(ValueError, match="tolerance: expected a number > 0"):
+        find_emitters(x, d, n, tolerance=0.0)

@@ -2,7 +2,7 @@
 
 A path tracer returns an emitter's radiance for every camera ray that hits it, so a light seen by the
 camera is a connected region far brighter than the lit surfaces around it (in a Cornell box at 2 spp:
-~250x the frame's median luminance, its edge pixels at ``L/2``). Filtered with the room, its light is
+~300x the frame's median luminance, its edge pixels at ``L/2``). Filtered with the room, its light is
 smeared onto the ceiling around it: the largest error left on real renders. With no emission buffer
 (``SSGIDenoiser(..., emission=)``), :func:`find_emitters` marks those pixels, and
 :func:`torch_ssgi.atrous.atrous_filter` ``(exclude=)`` keeps them out of the filter.
@@ -13,10 +13,15 @@ pixels (finite radiance and geometry, as in :mod:`torch_ssgi.bilateral`):
     level      = median of l over the valid pixels (every ``s``-th row and column, ``s`` chosen so that at
                  most ``LEVEL_SAMPLES`` pixels are read; the median of the positive ones if it is 0)
     bright(p)  = valid(p) and l(p) > ratio * level
-    emitter(p) = bright(p) and at least ``min_neighbours`` of its 8 neighbours are bright
+    like(p, q) = bright(q) and |l(q) - l(p)| <= tolerance * l(p)
+    emitter(p) = bright(p) and like(p, q) for at least ``min_neighbours`` of its 8 neighbours q
 
-The neighbour count is what tells a light from a firefly: a firefly (a rare path that found a light) is
-an isolated bright pixel, and is left to the filter. A frame with no valid pixel, or with no positive
+The neighbours tell a light from a bright surface: a camera ray that hits a light returns its radiance
+``L`` exactly, so a light's inside is flat (``L`` plus a little reflected light) and its edge pixels, hit
+by ``k`` of ``n`` samples, hold ``k L / n`` like the edge pixels beside them, while a noisy lit surface
+(the floor under a lamp, ``ratio`` times the median) has no two neighbours within a few percent of each
+other, and a firefly (a rare path that found a light) is an isolated bright pixel: both are left to the
+filter. With ``ratio`` 64, the renders' lights (150-1500x the median) are found and nothing else is. A frame with no valid pixel, or with no positive
 luminance, has no emitter. The mask is not differentiable (a bool).
 """
 
@@ -32,10 +37,12 @@ from ._checks import check_positive, check_tensor
 from .bilateral import accumulation_dtype, check_blur_inputs
 from .variance import luminance
 
-__all__ = ["EMITTER_RATIO", "FindEmitters", "LEVEL_SAMPLES", "MIN_EMITTER_NEIGHBOURS", "find_emitters"]
+__all__ = ["EMITTER_RATIO", "EMITTER_TOLERANCE", "FindEmitters", "LEVEL_SAMPLES", "MIN_EMITTER_NEIGHBOURS", "find_emitters"]
 
 #: Default ``ratio``: a pixel brighter than this many times the frame's median luminance may be a light.
-EMITTER_RATIO = 16.0
+EMITTER_RATIO = 64.0
+#: Default ``tolerance``: relative luminance difference within which two bright neighbours are alike.
+EMITTER_TOLERANCE = 0.05
 #: Default ``min_neighbours``: bright neighbours (of 8) that make a bright pixel part of a light.
 MIN_EMITTER_NEIGHBOURS = 2
 #: Most pixels the median of a frame reads (a strided subsample beyond it).
@@ -56,11 +63,12 @@ def check_mask(name: str, mask: object, ref: Tensor) -> Tensor:
     return mask
 
 
-def _check_params(ratio: float, min_neighbours: int) -> tuple[float, int]:
+def _check_params(ratio: float, min_neighbours: int, tolerance: float) -> tuple[float, int, float]:
     ratio = check_positive("ratio", ratio)
+    tolerance = check_positive("tolerance", tolerance)
     if isinstance(min_neighbours, bool) or not isinstance(min_neighbours, int) or not 0 <= min_neighbours <= 8:
         raise ValueError(f"min_neighbours: expected an int in [0, 8], got {min_neighbours!r}")
-    return ratio, min_neighbours
+    return ratio, min_neighbours, tolerance
 
 
 def _levels(lum: Tensor, valid: Tensor) -> Tensor:
@@ -79,7 +87,7 @@ def _levels(lum: Tensor, valid: Tensor) -> Tensor:
     return torch.stack(levels).view(B, 1, 1, 1)
 
 
-def _core(radiance: Tensor, depth: Tensor, normal: Tensor, ratio: float, min_neighbours: int) -> Tensor:
+def _core(radiance, depth, normal, ratio: float, min_neighbours: int, tolerance: float) -> Tensor:
     x = radiance.detach().to(accumulation_dtype(radiance.dtype))
     valid = (
         torch.isfinite(x).all(dim=1, keepdim=True)
@@ -91,9 +99,17 @@ def _core(radiance: Tensor, depth: Tensor, normal: Tensor, ratio: float, min_nei
     bright = valid & (level > 0) & (lum > ratio * level)
     if min_neighbours == 0:
         return bright
-    b = bright.to(x.dtype)
-    # 3x3 sum of the bright flags (zero outside the image), minus the centre: the bright neighbours.
-    count = F.avg_pool2d(b, 3, stride=1, padding=1, count_include_pad=True, divisor_override=1) - b
+    H, W = lum.shape[2], lum.shape[3]
+    # Zero padding: outside the image nothing is bright.
+    lp = F.pad(torch.where(bright, lum, -1.0), (1, 1, 1, 1), value=-1.0)
+    tol = lum * tolerance
+    count = torch.zeros_like(lum)
+    for dy in range(3):
+        for dx in range(3):
+            if dy == 1 and dx == 1:
+                continue
+            q = lp[:, :, dy : dy + H, dx : dx + W]
+            count += ((q >= 0) & ((q - lum).abs() <= tol)).to(lum.dtype)
     return bright & (count >= min_neighbours - 0.5)
 
 
@@ -104,6 +120,7 @@ def find_emitters(
     *,
     ratio: float = EMITTER_RATIO,
     min_neighbours: int = MIN_EMITTER_NEIGHBOURS,
+    tolerance: float = EMITTER_TOLERANCE,
 ) -> Tensor:
     """Marks the directly visible emitters of a noisy frame (see the module docstring for the rule).
 
@@ -112,8 +129,9 @@ def find_emitters(
         depth: ``(B, 1, H, W)``, same dtype and device (only its finiteness is used: geometry).
         normal: ``(B, 3, H, W)``, same dtype and device (only its finiteness is used).
         ratio: a pixel brighter than ``ratio`` times the frame's median luminance may be an emitter, > 0.
-        min_neighbours: bright neighbours (of 8) a bright pixel needs to count, in [0, 8]; 0 takes every
-            bright pixel (fireflies too).
+        min_neighbours: alike bright neighbours (of 8) a bright pixel needs to count, in [0, 8]; 0 takes
+            every bright pixel (fireflies and bright surfaces too).
+        tolerance: relative luminance difference of alike neighbours, > 0.
 
     Returns:
         ``(B, 1, H, W)`` bool, True on emitter pixels.
@@ -129,8 +147,8 @@ def find_emitters(
         (6, False)
     """
     check_blur_inputs(radiance, depth, normal)
-    ratio, min_neighbours = _check_params(ratio, min_neighbours)
-    return _core(radiance, depth, normal, ratio, min_neighbours)
+    ratio, min_neighbours, tolerance = _check_params(ratio, min_neighbours, tolerance)
+    return _core(radiance, depth, normal, ratio, min_neighbours, tolerance)
 
 
 class FindEmitters(nn.Module):
@@ -138,7 +156,8 @@ class FindEmitters(nn.Module):
 
     Args:
         ratio: times the frame's median luminance (default :data:`EMITTER_RATIO`).
-        min_neighbours: bright neighbours of 8 (default :data:`MIN_EMITTER_NEIGHBOURS`).
+        min_neighbours: alike bright neighbours of 8 (default :data:`MIN_EMITTER_NEIGHBOURS`).
+        tolerance: relative difference of alike neighbours (default :data:`EMITTER_TOLERANCE`).
 
     Shape:
         - radiance ``(B, C, H, W)``, depth ``(B, 1, H, W)``, normal ``(B, 3, H, W)``
@@ -152,12 +171,24 @@ class FindEmitters(nn.Module):
         torch.Size([1, 1, 8, 10])
     """
 
-    def __init__(self, ratio: float = EMITTER_RATIO, min_neighbours: int = MIN_EMITTER_NEIGHBOURS) -> None:
+    def __init__(
+        self,
+        ratio: float = EMITTER_RATIO,
+        min_neighbours: int = MIN_EMITTER_NEIGHBOURS,
+        tolerance: float = EMITTER_TOLERANCE,
+    ) -> None:
         super().__init__()
-        self.ratio, self.min_neighbours = _check_params(ratio, min_neighbours)
+        self.ratio, self.min_neighbours, self.tolerance = _check_params(ratio, min_neighbours, tolerance)
 
     def forward(self, radiance: Tensor, depth: Tensor, normal: Tensor) -> Tensor:
-        return find_emitters(radiance, depth, normal, ratio=self.ratio, min_neighbours=self.min_neighbours)
+        return find_emitters(
+            radiance,
+            depth,
+            normal,
+            ratio=self.ratio,
+            min_neighbours=self.min_neighbours,
+            tolerance=self.tolerance,
+        )
 
     def extra_repr(self) -> str:
-        return f"ratio={self.ratio}, min_neighbours={self.min_neighbours}"
+        return f"ratio={self.ratio}, min_neighbours={self.min_neighbours}, tolerance={self.tolerance}"

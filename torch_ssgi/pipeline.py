@@ -14,16 +14,27 @@ moving camera, noisy        blur + temporal (moving)    pass ``motion`` to ``for
 ==========================  ==========================  ====================================================
 
 Presets (``preset=``, :data:`PRESETS`): ``"seed"`` (the default) is exactly the seed's pipeline above.
-``"quality"`` replaces the bilateral blur by the variance-guided a-trous filter of :mod:`torch_ssgi.atrous`
-(4 passes of 3x3 taps, steps 1, 2, 4, 8, ``sigma_luminance`` 4; variance: the 3x3 spatial estimate of
-:mod:`torch_ssgi.variance`, and, once a pixel's history holds ``MIN_TEMPORAL_FRAMES`` frames, the temporal
-moments of the luminance accumulated by a second :class:`TemporalAccumulation` in the same mode as the
-radiance's). The firefly clamp (:mod:`torch_ssgi.firefly`) is available (``firefly=True``) but off in the
-preset: on the built-in scenes' noise model fireflies carry part of the expected energy, and clamping them
-cost up to 1.2 dB (benchmarks/results/quality.md). With ``albedo`` passed to ``forward``, the spatial filter
-runs on ``radiance / albedo`` (where albedo > ``ALBEDO_EPS``; elsewhere, e.g. emitters, on the radiance
-itself) and the result is multiplied back. The blur settings (``kernel_size`` ...) configure ``blur``; the
-quality filter takes the depth and normal sigmas from them too.
+``"quality"`` is SVGF's order, tuned on real path-traced frames (benchmarks/results/real_renders.md):
+
+1. the signal: ``emission`` subtracted when given (a renderer's emission pass of the same samples), else the
+   directly visible emitters found in the frame (:func:`torch_ssgi.emitters.find_emitters`) and kept out of
+   the filter (``exclude=``: they keep their values and give no weight, so a light is never smeared onto the
+   ceiling around it); with ``albedo``, ``radiance / albedo`` where albedo > ``ALBEDO_EPS`` (elsewhere, e.g.
+   emitters, the radiance itself), multiplied back at the end;
+2. ``accumulate_first``: these raw samples are accumulated in the reprojected history (the moving mode of
+   :class:`TemporalAccumulation`, zero motion for a static camera; history length, disocclusion tests, no
+   clip box: ``accumulate_clamp`` False, since clipping the history to the neighbourhood of 2-4 raw samples
+   undid most of the accumulation on real renders), so the spatial filter never feeds back into the history;
+3. the variance-guided a-trous filter of :mod:`torch_ssgi.atrous` on the accumulated signal (4 passes of
+   3x3 taps, steps 1, 2, 4, 8, ``sigma_luminance`` 6); its variance: the temporal moments of the samples'
+   luminance (a second :class:`TemporalAccumulation`) divided by the frames the mean holds, where the
+   history holds ``MIN_TEMPORAL_FRAMES`` frames, else the filter's spatial estimate of what it filters.
+
+``accumulate_first=False`` and ``emitters=False`` give the earlier quality pipeline (filter, then the
+seed-mode or moving accumulation of the filtered frame). The firefly clamp (:mod:`torch_ssgi.firefly`) is
+available (``firefly=True``) but off in the preset: it cost 0.6 dB on the emitter render and up to 1.2 dB on
+the simulator's scenes. The blur settings (``kernel_size`` ...) configure ``blur``; the quality filter
+takes the depth and normal sigmas from them too.
 
 Per-pass cost: with ``time_passes=True`` every call records ``timings`` (milliseconds of the last call per
 enabled pass; CUDA is synchronised around each pass so the numbers are real, which costs a little).
@@ -66,6 +77,7 @@ PRESETS: dict[str, dict] = {
         "firefly": False,
         "emitters": True,
         "accumulate_first": True,
+        "accumulate_clamp": False,
     },
 }
 #: Albedo at or below this is not divided out (emitters, sky, black surfaces).
@@ -91,6 +103,10 @@ class SSGIDenoiser(nn.Module):
         time_passes: record :attr:`timings` on every call (default False: no synchronisation overhead).
         preset: ``"seed"`` (default, exactly the seed's pipeline) or ``"quality"`` (see the module docstring).
         firefly: override the preset's firefly clamp (None: the preset's choice, off in both).
+        emitters: override the preset's emitter search (None: the preset's choice, on in ``"quality"``):
+            without an ``emission`` input, directly visible emitters are found and kept out of the filter.
+        accumulate_first: override the preset's order (None: the preset's; True in ``"quality"``, which
+            it needs): accumulate the raw samples, then filter the accumulated signal.
 
     Attributes:
         blur: the :class:`BilateralBlur` stage (kept even when disabled, so its settings stay visible).
@@ -165,7 +181,10 @@ class SSGIDenoiser(nn.Module):
             raise ValueError(
                 f"accumulate_first: needs the quality preset's a-trous filter, got preset={preset!r}"
             )
-        self.temporal = TemporalAccumulation(blend_factor, compiled=strategy == "compiled")
+        # The raw samples' history is not clipped to the current neighbourhood (accumulate_clamp False, as
+        # SVGF): on real 4-spp noise the clip box of the noisy samples undid most of the accumulation.
+        clamp = cfg.get("accumulate_clamp", True) if self.accumulate_first else True
+        self.temporal = TemporalAccumulation(blend_factor, clamp=clamp, compiled=strategy == "compiled")
         self.enable_blur = _check_flag("enable_blur", enable_blur)
         self.enable_temporal = _check_flag("enable_temporal", enable_temporal)
         self.time_passes = _check_flag("time_passes", time_passes)
