@@ -132,7 +132,7 @@ def test_bad_mask_for_atrous():
 
 
 def test_bright_noisy_surface_is_not_a_light():
-    # A lit patch 100-300x the median but noisy (no two neighbours within 5%) is left to the filter;
+    # A lit patch 100-300x the median but noisy (few neighbours within 0.1%) is left to the filter;
     # the same patch flat is a light.
     x, d, n = make_gbuffer(1, 3, 13, 19, seed=5)
     x = x * 0.1 + 0.1

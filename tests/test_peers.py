@@ -68,7 +68,8 @@ def test_dtypes_noncontiguous_and_non_finite():
 def test_module_matches_function():
     noisy, _, albedo, normal = _frame(seed=2)
     mod = OIDNDenoiser("balanced")
-    torch.testing.assert_close(mod(noisy, albedo, normal), oidn_denoise(noisy, albedo, normal, quality="balanced"))
+    want = oidn_denoise(noisy, albedo, normal, quality="balanced")
+    torch.testing.assert_close(mod(noisy, albedo, normal), want)
     assert repr(mod) == "OIDNDenoiser(quality='balanced')"
 
 

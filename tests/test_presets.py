@@ -58,7 +58,9 @@ def test_quality_preset_accumulates_the_samples_then_filters(moving):
         x[:, :, 2:4, 2:5] = 80.0  # a light
     den = SSGIDenoiser(preset="quality")
     assert den.passes == ("temporal", "blur")
-    manual, moments = TemporalAccumulation(0.1), TemporalAccumulation(0.1)
+    assert not cfg["accumulate_clamp"] and not den.temporal.moving["clamp"]
+    # The samples' history without the clip box; the moments' accumulator keeps the module default.
+    manual, moments = TemporalAccumulation(0.1, clamp=False), TemporalAccumulation(0.1)
     kw = dict(
         passes=cfg["passes"],
         kernel_size=cfg["kernel_size"],

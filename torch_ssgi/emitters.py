@@ -19,10 +19,10 @@ pixels (finite radiance and geometry, as in :mod:`torch_ssgi.bilateral`):
 The neighbours tell a light from a bright surface: a camera ray that hits a light returns its radiance
 ``L`` exactly, so a light's inside is flat (``L`` plus a little reflected light) and its edge pixels, hit
 by ``k`` of ``n`` samples, hold ``k L / n`` like the edge pixels beside them, while a noisy lit surface
-(the floor under a lamp, ``ratio`` times the median) has no two neighbours within a few percent of each
-other, and a firefly (a rare path that found a light) is an isolated bright pixel: both are left to the
-filter. With ``ratio`` 64, the renders' lights (150-1500x the median) are found and nothing else is. A frame with no valid pixel, or with no positive
-luminance, has no emitter. The mask is not differentiable (a bool).
+(the floor under a lamp, ``ratio`` times the median) has no two neighbours within 0.1% of each other,
+and a firefly (a rare path that found a light) is an isolated bright pixel: both are left to the
+filter. With ``ratio`` 64, the renders' lights (150-1500x the median) are found and nothing else is.
+A frame with no valid pixel, or with no positive luminance, has no emitter. The mask is not differentiable (a bool).
 """
 
 from __future__ import annotations
@@ -37,12 +37,22 @@ from ._checks import check_positive, check_tensor
 from .bilateral import accumulation_dtype, check_blur_inputs
 from .variance import luminance
 
-__all__ = ["EMITTER_RATIO", "EMITTER_TOLERANCE", "FindEmitters", "LEVEL_SAMPLES", "MIN_EMITTER_NEIGHBOURS", "find_emitters"]
+__all__ = [
+    "EMITTER_RATIO",
+    "EMITTER_TOLERANCE",
+    "FindEmitters",
+    "LEVEL_SAMPLES",
+    "MIN_EMITTER_NEIGHBOURS",
+    "find_emitters",
+]
 
 #: Default ``ratio``: a pixel brighter than this many times the frame's median luminance may be a light.
 EMITTER_RATIO = 64.0
-#: Default ``tolerance``: relative luminance difference within which two bright neighbours are alike.
-EMITTER_TOLERANCE = 0.05
+#: Default ``tolerance``: relative luminance difference within which two bright neighbours are alike. A
+#: light seen directly is flat to this (its emission, no reflection); surfaces lit by a small lamp through
+#: next-event estimation are smooth to a few percent (5%: 5079 pixels of the hard-cases render taken; 0.1%:
+#: its lamp's 94). A light whose surface also reflects needs more, or the ``emission`` input.
+EMITTER_TOLERANCE = 1e-3
 #: Default ``min_neighbours``: bright neighbours (of 8) that make a bright pixel part of a light.
 MIN_EMITTER_NEIGHBOURS = 2
 #: Most pixels the median of a frame reads (a strided subsample beyond it).
@@ -56,8 +66,9 @@ def check_mask(name: str, mask: object, ref: Tensor) -> Tensor:
         raise TypeError(f"{name}: expected a bool tensor, got {mask.dtype}")
     want = (ref.shape[0], 1, ref.shape[2], ref.shape[3])
     if tuple(mask.shape) != want:
-        raise ValueError(f"{name}: expected shape {want} to match radiance {tuple(ref.shape)}, got "
-                         f"{tuple(mask.shape)}")
+        raise ValueError(
+            f"{name}: expected shape {want} to match radiance {tuple(ref.shape)}, got {tuple(mask.shape)}"
+        )
     if mask.device != ref.device:
         raise ValueError(f"{name}: expected device {ref.device} to match radiance, got {mask.device}")
     return mask
@@ -66,13 +77,14 @@ def check_mask(name: str, mask: object, ref: Tensor) -> Tensor:
 def _check_params(ratio: float, min_neighbours: int, tolerance: float) -> tuple[float, int, float]:
     ratio = check_positive("ratio", ratio)
     tolerance = check_positive("tolerance", tolerance)
-    if isinstance(min_neighbours, bool) or not isinstance(min_neighbours, int) or not 0 <= min_neighbours <= 8:
+    n = min_neighbours
+    if isinstance(n, bool) or not isinstance(n, int) or not 0 <= n <= 8:
         raise ValueError(f"min_neighbours: expected an int in [0, 8], got {min_neighbours!r}")
     return ratio, min_neighbours, tolerance
 
 
 def _levels(lum: Tensor, valid: Tensor) -> Tensor:
-    """The per-image level ``(B, 1, 1, 1)`` of the module docstring (0 where nothing is valid and positive)."""
+    """The per-image level ``(B, 1, 1, 1)`` of the module docstring (0: nothing valid and positive)."""
     B, _, H, W = lum.shape
     s = max(1, math.ceil(math.sqrt(H * W / LEVEL_SAMPLES)))
     sub, ok = lum[:, :, ::s, ::s].reshape(B, -1), valid[:, :, ::s, ::s].reshape(B, -1)

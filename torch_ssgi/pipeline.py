@@ -342,7 +342,8 @@ class SSGIDenoiser(nn.Module):
             samples = x
             x = self._timed("temporal", self._moving_temporal, x, depth, normal, motion)
             if self.temporal_variance and self.enable_blur:
-                m = self.moments(luminance_moments(samples).detach(), motion=motion, depth=depth, normal=normal)
+                moments = luminance_moments(samples).detach()
+                m = self.moments(moments, motion=motion, depth=depth, normal=normal)
                 length = self.moments.history_length
                 trusted = length >= MIN_TEMPORAL_FRAMES
                 if bool(trusted.any()):
