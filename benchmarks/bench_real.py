@@ -28,7 +28,6 @@ Run: ``.venv/bin/python benchmarks/bench_real.py`` (``--reference-spp``, ``--mov
 from __future__ import annotations
 
 import dataclasses
-import math
 import statistics
 import warnings
 
@@ -130,7 +129,9 @@ def _scaled(f, H, W):
     def up(t):
         return F.interpolate(t.float(), size=(H, W), mode="nearest")
 
-    return dataclasses.replace(f, noisy=up(f.noisy), depth=up(f.depth), normal=up(f.normal), albedo=up(f.albedo))
+    return dataclasses.replace(
+        f, noisy=up(f.noisy), depth=up(f.depth), normal=up(f.normal), albedo=up(f.albedo)
+    )
 
 
 def _png(name, f, images):
@@ -145,7 +146,9 @@ def _png(name, f, images):
     crops = [np.kron(t[y0 : y0 + ch, x0 : x0 + cw], np.ones((ZOOM, ZOOM, 1), np.uint8)) for t in tiles]
     crops = [np.array(Image.fromarray(c).resize((W, W * ch // cw), Image.NEAREST)) for c in crops]
     sheet = np.concatenate([np.concatenate(tiles, axis=1), np.concatenate(crops, axis=1)], axis=0)
-    img = Image.fromarray(sheet).quantize(colors=256, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE)
+    img = Image.fromarray(sheet).quantize(
+        colors=256, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE
+    )
     path = RESULTS / f"real_{name}.png"
     tmp = path.with_suffix(".tmp.png")
     img.save(tmp, optimize=True)
@@ -155,13 +158,14 @@ def _png(name, f, images):
 
 def _simulated(name, spp):
     base = builtin_scene(name)
-    scene = dataclasses.replace(
-        base, frames=1, effects=dataclasses.replace(base.effects, noise=dataclasses.replace(base.effects.noise, spp=spp))
-    )
+    noise = dataclasses.replace(base.effects.noise, spp=spp)
+    scene = dataclasses.replace(base, frames=1, effects=dataclasses.replace(base.effects, noise=noise))
     f = simulate(scene)[0]
     with torch.no_grad():
         seed = SSGIDenoiser(enable_temporal=False)(f.noisy, f.depth, f.normal)
-        quality = SSGIDenoiser(preset="quality", enable_temporal=False)(f.noisy, f.depth, f.normal, albedo=f.albedo)
+        quality = SSGIDenoiser(preset="quality", enable_temporal=False)(
+            f.noisy, f.depth, f.normal, albedo=f.albedo
+        )
     return {"noisy": _metrics(f.noisy, f), "seed blur": _metrics(seed, f), "quality": _metrics(quality, f)}
 
 
@@ -207,23 +211,29 @@ def main(
         with torch.no_grad():
             outs = {k: fn(f) for k, fn in methods.items()}
         still[name] = {k: _metrics(v, f) for k, v in outs.items()}
-        _png(name, f, [outs["noisy"], outs["seed blur"], outs["quality"], outs["OIDN high, albedo + normal"], f.clean])
+        shown = ("noisy", "seed blur", "quality", "OIDN high, albedo + normal")
+        _png(name, f, [*(outs[k] for k in shown), f.clean])
         print(name, {k: round(v["disp"], 2) for k, v in still[name].items()}, flush=True)
     mframes, moving = run_moving(moving_reference_spp)
     last = mframes[-1]
     with torch.no_grad():
-        spatial = SSGIDenoiser(preset="quality", enable_temporal=False)(last.noisy, last.depth, last.normal, albedo=last.albedo)
+        spatial = SSGIDenoiser(preset="quality", enable_temporal=False)(
+            last.noisy, last.depth, last.normal, albedo=last.albedo
+        )
         pipe = SSGIDenoiser(preset="quality")
         for f in mframes:
             q = pipe(f.noisy, f.depth, f.normal, f.motion, albedo=f.albedo)
-        _png(MOVING, last, [last.noisy, spatial, q, oidn_denoise(last.noisy, last.albedo, last.normal), last.clean])
+        peer = oidn_denoise(last.noisy, last.albedo, last.normal)
+        _png(MOVING, last, [last.noisy, spatial, q, peer, last.clean])
     f = frames0[EMITTER_SCENE]
     with torch.no_grad():
         t_small = _rounds_ms(_timing_fns(f), repeats)
         t_1080 = _rounds_ms(_timing_fns(_scaled(f, 1080, 1920)), repeats_1080)
     sim = {name: _simulated(name, STILL_SPP) for name in STILLS}
     sim[MOVING] = _simulated(MOVING, MOVING_SPP)
-    write_results(still, moving, t_small, t_1080, sim, f, reference_spp, moving_reference_spp, repeats, repeats_1080)
+    write_results(
+        still, moving, t_small, t_1080, sim, f, reference_spp, moving_reference_spp, repeats, repeats_1080
+    )
 
 
 def _fmt(m):
@@ -240,7 +250,9 @@ def write_results(still, moving, t_small, t_1080, sim, f, ref_spp, mref_spp, rep
     lines = [
         "# Real path-traced frames: this project's filters vs Open Image Denoise",
         "",
-        machine_header({"renderer": ", ".join(f"{k} {v}" for k, v in rv.items()), "pyoidn": _pyoidn_version()}),
+        machine_header(
+            {"renderer": ", ".join(f"{k} {v}" for k, v in rv.items()), "pyoidn": _pyoidn_version()}
+        ),
         "",
         "Produced by `.venv/bin/python benchmarks/bench_real.py`. Frames rendered by `torch_ssgi.render` "
         f"(Mitsuba 3 path tracer, box pixel filter): stills `{'`, `'.join(STILLS)}` at {STILL_SPP} spp "
@@ -256,14 +268,24 @@ def write_results(still, moving, t_small, t_1080, sim, f, ref_spp, mref_spp, rep
     ]
     for k in next(iter(still.values())):
         lines.append(f"| {k} | " + " | ".join(_fmt(still[s][k]) for s in still) + " |")
-    lines += ["", "Images: " + ", ".join(f"`real_{s}.png`" for s in (*still, MOVING)) + " (noisy / seed blur / "
-              "quality / OIDN high with albedo + normal / reference; below, 4x around the brightest emitter).", ""]
+    pngs = ", ".join(f"`real_{s}.png`" for s in (*still, MOVING))
+    lines += [
+        "",
+        f"Images: {pngs} (noisy / seed blur / quality / OIDN high with albedo + normal / reference; below, "
+        f"{ZOOM}x around the brightest emitter; for {MOVING}: its last frame, quality spatial only / quality "
+        "+ motion in place of seed / quality).",
+        "",
+    ]
     lines += [f"## {MOVING} ({MOVING_SPP} spp), display PSNR per frame", ""]
     names = list(moving[0])
     lines += ["| frame | " + " | ".join(names) + " |", "|---|" + "---|" * len(names)]
     for i, row in enumerate(moving):
         lines.append(f"| {i} | " + " | ".join(f"{row[k]['disp']:.2f}" for k in names) + " |")
-    lines += ["", f"## Time (ms, median of {repeats} round-robin rounds at {W}x{H}, {repeats_1080} at 1920x1080)", ""]
+    lines += [
+        "",
+        f"## Time (ms, median of {repeats} round-robin rounds at {W}x{H}, {repeats_1080} at 1920x1080)",
+        "",
+    ]
     lines += ["| method | " + f"{W}x{H} | 1920x1080 |", "|---|---|---|"]
     for k in t_small:
         lines.append(f"| {k} | {t_small[k]:.1f} | {t_1080[k]:.0f} |")
@@ -281,7 +303,8 @@ def write_results(still, moving, t_small, t_1080, sim, f, ref_spp, mref_spp, rep
             r = moving[0]
             rr = f"{r['noisy']['disp']:.2f} / - / {r['quality spatial only']['disp']:.2f} / - (frame 0)"
         lines.append(
-            f"| {s} | {sm['noisy']['disp']:.2f} / {sm['seed blur']['disp']:.2f} / {sm['quality']['disp']:.2f} | {rr} |"
+            f"| {s} | {sm['noisy']['disp']:.2f} / {sm['seed blur']['disp']:.2f} / "
+            f"{sm['quality']['disp']:.2f} | {rr} |"
         )
     # Targets.
     e = still[EMITTER_SCENE]
@@ -294,21 +317,26 @@ def write_results(still, moving, t_small, t_1080, sim, f, ref_spp, mref_spp, rep
         )
         for r in moving
     )
-    gap = statistics.mean(still[s]["OIDN high, albedo + normal"]["disp"] - still[s]["quality"]["disp"] for s in still)
+    gap = statistics.mean(
+        still[s]["OIDN high, albedo + normal"]["disp"] - still[s]["quality"]["disp"] for s in still
+    )
     m_gain = [r["quality + motion"]["disp"] - r["quality spatial only"]["disp"] for r in moving]
     lines += [
         "",
         "## Targets",
         "",
         f"1. {EMITTER_SCENE}: quality >= +6 dB over the seed blur: display {gain['disp']:+.2f} dB -> "
-        f"{_verdict(gain['disp'] >= 6)}; tonemap (the issue's metric) {gain['tone']:+.2f} dB -> {_verdict(gain['tone'] >= 6)}.",
-        f"2. every still: quality never below the seed blur by more than 0.1 dB (display): worst {worst:+.2f} dB "
+        f"{_verdict(gain['disp'] >= 6)}; tonemap (the issue's metric) {gain['tone']:+.2f} dB -> "
+        f"{_verdict(gain['tone'] >= 6)}.",
+        "2. every still: quality never below the seed blur by more than 0.1 dB (display): worst "
+        f"{worst:+.2f} dB "
         f"-> {_verdict(worst >= -0.1)}; moving frames (quality spatial vs seed blur, quality + motion vs the "
         "seed pipeline + motion): worst "
         f"{worst_moving:+.2f} dB -> {_verdict(worst_moving >= -0.1)}.",
         f"3. stills, mean gap to OIDN high with albedo + normal <= 2.5 dB (display): {gap:.2f} dB -> "
         f"{_verdict(gap <= 2.5)}.",
-        f"4. {MOVING}: quality + motion >= +1.5 dB over its spatial filter alone by frame {MOVING_FRAMES - 1}: "
+        f"4. {MOVING}: quality + motion >= +1.5 dB over its spatial filter alone by frame "
+        f"{MOVING_FRAMES - 1}: "
         f"{m_gain[-1]:+.2f} dB -> {_verdict(m_gain[-1] >= 1.5)}; never below it: worst {min(m_gain):+.2f} dB "
         f"-> {_verdict(min(m_gain) >= 0)}.",
         f"5. quality filter time at 1920x1080 no worse than before: {t_1080['quality filter']:.0f} ms vs "
