@@ -91,7 +91,7 @@ class StudyOptions:
         (5, 3, None),
         (5, 2, 4.0),
         (5, 3, 4.0),
-        (3, 4, 4.0),  # the quality preset's filter (pipeline.PRESETS["quality"])
+        (3, 4, 6.0),  # the quality preset's filter (pipeline.PRESETS["quality"])
     )
     peer_kernels: tuple[int, ...] = (3, 5, 7, 9)
     wgpu: bool = True
@@ -134,7 +134,7 @@ def quick_options() -> StudyOptions:
         compiled_kernels=(5,),
         dtype_strategies=("fused",),
         passes=((5, 2),),
-        atrous=((3, 3, None), (5, 2, 4.0), (3, 4, 4.0)),
+        atrous=((3, 3, None), (5, 2, 4.0), (3, 4, 6.0)),
         peer_kernels=(5,),
         wgpu_kernels=(5,),
         blends=(0.1,),
