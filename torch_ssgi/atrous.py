@@ -29,8 +29,9 @@ least its own weight. Zero variance (a flat, noise-free region) makes the denomi
 neighbours with the same luminance keep full weight, any other luminance takes ~none, so a flat
 noise-free image passes through unchanged.
 
-Strategies (``strategy=``, :data:`ATROUS_STRATEGIES`; they agree within float32 rounding, cross-checked in
-tests on every hard case): ``"fused"``, the torch path below (row tiles, shifted accumulation, differentiable);
+Strategies (``strategy=``, :data:`torch_ssgi.atrous_strategy.ATROUS_STRATEGIES`; they agree within float32
+rounding, cross-checked in tests on every hard case): ``"fused"``, the torch path below (row tiles, shifted
+accumulation, differentiable);
 ``"native"``, the C++ kernel ``native/atrous.cpp`` (CPU; float16/bfloat16/float32 with float32 accumulation,
 ``C <= 4``, ``sigma_normal`` 0 or a power of two up to 1024, up to 12 passes; other calls raise a
 ``ValueError`` naming the argument): the variance estimate and every pass in one call, rows streaming
@@ -53,6 +54,7 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from ._checks import check_choice, check_image, check_odd_size, check_positive, check_same_layout
+from .atrous_strategy import ATROUS_STRATEGIES, NATIVE, atrous_path, core_native
 from .bilateral import (
     _dot3,
     _needs_grad,
@@ -67,18 +69,10 @@ from .bilateral import (
     check_blur_params,
     gaussian_weights,
 )
-from .strategy import AUTO, NATIVE, native_op, resolve
+from .strategy import AUTO
 from .variance import luminance, luminance_moments, moments_variance
 
 __all__ = ["ATROUS_STRATEGIES", "ATrousFilter", "LUMINANCE_EPS", "atrous_filter", "prefilter_variance"]
-
-#: ``strategy=`` choices: ``"auto"`` (default: :mod:`torch_ssgi.strategy` decides per call), ``"fused"``
-#: (the torch path below), ``"native"`` (the C++ kernel ``native/atrous.cpp``, CPU only).
-ATROUS_STRATEGIES: tuple[str, ...] = (AUTO, "fused", NATIVE)
-#: The C++ source behind ``strategy="native"``; what ``"auto"`` runs where native does not.
-NATIVE_KERNEL, AUTO_TORCH_PATH = "atrous.cpp", "fused"
-#: The kernel's limits (its registers hold every channel's sums; a pass's rings grow with its step).
-NATIVE_MAX_CHANNELS, NATIVE_MAX_PASSES = 4, 12
 
 #: Pixels per row tile of a pass: twice the seed blur's tiles. A pass runs ~20 small ops per tap, and at
 #: 2 threads their per-op overhead outweighs the cache misses of larger tiles (measured 3.6x-4.0x vs
@@ -348,45 +342,6 @@ def _core(
     return x.to(radiance.dtype), var
 
 
-def native_unsupported(radiance: Tensor, passes: int, sigma_normal: float) -> str | None:
-    """Why the C++ kernel cannot run this call (a sentence naming the argument), or None when it can."""
-    if radiance.device.type != "cpu":
-        return f"radiance: strategy='native' runs on CPU tensors, got device {radiance.device}"
-    if radiance.dtype == torch.float64:
-        return "radiance: strategy='native' computes in float32, got float64 (the torch path keeps float64)"
-    if radiance.shape[1] > NATIVE_MAX_CHANNELS:
-        return (
-            f"radiance: strategy='native' filters up to {NATIVE_MAX_CHANNELS} channels, "
-            f"got {radiance.shape[1]}"
-        )
-    if passes > NATIVE_MAX_PASSES:
-        return f"passes: strategy='native' runs up to {NATIVE_MAX_PASSES} passes, got {passes}"
-    powers = {0.0, *(float(2**i) for i in range(11))}
-    if sigma_normal not in powers:
-        return f"sigma_normal: strategy='native' needs 0 or a power of two up to 1024, got {sigma_normal}"
-    return None
-
-
-def _core_native(radiance, depth, normal, variance, *params):
-    """:func:`_core` through the C++ kernel (one custom op: torch.compile sees one opaque call)."""
-    out, var = native_op("atrous_native")(radiance, depth, normal, variance, *params)
-    return out, (var if var.numel() else None)
-
-
-def atrous_path(strategy, radiance, depth, normal, variance, passes, sigma_normal) -> str:
-    """The path one call runs: ``strategy``, with ``"auto"`` resolved (:mod:`torch_ssgi.strategy`; the
-    torch path where the kernel does not support the call). Raises ``ValueError`` for ``"native"`` with
-    what the kernel does not support."""
-    check_choice("strategy", strategy, ATROUS_STRATEGIES)
-    if strategy == AUTO or strategy == NATIVE:
-        why = native_unsupported(radiance, passes, float(sigma_normal))
-        if why is not None:
-            if strategy == NATIVE:
-                raise ValueError(f"{why}; use strategy='fused' or 'auto'")
-            return AUTO_TORCH_PATH
-    return resolve(strategy, AUTO_TORCH_PATH, NATIVE_KERNEL, radiance, depth, normal, variance)
-
-
 def atrous_filter(
     radiance: Tensor,
     depth: Tensor,
@@ -452,7 +407,7 @@ def atrous_filter(
         check_image("variance", variance, channels=1)
         check_same_layout("variance", variance, "radiance", radiance, channels=1, same_dtype=False)
     path = atrous_path(strategy, radiance, depth, normal, variance, passes, sigma_normal)
-    core = _core_native if path == NATIVE else _core
+    core = core_native if path == NATIVE else _core
     out, var = core(
         radiance,
         depth,

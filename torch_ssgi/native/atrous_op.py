@@ -3,10 +3,10 @@
 One call runs the whole filter of :func:`torch_ssgi.atrous_filter` on CPU tensors: the spatial variance
 estimate (or the given variance, sanitised), every pass, the variance propagation; float16/bfloat16 are
 accumulated in float32 as in the torch path, with ``torch.get_num_threads()`` threads (the kernel releases
-the GIL). What it supports: :func:`torch_ssgi.atrous.native_unsupported` (float64 and the other cases run
-on the torch path). Backward recomputes the filter through the torch path and differentiates that: the same
-function within float32 rounding. A custom operator with a fake (meta) implementation, so it runs inside
-``torch.compile`` graphs as one opaque call.
+the GIL). What it supports: :func:`torch_ssgi.atrous_strategy.native_unsupported` (float64 and the other
+cases run on the torch path). Backward recomputes the filter through the torch path and differentiates
+that: the same function within float32 rounding. A custom operator with a fake (meta) implementation, so
+it runs inside ``torch.compile`` graphs as one opaque call.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ import functools
 import torch
 from torch import Tensor
 
-from ..atrous import NATIVE_KERNEL
+from ..atrous_strategy import NATIVE_KERNEL
 from .build import load_kernel
 
 __all__ = ["atrous_native"]
