@@ -202,7 +202,9 @@ def test_unsupported_calls_raise_for_native_and_fall_back_for_auto(change, match
     kw = {k: v for k, v in change.items() if k in ("sigma_normal", "passes")}
     with pytest.raises(ValueError, match=match + r".*use strategy='fused' or 'auto'"):
         atrous_filter(x, d, n, strategy="native", **kw)
-    if x.device.type == "meta":
+    if x.device.type == "meta" or "passes" in change:
+        # 13 passes reach 2 << 12 pixels: the torch path pads its guides by that reach (gigabytes even for
+        # this 5x6 image), so the fallback is checked by the other cases.
         return
     f = ATrousFilter(**kw)
     torch.testing.assert_close(f(x, d, n), atrous_filter(x, d, n, strategy="fused", **kw), rtol=0, atol=0)
