@@ -124,7 +124,10 @@ def test_exclude(runners, wgpu_assert_fp16_close, variance_given):
     m[:, :, 6:9, 2:6] = True
     var = (0.05 + 0.1 * torch.rand(1, 1, 13, 15)) if variance_given else None
     out = runners[0](x, d, n, var, passes=3, kernel_size=3, exclude=m)
-    _close(wgpu_assert_fp16_close, out, atrous_filter(x, d, n, var, passes=3, kernel_size=3, exclude=m))
+    # Against the torch path the shader mirrors: beside the light the estimated variance cancels to ~0,
+    # where the luminance term magnifies float32 rounding (the native kernel differs there by 5e-4).
+    ref = atrous_filter(x, d, n, var, passes=3, kernel_size=3, exclude=m, strategy="fused")
+    _close(wgpu_assert_fp16_close, out, ref)
     assert torch.equal(out[:, :, 6:9, 2:6], x[:, :, 6:9, 2:6])
     with pytest.raises(TypeError, match="exclude: expected a bool tensor"):
         runners[0](x, d, n, exclude=m.float())
