@@ -398,16 +398,7 @@ def simulate(
         with _progress() as progress:
             task = progress.add_task(f"simulate {the_scene.name}", total=the_scene.frames)
             for frame in SceneSimulator(the_scene):
-                parts = {
-                    "radiance": frame.noisy,
-                    "depth": frame.depth,
-                    "normal": frame.normal,
-                    "clean": frame.clean,
-                    "albedo": frame.albedo,
-                }
-                if frame.motion is not None:
-                    parts["motion"], parts["valid"] = frame.motion, frame.valid
-                for key, value in parts.items():
+                for key, value in frame.npz_arrays().items():
                     keys.setdefault(key, []).append(value)
                 progress.advance(task)
         path = out if out.suffix == ".npz" else out.with_suffix(".npz")

@@ -108,18 +108,7 @@ def render(
         for w in caught:
             cli.stderr.print(f"torch-ssgi: warning: {w.message}", highlight=False, soft_wrap=True)
         for frame in frames_out:
-            parts = {
-                "radiance": frame.noisy,
-                "depth": frame.depth,
-                "normal": frame.normal,
-                "clean": frame.clean,
-                "albedo": frame.albedo,
-            }
-            if frame.motion is not None:
-                parts["motion"], parts["valid"] = frame.motion, frame.valid
-            if frame.emission is not None:
-                parts["emission"] = frame.emission
-            for key, value in parts.items():
+            for key, value in frame.npz_arrays().items():
                 keys.setdefault(key, []).append(value)
         path = out if out.suffix == ".npz" else out.with_suffix(".npz")
         tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp.npz")  # atomic: write, then rename

@@ -42,3 +42,20 @@ class SceneFrame:
     valid: Tensor | None = None
     emission: Tensor | None = None
     timings_ms: dict[str, float] = field(default_factory=dict)
+
+    def npz_arrays(self) -> dict[str, Tensor]:
+        """The frame under the keys of the ``.npz`` layout that ``simulate`` and ``render`` write
+        (:mod:`torch_ssgi.io.npz`): radiance (= ``noisy``), depth, normal, clean, albedo, and motion with
+        valid, emission where present. Each ``(1, C, H, W)``."""
+        arrays = {
+            "radiance": self.noisy,
+            "depth": self.depth,
+            "normal": self.normal,
+            "clean": self.clean,
+            "albedo": self.albedo,
+        }
+        if self.motion is not None:
+            arrays["motion"], arrays["valid"] = self.motion, self.valid
+        if self.emission is not None:
+            arrays["emission"] = self.emission
+        return arrays
