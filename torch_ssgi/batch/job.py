@@ -3,13 +3,12 @@
 from __future__ import annotations
 
 import json
-import os
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from .._version import __version__
-from ..io.atomic import atomic_path
+from ..io.atomic import write_json_atomic
 from ..sequence import DenoiseSettings
 from .engines import BatchOptions, BatchReporter, EngineResult, run_engine
 from .manifest import SequenceSpec, read_manifest
@@ -66,14 +65,6 @@ class JobSummary:
         }
 
 
-def _write_summary(path: Path, summary: dict) -> None:
-    with atomic_path(path) as tmp:
-        with open(tmp, "w", encoding="utf-8") as f:
-            json.dump(summary, f, indent=2)
-            f.write("\n")
-            f.flush()
-            os.fsync(f.fileno())
-
 
 def run_job(
     manifest: str | Path | list[SequenceSpec],
@@ -128,5 +119,5 @@ def run_job(
         settings,
         None if source is None else str(Path(source).resolve()),
     )
-    _write_summary(out / SUMMARY_FILE, summary.to_dict())
+    write_json_atomic(out / SUMMARY_FILE, summary.to_dict())
     return summary

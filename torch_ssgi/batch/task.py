@@ -25,7 +25,7 @@ from pathlib import Path
 import torch
 
 from .._version import __version__
-from ..io.atomic import atomic_path
+from ..io.atomic import write_json_atomic
 from ..sequence import DenoiseSettings, FrameProgress, denoise_sequence
 from .manifest import SequenceSpec
 
@@ -106,14 +106,6 @@ def done_record(spec: SequenceSpec, out_root: Path, settings: DenoiseSettings) -
     same = record.get("input") == str(spec.input) and record.get("settings") == _settings_json(settings)
     return record if same else None
 
-
-def _write_marker(path: Path, record: dict) -> None:
-    with atomic_path(path) as tmp:
-        with open(tmp, "w", encoding="utf-8") as f:
-            json.dump(record, f, indent=2)
-            f.write("\n")
-            f.flush()
-            os.fsync(f.fileno())
 
 
 #: The temporary names of :func:`torch_ssgi.io.atomic.temp_beside` (``.STEM.XXXXXXXX.tmp.SUFFIX``).
@@ -228,7 +220,7 @@ def denoise_one(
         if (folder / name).is_file():
             (folder / name).unlink()
     outcome = SequenceOutcome(spec.name, str(spec.input), int(result.frames), seconds, outputs)
-    _write_marker(
+    write_json_atomic(
         marker,
         {
             "format": MARKER_FORMAT,

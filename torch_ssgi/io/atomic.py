@@ -6,13 +6,14 @@ is atomic within one file system, and the temporary name lives in the same folde
 
 from __future__ import annotations
 
+import json
 import os
 import tempfile
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
-__all__ = ["atomic_path", "temp_beside", "write_atomic"]
+__all__ = ["atomic_path", "temp_beside", "write_atomic", "write_json_atomic"]
 
 
 def temp_beside(target: str | Path) -> Path:
@@ -59,3 +60,13 @@ def write_atomic(target: str | Path, write: Callable[[Path], object]) -> Path:
     with atomic_path(target) as tmp:
         write(tmp)
     return Path(target)
+
+
+def write_json_atomic(target: str | Path, obj: object) -> None:
+    """Writes ``obj`` as indented JSON to ``target`` atomically and durably (fsync before the rename)."""
+    with atomic_path(target) as tmp:
+        with open(tmp, "w", encoding="utf-8") as f:
+            json.dump(obj, f, indent=2)
+            f.write("\n")
+            f.flush()
+            os.fsync(f.fileno())
