@@ -44,6 +44,7 @@ from ._finite import finite_pixels
 from .clamping import clip_box, clip_history
 from .reprojection import geometry_mask, reproject, unit_normals
 from .strategy import AUTO, native_op, resolve
+from .variance import moments_of
 
 __all__ = ["TemporalAccumulation", "temporal_blend", "TEMPORAL_STRATEGIES", "temporal_path"]
 
@@ -95,6 +96,20 @@ def temporal_path(strategy: str, *tensors: Tensor | None) -> str:
     return resolve(strategy, "eager", NATIVE_KERNEL, *tensors)
 
 
+def slot_channels(channels: int, mode: str, moments: bool) -> int:
+    """Channels of the history buffer for ``channels`` input channels: the radiance, the luminance
+    moments (2, with ``moments``), and in the moving mode the history length, depth and unit normal."""
+    values = channels + (2 if moments else 0)
+    return values + 5 if mode == "moving" else values
+
+
+def with_moments(current: Tensor, moments: bool) -> Tensor:
+    """``current`` in the history dtype, with its luminance moments (:func:`torch_ssgi.variance.moments_of`)
+    after its channels when ``moments``: the signal the fused mode accumulates, ``(B, C [+ 2], H, W)``."""
+    cur = current.to(history_dtype(current.dtype))
+    return torch.cat([cur, moments_of(cur)], dim=1) if moments else cur
+
+
 def _accumulate(history: Tensor | None, current: Tensor, blend_factor: float) -> tuple[Tensor, Tensor]:
     """One frame of the policy table above. Returns ``(output, new_history)``; ``history`` may be None."""
     acc = history_dtype(current.dtype)
@@ -125,19 +140,23 @@ def _accumulate_moving(
     """One frame of the moving mode, in row tiles of about 64k pixels (reprojection gathers from the
     whole previous slot; the clip box reads a one-row halo), so temporaries stay tile-sized.
 
-    ``slot`` is ``(B, C + 5, H, W)`` in ``channels_last`` memory format: radiance (0 where empty), history
-    length (0 = empty), depth (NaN without geometry), unit normal. See :func:`reproject`. ``out_slot``,
-    the ping-pong's other buffer, is overwritten with the new slot when its layout fits (at 1920x1080 a
-    fresh 66 MB slot per frame cost ~16k page faults).
+    ``slot`` is ``(B, K, H, W)``, contiguous (:func:`slot_channels`): radiance (0 where empty), with
+    ``cfg["moments"]`` the luminance moments (0 where empty), history length (0 = empty), depth (NaN
+    without geometry), unit normal. See :func:`reproject`. ``out_slot``, the ping-pong's other buffer, is
+    overwritten with the new slot when its layout fits (at 1920x1080 a fresh 66 MB slot per frame cost
+    ~16k page faults). Returns ``(output (B, C, H, W), new slot)``.
     """
     acc = history_dtype(current.dtype)
     B, C, H, W = current.shape
-    cur = current.to(acc)
+    cur = with_moments(current, cfg["moments"])
+    G = cur.shape[1]
     valid = finite_pixels(cur)
     cur = torch.where(valid, cur, 0.0)
     rows_per_tile = min(H, max(1, MOVING_TILE_PIXELS // (W * B)))
-    output = torch.empty((B, C, H, W), device=cur.device, dtype=acc)
-    new_slot = _write_buffer(out_slot, slot, (B, C + 5, H, W), acc, cur.device, torch.channels_last)
+    output = torch.empty((B, G, H, W), device=cur.device, dtype=acc)
+    new_slot = _write_buffer(out_slot, slot, (B, G + 5, H, W), acc, cur.device, torch.contiguous_format)
+    if slot is not None:  # pixel-major for the taps' row gathers (the native kernel reads the planes)
+        slot = slot.contiguous(memory_format=torch.channels_last)
     starts = list(range(0, H, rows_per_tile))
     if cfg["compiled"]:  # equal tiles, the last one overlapping its neighbour: one compiled graph
         starts = list(range(0, H - rows_per_tile, rows_per_tile)) + [H - rows_per_tile]
@@ -145,11 +164,11 @@ def _accumulate_moving(
         y1 = min(H, y0 + rows_per_tile)
         out_t, slot_t = _moving_rows(slot, cur, valid, motion, depth, normal, blend_factor, cfg, y0, y1)
         if rows_per_tile >= H:
-            output, new_slot = out_t, slot_t.contiguous(memory_format=torch.channels_last)
+            output, new_slot = out_t, slot_t.contiguous()
         else:
             output[:, :, y0:y1] = out_t
             new_slot[:, :, y0:y1] = slot_t
-    return output.to(current.dtype), new_slot.detach()
+    return output[:, :C].to(current.dtype), new_slot.detach()
 
 
 #: The moving mode's settings, in the order of the native kernel's parameters (after the blend factor).
@@ -161,6 +180,7 @@ MOVING_PARAMS = (
     "clamp_space",
     "depth_threshold",
     "normal_threshold",
+    "moments",
 )
 
 
@@ -212,7 +232,8 @@ def _accumulate_moving_native(slot, current, motion, depth, normal, blend_factor
     if torch.is_grad_enabled() and current.requires_grad:
         out, buf = native_op("temporal_moving_native")(slot, current, motion, depth, normal, *params)
     else:
-        buf = _write_buffer(write, slot, (B, C + 5, H, W), acc, current.device, torch.channels_last)
+        shape = (B, slot_channels(C, "moving", cfg["moments"]), H, W)
+        buf = _write_buffer(write, slot, shape, acc, current.device, torch.contiguous_format)
         out = native_op("temporal_moving_native_")(slot, current, motion, depth, normal, buf, *params)
     return out.to(current.dtype), buf.detach()
 
@@ -263,7 +284,8 @@ def _moving_tile(slot, cur_halo, valid_halo, motion, depth, normal, row0, blend_
     frame (an int, or a 0-dim tensor under ``torch.compile``); ``slot`` the whole previous slot.
     """
     acc = cur_halo.dtype
-    C = cur_halo.shape[1]
+    C = cur_halo.shape[1]  # the values: the radiance, then the moments with cfg["moments"]
+    n = C - 2 if cfg["moments"] else C  # the radiance: what the clip box clips
     h = cur_halo.shape[2] - 2
     cur_t, valid_t = cur_halo[:, :, 1 : h + 1], valid_halo[:, :, 1 : h + 1]
     unit = unit_normals(normal.to(acc))
@@ -285,8 +307,10 @@ def _moving_tile(slot, cur_halo, valid_halo, motion, depth, normal, row0, blend_
     has_history = ~torch.isnan(history[:, :1])
     start = torch.where(has_history, history, cur_t)
     if cfg["clamp"]:
-        low, high = clip_box(cur_halo, valid_halo, cfg["clamp_gamma"], cfg["clamp_space"], rows=(1, h + 1))
-        start = clip_history(start, low, high, cfg["clamp_space"])
+        space = cfg["clamp_space"]
+        low, high = clip_box(cur_halo[:, :n], valid_halo, cfg["clamp_gamma"], space, rows=(1, h + 1))
+        clipped = clip_history(start[:, :n], low, high, space)
+        start = torch.cat([clipped, start[:, n:]], dim=1) if n < C else clipped
     if cfg["history_length"]:
         alpha = torch.clamp_min(1.0 / (length + 1.0), blend_factor)
     else:
@@ -339,9 +363,22 @@ class TemporalAccumulation(nn.Module):
             ``torch_ssgi/native/temporal.cpp``). All paths follow the same policy and share the history
             format, so the path may change from one frame to the next.
         compiled: ``True`` is ``strategy="compiled"`` (kept for older code).
+        moments: also accumulate the luminance moments ``(l, l^2)`` of ``current``
+            (:func:`torch_ssgi.variance.luminance_moments`, SVGF's temporal variance) in the same pass,
+            read back from :attr:`moments`. They share the radiance's taps, weights and history length
+            and are never clipped (SVGF; on the real moving-camera renders clipping them cost 0.35-0.9 dB
+            of the quality preset, benchmarks/results/real_renders.md). A sample counts as valid when its
+            channels and its moments are finite (the moments of finite values overflow only for
+            luminances beyond ~1e19). So :attr:`moments` equals what a second
+            ``TemporalAccumulation(clamp=False)`` (same other settings) returns for
+            ``luminance_moments(current)``, in one pass over the frame instead of two.
 
     Attributes:
         last_path: the strategy the last call ran (``"auto"`` resolved), None before the first call.
+        moments: with ``moments=True``, the accumulated moments of the last call ``(B, 2, H, W)`` in
+            float32 (float64 for float64 input; 0 where the history is empty), else None. In the moving
+            mode a view of the module's ping-pong buffer, which the frame after next overwrites: clone
+            it to keep it.
 
     Shape:
         - current: ``(B, C, H, W)``, any float dtype
@@ -354,6 +391,10 @@ class TemporalAccumulation(nn.Module):
         >>> second = temporal(torch.zeros(1, 3, 4, 6))      # 90% history + 10% current
         >>> round(first.mean().item(), 4), round(second.mean().item(), 4)
         (1.0, 0.9)
+        >>> fused = TemporalAccumulation(moments=True)
+        >>> _ = fused(torch.full((1, 3, 4, 6), 2.0))
+        >>> fused.moments.shape, fused.moments[0, :, 0, 0].tolist()
+        (torch.Size([1, 2, 4, 6]), [2.0, 4.0])
     """
 
     history_a: Tensor | None
@@ -372,8 +413,11 @@ class TemporalAccumulation(nn.Module):
         normal_threshold: float = 0.9,
         strategy: str = AUTO,
         compiled: bool = False,
+        moments: bool = False,
     ) -> None:
         super().__init__()
+        if not isinstance(moments, bool):
+            raise TypeError(f"moments: expected a bool, got {moments!r} ({type(moments).__name__})")
         check_choice("strategy", strategy, TEMPORAL_STRATEGIES)
         if compiled:
             if strategy not in (AUTO, "compiled"):
@@ -395,7 +439,9 @@ class TemporalAccumulation(nn.Module):
             "depth_threshold": check_positive("depth_threshold", depth_threshold),
             "normal_threshold": float(normal_threshold),
             "compiled": strategy == "compiled",
+            "moments": moments,
         }
+        self._moments: Tensor | None = None
         self._mode: str | None = None
         self._channels = 0
         self.register_buffer("history_a", None, persistent=False)
@@ -412,10 +458,22 @@ class TemporalAccumulation(nn.Module):
     def history(self) -> Tensor | None:
         """The history the next frame reads, ``(B, C, H, W)`` in float32/float64; NaN marks empty pixels."""
         slot = self._read_slot
-        if slot is None or self._mode == "seed":
-            return slot
         C = self._channels
-        return torch.where(slot[:, C : C + 1] > 0, slot[:, :C], torch.nan)
+        if slot is None or self._mode == "seed":
+            return slot if slot is None or not self.moving["moments"] else slot[:, :C]
+        L = self._length_channel
+        return torch.where(slot[:, L : L + 1] > 0, slot[:, :C], torch.nan)
+
+    @property
+    def _length_channel(self) -> int:
+        """The history length's channel in the moving mode's slot (after the radiance and moments)."""
+        return slot_channels(self._channels, "seed", self.moving["moments"])
+
+    @property
+    def moments(self) -> Tensor | None:
+        """With ``moments=True``: the last call's accumulated luminance moments ``(B, 2, H, W)`` (see the
+        class docstring), else None."""
+        return self._moments
 
     @property
     def history_guides(self) -> tuple[Tensor, Tensor] | None:
@@ -425,8 +483,8 @@ class TemporalAccumulation(nn.Module):
         slot = self._read_slot
         if slot is None or self._mode != "moving":
             return None
-        C = self._channels
-        return slot[:, C + 1 : C + 2], slot[:, C + 2 :]
+        L = self._length_channel
+        return slot[:, L + 1 : L + 2], slot[:, L + 2 :]
 
     @property
     def history_length(self) -> Tensor | None:
@@ -434,9 +492,8 @@ class TemporalAccumulation(nn.Module):
         A view of the module's ping-pong buffer, which the frame after next overwrites: clone it to
         keep it."""
         slot = self._read_slot
-        return (
-            None if slot is None or self._mode != "moving" else slot[:, self._channels : self._channels + 1]
-        )
+        L = self._length_channel
+        return None if slot is None or self._mode != "moving" else slot[:, L : L + 1]
 
     def reset(self) -> None:
         """Forgets the history: the next frame is treated as the first."""
@@ -445,6 +502,7 @@ class TemporalAccumulation(nn.Module):
         self._read_b = False
         self._input_dtype = None
         self._mode = None
+        self._moments = None
         self.frames_accumulated = 0
 
     def swap_history(self) -> None:
@@ -465,7 +523,7 @@ class TemporalAccumulation(nn.Module):
             h is not None
             and self._mode == mode
             and self._channels == C
-            and (h.shape[0], h.shape[2], h.shape[3]) == (B, H, W)
+            and tuple(h.shape) == (B, slot_channels(C, mode, self.moving["moments"]), H, W)
             and h.device == current.device
             and self._input_dtype == current.dtype
             and h.dtype == history_dtype(current.dtype)
@@ -505,11 +563,16 @@ class TemporalAccumulation(nn.Module):
             self.reset()
         path = temporal_path(self.strategy, current, motion, depth, normal)
         write = self.history_a if self._read_b else self.history_b
-        if mode == "seed":
+        C = current.shape[1]
+        fused = self.moving["moments"]
+        if mode == "seed":  # with the moments: the blend of the radiance and its moments as one signal
+            signal = with_moments(current, True) if fused else current
             if path == "native":
-                output, new_history = _accumulate_native(self._read_slot, current, blend, write)
+                output, new_history = _accumulate_native(self._read_slot, signal, blend, write)
             else:
-                output, new_history = _accumulate(self._read_slot, current, blend)
+                output, new_history = _accumulate(self._read_slot, signal, blend)
+            if fused:
+                output = output[:, :C].to(current.dtype)
         elif path == "native":
             output, new_history = _accumulate_moving_native(
                 self._read_slot, current, motion, depth, normal, blend, self.moving, write
@@ -521,7 +584,10 @@ class TemporalAccumulation(nn.Module):
             )
         self.last_path = path
         self._mode = mode
-        self._channels = current.shape[1]
+        self._channels = C
+        if fused:
+            moments = new_history[:, C : C + 2]
+            self._moments = torch.nan_to_num(moments, nan=0.0) if mode == "seed" else moments
         if self._read_b:
             self.history_a = new_history
         else:
@@ -536,5 +602,7 @@ class TemporalAccumulation(nn.Module):
         return (
             f"blend_factor={self.blend_factor}, history_length={m['history_length']}, "
             f"max_history={m['max_history']}, clamp={m['clamp']}, clamp_gamma={m['clamp_gamma']}, "
-            f"strategy={self.strategy!r}" + (", compiled=True" if m["compiled"] else "")
+            f"strategy={self.strategy!r}"
+            + (", compiled=True" if m["compiled"] else "")
+            + (", moments=True" if m["moments"] else "")
         )

@@ -37,6 +37,7 @@ __all__ = [
     "SpatialVariance",
     "luminance",
     "luminance_moments",
+    "moments_of",
     "moments_variance",
     "spatial_variance",
 ]
@@ -77,7 +78,13 @@ def luminance_moments(x: Tensor) -> Tensor:
         [3.0, 9.0]
     """
     check_image("x", x)
-    lum = luminance(x.to(accumulation_dtype(x.dtype)))
+    return moments_of(x.to(accumulation_dtype(x.dtype)))
+
+
+def moments_of(x: Tensor) -> Tensor:
+    """The core of :func:`luminance_moments`: ``(l, l^2)`` ``(B, 2, H, W)`` in ``x``'s own dtype, unchecked
+    (what :class:`torch_ssgi.TemporalAccumulation` with ``moments=True`` accumulates)."""
+    lum = luminance(x)
     return torch.cat([lum, lum * lum], dim=1)
 
 

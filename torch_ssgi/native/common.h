@@ -244,4 +244,76 @@ int guarded(const Fn& fn) {
     return 0;
 }
 
+// ---- lane packs: one kernel body for a vf, a float or a double (temporal.cpp) -----------------------------
+
+// Lanes<V> describes V = vf (kLanes floats), float or double, so that one templated body serves the vector
+// loop, its scalar float tail and the float64 kernel with the same operations (and, for float, the same
+// bits lane for lane). Masks are what V's comparisons give: a vi of 0 / -1 for a vf, a bool otherwise; the
+// select `m ? a : b` works on both.
+template <typename V>
+struct Lanes;
+template <>
+struct Lanes<vf> {
+    using S = float;
+    using I = vi;
+    static constexpr int n = kLanes;
+    static vf load(const float* p) { return ssgi::load(p); }
+    static void store(float* p, vf v) { ssgi::store(p, v); }
+    static vf iota(float start) {  // start, start + 1, ...
+        vf r;
+        for (int l = 0; l < kLanes; ++l) r[l] = static_cast<float>(l);
+        return r + start;
+    }
+};
+template <typename T>
+struct ScalarLanes {
+    using S = T;
+    using I = int32_t;
+    static constexpr int n = 1;
+    static T load(const T* p) { return *p; }
+    static void store(T* p, T v) { *p = v; }
+    static T iota(T start) { return start; }
+};
+template <>
+struct Lanes<float> : ScalarLanes<float> {};
+template <>
+struct Lanes<double> : ScalarLanes<double> {};
+
+inline bool mask_not(bool m) { return !m; }
+inline vi mask_not(vi m) { return ~m; }
+
+// min / max with std::min / std::max's operand order (a NaN in the first argument is kept), for any V.
+template <typename V>
+inline V min_of(V a, V b) {
+    return b < a ? b : a;
+}
+template <typename V>
+inline V max_of(V a, V b) {
+    return a < b ? b : a;
+}
+
+inline float floor_of(float v) { return std::floor(v); }
+inline double floor_of(double v) { return std::floor(v); }
+inline int32_t to_int(double v) { return static_cast<int32_t>(v); }
+
+// base[idx] per lane.
+inline float gather(const float* base, int32_t i) { return base[i]; }
+inline double gather(const double* base, int32_t i) { return base[i]; }
+
+#if defined(__AVX512F__)
+inline vf floor_of(vf v) { return (vf)_mm512_roundscale_ps((__m512)v, _MM_FROUND_TO_NEG_INF | _MM_FROUND_NO_EXC); }
+inline vf gather(const float* base, vi idx) { return (vf)_mm512_i32gather_ps((__m512i)idx, base, 4); }
+#else
+inline vf floor_of(vf v) {
+    vf r;
+    for (int l = 0; l < kLanes; ++l) r[l] = std::floor(v[l]);
+    return r;
+}
+inline vf gather(const float* base, vi idx) {
+    vf r;
+    for (int l = 0; l < kLanes; ++l) r[l] = base[idx[l]];
+    return r;
+}
+#endif
+
 }  // namespace ssgi

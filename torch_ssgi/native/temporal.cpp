@@ -30,14 +30,22 @@
 #include <cmath>
 #include <cstdint>
 #include <limits>
+#include <type_traits>
 #include <vector>
 
 #include "common.h"
 
 namespace {
 
+using ssgi::abs_of;
+using ssgi::gather;
 using ssgi::is_finite;
+using ssgi::Lanes;
+using ssgi::mask_not;
+using ssgi::max_of;
+using ssgi::min_of;
 using ssgi::nonfinite_probe;
+using ssgi::to_int;
 
 // Runs fn(first_row, end_row, band) over `rows` rows (the B * H rows of a batch) in `bands` nearly equal
 // bands, one per thread (ssgi::run_bands).
@@ -118,50 +126,81 @@ void run_seed(const Seed<T>& p, int threads) {
 // ---- moving mode ------------------------------------------------------------------------------------------
 
 constexpr double kMinAcceptedWeight = 0.01;  // reprojection.MIN_ACCEPTED_WEIGHT
-constexpr double kNormalEps2 = 1e-12;        // bilateral.NORMAL_EPS ** 2
 constexpr double kVarianceEps = 1e-12;       // clamping.VARIANCE_EPS
-constexpr int64_t kMaxFields = 64;           // C + 1 <= kMaxFields (checked by the entry point)
+constexpr int64_t kMaxFields = 64;           // G + 1 <= kMaxFields (checked by the entry point)
+constexpr double kLuma[3] = {0.2126, 0.7152, 0.0722};  // variance.LUMA_WEIGHTS
 
 template <typename T>
 struct Moving {
-    const T* prev;    // (B, H, W, K) previous slot, K = C + 5; null on the first frame
+    const T* prev;    // (B, K, H, W) previous slot, K = G + 5, G = C + M; null on the first frame
     const T* cur;     // (B, C, H, W)
     const T* motion;  // (B, 2, H, W)
     const T* depth;   // (B, 1, H, W)
     const T* normal;  // (B, 3, H, W)
     T* out;           // (B, C, H, W)
-    T* slot;          // (B, H, W, K) new slot
-    int64_t B, C, H, W;
+    T* slot;          // (B, K, H, W) new slot
+    int64_t B, C, M, H, W;  // M: 2 with the luminance moments, else 0
     T blend, depth_threshold, normal_threshold, gamma, max_history;
     bool history_length, clamp, ycocg;
+    int64_t G() const { return C + M; }
+    int64_t K() const { return C + M + 5; }
 };
 
 // One thread's rows: the clip-box ring (3 rows of F = 1 + 2C fields of W + 2 columns), the sanitised
-// current row (C x W) and its validity (plus W of scratch), the reprojected history (C x W) and length, the
-// unit normals and geometry flags, the clip box (lo: 2 C x W, its second half scratch; hi: C x W).
+// current row with its moments (G x W) and validity, the unit normals, geometry flags and sanitised depth
+// (scratch), the clip box (lo, hi: C x W each).
 template <typename T>
 struct MovingSpace {
-    int64_t C, W, F, Wp;
-    std::vector<T> ring, cur, ok, hist, len, unit, geom, lo, hi;
+    int64_t F, Wp;
+    std::vector<T> ring, cur, ok, unit, geom, dscratch, lo, hi;
     int64_t ring_row[3] = {-1, -1, -1};  // which image row each ring slot holds
-    MovingSpace(int64_t C_, int64_t W_)
-        : C(C_), W(W_), F(1 + 2 * C_), Wp(W_ + 2), ring(3 * F * Wp), cur(C_ * W_), ok(2 * W_), hist(C_ * W_),
-          len(W_), unit(3 * W_), geom(W_), lo(2 * C_ * W_), hi(C_ * W_) {}
+    MovingSpace(int64_t C, int64_t G, int64_t W)
+        : F(1 + 2 * C), Wp(W + 2), ring(3 * F * Wp), cur(G * W), ok(W), unit(3 * W), geom(W), dscratch(W),
+          lo(C * W), hi(C * W) {}
     T* ring_slot(int64_t k) { return ring.data() + k * F * Wp; }
 };
 
-// RGB <-> YCoCg as clamping.rgb_to_ycocg / ycocg_to_rgb compute them.
-template <typename T>
-inline void to_ycocg(T r, T g, T b, T& y, T& co, T& cg) {
-    y = T(0.25) * r + T(0.5) * g + T(0.25) * b;
-    co = T(0.5) * (r - b);
-    cg = T(-0.25) * r + T(0.5) * g - T(0.25) * b;
+// RGB <-> YCoCg as clamping.rgb_to_ycocg / ycocg_to_rgb compute them, for any V.
+template <typename V>
+inline void to_ycocg(V r, V g, V b, V& y, V& co, V& cg) {
+    y = 0.25f * r + 0.5f * g + 0.25f * b;
+    co = 0.5f * (r - b);
+    cg = -0.25f * r + 0.5f * g - 0.25f * b;
 }
-template <typename T>
-inline void from_ycocg(T y, T co, T cg, T& r, T& g, T& b) {
+template <typename V>
+inline void from_ycocg(V y, V co, V cg, V& r, V& g, V& b) {
     r = y + co - cg;
     g = y + cg;
     b = y - co - cg;
+}
+
+// The validity (1 / 0) of the W current samples of image row y of image b into ok, and, with the moments,
+// their luminance moments (l, l^2: variance.luminance_moments) into moments[0..2W): a sample is valid when
+// its channels and its moments are finite (the moments of a finite sample overflow only for |l| > 1e19).
+template <typename T>
+void validity_row(const Moving<T>& p, int64_t b, int64_t y, T* __restrict ok, T* __restrict moments) {
+    const int64_t W = p.W, HW = p.H * W, C = p.C;
+    const T* x = p.cur + b * C * HW + y * W;
+    nonfinite_probe(ok, x, C, HW, W);  // 0 where every channel is finite, NaN otherwise
+    if (p.M == 0) {
+        for (int64_t i = 0; i < W; ++i) ok[i] = ok[i] == T(0) ? T(1) : T(0);
+        return;
+    }
+    T* __restrict l = moments;
+    T* __restrict l2 = moments + W;
+    if (C == 3) {  // x0 r, then the fused multiply-adds of torch's add_(alpha=) on the vector path
+        const T r = T(kLuma[0]), g = T(kLuma[1]), bl = T(kLuma[2]);
+        for (int64_t i = 0; i < W; ++i) l[i] = std::fma(x[2 * HW + i], bl, std::fma(x[HW + i], g, x[i] * r));
+    } else {  // the channel mean
+        for (int64_t i = 0; i < W; ++i) l[i] = x[i];
+        for (int64_t c = 1; c < C; ++c)
+            for (int64_t i = 0; i < W; ++i) l[i] = l[i] + x[c * HW + i];
+        for (int64_t i = 0; i < W; ++i) l[i] = l[i] / T(C);
+    }
+    for (int64_t i = 0; i < W; ++i) {
+        l2[i] = l[i] * l[i];
+        ok[i] = ok[i] == T(0) && is_finite(l2[i]) ? T(1) : T(0);
+    }
 }
 
 // The clip-box fields of image row y of image b into ring slot k: v, then x v (C), then x x v (C), x in
@@ -171,35 +210,49 @@ void prepare_clip_row(const Moving<T>& p, MovingSpace<T>& s, int64_t b, int64_t 
     const int64_t W = p.W, HW = p.H * W, C = p.C, Wp = s.Wp;
     T* dst = s.ring_slot(k);
     const T* x = p.cur + b * C * HW + y * W;
-    T* v = dst;
-    nonfinite_probe(v + 1, x, C, HW, W);
-    for (int64_t i = 0; i < W; ++i) v[i + 1] = v[i + 1] == T(0) ? T(1) : T(0);
+    T* v = dst + 1;
+    validity_row(p, b, y, v, dst + 1 + Wp);  // the moments, if any: scratch in the fields x v
     auto field = [&](int64_t f) { return dst + f * Wp + 1; };
     if (p.ycocg) {
         T *y0 = field(1), *y1 = field(2), *y2 = field(3);
         for (int64_t i = 0; i < W; ++i) {
-            const bool good = v[i + 1] != T(0);
+            const bool good = v[i] != T(0);
             const T r = good ? x[i] : T(0), g = good ? x[HW + i] : T(0), bl = good ? x[2 * HW + i] : T(0);
             T a, bb, cc;
             to_ycocg(r, g, bl, a, bb, cc);
-            y0[i] = a * v[i + 1];
-            y1[i] = bb * v[i + 1];
-            y2[i] = cc * v[i + 1];
+            y0[i] = a * v[i];
+            y1[i] = bb * v[i];
+            y2[i] = cc * v[i];
         }
     } else {
         for (int64_t c = 0; c < C; ++c) {
             T* xv = field(1 + c);
             const T* xc = x + c * HW;
-            for (int64_t i = 0; i < W; ++i) xv[i] = (v[i + 1] != T(0) ? xc[i] : T(0)) * v[i + 1];
+            for (int64_t i = 0; i < W; ++i) xv[i] = (v[i] != T(0) ? xc[i] : T(0)) * v[i];
         }
     }
     for (int64_t c = 0; c < C; ++c) {
         const T* xv = field(1 + c);
         T* x2v = field(1 + C + c);
         // x * (x v): with v = 0 it is x * 0 = 0 (x finite), the same as torch's.
-        for (int64_t i = 0; i < W; ++i) x2v[i] = (v[i + 1] != T(0) ? xv[i] : T(0)) * xv[i];
+        for (int64_t i = 0; i < W; ++i) x2v[i] = (v[i] != T(0) ? xv[i] : T(0)) * xv[i];
     }
     for (int64_t f = 0; f < s.F; ++f) ssgi::replicate_edges(dst + f * Wp, 1, W + 1, Wp);
+}
+
+// Row-major 3x3 sum of one ring field at column i (offsets o of the three rows), then / 9, as clip_box.
+template <typename T>
+inline T mean9(const T* __restrict r0, const T* __restrict r1, const T* __restrict r2, int64_t i) {
+    T t = r0[i];
+    t = t + r0[i + 1];
+    t = t + r0[i + 2];
+    t = t + r1[i];
+    t = t + r1[i + 1];
+    t = t + r1[i + 2];
+    t = t + r2[i];
+    t = t + r2[i + 1];
+    t = t + r2[i + 2];
+    return t / T(9);
 }
 
 // The clip box [lo, hi] (C x W, clipping space) of image row y, its rows y - 1, y, y + 1 in the ring.
@@ -216,33 +269,18 @@ void clip_box_row(const Moving<T>& p, MovingSpace<T>& s, int64_t b, int64_t y) {
         }
         src[k] = s.ring_slot(slot);
     }
-    const T ninth = T(9), g = p.gamma;
-    const T* vr[3] = {src[0], src[1], src[2]};
-    T* own_v = s.ok.data();  // the centre's v (0/1)
-    for (int64_t i = 0; i < W; ++i) own_v[i] = src[1][i + 1];
-    // Row-major 3x3 sum of one field, then / 9, as clip_box does.
-    auto sum9 = [&](int64_t f, int64_t i) {
-        const int64_t o = f * Wp + i;
-        T t = vr[0][o];
-        t = t + vr[0][o + 1];
-        t = t + vr[0][o + 2];
-        t = t + vr[1][o];
-        t = t + vr[1][o + 1];
-        t = t + vr[1][o + 2];
-        t = t + vr[2][o];
-        t = t + vr[2][o + 1];
-        t = t + vr[2][o + 2];
-        return t / ninth;
-    };
-    std::vector<T>& safe = s.len;  // scratch: overwritten by the reprojection afterwards
-    for (int64_t i = 0; i < W; ++i) safe[i] = std::max(sum9(0, i), T(1e-6));
+    const T g = p.gamma;
+    T* __restrict safe = s.dscratch.data();
+    for (int64_t i = 0; i < W; ++i) safe[i] = std::max(mean9(src[0], src[1], src[2], i), T(1e-6));
+    const T* __restrict own_v = src[1] + 1;
     for (int64_t c = 0; c < C; ++c) {
-        T* lo = s.lo.data() + c * W;
-        T* hi = s.hi.data() + c * W;
-        const T* xv = src[1] + (1 + c) * Wp + 1;
+        T* __restrict lo = s.lo.data() + c * W;
+        T* __restrict hi = s.hi.data() + c * W;
+        const int64_t f1 = (1 + c) * Wp, f2 = (1 + C + c) * Wp;
+        const T* __restrict xv = src[1] + f1 + 1;
         for (int64_t i = 0; i < W; ++i) {
-            const T mean = sum9(1 + c, i) / safe[i];
-            const T second = sum9(1 + C + c, i) / safe[i];
+            const T mean = mean9(src[0] + f1, src[1] + f1, src[2] + f1, i) / safe[i];
+            const T second = mean9(src[0] + f2, src[1] + f2, src[2] + f2, i) / safe[i];
             const T std_ = std::sqrt(std::max(second - mean * mean, T(0)) + T(kVarianceEps));
             const T low = mean - g * std_, high = mean + g * std_;
             const T own = own_v[i] != T(0) ? xv[i] : mean;
@@ -252,132 +290,131 @@ void clip_box_row(const Moving<T>& p, MovingSpace<T>& s, int64_t b, int64_t y) {
     }
 }
 
-// The reprojected history (C x W, NaN where disoccluded) and length of image row y (reprojection.reproject).
-template <typename T>
-void reproject_row(const Moving<T>& p, MovingSpace<T>& s, int64_t b, int64_t y, const T* d) {
-    const int64_t H = p.H, W = p.W, HW = H * W, C = p.C, K = C + 5;
-    const T nan = std::numeric_limits<T>::quiet_NaN();
-    const T* mx = p.motion + b * 2 * HW + y * W;
-    const T* my = mx + HW;
-    const T* prev = p.prev + b * HW * K;
-    const T *u0 = s.unit.data(), *u1 = u0 + W, *u2 = u1 + W, *geom = s.geom.data();
-    T* hist = s.hist.data();
-    T* len = s.len.data();
-    const T xmax = T(W - 1), ymax = T(H - 1);
-    T a[kMaxFields];
-    for (int64_t i = 0; i < W; ++i) {
-        const bool m_ok = mx[i] * T(0) + my[i] * T(0) == T(0);
-        const T u = T(i) + (m_ok ? mx[i] : T(0)), v = T(y) + (m_ok ? my[i] : T(0));
-        const T x0 = std::floor(u), y0 = std::floor(v);
-        const T fx = u - x0, fy = v - y0;
-        const bool g = geom[i] != T(0);
-        const T di = d[i], tol = p.depth_threshold * std::abs(di);
-        T wsum = T(0);
+// Pixels [i, i + n) of image row y, n the lanes of V (a vf, or one float / double): the bilinear
+// reprojection with its per-tap tests (reprojection.reproject), clip, history-length blend and the new slot
+// (temporal._moving_tile), branch-free. Row scratch in s: sanitised current and moments, validity, unit
+// normals, geometry, clip box.
+template <typename V, typename T>
+inline void moving_pixels(const Moving<T>& p, const MovingSpace<T>& s, int64_t b, int64_t y, int64_t i) {
+    using L = Lanes<V>;
+    const int64_t H = p.H, W = p.W, HW = H * W, C = p.C, G = p.G(), K = p.K();
+    const int64_t at = y * W + i;
+    const V nan = V{} + std::numeric_limits<T>::quiet_NaN();
+    const V mx = L::load(p.motion + b * 2 * HW + at), my = L::load(p.motion + b * 2 * HW + HW + at);
+    const auto m_ok = mx * T(0) + my * T(0) == T(0);
+    const V d = L::load(p.depth + b * HW + at);
+    const V u0 = L::load(s.unit.data() + i), u1 = L::load(s.unit.data() + W + i);
+    const V u2 = L::load(s.unit.data() + 2 * W + i);
+    const auto g = L::load(s.geom.data() + i) != T(0);
+    V hist[kMaxFields];
+    V len = V{};
+    if (!p.prev) {
+        for (int64_t f = 0; f < G; ++f) hist[f] = nan;
+    } else {
+        const T* prev = p.prev + b * K * HW;
+        const T xmax = T(W - 1), ymax = T(H - 1);
+        // Beyond one pixel off the image every tap is off screen (weight 0 whatever its value): clamping
+        // there keeps the coordinates in int32 range.
+        V u = L::iota(T(i)) + (m_ok ? mx : V{}), v = T(y) + (m_ok ? my : V{});
+        u = min_of(max_of(u, V{} + T(-2)), V{} + T(W + 1));
+        v = min_of(max_of(v, V{} + T(-2)), V{} + T(H + 1));
+        const V x0 = ssgi::floor_of(u), y0 = ssgi::floor_of(v);
+        const V fx = u - x0, fy = v - y0;
+        const V tol = p.depth_threshold * abs_of(d);
+        const auto no_g = mask_not(g);
+        V a[kMaxFields];
+        V wsum = V{};
         for (int tap = 0; tap < 4; ++tap) {
             const int ox = tap & 1, oy = tap >> 1;
-            const T tx = x0 + T(ox), ty = y0 + T(oy);
-            T w = (ox ? fx : T(1) - fx) * (oy ? fy : T(1) - fy);
-            const bool inside = tx >= T(0) && tx <= xmax && ty >= T(0) && ty <= ymax && m_ok;
-            const T cx = std::min(std::max(tx, T(0)), xmax), cy = std::min(std::max(ty, T(0)), ymax);
-            const T* q = prev + (static_cast<int64_t>(cy) * W + static_cast<int64_t>(cx)) * K;
-            const T pd = q[C + 1];
-            const bool filled = q[C] > T(0), pg = pd == pd;
-            const bool depth_ok = std::abs(pd - di) <= tol;
-            const T dot = (q[C + 2] * u0[i] + q[C + 3] * u1[i]) + q[C + 4] * u2[i];
-            const bool same = (g & pg & depth_ok & (dot >= p.normal_threshold)) | (!g & !pg);
-            w = (inside & filled & same) ? w : T(0);
-            if (tap == 0) {
-                for (int64_t c = 0; c <= C; ++c) a[c] = w * q[c];
-                wsum = w;
-            } else {
-                for (int64_t c = 0; c <= C; ++c) a[c] = a[c] + w * q[c];
-                wsum = wsum + w;
+            const V tx = x0 + T(ox), ty = y0 + T(oy);
+            V w = (ox ? fx : T(1) - fx) * (oy ? fy : T(1) - fy);
+            const auto inside = (tx >= T(0)) & (tx <= xmax) & (ty >= T(0)) & (ty <= ymax) & m_ok;
+            const V cx = min_of(max_of(tx, V{}), V{} + xmax), cy = min_of(max_of(ty, V{}), V{} + ymax);
+            const auto idx = to_int(cy) * static_cast<int32_t>(W) + to_int(cx);
+            const V plen = gather(prev + G * HW, idx), pd = gather(prev + (G + 1) * HW, idx);
+            const auto filled = plen > T(0), pg = pd == pd;
+            const auto depth_ok = abs_of(pd - d) <= tol;
+            const V dot = (gather(prev + (G + 2) * HW, idx) * u0 + gather(prev + (G + 3) * HW, idx) * u1) +
+                          gather(prev + (G + 4) * HW, idx) * u2;
+            const auto same = (g & pg & depth_ok & (dot >= p.normal_threshold)) | (no_g & mask_not(pg));
+            w = inside & filled & same ? w : V{};
+            for (int64_t f = 0; f < G; ++f) {
+                const V q = gather(prev + f * HW, idx);
+                a[f] = tap == 0 ? w * q : a[f] + w * q;
             }
+            len = tap == 0 ? w * plen : len + w * plen;
+            wsum = tap == 0 ? w : wsum + w;
         }
-        const bool kept = wsum >= T(kMinAcceptedWeight);
-        const T den = kept ? wsum : T(1);
-        for (int64_t c = 0; c < C; ++c) hist[c * W + i] = kept ? a[c] / den : nan;
-        len[i] = kept ? a[C] / den : T(0);
+        const auto kept = wsum >= T(kMinAcceptedWeight);
+        const V den = kept ? wsum : V{} + T(1);
+        for (int64_t f = 0; f < G; ++f) hist[f] = kept ? a[f] / den : nan;
+        len = kept ? len / den : V{};
     }
+    // Clip and blend (temporal._moving_tile): the history seeds from the current sample where it is empty;
+    // the radiance (not the moments) is clipped; a rejected sample holds the reprojected history.
+    const auto ok = L::load(s.ok.data() + i) != T(0);
+    const auto has = hist[0] == hist[0];
+    const V alpha = p.history_length ? max_of(T(1) / (len + T(1)), V{} + p.blend) : V{} + p.blend;
+    V cs[kMaxFields], st[kMaxFields];
+    for (int64_t f = 0; f < G; ++f) {
+        cs[f] = L::load(s.cur.data() + f * W + i);
+        st[f] = has ? hist[f] : cs[f];
+    }
+    if (p.clamp && p.ycocg) {
+        V ya, co, cg;
+        to_ycocg(st[0], st[1], st[2], ya, co, cg);
+        ya = min_of(max_of(ya, L::load(s.lo.data() + i)), L::load(s.hi.data() + i));
+        co = min_of(max_of(co, L::load(s.lo.data() + W + i)), L::load(s.hi.data() + W + i));
+        cg = min_of(max_of(cg, L::load(s.lo.data() + 2 * W + i)), L::load(s.hi.data() + 2 * W + i));
+        from_ycocg(ya, co, cg, st[0], st[1], st[2]);
+    } else if (p.clamp) {
+        for (int64_t c = 0; c < C; ++c)
+            st[c] = min_of(max_of(st[c], L::load(s.lo.data() + c * W + i)), L::load(s.hi.data() + c * W + i));
+    }
+    T* out = p.out + b * C * HW + at;
+    T* slot = p.slot + b * K * HW + at;
+    for (int64_t f = 0; f < G; ++f) {
+        const V diff = cs[f] - st[f];  // torch.lerp (ATen's formula, see lerp above)
+        const V from_a = st[f] + alpha * diff, from_b = cs[f] - diff * (T(1) - alpha);
+        const V nr = ok ? (abs_of(alpha) < T(0.5) ? from_a : from_b) : hist[f];
+        const V o = nr == nr ? nr : V{};
+        if (f < C) L::store(out + f * HW, o);
+        L::store(slot + f * HW, o);
+    }
+    L::store(slot + G * HW, ok ? min_of(len + T(1), V{} + p.max_history) : len);
+    L::store(slot + (G + 1) * HW, g ? d : nan);
+    L::store(slot + (G + 2) * HW, u0);
+    L::store(slot + (G + 3) * HW, u1);
+    L::store(slot + (G + 4) * HW, u2);
 }
 
 template <typename T>
 void moving_row(const Moving<T>& p, MovingSpace<T>& s, int64_t row) {
-    const int64_t b = row / p.H, y = row % p.H, H = p.H, W = p.W, HW = H * W, C = p.C, K = C + 5;
-    const T nan = std::numeric_limits<T>::quiet_NaN();
+    const int64_t b = row / p.H, y = row % p.H, HW = p.H * p.W, W = p.W, C = p.C;
     if (p.clamp) clip_box_row(p, s, b, y);
-    // Sanitised current row and its validity.
-    const T* x = p.cur + b * C * HW + y * W;
+    // Sanitised current row, its moments and validity.
     T* ok = s.ok.data();
-    nonfinite_probe(ok, x, C, HW, W);
-    for (int64_t i = 0; i < W; ++i) ok[i] = ok[i] == T(0) ? T(1) : T(0);
+    T* cur = s.cur.data();
+    validity_row(p, b, y, ok, cur + C * W);
+    const T* x = p.cur + b * C * HW + y * W;
     for (int64_t c = 0; c < C; ++c)
-        for (int64_t i = 0; i < W; ++i) s.cur[c * W + i] = ok[i] != T(0) ? x[c * HW + i] : T(0);
+        for (int64_t i = 0; i < W; ++i) cur[c * W + i] = ok[i] != T(0) ? x[c * HW + i] : T(0);
+    for (int64_t f = C; f < p.G(); ++f)
+        for (int64_t i = 0; i < W; ++i) cur[f * W + i] = ok[i] != T(0) ? cur[f * W + i] : T(0);
     // Unit normals and geometry (reprojection.unit_normals, geometry_mask): the shared sanitising (its
     // depth output, sanitised, is scratch: the tests read the raw depth), then |unit normal|^2 > 1/4.
-    const T* d = p.depth + b * HW + y * W;
     const T* n = p.normal + b * 3 * HW + y * W;
     T *u0 = s.unit.data(), *u1 = u0 + W, *u2 = u1 + W, *geom = s.geom.data();
-    ssgi::prepare_guides(s.len.data(), u0, u1, u2, geom, d, n, n + HW, n + 2 * HW, T(1), W);
+    ssgi::prepare_guides(s.dscratch.data(), u0, u1, u2, geom, p.depth + b * HW + y * W, n, n + HW, n + 2 * HW,
+                         T(1), W);
     for (int64_t i = 0; i < W; ++i) {
         const T len2 = (u0[i] * u0[i] + u1[i] * u1[i]) + u2[i] * u2[i];
         geom[i] = geom[i] != T(0) && len2 > T(0.25) ? T(1) : T(0);
     }
-    // Reprojection (reprojection.reproject): four tested bilinear taps of the previous slot, branch-free
-    // (a rejected tap adds 0 times its finite values, as the torch ops do).
-    T* hist = s.hist.data();
-    T* len = s.len.data();
-    if (!p.prev) {
-        for (int64_t i = 0; i < C * W; ++i) hist[i] = nan;
-        for (int64_t i = 0; i < W; ++i) len[i] = T(0);
-    } else {
-        reproject_row(p, s, b, y, d);
-    }
-    // Clip, blend, new slot (temporal._moving_tile): per channel over the row, then the slot's pixels.
-    T* out = p.out + b * C * HW + y * W;
-    T* __restrict alpha = s.ok.data() + W;  // the scratch past ok (see MovingSpace)
-    const T blend = p.blend;
-    for (int64_t i = 0; i < W; ++i) alpha[i] = p.history_length ? std::max(T(1) / (len[i] + T(1)), blend) : blend;
-    T* __restrict st = s.lo.data() + C * W;  // the start value of the blend, per channel (scratch)
-    for (int64_t c = 0; c < C; ++c)
-        for (int64_t i = 0; i < W; ++i) {
-            const T h = hist[c * W + i];
-            st[c * W + i] = hist[i] == hist[i] ? h : s.cur[c * W + i];
-        }
-    if (p.clamp && p.ycocg) {
-        T *r = st, *g = st + W, *bl = st + 2 * W;
-        const T *lo = s.lo.data(), *hi = s.hi.data();
-        for (int64_t i = 0; i < W; ++i) {
-            T ya, co, cg;
-            to_ycocg(r[i], g[i], bl[i], ya, co, cg);
-            ya = std::min(std::max(ya, lo[i]), hi[i]);
-            co = std::min(std::max(co, lo[W + i]), hi[W + i]);
-            cg = std::min(std::max(cg, lo[2 * W + i]), hi[2 * W + i]);
-            from_ycocg(ya, co, cg, r[i], g[i], bl[i]);
-        }
-    } else if (p.clamp) {
-        for (int64_t i = 0; i < C * W; ++i) st[i] = std::min(std::max(st[i], s.lo[i]), s.hi[i]);
-    }
-    for (int64_t c = 0; c < C; ++c) {
-        const T* __restrict sc = st + c * W;
-        const T* __restrict cs = s.cur.data() + c * W;
-        const T* __restrict h = hist + c * W;
-        T* __restrict o = out + c * HW;
-        for (int64_t i = 0; i < W; ++i) {
-            const T nr = ok[i] != T(0) ? lerp(sc[i], cs[i], alpha[i]) : h[i];
-            o[i] = nr == nr ? nr : T(0);
-        }
-    }
-    T* slot = p.slot + (b * HW + y * W) * K;
-    for (int64_t i = 0; i < W; ++i) {
-        T* px = slot + i * K;
-        for (int64_t c = 0; c < C; ++c) px[c] = out[c * HW + i];
-        px[C] = ok[i] != T(0) ? std::min(len[i] + T(1), p.max_history) : len[i];
-        px[C + 1] = geom[i] != T(0) ? d[i] : nan;
-        px[C + 2] = u0[i];
-        px[C + 3] = u1[i];
-        px[C + 4] = u2[i];
-    }
+    int64_t i = 0;
+    if constexpr (std::is_same_v<T, float>)
+        for (; i + ssgi::kLanes <= W; i += ssgi::kLanes) moving_pixels<ssgi::vf>(p, s, b, y, i);
+    for (; i < W; ++i) moving_pixels<T>(p, s, b, y, i);
 }
 
 template <typename T>
@@ -385,7 +422,7 @@ void run_moving(const Moving<T>& p, int threads) {
     const int64_t bands = ssgi::band_count(threads, p.B * p.H);
     std::vector<MovingSpace<T>> spaces;
     spaces.reserve(bands);
-    for (int64_t t = 0; t < bands; ++t) spaces.emplace_back(p.C, p.W);
+    for (int64_t t = 0; t < bands; ++t) spaces.emplace_back(p.C, p.G(), p.W);
     parallel_rows(p.B * p.H, bands, [&](int64_t r0, int64_t r1, int64_t t) {
         MovingSpace<T>& s = spaces[t];
         for (int64_t row = r0; row < r1; ++row) {
@@ -405,9 +442,12 @@ int seed_entry(const T* history, const T* cur, T* out, T* next, int64_t B, int64
 template <typename T>
 int moving_entry(const T* prev, const T* cur, const T* motion, const T* depth, const T* normal, T* out, T* slot,
                  int64_t B, int64_t C, int64_t H, int64_t W, const T* params, int flags, int threads) {
-    if (B < 1 || C < 1 || C + 1 > kMaxFields || H < 1 || W < 1 || threads < 1) return 1;
-    const Moving<T> p{prev,      cur,       motion,    depth,     normal,    out,          slot,
-                      B,         C,         H,         W,         params[0], params[1],    params[2],
+    const int64_t M = (flags & 8) != 0 ? 2 : 0;
+    if (B < 1 || C < 1 || C + M > kMaxFields || H < 1 || W < 1 || threads < 1) return 1;
+    if (H * W * (C + M + 5) > std::numeric_limits<int32_t>::max()) return 1;  // int32 tap indices
+    const Moving<T> p{prev,      cur,       motion,           depth,           normal,
+                      out,       slot,      B,                C,               M,
+                      H,         W,         params[0],        params[1],       params[2],
                       params[3], params[4], (flags & 1) != 0, (flags & 2) != 0, (flags & 4) != 0 && C == 3};
     return ssgi::guarded([&] { run_moving(p, threads); });
 }
@@ -428,7 +468,8 @@ int ssgi_temporal_seed_f64(const double* history, const double* cur, double* out
 }
 
 // Moving mode: prev may be null (the first frame). params: blend, depth_threshold, normal_threshold,
-// clamp_gamma, max_history. flags: 1 history length, 2 clamp, 4 YCoCg clip space.
+// clamp_gamma, max_history. flags: 1 history length, 2 clamp, 4 YCoCg clip space, 8 the luminance moments
+// (the slots then hold C + 2 values per pixel, the moments after the radiance).
 int ssgi_temporal_moving_f32(const float* prev, const float* cur, const float* motion, const float* depth,
                              const float* normal, float* out, float* slot, int64_t B, int64_t C, int64_t H,
                              int64_t W, const float* params, int flags, int threads) {

@@ -149,28 +149,34 @@ temporal_seed_native.register_autograd(_seed_backward, setup_context=_seed_setup
 
 _MOVING_PARAMS = (
     "float blend_factor, bool history_length, int max_history, bool clamp, float clamp_gamma, "
-    "str clamp_space, float depth_threshold, float normal_threshold"
+    "str clamp_space, float depth_threshold, float normal_threshold, bool moments"
 )
 
 
+def slot_channels(channels: int, moments: bool) -> int:
+    """Channels of a moving-mode slot: the radiance, the luminance moments (2, with ``moments``), the
+    history length, the depth and the unit normal."""
+    return channels + (2 if moments else 0) + 5
+
+
 def _moving_kernel(prev_slot, current, motion, depth, normal, next_slot, *params) -> Tensor:
-    blend, history_length, max_history, clamp, gamma, space, depth_thr, normal_thr = params
+    blend, history_length, max_history, clamp, gamma, space, depth_thr, normal_thr, moments = params
     acc = _history_dtype(current.dtype)
     cur, mot, dep, nor = (t.to(acc).contiguous() for t in (current, motion, depth, normal))
     B, C, H, W = cur.shape
-    prev = None if prev_slot is None else prev_slot.to(acc).contiguous(memory_format=torch.channels_last)
-    _check_buffer("next_slot", next_slot, (B, C + 5, H, W), acc, True)
+    prev = None if prev_slot is None else prev_slot.to(acc).contiguous()
+    _check_buffer("next_slot", next_slot, (B, slot_channels(C, moments), H, W), acc, False)
     out = torch.empty_like(cur)
     values = torch.tensor([blend, depth_thr, normal_thr, gamma, float(max_history)], dtype=acc)
-    flags = int(history_length) | 2 * int(clamp) | 4 * int(space == "ycocg")
+    flags = int(history_length) | 2 * int(clamp) | 4 * int(space == "ycocg") | 8 * int(moments)
     _run("moving", acc, cur.shape, prev, cur, mot, dep, nor, out, next_slot, B, C, H, W, values, flags)
     return out
 
 
-def _new_slot(current: Tensor) -> Tensor:
+def _new_slot(current: Tensor, moments: bool = False) -> Tensor:
     B, C, H, W = current.shape
     acc = _history_dtype(current.dtype)
-    return current.new_empty((B, C + 5, H, W), dtype=acc).contiguous(memory_format=torch.channels_last)
+    return current.new_empty((B, slot_channels(C, moments), H, W), dtype=acc)
 
 
 @torch.library.custom_op(
@@ -185,12 +191,13 @@ def temporal_moving_native_(prev_slot, current, motion, depth, normal, next_slot
     :class:`torch_ssgi.TemporalAccumulation`), inputs already checked; no autograd (see
     :func:`temporal_moving_native`).
 
-    Shapes: ``prev_slot`` the previous slot ``(B, C + 5, H, W)`` (``channels_last``, history dtype) or None
-    on the first frame; ``current`` ``(B, C, H, W)``; ``motion`` ``(B, 2, H, W)``; ``depth``
-    ``(B, 1, H, W)``; ``normal`` ``(B, 3, H, W)``; ``next_slot`` a ``channels_last`` ``(B, C + 5, H, W)``
-    buffer of the history dtype (not ``prev_slot``), overwritten with the new slot. ``params``: blend
-    factor, history length (bool), max history, clamp (bool), clamp gamma, clamp space, depth and normal
-    thresholds. Returns the output ``(B, C, H, W)`` in the history dtype.
+    Shapes: ``prev_slot`` the previous slot ``(B, K, H, W)`` (history dtype; ``K`` =
+    :func:`slot_channels`) or None on the first frame; ``current`` ``(B, C, H, W)``; ``motion``
+    ``(B, 2, H, W)``; ``depth`` ``(B, 1, H, W)``; ``normal`` ``(B, 3, H, W)``; ``next_slot`` a contiguous
+    ``(B, K, H, W)`` buffer of the history dtype (not ``prev_slot``), overwritten with the new slot.
+    ``params``: blend factor, history length (bool), max history, clamp (bool), clamp gamma, clamp space,
+    depth and normal thresholds, moments (bool: the slot carries the luminance moments of ``current``
+    too). Returns the output ``(B, C, H, W)`` in the history dtype.
     """
     return _moving_kernel(prev_slot, current, motion, depth, normal, next_slot, *params)
 
@@ -209,13 +216,14 @@ def _(prev_slot, current, motion, depth, normal, next_slot, *params):
 )
 def temporal_moving_native(prev_slot, current, motion, depth, normal, *params):
     """:func:`temporal_moving_native_` into a fresh slot, with autograd: ``(output, new_slot)``."""
-    slot = _new_slot(current)
+    slot = _new_slot(current, params[-1])
     return _moving_kernel(prev_slot, current, motion, depth, normal, slot, *params), slot
 
 
 @temporal_moving_native.register_fake
 def _(prev_slot, current, motion, depth, normal, *params):
-    return current.new_empty(current.shape, dtype=_history_dtype(current.dtype)), _new_slot(current)
+    out = current.new_empty(current.shape, dtype=_history_dtype(current.dtype))
+    return out, _new_slot(current, params[-1])
 
 
 def _moving_setup(ctx, inputs, output):
@@ -228,8 +236,9 @@ def _moving_backward(ctx, grad, _grad_slot):
     from ..temporal import _accumulate_moving
 
     prev_slot, current, motion, depth, normal = ctx.saved_tensors
-    blend, history_length, max_history, clamp, gamma, space, depth_thr, normal_thr = ctx.params
+    blend, history_length, max_history, clamp, gamma, space, depth_thr, normal_thr, moments = ctx.params
     cfg = {
+        "moments": moments,
         "history_length": history_length,
         "max_history": max_history,
         "clamp": clamp,
@@ -243,7 +252,7 @@ def _moving_backward(ctx, grad, _grad_slot):
     with torch.enable_grad():
         out, _ = _accumulate_moving(prev_slot, leaf, motion, depth, normal, blend, cfg)
         (g,) = torch.autograd.grad(out, leaf, grad.to(out.dtype))
-    return (None, g, *([None] * 11))
+    return (None, g, *([None] * 12))
 
 
 temporal_moving_native.register_autograd(_moving_backward, setup_context=_moving_setup)
