@@ -137,7 +137,7 @@ def test_native_rejects_non_cpu_tensors():
 def test_buffer_errors_name_the_buffer():
     x = torch.rand(1, 3, 4, 5)
     with pytest.raises(
-        ValueError, match=r"next_slot: expected a channels_last torch.float32 buffer of shape"
+        ValueError, match=r"next_slot: expected a contiguous torch.float32 buffer of shape \(1, 8, 4, 5\)"
     ):
         temporal_op.temporal_moving_native_(
             None,
@@ -145,7 +145,7 @@ def test_buffer_errors_name_the_buffer():
             torch.zeros(1, 2, 4, 5),
             torch.ones(1, 1, 4, 5),
             torch.ones(1, 3, 4, 5),
-            torch.empty(1, 8, 4, 5),
+            torch.empty(1, 10, 4, 5),
             0.1,
             True,
             32,
@@ -154,6 +154,7 @@ def test_buffer_errors_name_the_buffer():
             "ycocg",
             0.1,
             0.9,
+            False,
         )
 
 
@@ -169,9 +170,9 @@ def test_custom_ops_pass_opcheck():
     torch.library.opcheck(temporal_op.temporal_seed_native_, (hist, x, torch.empty(1, 3, 6, 7), 0.1))
     slot = temporal_op._new_slot(x)
     temporal_op.temporal_moving_native_(
-        None, x, motion, d, n, slot, 0.1, True, 32, True, 2.0, "ycocg", 0.1, 0.9
+        None, x, motion, d, n, slot, 0.1, True, 32, True, 2.0, "ycocg", 0.1, 0.9, False
     )
-    params = (0.1, True, 32, True, 2.0, "ycocg", 0.1, 0.9)
+    params = (0.1, True, 32, True, 2.0, "ycocg", 0.1, 0.9, False)
     torch.library.opcheck(temporal_op.temporal_moving_native, (slot, x, motion, d, n, *params))
     torch.library.opcheck(
         temporal_op.temporal_moving_native_, (slot, x, motion, d, n, temporal_op._new_slot(x), *params)

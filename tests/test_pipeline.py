@@ -52,5 +52,7 @@ def test_compiled_strategy_compiles_the_moving_temporal_mode_too():
     eager, compiled = SSGIDenoiser(), SSGIDenoiser(strategy="compiled", preset="quality")
     assert not eager.temporal.moving["compiled"]
     assert compiled.blur.strategy == "compiled"
-    assert compiled.temporal.moving["compiled"] and compiled.moments.moving["compiled"]
+    assert compiled.temporal.moving["compiled"] and compiled.temporal.moving["moments"]
+    old_order = SSGIDenoiser(strategy="compiled", preset="quality", accumulate_first=False)
+    assert old_order.moments.moving["compiled"] and not old_order.temporal.moving["moments"]
     assert "compiled=True" in repr(compiled.temporal)

@@ -59,8 +59,10 @@ def test_quality_preset_accumulates_the_samples_then_filters(moving):
     den = SSGIDenoiser(preset="quality")
     assert den.passes == ("temporal", "blur")
     assert not cfg["accumulate_clamp"] and not den.temporal.moving["clamp"]
-    # The samples' history without the clip box; the moments' accumulator keeps the module default.
-    manual, moments = TemporalAccumulation(0.1, clamp=False), TemporalAccumulation(0.1)
+    # The samples' history without the clip box; their moments in the same pass, never clipped: what a
+    # second unclipped accumulator of the moments gives.
+    assert den.temporal.moving["moments"] and den.moments is None
+    manual, moments = TemporalAccumulation(0.1, clamp=False), TemporalAccumulation(0.1, clamp=False)
     kw = dict(
         passes=cfg["passes"],
         kernel_size=cfg["kernel_size"],
@@ -122,7 +124,8 @@ def test_quality_moving_mode_and_gradients():
     den = SSGIDenoiser(preset="quality")
     for _ in range(5):
         out = den(x, d, n, motion)
-    assert torch.isfinite(out).all() and den.moments.history_length.min() == 5
+    assert torch.isfinite(out).all() and den.temporal.history_length.min() == 5
+    assert den.temporal.moments.shape == (1, 2, 10, 12) and den.temporal.moments.dtype == torch.float64
     xg = x.clone().requires_grad_()
     den(xg, d, n, motion).sum().backward()
     assert torch.isfinite(xg.grad).all() and xg.grad.abs().sum() > 0

@@ -27,7 +27,7 @@ Presets (``preset=``, :data:`PRESETS`): ``"seed"`` (the default) is exactly the 
    undid most of the accumulation on real renders), so the spatial filter never feeds back into the history;
 3. the variance-guided a-trous filter of :mod:`torch_ssgi.atrous` on the accumulated signal (4 passes of
    3x3 taps, steps 1, 2, 4, 8, ``sigma_luminance`` 6); its variance: the temporal moments of the samples'
-   luminance (a second :class:`TemporalAccumulation`) divided by the frames the mean holds, where the
+   luminance (accumulated in the same pass, never clipped) divided by the frames the mean holds, where the
    history holds ``MIN_TEMPORAL_FRAMES`` frames, else the filter's spatial estimate of what it filters.
 
 ``accumulate_first=False`` and ``emitters=False`` give the earlier quality pipeline (filter, then the
@@ -192,7 +192,14 @@ class SSGIDenoiser(nn.Module):
         # The raw samples' history is not clipped to the current neighbourhood (accumulate_clamp False, as
         # SVGF): on real 4-spp noise the clip box of the noisy samples undid most of the accumulation.
         clamp = cfg.get("accumulate_clamp", True) if self.accumulate_first else True
-        self.temporal = TemporalAccumulation(blend_factor, clamp=clamp, strategy=temporal_strategy(strategy))
+        # SVGF's order accumulates the luminance moments of the same samples in the radiance's pass (same
+        # taps, weights and history length; never clipped); the old order keeps its own moments module.
+        fused = self.accumulate_first and self.temporal_variance
+        self.temporal = TemporalAccumulation(
+            blend_factor, clamp=clamp, strategy=temporal_strategy(strategy), moments=fused
+        )
+        if fused:
+            self.moments = None
         self.enable_blur = _check_flag("enable_blur", enable_blur)
         self.enable_temporal = _check_flag("enable_temporal", enable_temporal)
         self.time_passes = _check_flag("time_passes", time_passes)
@@ -358,15 +365,13 @@ class SSGIDenoiser(nn.Module):
         if self.enable_temporal:
             if motion is None:
                 motion = torch.zeros_like(depth, dtype=torch.float32).expand(-1, 2, -1, -1)
-            samples = x
             x = self._timed("temporal", self._moving_temporal, x, depth, normal, motion)
-            if self.temporal_variance and self.enable_blur:
-                moments = luminance_moments(samples).detach()
-                m = self.moments(moments, motion=motion, depth=depth, normal=normal)
-                length = self.moments.history_length
+            m = self.temporal.moments  # the samples' luminance moments, accumulated in the same pass
+            if m is not None and self.enable_blur:
+                length = self.temporal.history_length
                 trusted = length >= MIN_TEMPORAL_FRAMES
                 if bool(trusted.any()):
-                    b = self.moments.blend_factor
+                    b = self.temporal.blend_factor
                     frames = length.clamp(1.0, (2.0 - b) / b if b > 0 else float("inf"))
                     spatial = self._spatial_variance(x, depth, normal)
                     var = torch.where(trusted, moments_variance(m) / frames, spatial)

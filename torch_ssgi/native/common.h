@@ -292,6 +292,8 @@ inline V max_of(V a, V b) {
     return a < b ? b : a;
 }
 
+inline float sqrt_of(float v) { return std::sqrt(v); }
+inline double sqrt_of(double v) { return std::sqrt(v); }
 inline float floor_of(float v) { return std::floor(v); }
 inline double floor_of(double v) { return std::floor(v); }
 inline int32_t to_int(double v) { return static_cast<int32_t>(v); }
@@ -300,10 +302,31 @@ inline int32_t to_int(double v) { return static_cast<int32_t>(v); }
 inline float gather(const float* base, int32_t i) { return base[i]; }
 inline double gather(const double* base, int32_t i) { return base[i]; }
 
+// A store that bypasses the caches where the target has one (a full frame written once and read a frame
+// later: streaming saves reading the lines before writing them) and p is vector-aligned; call
+// stream_fence() before the data is handed to another thread.
+inline void store_stream(float* p, float v) { *p = v; }
+inline void store_stream(double* p, double v) { *p = v; }
+
 #if defined(__AVX512F__)
+inline vf sqrt_of(vf v) { return (vf)_mm512_sqrt_ps((__m512)v); }
 inline vf floor_of(vf v) { return (vf)_mm512_roundscale_ps((__m512)v, _MM_FROUND_TO_NEG_INF | _MM_FROUND_NO_EXC); }
 inline vf gather(const float* base, vi idx) { return (vf)_mm512_i32gather_ps((__m512i)idx, base, 4); }
+inline void store_stream(float* p, vf v) {
+    if (reinterpret_cast<uintptr_t>(p) % sizeof(vf) == 0)
+        _mm512_stream_ps(p, (__m512)v);
+    else
+        store(p, v);
+}
+inline void stream_fence() { _mm_sfence(); }
 #else
+inline vf sqrt_of(vf v) {
+    vf r;
+    for (int l = 0; l < kLanes; ++l) r[l] = std::sqrt(v[l]);
+    return r;
+}
+inline void store_stream(float* p, vf v) { store(p, v); }
+inline void stream_fence() {}
 inline vf floor_of(vf v) {
     vf r;
     for (int l = 0; l < kLanes; ++l) r[l] = std::floor(v[l]);

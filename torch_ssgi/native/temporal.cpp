@@ -45,6 +45,8 @@ using ssgi::mask_not;
 using ssgi::max_of;
 using ssgi::min_of;
 using ssgi::nonfinite_probe;
+using ssgi::sqrt_of;
+using ssgi::store_stream;
 using ssgi::to_int;
 
 // Runs fn(first_row, end_row, band) over `rows` rows (the B * H rows of a batch) in `bands` nearly equal
@@ -148,15 +150,15 @@ struct Moving {
 
 // One thread's rows: the clip-box ring (3 rows of F = 1 + 2C fields of W + 2 columns), the sanitised
 // current row with its moments (G x W) and validity, the unit normals, geometry flags and sanitised depth
-// (scratch), the clip box (lo, hi: C x W each).
+// (scratch).
 template <typename T>
 struct MovingSpace {
     int64_t F, Wp;
-    std::vector<T> ring, cur, ok, unit, geom, dscratch, lo, hi;
+    std::vector<T> ring, cur, ok, unit, geom, dscratch;
     int64_t ring_row[3] = {-1, -1, -1};  // which image row each ring slot holds
+    const T* box[3] = {};                // the ring slots of the current row's clip box: rows y - 1, y, y + 1
     MovingSpace(int64_t C, int64_t G, int64_t W)
-        : F(1 + 2 * C), Wp(W + 2), ring(3 * F * Wp), cur(G * W), ok(W), unit(3 * W), geom(W), dscratch(W),
-          lo(C * W), hi(C * W) {}
+        : F(1 + 2 * C), Wp(W + 2), ring(3 * F * Wp), cur(G * W), ok(W), unit(3 * W), geom(W), dscratch(W) {}
     T* ring_slot(int64_t k) { return ring.data() + k * F * Wp; }
 };
 
@@ -203,90 +205,102 @@ void validity_row(const Moving<T>& p, int64_t b, int64_t y, T* __restrict ok, T*
     }
 }
 
-// The clip-box fields of image row y of image b into ring slot k: v, then x v (C), then x x v (C), x in
-// the clipping space, one replicated column on each side.
-template <typename T>
-void prepare_clip_row(const Moving<T>& p, MovingSpace<T>& s, int64_t b, int64_t y, int64_t k) {
-    const int64_t W = p.W, HW = p.H * W, C = p.C, Wp = s.Wp;
-    T* dst = s.ring_slot(k);
-    const T* x = p.cur + b * C * HW + y * W;
-    T* v = dst + 1;
-    validity_row(p, b, y, v, dst + 1 + Wp);  // the moments, if any: scratch in the fields x v
-    auto field = [&](int64_t f) { return dst + f * Wp + 1; };
+// Pixels [i, i + n) (n the lanes of V) of the clip-box fields of one row: v (given), then x v (C), then
+// x x v (C), x in the clipping space; dst points at the fields' first image column.
+template <typename V, typename T>
+inline void clip_fields(const Moving<T>& p, T* dst, int64_t Wp, const T* x, int64_t i) {
+    using L = Lanes<V>;
+    const int64_t HW = p.H * p.W, C = p.C;
+    const V v = L::load(dst + i);
+    const auto good = v != T(0);
+    V xv[kMaxFields];
     if (p.ycocg) {
-        T *y0 = field(1), *y1 = field(2), *y2 = field(3);
-        for (int64_t i = 0; i < W; ++i) {
-            const bool good = v[i] != T(0);
-            const T r = good ? x[i] : T(0), g = good ? x[HW + i] : T(0), bl = good ? x[2 * HW + i] : T(0);
-            T a, bb, cc;
-            to_ycocg(r, g, bl, a, bb, cc);
-            y0[i] = a * v[i];
-            y1[i] = bb * v[i];
-            y2[i] = cc * v[i];
-        }
+        const V r = good ? L::load(x + i) : V{}, g = good ? L::load(x + HW + i) : V{};
+        const V bl = good ? L::load(x + 2 * HW + i) : V{};
+        to_ycocg(r, g, bl, xv[0], xv[1], xv[2]);
+        for (int c = 0; c < 3; ++c) xv[c] = xv[c] * v;
     } else {
-        for (int64_t c = 0; c < C; ++c) {
-            T* xv = field(1 + c);
-            const T* xc = x + c * HW;
-            for (int64_t i = 0; i < W; ++i) xv[i] = (v[i] != T(0) ? xc[i] : T(0)) * v[i];
-        }
+        for (int64_t c = 0; c < C; ++c) xv[c] = (good ? L::load(x + c * HW + i) : V{}) * v;
     }
     for (int64_t c = 0; c < C; ++c) {
-        const T* xv = field(1 + c);
-        T* x2v = field(1 + C + c);
+        L::store(dst + (1 + c) * Wp + i, xv[c]);
         // x * (x v): with v = 0 it is x * 0 = 0 (x finite), the same as torch's.
-        for (int64_t i = 0; i < W; ++i) x2v[i] = (v[i] != T(0) ? xv[i] : T(0)) * xv[i];
+        L::store(dst + (1 + C + c) * Wp + i, (good ? xv[c] : V{}) * xv[c]);
     }
+}
+
+// Row y of image b into ring slot k (one replicated column on each side of every field).
+template <typename T>
+void prepare_clip_row(const Moving<T>& p, MovingSpace<T>& s, int64_t b, int64_t y, int64_t k) {
+    const int64_t W = p.W, Wp = s.Wp;
+    T* dst = s.ring_slot(k);
+    const T* x = p.cur + b * p.C * p.H * W + y * W;
+    validity_row(p, b, y, dst + 1, dst + 1 + Wp);  // the moments, if any: scratch, overwritten below
+    int64_t i = 0;
+    if constexpr (std::is_same_v<T, float>)
+        for (; i + ssgi::kLanes <= W; i += ssgi::kLanes) clip_fields<ssgi::vf>(p, dst + 1, Wp, x, i);
+    for (; i < W; ++i) clip_fields<T>(p, dst + 1, Wp, x, i);
     for (int64_t f = 0; f < s.F; ++f) ssgi::replicate_edges(dst + f * Wp, 1, W + 1, Wp);
 }
 
-// Row-major 3x3 sum of one ring field at column i (offsets o of the three rows), then / 9, as clip_box.
-template <typename T>
-inline T mean9(const T* __restrict r0, const T* __restrict r1, const T* __restrict r2, int64_t i) {
-    T t = r0[i];
-    t = t + r0[i + 1];
-    t = t + r0[i + 2];
-    t = t + r1[i];
-    t = t + r1[i + 1];
-    t = t + r1[i + 2];
-    t = t + r2[i];
-    t = t + r2[i + 1];
-    t = t + r2[i + 2];
+// Row-major 3x3 sum at columns [i, i + n) of one ring field (its three rows r0, r1, r2), then / 9, as
+// clamping.clip_box sums.
+template <typename V, typename T>
+inline V mean9(const T* r0, const T* r1, const T* r2, int64_t i) {
+    using L = Lanes<V>;
+    V t = L::load(r0 + i);
+    t = t + L::load(r0 + i + 1);
+    t = t + L::load(r0 + i + 2);
+    t = t + L::load(r1 + i);
+    t = t + L::load(r1 + i + 1);
+    t = t + L::load(r1 + i + 2);
+    t = t + L::load(r2 + i);
+    t = t + L::load(r2 + i + 1);
+    t = t + L::load(r2 + i + 2);
     return t / T(9);
 }
 
-// The clip box [lo, hi] (C x W, clipping space) of image row y, its rows y - 1, y, y + 1 in the ring.
+// The ring rows y - 1, y, y + 1 of image row y (clamped to the image), prepared where the ring lacks them.
 template <typename T>
-void clip_box_row(const Moving<T>& p, MovingSpace<T>& s, int64_t b, int64_t y) {
-    const int64_t H = p.H, W = p.W, C = p.C, Wp = s.Wp;
-    const int64_t rows[3] = {std::max<int64_t>(0, y - 1), y, std::min<int64_t>(H - 1, y + 1)};
-    const T* src[3];
+void clip_rows(const Moving<T>& p, MovingSpace<T>& s, int64_t b, int64_t y) {
+    const int64_t rows[3] = {std::max<int64_t>(0, y - 1), y, std::min<int64_t>(p.H - 1, y + 1)};
     for (int k = 0; k < 3; ++k) {
         const int64_t slot = ssgi::ring_slot(rows[k], 3);
         if (s.ring_row[slot] != rows[k]) {
             prepare_clip_row(p, s, b, rows[k], slot);
             s.ring_row[slot] = rows[k];
         }
-        src[k] = s.ring_slot(slot);
+        s.box[k] = s.ring_slot(slot);
     }
-    const T g = p.gamma;
-    T* __restrict safe = s.dscratch.data();
-    for (int64_t i = 0; i < W; ++i) safe[i] = std::max(mean9(src[0], src[1], src[2], i), T(1e-6));
-    const T* __restrict own_v = src[1] + 1;
+}
+
+// The start values st[0..C) clipped into the clip box of pixels [i, i + n) (clamping.clip_box and
+// clip_history): mean -+ gamma std of the valid 3x3 neighbourhood, widened to the pixel's own sample.
+template <typename V, typename T>
+inline void clip_start(const Moving<T>& p, const MovingSpace<T>& s, int64_t i, V* st) {
+    const int64_t C = p.C, Wp = s.Wp;
+    const T *r0 = s.box[0], *r1 = s.box[1], *r2 = s.box[2];
+    const V safe = max_of(mean9<V>(r0, r1, r2, i), V{} + T(1e-6));
+    const auto own_ok = Lanes<V>::load(r1 + 1 + i) != T(0);
+    V x[kMaxFields];
+    if (p.ycocg) {
+        to_ycocg(st[0], st[1], st[2], x[0], x[1], x[2]);
+    } else {
+        for (int64_t c = 0; c < C; ++c) x[c] = st[c];
+    }
     for (int64_t c = 0; c < C; ++c) {
-        T* __restrict lo = s.lo.data() + c * W;
-        T* __restrict hi = s.hi.data() + c * W;
         const int64_t f1 = (1 + c) * Wp, f2 = (1 + C + c) * Wp;
-        const T* __restrict xv = src[1] + f1 + 1;
-        for (int64_t i = 0; i < W; ++i) {
-            const T mean = mean9(src[0] + f1, src[1] + f1, src[2] + f1, i) / safe[i];
-            const T second = mean9(src[0] + f2, src[1] + f2, src[2] + f2, i) / safe[i];
-            const T std_ = std::sqrt(std::max(second - mean * mean, T(0)) + T(kVarianceEps));
-            const T low = mean - g * std_, high = mean + g * std_;
-            const T own = own_v[i] != T(0) ? xv[i] : mean;
-            lo[i] = std::min(low, own);
-            hi[i] = std::max(high, own);
-        }
+        const V mean = mean9<V>(r0 + f1, r1 + f1, r2 + f1, i) / safe;
+        const V second = mean9<V>(r0 + f2, r1 + f2, r2 + f2, i) / safe;
+        const V std_ = sqrt_of(max_of(second - mean * mean, V{}) + T(kVarianceEps));
+        const V low = mean - p.gamma * std_, high = mean + p.gamma * std_;
+        const V own = own_ok ? Lanes<V>::load(r1 + f1 + 1 + i) : mean;
+        x[c] = min_of(max_of(x[c], min_of(low, own)), max_of(high, own));
+    }
+    if (p.ycocg) {
+        from_ycocg(x[0], x[1], x[2], st[0], st[1], st[2]);
+    } else {
+        for (int64_t c = 0; c < C; ++c) st[c] = x[c];
     }
 }
 
@@ -360,17 +374,7 @@ inline void moving_pixels(const Moving<T>& p, const MovingSpace<T>& s, int64_t b
         cs[f] = L::load(s.cur.data() + f * W + i);
         st[f] = has ? hist[f] : cs[f];
     }
-    if (p.clamp && p.ycocg) {
-        V ya, co, cg;
-        to_ycocg(st[0], st[1], st[2], ya, co, cg);
-        ya = min_of(max_of(ya, L::load(s.lo.data() + i)), L::load(s.hi.data() + i));
-        co = min_of(max_of(co, L::load(s.lo.data() + W + i)), L::load(s.hi.data() + W + i));
-        cg = min_of(max_of(cg, L::load(s.lo.data() + 2 * W + i)), L::load(s.hi.data() + 2 * W + i));
-        from_ycocg(ya, co, cg, st[0], st[1], st[2]);
-    } else if (p.clamp) {
-        for (int64_t c = 0; c < C; ++c)
-            st[c] = min_of(max_of(st[c], L::load(s.lo.data() + c * W + i)), L::load(s.hi.data() + c * W + i));
-    }
+    if (p.clamp) clip_start(p, s, i, st);
     T* out = p.out + b * C * HW + at;
     T* slot = p.slot + b * K * HW + at;
     for (int64_t f = 0; f < G; ++f) {
@@ -378,20 +382,20 @@ inline void moving_pixels(const Moving<T>& p, const MovingSpace<T>& s, int64_t b
         const V from_a = st[f] + alpha * diff, from_b = cs[f] - diff * (T(1) - alpha);
         const V nr = ok ? (abs_of(alpha) < T(0.5) ? from_a : from_b) : hist[f];
         const V o = nr == nr ? nr : V{};
-        if (f < C) L::store(out + f * HW, o);
-        L::store(slot + f * HW, o);
+        if (f < C) store_stream(out + f * HW, o);
+        store_stream(slot + f * HW, o);
     }
-    L::store(slot + G * HW, ok ? min_of(len + T(1), V{} + p.max_history) : len);
-    L::store(slot + (G + 1) * HW, g ? d : nan);
-    L::store(slot + (G + 2) * HW, u0);
-    L::store(slot + (G + 3) * HW, u1);
-    L::store(slot + (G + 4) * HW, u2);
+    store_stream(slot + G * HW, ok ? min_of(len + T(1), V{} + p.max_history) : len);
+    store_stream(slot + (G + 1) * HW, g ? d : nan);
+    store_stream(slot + (G + 2) * HW, u0);
+    store_stream(slot + (G + 3) * HW, u1);
+    store_stream(slot + (G + 4) * HW, u2);
 }
 
 template <typename T>
 void moving_row(const Moving<T>& p, MovingSpace<T>& s, int64_t row) {
     const int64_t b = row / p.H, y = row % p.H, HW = p.H * p.W, W = p.W, C = p.C;
-    if (p.clamp) clip_box_row(p, s, b, y);
+    if (p.clamp) clip_rows(p, s, b, y);
     // Sanitised current row, its moments and validity.
     T* ok = s.ok.data();
     T* cur = s.cur.data();
@@ -429,6 +433,7 @@ void run_moving(const Moving<T>& p, int threads) {
             if (row % p.H == 0) s.ring_row[0] = s.ring_row[1] = s.ring_row[2] = -1;  // a new image
             moving_row(p, s, row);
         }
+        ssgi::stream_fence();
     });
 }
 
