@@ -60,50 +60,55 @@ def _run(strategy, frames, d, n, moving, threads=None, **kwargs):
         torch.set_num_threads(old)
 
 
+@pytest.mark.parametrize("moments", [False, True])
 @pytest.mark.parametrize("moving", [False, True])
-def test_one_and_many_threads_agree_bitwise(moving):
-    d, n, frame = _hard_scene(2, 3, 37, 29, seed=1)
+def test_one_and_many_threads_agree_bitwise(moving, moments):
+    # 37 columns: two full vectors and a scalar tail per row on AVX-512 (one kernel body for both).
+    d, n, frame = _hard_scene(2, 3, 37, 37, seed=1)
     frames = [frame(i) for i in range(4)]
-    one = _run("native", frames, d, n, moving, threads=1)
-    many = _run("native", frames, d, n, moving, threads=3)
+    one = _run("native", frames, d, n, moving, threads=1, moments=moments)
+    many = _run("native", frames, d, n, moving, threads=3, moments=moments)
     for (o1, s1), (o2, s2) in zip(one, many, strict=True):
         assert torch.equal(o1, o2)
         assert torch.equal(s1.nan_to_num(nan=-7.0), s2.nan_to_num(nan=-7.0))
 
 
+@pytest.mark.parametrize("moments", [False, True])
 @pytest.mark.parametrize("channels", [1, 2, 3, 4, 5])
 @pytest.mark.parametrize("options", [{}, {"clamp_space": "rgb"}, {"clamp": False, "history_length": False}])
-def test_channels_and_options_match_the_torch_path(channels, options):
-    d, n, frame = _hard_scene(2, channels, 13, 19, seed=channels)
+def test_channels_and_options_match_the_torch_path(channels, options, moments):
+    d, n, frame = _hard_scene(2, channels, 13, 35, seed=channels)
     frames = [frame(i) for i in range(5)]
-    eager = _run("eager", frames, d, n, True, **options)
-    native = _run("native", frames, d, n, True, **options)
+    eager = _run("eager", frames, d, n, True, moments=moments, **options)
+    native = _run("native", frames, d, n, True, moments=moments, **options)
     for (oe, se), (on, sn) in zip(eager, native, strict=True):
         assert torch.isfinite(on).all()
         torch.testing.assert_close(on, oe, rtol=1e-5, atol=1e-6)
         torch.testing.assert_close(sn, se, rtol=1e-5, atol=1e-6, equal_nan=True)
 
 
+@pytest.mark.parametrize("moments", [False, True])
 @pytest.mark.parametrize("moving", [False, True])
-def test_batch_equals_images_one_by_one(moving):
+def test_batch_equals_images_one_by_one(moving, moments):
     d, n, frame = _hard_scene(3, 3, 11, 17, seed=4)
     frames = [frame(i) for i in range(3)]
-    batched = _run("native", frames, d, n, moving)
+    batched = _run("native", frames, d, n, moving, moments=moments)
     for b in range(3):
-        single = _run(
-            "native", [(x[b : b + 1], m[b : b + 1]) for x, m in frames], d[b : b + 1], n[b : b + 1], moving
-        )
-        for (ob, _), (os_, _) in zip(batched, single, strict=True):
+        one = [(x[b : b + 1], m[b : b + 1]) for x, m in frames]
+        single = _run("native", one, d[b : b + 1], n[b : b + 1], moving, moments=moments)
+        for (ob, sb), (os_, ss) in zip(batched, single, strict=True):
             assert torch.equal(ob[b : b + 1], os_)
+            assert torch.equal(sb[b : b + 1].nan_to_num(nan=-7.0), ss.nan_to_num(nan=-7.0))
 
 
+@pytest.mark.parametrize("moments", [False, True])
 @pytest.mark.parametrize("moving", [False, True])
-def test_paths_can_change_from_frame_to_frame(moving):
+def test_paths_can_change_from_frame_to_frame(moving, moments):
     # The paths share the history format: eager, native, eager, native... equals eager throughout.
     d, n, frame = _hard_scene(1, 3, 15, 21, seed=7)
     frames = [frame(i) for i in range(6)]
-    eager = _run("eager", frames, d, n, moving)
-    mixed = TemporalAccumulation(0.1)
+    eager = _run("eager", frames, d, n, moving, moments=moments)
+    mixed = TemporalAccumulation(0.1, moments=moments)
     for i, ((x, motion), (want, _)) in enumerate(zip(frames, eager, strict=True)):
         mixed.strategy = "native" if i % 2 else "eager"
         got = mixed(x, motion=motion, depth=d, normal=n) if moving else mixed(x)
@@ -168,12 +173,10 @@ def test_custom_ops_pass_opcheck():
     hist = torch.rand(1, 3, 6, 7)
     torch.library.opcheck(temporal_op.temporal_seed_native, (hist, x, 0.1))
     torch.library.opcheck(temporal_op.temporal_seed_native_, (hist, x, torch.empty(1, 3, 6, 7), 0.1))
-    slot = temporal_op._new_slot(x)
-    temporal_op.temporal_moving_native_(
-        None, x, motion, d, n, slot, 0.1, True, 32, True, 2.0, "ycocg", 0.1, 0.9, False
-    )
-    params = (0.1, True, 32, True, 2.0, "ycocg", 0.1, 0.9, False)
-    torch.library.opcheck(temporal_op.temporal_moving_native, (slot, x, motion, d, n, *params))
-    torch.library.opcheck(
-        temporal_op.temporal_moving_native_, (slot, x, motion, d, n, temporal_op._new_slot(x), *params)
-    )
+    for moments in (False, True):
+        slot = temporal_op._new_slot(x, moments)
+        params = (0.1, True, 32, True, 2.0, "ycocg", 0.1, 0.9, moments)
+        temporal_op.temporal_moving_native_(None, x, motion, d, n, slot, *params)
+        torch.library.opcheck(temporal_op.temporal_moving_native, (slot, x, motion, d, n, *params))
+        fresh = temporal_op._new_slot(x, moments)
+        torch.library.opcheck(temporal_op.temporal_moving_native_, (slot, x, motion, d, n, fresh, *params))
