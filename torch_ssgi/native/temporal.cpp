@@ -58,13 +58,13 @@ void parallel_rows(int64_t rows, int64_t bands, const Fn& fn) {
     });
 }
 
-// torch.lerp's formula (ATen's lerp): exact at both ends and monotonic. Both branches are computed and one
-// selected, so that loops calling it vectorise.
-template <typename T>
-inline T lerp(T a, T b, T w) {
-    const T diff = b - a;
-    const T from_a = a + w * diff, from_b = b - diff * (T(1) - w);
-    return std::abs(w) < T(0.5) ? from_a : from_b;
+// torch.lerp's formula (ATen's lerp): exact at both ends and monotonic, for a V (vf, float, double) and a
+// weight that is a V or one scalar. Both branches are computed and one selected (branch-free).
+template <typename V, typename Wt>
+inline V lerp(V a, V b, Wt w) {
+    const V diff = b - a;
+    const V from_a = a + w * diff, from_b = b - diff * ((Wt{} + 1) - w);
+    return abs_of(w) < 0.5f ? from_a : from_b;
 }
 
 // ---- seed blend -------------------------------------------------------------------------------------------
@@ -79,49 +79,45 @@ struct Seed {
     T blend;
 };
 
-template <typename T>
-void seed_row(const Seed<T>& p, int64_t row, T* __restrict ok, T* __restrict filled) {
+// Pixels [i, i + n) (n the lanes of V) of row `row` of the B * H rows: the validity of the current sample
+// (every channel finite), the fill state of the history pixel (channel 0 not NaN), then per channel one
+// select-lerp-select, the new history and the output streamed out (one sweep over the frame).
+template <typename V, typename T>
+inline void seed_pixels(const Seed<T>& p, int64_t row, int64_t i) {
+    using L = Lanes<V>;
     const int64_t b = row / p.H, y = row % p.H, W = p.W, HW = p.H * W;
-    const int64_t base = b * p.C * HW + y * W;
-    nonfinite_probe(ok, p.cur + base, p.C, HW, W);  // 0 where every channel is finite, NaN otherwise
-    if (p.history) {
-        const T* __restrict h0 = p.history + base;
-        for (int64_t i = 0; i < W; ++i) filled[i] = h0[i] == h0[i] ? T(1) : T(0);
-    }
-    const T nan = std::numeric_limits<T>::quiet_NaN();
+    const int64_t base = b * p.C * HW + y * W + i;
+    V probe = V{};  // 0 where every channel is finite, NaN otherwise (nonfinite_probe's sum)
+    for (int64_t c = 0; c < p.C; ++c) probe = probe + L::load(p.cur + base + c * HW) * T(0);
+    const auto valid = probe == T(0);
+    const V nan = V{} + std::numeric_limits<T>::quiet_NaN();
+    const auto filled = p.history ? L::load(p.history + base) == L::load(p.history + base) : valid != valid;
     for (int64_t c = 0; c < p.C; ++c) {
         const int64_t at = base + c * HW;
-        const T* __restrict x = p.cur + at;
-        T* __restrict out = p.out + at;
-        T* __restrict next = p.next + at;
+        const V x = L::load(p.cur + at);
         if (!p.history) {
-            for (int64_t i = 0; i < W; ++i) {
-                const bool valid = ok[i] == T(0);
-                next[i] = valid ? x[i] : nan;
-                out[i] = valid ? x[i] : T(0);
-            }
+            store_stream(p.next + at, valid ? x : nan);
+            store_stream(p.out + at, valid ? x : V{});
             continue;
         }
-        const T* __restrict h = p.history + at;
-        const T blend = p.blend;
-        for (int64_t i = 0; i < W; ++i) {
-            const bool valid = ok[i] == T(0);
-            const T cs = valid ? x[i] : T(0);
-            const T start = filled[i] != T(0) ? h[i] : cs;
-            const T nh = valid ? lerp(start, cs, blend) : h[i];
-            next[i] = nh;
-            out[i] = nh == nh ? nh : T(0);
-        }
+        const V h = L::load(p.history + at), cs = valid ? x : V{};
+        const V nh = valid ? lerp(filled ? h : cs, cs, p.blend) : h;
+        store_stream(p.next + at, nh);
+        store_stream(p.out + at, nh == nh ? nh : V{});
     }
 }
 
 template <typename T>
 void run_seed(const Seed<T>& p, int threads) {
     const int64_t bands = ssgi::band_count(threads, p.B * p.H);
-    std::vector<std::vector<T>> scratch(bands, std::vector<T>(2 * p.W));
-    parallel_rows(p.B * p.H, bands, [&](int64_t r0, int64_t r1, int64_t t) {
-        T* ok = scratch[t].data();
-        for (int64_t row = r0; row < r1; ++row) seed_row(p, row, ok, ok + p.W);
+    parallel_rows(p.B * p.H, bands, [&](int64_t r0, int64_t r1, int64_t) {
+        for (int64_t row = r0; row < r1; ++row) {
+            int64_t i = 0;
+            if constexpr (std::is_same_v<T, float>)
+                for (; i + ssgi::kLanes <= p.W; i += ssgi::kLanes) seed_pixels<ssgi::vf>(p, row, i);
+            for (; i < p.W; ++i) seed_pixels<T>(p, row, i);
+        }
+        ssgi::stream_fence();
     });
 }
 
@@ -378,9 +374,7 @@ inline void moving_pixels(const Moving<T>& p, const MovingSpace<T>& s, int64_t b
     T* out = p.out + b * C * HW + at;
     T* slot = p.slot + b * K * HW + at;
     for (int64_t f = 0; f < G; ++f) {
-        const V diff = cs[f] - st[f];  // torch.lerp (ATen's formula, see lerp above)
-        const V from_a = st[f] + alpha * diff, from_b = cs[f] - diff * (T(1) - alpha);
-        const V nr = ok ? (abs_of(alpha) < T(0.5) ? from_a : from_b) : hist[f];
+        const V nr = ok ? lerp(st[f], cs[f], alpha) : hist[f];
         const V o = nr == nr ? nr : V{};
         if (f < C) store_stream(out + f * HW, o);
         store_stream(slot + f * HW, o);
