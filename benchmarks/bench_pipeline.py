@@ -5,8 +5,8 @@ Stages (1920x1080 float32, ``torch.set_num_threads(2)``, default arguments, stea
 
 * seed blur: ``bilateral_blur`` (``strategy="auto"``: native on the CPU);
 * seed temporal blend: ``TemporalAccumulation()`` without motion;
-* moving temporal mode incl. the moments history: ``TemporalAccumulation()`` with motion on the radiance and
-  a second one on the luminance moments, as ``SSGIDenoiser(preset="quality")`` runs them;
+* moving temporal mode incl. the moments history: ``TemporalAccumulation(clamp=False, moments=True)`` with
+  motion, the radiance and its luminance moments in one pass, as ``SSGIDenoiser(preset="quality")`` runs it;
 * quality spatial filter: the quality preset's ``ATrousFilter`` (4 passes of 3x3, its own variance estimate);
 * ``SSGIDenoiser(preset="quality")`` and ``SSGIDenoiser()`` with motion, one frame.
 
@@ -53,7 +53,7 @@ from torch_ssgi import (
     temporal_blend,
 )
 from torch_ssgi.benchtools import interleaved_rounds
-from torch_ssgi.variance import luminance_moments
+from torch_ssgi.pipeline import PRESETS
 
 app = typer.Typer(add_completion=False)
 
@@ -69,12 +69,12 @@ TARGETS_MS = {
 }
 #: Bytes per pixel each stage must move once (float32): inputs read, outputs and histories written.
 #: blur / a-trous: x 3 + depth 1 + normal 3 in, 3 out. Seed blend: current 3 + history 3 in, output 3 +
-#: history 3 out. Moving (C channels): current C, motion 2, depth 1, normal 3, previous slot C + 5 in;
-#: output C, slot C + 5 out; radiance C = 3 plus moments C = 2.
+#: history 3 out. Moving (C channels, M moments): current C, motion 2, depth 1, normal 3, previous slot
+#: C + M + 5 in; output C, slot C + M + 5 out; radiance C = 3 with its moments M = 2 in the same slot.
 FLOOR_BYTES = {
     "seed blur": 40,
     "seed temporal blend": 48,
-    "moving temporal + moments": 4 * ((3 + 2 + 1 + 3 + 8 + 3 + 8) + (2 + 2 + 1 + 3 + 7 + 2 + 7)),
+    "moving temporal + moments": 4 * (3 + 2 + 1 + 3 + 10 + 3 + 10),
     "quality spatial filter": 40,
 }
 FLOOR_BYTES["SSGIDenoiser(quality) + motion"] = (
@@ -103,15 +103,11 @@ def stages(H: int, W: int) -> dict:
     """The stage callables at one size, histories warmed up (two frames each)."""
     x, d, n, motion = gbuffer(H, W)
     seed_t = TemporalAccumulation()
-    rad_t, mom_t = TemporalAccumulation(), TemporalAccumulation()
-    moments = luminance_moments(x)
+    # The quality preset's temporal stage: the unclipped samples' history with their moments fused.
+    moving_t = TemporalAccumulation(clamp=PRESETS["quality"]["accumulate_clamp"], moments=True)
     quality, seed = SSGIDenoiser(preset="quality"), SSGIDenoiser()
     a, b = x.clone(), x.flip(3).contiguous()
     src, dst = torch.empty(24 * 2**20), torch.empty(24 * 2**20)
-
-    def moving():
-        rad_t(x, motion=motion, depth=d, normal=n)
-        mom_t(moments, motion=motion, depth=d, normal=n)
 
     fns = {
         "kornia jbf 5x5": lambda: kornia.filters.joint_bilateral_blur(x, d, (5, 5), 0.1, (2.0, 2.0)),
@@ -119,7 +115,7 @@ def stages(H: int, W: int) -> dict:
         "copy_ 96 MiB": lambda: dst.copy_(src),
         "seed blur": lambda: bilateral_blur(x, d, n),
         "seed temporal blend": lambda: seed_t(x),
-        "moving temporal + moments": moving,
+        "moving temporal + moments": lambda: moving_t(x, motion=motion, depth=d, normal=n),
         "quality spatial filter": lambda: quality.atrous(x, d, n, None),
         "SSGIDenoiser(quality) + motion": lambda: quality(x, d, n, motion),
         "SSGIDenoiser() + motion": lambda: seed(x, d, n, motion),

@@ -69,6 +69,9 @@ def run_quality(frames_n: int):
 #: Timed beside MODES: the full mode with its reprojection through torch.compile (same outputs as the full
 #: mode, so no quality row of its own).
 COMPILED_FULL = "+ clamping (full), compiled=True"
+#: Timed beside MODES too: the full mode with the luminance moments accumulated in the same pass
+#: (``moments=True``, SVGF's temporal variance; the radiance is the full mode's, so no quality row either).
+FUSED_MOMENTS = "+ clamping (full), moments=True"
 
 
 def run_timing(H: int, W: int, repeats: int):
@@ -82,6 +85,7 @@ def run_timing(H: int, W: int, repeats: int):
     motion = torch.randn(1, 2, H, W, generator=g)
     configs = {m: c for m, c in MODES.items() if c is not None}
     configs[COMPILED_FULL] = {**MODES["+ clamping (full)"], "compiled": True}
+    configs[FUSED_MOMENTS] = {**MODES["+ clamping (full)"], "moments": True}
     cases = {}
     for mode, cfg in configs.items():
         t = TemporalAccumulation(0.1, **cfg)
@@ -127,7 +131,8 @@ def main(
         "| mode | mean PSNR | last PSNR | mean SSIM | flicker | ms/frame | x seed blend |",
         "|---|---|---|---|---|---|---|",
     ]
-    quality_rows = list(table.items()) + [(COMPILED_FULL, table["+ clamping (full)"])]
+    full = table["+ clamping (full)"]
+    quality_rows = list(table.items()) + [(COMPILED_FULL, full), (FUSED_MOMENTS, full)]
     for mode, (psnr, ssim, flick) in quality_rows:
         ms = times.get(mode)
         cells = [
