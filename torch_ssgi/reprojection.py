@@ -57,9 +57,11 @@ def reproject(
 
     Args:
         slot: the history slot ``(B, C + 5, H, W)``, best in ``channels_last`` memory format (the taps
-            are then row gathers): radiance ``C`` (0 where empty), history length (0 = empty), previous
+            are then row gathers; :class:`torch_ssgi.TemporalAccumulation` keeps it in contiguous planes
+            for its native kernel and converts it once per frame): the ``C`` values (radiance, and with
+            ``moments=True`` its luminance moments; 0 where empty), history length (0 = empty), previous
             depth (NaN = no geometry), previous unit normal.
-        channels: ``C``.
+        channels: ``C``, the values fetched.
         motion: backward motion in pixels ``(B, 2, H, W)``, x then y.
         depth: current linear depth ``(B, 1, H, W)``.
         unit_normal: current normals from :func:`unit_normals` ``(B, 3, H, W)``.
