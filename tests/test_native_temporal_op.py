@@ -180,3 +180,22 @@ def test_custom_ops_pass_opcheck():
         torch.library.opcheck(temporal_op.temporal_moving_native, (slot, x, motion, d, n, *params))
         fresh = temporal_op._new_slot(x, moments)
         torch.library.opcheck(temporal_op.temporal_moving_native_, (slot, x, motion, d, n, fresh, *params))
+
+
+@pytest.mark.parametrize("moments", [False, True])
+@pytest.mark.parametrize("shift", [(0.25, -0.5), (1.0, 0.0), (-3.0, 2.0)])
+def test_smooth_motion_matches_the_torch_path(shift, moments):
+    # A uniform shift: whole vectors of taps are consecutive pixels (plain loads instead of gathers), up to
+    # the image's edges, where taps fall off screen (gathers of clamped coordinates).
+    d, n, frame = _hard_scene(2, 3, 9, 53, seed=11)
+    frames = []
+    for i in range(4):
+        x, motion = frame(i)
+        motion = torch.tensor(shift).view(1, 2, 1, 1).expand_as(motion).clone()
+        motion[-1, :, 4, 7] = math.nan
+        frames.append((x, motion))
+    eager = _run("eager", frames, d, n, True, moments=moments)
+    native = _run("native", frames, d, n, True, moments=moments)
+    for (oe, se), (on, sn) in zip(eager, native, strict=True):
+        torch.testing.assert_close(on, oe, rtol=1e-5, atol=1e-6)
+        torch.testing.assert_close(sn, se, rtol=1e-5, atol=1e-6, equal_nan=True)

@@ -302,6 +302,17 @@ inline int32_t to_int(double v) { return static_cast<int32_t>(v); }
 inline float gather(const float* base, int32_t i) { return base[i]; }
 inline double gather(const double* base, int32_t i) { return base[i]; }
 
+// The first index when the lanes' indices are consecutive (idx[l] = idx[0] + l), else -1.
+inline int32_t consecutive_from(int32_t i) { return i; }
+inline int32_t consecutive_from(vi idx) {
+    vi step;
+    for (int l = 0; l < kLanes; ++l) step[l] = l;
+    const vi same = idx == idx[0] + step;
+    for (int l = 0; l < kLanes; ++l)
+        if (!same[l]) return -1;
+    return idx[0];
+}
+
 // A store that bypasses the caches where the target has one (a full frame written once and read a frame
 // later: streaming saves reading the lines before writing them) and p is vector-aligned; call
 // stream_fence() before the data is handed to another thread.
@@ -338,5 +349,15 @@ inline vf gather(const float* base, vi idx) {
     return r;
 }
 #endif
+
+// base[idx] per lane: one vector load where run >= 0 (consecutive_from(idx)), else a gather.
+template <typename V, typename T, typename I>
+inline V gather_or_load(const T* base, I idx, int32_t run) {
+    if constexpr (Lanes<V>::n == 1) {
+        return base[idx];
+    } else {
+        return run >= 0 ? load(base + run) : gather(base, idx);
+    }
+}
 
 }  // namespace ssgi

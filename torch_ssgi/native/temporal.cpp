@@ -341,15 +341,18 @@ inline void moving_pixels(const Moving<T>& p, const MovingSpace<T>& s, int64_t b
             const auto inside = (tx >= T(0)) & (tx <= xmax) & (ty >= T(0)) & (ty <= ymax) & m_ok;
             const V cx = min_of(max_of(tx, V{}), V{} + xmax), cy = min_of(max_of(ty, V{}), V{} + ymax);
             const auto idx = to_int(cy) * static_cast<int32_t>(W) + to_int(cx);
-            const V plen = gather(prev + G * HW, idx), pd = gather(prev + (G + 1) * HW, idx);
+            // Where the lanes' taps are consecutive pixels (a smooth motion field), plain loads fetch
+            // the same values as the gathers.
+            const int32_t run = ssgi::consecutive_from(idx);
+            auto fetch = [&](int64_t f) { return ssgi::gather_or_load<V>(prev + f * HW, idx, run); };
+            const V plen = fetch(G), pd = fetch(G + 1);
             const auto filled = plen > T(0), pg = pd == pd;
             const auto depth_ok = abs_of(pd - d) <= tol;
-            const V dot = (gather(prev + (G + 2) * HW, idx) * u0 + gather(prev + (G + 3) * HW, idx) * u1) +
-                          gather(prev + (G + 4) * HW, idx) * u2;
+            const V dot = (fetch(G + 2) * u0 + fetch(G + 3) * u1) + fetch(G + 4) * u2;
             const auto same = (g & pg & depth_ok & (dot >= p.normal_threshold)) | (no_g & mask_not(pg));
             w = inside & filled & same ? w : V{};
             for (int64_t f = 0; f < G; ++f) {
-                const V q = gather(prev + f * HW, idx);
+                const V q = fetch(f);
                 a[f] = tap == 0 ? w * q : a[f] + w * q;
             }
             len = tap == 0 ? w * plen : len + w * plen;
