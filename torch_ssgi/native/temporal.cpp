@@ -3,22 +3,26 @@
 // docstrings state them; these kernels implement the same rules, in the same order of operations).
 //
 // Both run one output row at a time, each thread a band of the B * H rows (so batches run in parallel
-// across images and rows alike), and write each pixel once:
+// across images and rows alike), and write each pixel once, with one templated body per pixel group that
+// serves a vector of kLanes floats (ssgi::Lanes), its scalar tail and the float64 kernel alike (the same
+// operations, so the same bits lane for lane, for any number of threads):
 //
-// * seed blend: per row, the finiteness of the current pixel (all channels) and the fill state of the
-//   history pixel (channel 0 not NaN), then per channel one select-lerp-select; new history and output in
-//   one pass over the inputs (memory bound).
-// * moving mode: per row, (1) the current row's clip-box inputs [v, x v, x^2 v] (x in YCoCg for C = 3) are
-//   prepared once into a ring of 3 rows with replicated border columns (each row prepared once per band);
-//   (2) the 3x3 sums in the row-major order of clamping.clip_box; (3) the bilinear reprojection: per
-//   pixel the four taps of the previous slot (pixel-major, C + 5 floats per pixel: radiance, length,
-//   depth, unit normal) are tested (on screen, filled, same surface) and the accepted ones averaged;
-//   (4) clip, history-length blend and the new slot row. Steps 1, 2 and 4 are loops over the row that the
-//   compiler vectorises; step 3 gathers.
+// * seed blend: per vector, the finiteness of the current pixel (all channels) and the fill state of the
+//   history pixel (channel 0 not NaN), then per channel one select-lerp-select; new history and output
+//   streamed out in one sweep (memory bound).
+// * moving mode: per row, the validity of the current samples (with the luminance moments, when fused:
+//   flag 8), their sanitised values and the unit normals; with the clip box, the rows' inputs
+//   [v, x v, x^2 v] (x in YCoCg for C = 3) are prepared once into a ring of 3 rows with replicated border
+//   columns. Then one vector loop over the row: the four bilinear taps of the previous slot (planes: the
+//   G = C + M values, length, depth, unit normal) fetched by gathers (plain loads where a vector's taps
+//   are consecutive pixels) and tested (on screen, filled, same surface), the accepted ones averaged; the
+//   3x3 clip box in the row-major order of clamping.clip_box and the clip of the radiance (the moments
+//   are never clipped); the history-length blend; the output and the new slot streamed out.
 //
 // Floating-point contraction is off (no fused multiply-add), so every operation rounds as the torch ops
-// do, one kernel at a time. Built by torch_ssgi/native/build.py with the host compiler and loaded with
-// ctypes; the C entry points at the end take contiguous NCHW arrays (the slots: NHWC).
+// do, one kernel at a time (the luminance's explicit fma follows torch's vectorised add_(alpha=)). Built by
+// torch_ssgi/native/build.py with the host compiler and loaded with ctypes; the C entry points at the end
+// take contiguous NCHW arrays (the slots too: (B, G + 5, H, W)).
 
 #if defined(__clang__)
 #pragma clang fp contract(off)
