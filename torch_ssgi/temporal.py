@@ -366,10 +366,10 @@ class TemporalAccumulation(nn.Module):
         moments: also accumulate the luminance moments ``(l, l^2)`` of ``current``
             (:func:`torch_ssgi.variance.luminance_moments`, SVGF's temporal variance) in the same pass,
             read back from :attr:`moments`. They share the radiance's taps, weights and history length
-            and are never clipped (SVGF; on the real moving-camera renders clipping them cost 0.35-0.9 dB
-            of the quality preset, benchmarks/results/real_renders.md). A sample counts as valid when its
-            channels and its moments are finite (the moments of finite values overflow only for
-            luminances beyond ~1e19). So :attr:`moments` equals what a second
+            and are never clipped (as SVGF; decided on the real moving-camera renders of
+            ``benchmarks/bench_real.py``, where clipping them lowered the quality preset). A sample
+            counts as valid when its channels and its moments are finite (the moments of finite values
+            overflow only for luminances beyond ~1e19). So :attr:`moments` equals what a second
             ``TemporalAccumulation(clamp=False)`` (same other settings) returns for
             ``luminance_moments(current)``, in one pass over the frame instead of two.
 
