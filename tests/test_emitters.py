@@ -144,3 +144,59 @@ def test_bright_noisy_surface_is_not_a_light():
     # A wide tolerance takes the noisy patch too.
     with pytest.raises(ValueError, match="tolerance: expected a number > 0"):
         find_emitters(x, d, n, tolerance=0.0)
+
+
+def _dense_rule(x, d, n, ratio=64.0, min_neighbours=2, tolerance=1e-3):
+    """The module docstring's rule on whole frames (every pixel's 8 neighbours), written independently."""
+    x = x.float()
+    valid = torch.isfinite(x).all(1, keepdim=True) & torch.isfinite(d).all(1, keepdim=True)
+    valid &= torch.isfinite(n).all(1, keepdim=True)
+    lum = torch.mul(x[:, 0:1], 0.2126).add_(x[:, 1:2], alpha=0.7152).add_(x[:, 2:3], alpha=0.0722)
+    lum = torch.where(valid, lum, 0.0)
+    B, _, H, W = x.shape
+    s = max(1, math.ceil(math.sqrt(H * W / LEVEL_SAMPLES)))
+    out = torch.zeros(B, 1, H, W, dtype=torch.bool)
+    for b in range(B):
+        v = lum[b, 0, ::s, ::s][valid[b, 0, ::s, ::s]]
+        level = v.median() if v.numel() else torch.tensor(0.0)
+        if v.numel() and level <= 0:
+            level = v[v > 0].median() if bool((v > 0).any()) else level
+        if level <= 0:
+            continue
+        bright = valid[b, 0] & (lum[b, 0] > ratio * level)
+        for y, xx in bright.nonzero().tolist():
+            p = lum[b, 0, y, xx]
+            like = 0
+            for dy in (-1, 0, 1):
+                for dx in (-1, 0, 1):
+                    qy, qx = y + dy, xx + dx
+                    if (dy or dx) and 0 <= qy < H and 0 <= qx < W and bright[qy, qx]:
+                        like += bool((lum[b, 0, qy, qx] - p).abs() <= p * tolerance)
+            out[b, 0, y, xx] = like >= min_neighbours
+    return out
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_matches_the_dense_rule(seed):
+    # Lights on the borders and corners, partial-coverage rims, noisy bright patches, NaN and sky pixels,
+    # a batch: the sparse neighbour test gives the dense rule's mask bit for bit.
+    g = torch.Generator().manual_seed(seed)
+    x, d, n = make_gbuffer(2, 3, 23, 31, seed=seed)
+    x = x * 0.1 + 0.1
+    x[:, :, 0:4, 0:5] = 40.0  # a light in the corner
+    x[:, :, 10:14, 27:31] = 25.0  # one on the right border
+    x[:, :, 9, 26:31] = 12.5  # its rim at L/2
+    x[:, :, 15:20, 5:12] = 20.0 + 40.0 * torch.rand(2, 1, 5, 7, generator=g)  # a noisy bright surface
+    x[0, 1, 1, 1] = math.nan
+    d[1, :, 12, 28] = math.inf
+    n[0, :, 3, 3] = math.nan
+    for kw in ({}, {"min_neighbours": 0}, {"min_neighbours": 5, "tolerance": 0.5}, {"ratio": 8.0}):
+        assert torch.equal(find_emitters(x, d, n, **kw), _dense_rule(x, d, n, **kw)), kw
+
+
+def test_single_channel_and_four_channels_match_the_dense_mean():
+    x, d, n = make_gbuffer(1, 4, 9, 11)
+    x = x * 0.1 + 0.1
+    x[:, :, 2:5, 3:7] = 40.0
+    assert find_emitters(x, d, n).sum() == 12
+    assert torch.equal(find_emitters(x[:, :1], d, n), find_emitters(x[:, :1].expand(-1, 3, -1, -1), d, n))

@@ -30,7 +30,6 @@ from __future__ import annotations
 import math
 
 import torch
-import torch.nn.functional as F
 from torch import Tensor, nn
 
 from ._checks import check_positive, check_tensor
@@ -83,11 +82,27 @@ def _check_params(ratio: float, min_neighbours: int, tolerance: float) -> tuple[
     return ratio, min_neighbours, tolerance
 
 
-def _levels(lum: Tensor, valid: Tensor) -> Tensor:
+def _finite_at(t: Tensor, b: Tensor, pix: Tensor) -> Tensor:
+    """``(K,)`` bool: every channel of ``t`` ``(B, C, H, W)`` finite at the pixels ``(b, pix)`` (flat)."""
+    B, C, H, W = t.shape
+    return torch.isfinite(t.reshape(B, C, H * W)[b, :, pix]).all(dim=1)
+
+
+def _valid_at(radiance: Tensor, depth: Tensor, normal: Tensor, b: Tensor, pix: Tensor) -> Tensor:
+    """``(K,)`` bool: the pixels ``(b, pix)`` are valid (finite radiance, depth and normal)."""
+    ok = _finite_at(radiance, b, pix)
+    return ok & _finite_at(depth, b, pix) & _finite_at(normal, b, pix)
+
+
+def _levels(lum: Tensor, radiance: Tensor, depth: Tensor, normal: Tensor) -> Tensor:
     """The per-image level ``(B, 1, 1, 1)`` of the module docstring (0: nothing valid and positive)."""
     B, _, H, W = lum.shape
     s = max(1, math.ceil(math.sqrt(H * W / LEVEL_SAMPLES)))
-    sub, ok = lum[:, :, ::s, ::s].reshape(B, -1), valid[:, :, ::s, ::s].reshape(B, -1)
+    sub = lum[:, :, ::s, ::s]
+    ok = torch.isfinite(radiance[:, :, ::s, ::s]).all(dim=1, keepdim=True)
+    ok &= torch.isfinite(depth[:, :, ::s, ::s]).all(dim=1, keepdim=True)
+    ok &= torch.isfinite(normal[:, :, ::s, ::s]).all(dim=1, keepdim=True)
+    sub, ok = sub.reshape(B, -1), ok.reshape(B, -1)
     levels = []
     for b in range(B):
         values = sub[b][ok[b]]
@@ -100,29 +115,40 @@ def _levels(lum: Tensor, valid: Tensor) -> Tensor:
 
 
 def _core(radiance, depth, normal, ratio: float, min_neighbours: int, tolerance: float) -> Tensor:
+    """The rule of the module docstring, its neighbour test read only at the bright pixels (a light is
+    ~1% of a frame): the frame-sized work is the luminance, one comparison and one ``nonzero``."""
     x = radiance.detach().to(accumulation_dtype(radiance.dtype))
-    valid = (
-        torch.isfinite(x).all(dim=1, keepdim=True)
-        & torch.isfinite(depth).all(dim=1, keepdim=True)
-        & torch.isfinite(normal).all(dim=1, keepdim=True)
-    )
-    lum = luminance(torch.where(valid, x, 0.0))
-    level = _levels(lum, valid)
-    bright = valid & (level > 0) & (lum > ratio * level)
-    if min_neighbours == 0:
-        return bright
-    H, W = lum.shape[2], lum.shape[3]
-    # Zero padding: outside the image nothing is bright.
-    lp = F.pad(torch.where(bright, lum, -1.0), (1, 1, 1, 1), value=-1.0)
-    tol = lum * tolerance
-    count = torch.zeros_like(lum)
-    for dy in range(3):
-        for dx in range(3):
-            if dy == 1 and dx == 1:
+    B, _, H, W = x.shape
+    # At a valid pixel this is the luminance of the module docstring; invalid pixels are dropped below
+    # (their luminance may be anything, NaN included, which no comparison takes).
+    lum = luminance(x).contiguous()
+    level = _levels(lum, x, depth, normal)
+    threshold = torch.where(level > 0, ratio * level, math.inf)
+    flat = (lum > threshold).view(-1).nonzero().squeeze(1)  # candidates: bright if valid
+    b, pix = flat // (H * W), flat % (H * W)
+    keep = _valid_at(x, depth, normal, b, pix)
+    flat, b, pix = flat[keep], b[keep], pix[keep]
+    bright = torch.zeros(B * H * W, dtype=torch.bool, device=x.device)
+    bright[flat] = True
+    if min_neighbours == 0 or flat.numel() == 0:
+        return bright.view(B, 1, H, W)
+    lum_flat = lum.reshape(-1)
+    lp = lum_flat[flat]
+    tol = lp * tolerance
+    y, xx = pix // W, pix % W
+    count = torch.zeros_like(flat)
+    for dy in (-1, 0, 1):
+        for dx in (-1, 0, 1):
+            if dy == 0 and dx == 0:
                 continue
-            q = lp[:, :, dy : dy + H, dx : dx + W]
-            count += ((q >= 0) & ((q - lum).abs() <= tol)).to(lum.dtype)
-    return bright & (count >= min_neighbours - 0.5)
+            qy, qx = y + dy, xx + dx
+            inside = (qy >= 0) & (qy < H) & (qx >= 0) & (qx < W)  # outside the image nothing is bright
+            q = (flat + (dy * W + dx)).clamp_(0, B * H * W - 1)
+            like = inside & bright[q] & ((lum_flat[q] - lp).abs() <= tol)
+            count += like
+    out = torch.zeros(B * H * W, dtype=torch.bool, device=x.device)
+    out[flat[count >= min_neighbours]] = True
+    return out.view(B, 1, H, W)
 
 
 def find_emitters(
