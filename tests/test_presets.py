@@ -12,6 +12,7 @@ from conftest import make_gbuffer
 
 from torch_ssgi import SSGIDenoiser, TemporalAccumulation, bilateral_blur
 from torch_ssgi.atrous import atrous_filter
+from torch_ssgi.emitter_rim import emitter_segment, filter_among
 from torch_ssgi.emitters import find_emitters
 from torch_ssgi.pipeline import PRESETS
 from torch_ssgi.scenes import builtin_scene, simulate
@@ -69,20 +70,29 @@ def test_quality_preset_accumulates_the_samples_then_filters(moving):
     )
     for i, (x, d, n) in enumerate(frames):
         motion = torch.full((1, 2, 12, 16), 0.25 * i) if moving else torch.zeros(1, 2, 12, 16)
-        exclude = find_emitters(x, d, n)
-        assert exclude.sum() == 6
+        found = find_emitters(x, d, n)
+        assert found.sum() == 6
+        exclude = emitter_segment(found, cfg["emitter_rim"])  # the light and its rim
         acc = manual(x, motion=motion, depth=d, normal=n)
         m = moments(luminance_moments(x), motion=motion, depth=d, normal=n)
         length = moments.history_length
         var = None
         if bool((length >= 4).any()):
             var = torch.where(
-                length >= 4, moments_variance(m) / length.clamp(1, 19), spatial_variance(acc, d, n)
+                length >= 4, moments_variance(m) / length.clamp(1, 19),
+                spatial_variance(acc, d, n, kernel_size=cfg["variance_kernel_size"]),
             )
         want = atrous_filter(acc, d, n, var, exclude=exclude, **kw)
+        # ... then the light and its rim filtered among themselves only.
+        want = filter_among(want, d, n, exclude, sigma_spatial=cfg["sigma_spatial"])
         got = den(x, d, n, motion if moving else None)
         torch.testing.assert_close(got, want, rtol=0, atol=0)
-        assert torch.equal(got[:, :, 2:4, 2:5], acc[:, :, 2:4, 2:5])  # the light is not filtered
+        # No light reaches the room: outside the segment the filter never read it.
+        away = ~emitter_segment(exclude).expand_as(x)
+        lit = acc.clone()
+        lit[:, :, 2:4, 2:5] = 1e4
+        ref = atrous_filter(lit, d, n, var, exclude=exclude, **kw)
+        torch.testing.assert_close(got[away], ref[away], rtol=0, atol=0)
     assert bool((length >= 4).any()) or moving
 
 

@@ -17,9 +17,11 @@ Presets (``preset=``, :data:`PRESETS`): ``"seed"`` (the default) is exactly the 
 ``"quality"`` is SVGF's order, tuned on real path-traced frames (benchmarks/results/real_renders.md):
 
 1. the signal: ``emission`` subtracted when given (a renderer's emission pass of the same samples), else the
-   directly visible emitters found in the frame (:func:`torch_ssgi.emitters.find_emitters`) and kept out of
-   the filter (``exclude=``: they keep their values and give no weight, so a light is never smeared onto the
-   ceiling around it); with ``albedo``, ``radiance / albedo`` where albedo > ``ALBEDO_EPS`` (elsewhere, e.g.
+   directly visible emitters found in the frame (:func:`torch_ssgi.emitters.find_emitters`), dilated by
+   ``emitter_rim`` pixels (their edge's other side) and kept out of the filter (``exclude=``: they give no
+   weight, so a light is never smeared onto the ceiling around it), then filtered among themselves only
+   (:mod:`torch_ssgi.emitter_rim`: the sub-pixel coverage noise of a light's edge, ``0``, ``L/2`` or ``L``
+   at 2 spp, averaged along the edge, where it carried most of the linear HDR error); with ``albedo``, ``radiance / albedo`` where albedo > ``ALBEDO_EPS`` (elsewhere, e.g.
    emitters, the radiance itself), multiplied back at the end;
 2. ``accumulate_first``: these raw samples are accumulated in the reprojected history (the moving mode of
    :class:`TemporalAccumulation`, zero motion for a static camera; history length, disocclusion tests, no
@@ -51,6 +53,7 @@ from torch import Tensor, nn
 from ._checks import check_choice, check_image, check_same_layout
 from .atrous import ATrousFilter
 from .bilateral import BilateralBlur, Strategy
+from .emitter_rim import EMITTER_RIM, FilterAmong
 from .emitters import FindEmitters
 from .firefly import FireflyClamp
 from .temporal import TEMPORAL_STRATEGIES, TemporalAccumulation
@@ -76,6 +79,7 @@ PRESETS: dict[str, dict] = {
         "temporal_variance": True,
         "firefly": False,
         "emitters": True,
+        "emitter_rim": EMITTER_RIM,
         "accumulate_first": True,
         "accumulate_clamp": False,
     },
@@ -113,6 +117,9 @@ class SSGIDenoiser(nn.Module):
             without an ``emission`` input, directly visible emitters are found and kept out of the filter.
         accumulate_first: override the preset's order (None: the preset's; True in ``"quality"``, which
             it needs): accumulate the raw samples, then filter the accumulated signal.
+        emitter_rim: override the preset's emitter segment (None: the preset's, ``EMITTER_RIM`` in
+            ``"quality"``; False: found emitters keep their own values; an int >= 0: the found emitters
+            dilated by that many pixels are filtered among themselves, see :mod:`torch_ssgi.emitter_rim`).
 
     Attributes:
         blur: the :class:`BilateralBlur` stage (kept even when disabled, so its settings stay visible).
@@ -157,6 +164,7 @@ class SSGIDenoiser(nn.Module):
         firefly: bool | None = None,
         emitters: bool | None = None,
         accumulate_first: bool | None = None,
+        emitter_rim: int | bool | None = None,
     ) -> None:
         super().__init__()
         self.preset = check_choice("preset", preset, tuple(PRESETS))
@@ -181,6 +189,18 @@ class SSGIDenoiser(nn.Module):
             self.firefly = FireflyClamp()
         use_emitters = cfg.get("emitters", False) if emitters is None else _check_flag("emitters", emitters)
         self.emitters = FindEmitters() if use_emitters else None
+        # The preset's rim goes with its emitters; an explicit one needs them.
+        rim = (cfg.get("emitter_rim") if use_emitters else None) if emitter_rim is None else emitter_rim
+        if rim is True:
+            rim = EMITTER_RIM
+        self.emitter_rim = None
+        if rim is not None and rim is not False:
+            if self.atrous is None or self.emitters is None:
+                raise ValueError(
+                    f"emitter_rim: needs the quality preset's a-trous filter and emitters, got "
+                    f"preset={preset!r}, emitters={use_emitters}"
+                )
+            self.emitter_rim = FilterAmong(rim, 3, cfg["sigma_spatial"], sigma_depth, sigma_normal)
         first = cfg.get("accumulate_first", False)
         self.accumulate_first = first if accumulate_first is None else _check_flag(
             "accumulate_first", accumulate_first
@@ -313,6 +333,8 @@ class SSGIDenoiser(nn.Module):
             x = x - emission
         elif self.emitters is not None:
             exclude = self.emitters(x, depth, normal)
+            if self.emitter_rim is not None:
+                exclude = self.emitter_rim.segment(exclude)
         keep = None
         if albedo is not None:
             keep = albedo > ALBEDO_EPS
@@ -340,7 +362,7 @@ class SSGIDenoiser(nn.Module):
                 out = torch.where(exclude, x, out)
         else:
             var = self._variance(x, depth, normal, motion)
-            out = self.atrous(x, depth, normal, var, exclude=exclude)
+            out = self._among(self.atrous(x, depth, normal, var, exclude=exclude), depth, normal, exclude)
         return restore(out)
 
     @torch.compiler.disable  # as _spatial: the SVGF order's variance glue stays eager under compile
@@ -373,7 +395,13 @@ class SSGIDenoiser(nn.Module):
         if not self.enable_blur:
             return restore(x)
         out = self._timed("blur", self.atrous, x, depth, normal, var, exclude=exclude)
-        return restore(out)
+        return restore(self._among(out, depth, normal, exclude))
+
+    def _among(self, out: Tensor, depth: Tensor, normal: Tensor, segment) -> Tensor:
+        """The emitters' segment filtered among itself (``emitter_rim``; the a-trous filter kept it out)."""
+        if self.emitter_rim is None or segment is None:
+            return out
+        return self.emitter_rim(out, depth, normal, segment)
 
     def _spatial_variance(self, x: Tensor, depth: Tensor, normal: Tensor) -> Tensor:
         f = self.atrous

@@ -1,0 +1,116 @@
+"""Tests for torch_ssgi.emitter_rim: a light and its rim filtered among themselves."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+from conftest import make_gbuffer
+
+from torch_ssgi.atrous import atrous_filter
+from torch_ssgi.emitter_rim import EMITTER_RIM, FilterAmong, emitter_segment, filter_among
+
+
+def _lit(B=1, H=13, W=19, dtype=torch.float32):
+    """A noisy room with a 3x4 light at 40 whose rim holds 2-spp coverage values (0, 20, 40)."""
+    x, d, n = make_gbuffer(B, 3, H, W, dtype=dtype)
+    x = x * 0.1 + 0.1
+    x[:, :, 4:7, 6:10] = 40.0
+    x[:, :, 3, 5:11] = torch.tensor([0.0, 20.0, 40.0, 0.0, 20.0, 20.0], dtype=dtype)
+    m = torch.zeros(B, 1, H, W, dtype=torch.bool)
+    m[:, :, 4:7, 6:10] = True
+    return x, d, n, m
+
+
+def test_segment_dilates_within_the_image():
+    m = torch.zeros(2, 1, 7, 9, dtype=torch.bool)
+    m[0, 0, 0, 0] = True  # a corner: the dilation is clipped
+    m[1, 0, 3, 4] = True
+    s = emitter_segment(m)
+    assert s.shape == m.shape and s.dtype == torch.bool
+    assert int(s[0].sum()) == 4 and int(s[1].sum()) == 9
+    assert bool(s[1, 0, 2:5, 3:6].all()) and int(emitter_segment(m, rim=2)[1].sum()) == 25
+    assert torch.equal(emitter_segment(m, rim=0), m) and emitter_segment(m, rim=0) is not m
+    assert not emitter_segment(torch.zeros_like(m)).any()
+
+
+def test_segment_matches_a_full_frame_max_pool():
+    g = torch.Generator().manual_seed(3)
+    m = torch.rand(2, 1, 15, 21, generator=g) > 0.97
+    for rim in (1, 2, 3):
+        want = torch.nn.functional.max_pool2d(m.float(), 2 * rim + 1, 1, rim) > 0
+        assert torch.equal(emitter_segment(m, rim), want)
+
+
+def test_filter_among_reads_and_writes_the_segment_only():
+    x, d, n, m = _lit()
+    s = emitter_segment(m)
+    out = filter_among(x, d, n, s)
+    assert torch.equal(out[~s.expand_as(x)], x[~s.expand_as(x)])  # the room is untouched
+    # Inside the segment: the one-pass filter with every tap outside it weighted 0 (the room's values
+    # changed arbitrarily make no difference).
+    y = torch.where(s, x, torch.full_like(x, 1e4))
+    assert torch.allclose(filter_among(y, d, n, s)[s.expand_as(x)], out[s.expand_as(x)])
+    full = atrous_filter(x, d, n, exclude=~s, passes=1, kernel_size=3, sigma_luminance=None)
+    assert torch.allclose(out, torch.where(s, full, x), rtol=1e-6, atol=1e-6)
+    # The rim's coverage noise is averaged: the 0 and 40 pixels of the rim row move toward each other.
+    assert 0.0 < out[0, 0, 3, 5] < 40.0 and out[0, 0, 3, 7] < 40.0
+
+
+def test_empty_segment_is_the_identity():
+    x, d, n, m = _lit()
+    assert filter_among(x, d, n, torch.zeros_like(m)) is x
+
+
+@pytest.mark.parametrize("strategy", ["fused", "native"])
+def test_strategies_agree(strategy):
+    x, d, n, m = _lit(B=2, H=11, W=17)
+    s = emitter_segment(m)
+    ref = filter_among(x.double(), d.double(), n.double(), s, strategy="fused").float()
+    assert torch.allclose(filter_among(x, d, n, s, strategy=strategy), ref, rtol=1e-5, atol=1e-5)
+
+
+@pytest.mark.parametrize("dtype", [torch.float16, torch.bfloat16, torch.float32, torch.float64])
+def test_dtypes(dtype):
+    x, d, n, m = _lit(dtype=dtype)
+    out = filter_among(x, d, n, emitter_segment(m))
+    assert out.dtype == dtype and out.shape == x.shape
+    ref = filter_among(x.float(), d.float(), n.float(), emitter_segment(m))
+    tol = 1e-5 if dtype in (torch.float32, torch.float64) else 0.5
+    assert torch.allclose(out.float(), ref, atol=tol, rtol=0.02)
+
+
+def test_non_contiguous_and_odd_sizes():
+    x, d, n, m = _lit(H=9, W=23)
+    s = emitter_segment(m)
+    xt, dt, nt = (t.transpose(2, 3).contiguous().transpose(2, 3) for t in (x, d, n))
+    assert torch.allclose(filter_among(xt, dt, nt, s), filter_among(x, d, n, s))
+
+
+def test_gradcheck():
+    x, d, n, m = _lit(H=8, W=12)
+    s = emitter_segment(m)
+    xg = x.double().requires_grad_()
+    assert torch.autograd.gradcheck(lambda t: filter_among(t, d.double(), n.double(), s), (xg,))
+
+
+def test_module_matches_function():
+    x, d, n, m = _lit()
+    f = FilterAmong(rim=2, sigma_spatial=1.0)
+    assert torch.equal(f(x, d, n, f.segment(m)), filter_among(x, d, n, emitter_segment(m, 2), sigma_spatial=1.0))
+    assert "rim=2" in repr(f) and FilterAmong().rim == EMITTER_RIM
+
+
+def test_bad_input():
+    x, d, n, m = _lit()
+    with pytest.raises(ValueError, match=r"rim: expected an int >= 0, got -1"):
+        emitter_segment(m, -1)
+    with pytest.raises(ValueError, match="rim: expected an int"):
+        FilterAmong(rim=True)
+    with pytest.raises(ValueError, match=r"mask: expected a bool tensor of shape \(B, 1, H, W\)"):
+        emitter_segment(m.float())
+    with pytest.raises(TypeError, match="segment: expected a bool tensor"):
+        filter_among(x, d, n, m.float())
+    with pytest.raises(ValueError, match="kernel_size"):
+        filter_among(x, d, n, m, kernel_size=2)
+    with pytest.raises(ValueError, match=r"segment: expected shape \(1, 1, 13, 19\)"):
+        filter_among(x, d, n, m[:, :, :5])

@@ -1,0 +1,234 @@
+"""A directly visible light and its rim, filtered among themselves: the quality preset's emitter policy.
+
+A path tracer's pixel on a light's edge averages samples that hit the light (``L``) and samples that hit the
+surface beside it, so at 2 spp it holds ``0``, ``L/2`` or ``L`` where the reference holds ``c L`` for the
+pixel's coverage ``c``. Those pixels, on both sides of the edge that
+:func:`torch_ssgi.emitters.find_emitters` draws, carry most of a frame's linear HDR error. Kept raw they
+keep it; filtered with the room they smear the light onto the ceiling and are themselves pulled to the
+ceiling's value. The policy here: the *segment* ``S`` = the emitter mask dilated by ``rim`` pixels
+(:func:`emitter_segment`) is kept out of the room's filter (``atrous_filter(exclude=S)``), and its own
+pixels are filtered among themselves only (:func:`filter_among`): one pass of the seed's weight (Gaussian
+of the tap, depth and normal terms, no luminance term) over the ``k x k`` window, every tap outside ``S``
+weighted 0. Along a light's edge the neighbours share the edge's coverage, so their average is close to
+``c L``, and no light reaches a pixel outside ``S``.
+
+:func:`filter_among` is :func:`torch_ssgi.atrous.atrous_filter` with ``exclude=~S`` and one pass, run on
+the bounding box of ``S`` (plus the window's reach), so it costs nothing on a frame without lights and
+follows every path of the a-trous filter (torch, native; the WGSL twin takes the same ``exclude``). The
+dilation also runs on that box. Pixels outside ``S`` come back unchanged. Not differentiable through the
+mask (a bool); differentiable in ``radiance`` as the a-trous filter is.
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+from ._checks import check_odd_size
+from .atrous import atrous_filter
+from .bilateral import check_blur_inputs, check_blur_params
+from .emitters import check_mask
+from .strategy import AUTO
+
+__all__ = ["EMITTER_RIM", "FilterAmong", "emitter_segment", "filter_among"]
+
+#: Default ``rim``: pixels around a found light that join its segment (its edge pixels' other side).
+EMITTER_RIM = 1
+
+
+def _check_rim(rim: object) -> int:
+    if isinstance(rim, bool) or not isinstance(rim, int) or rim < 0:
+        raise ValueError(f"rim: expected an int >= 0, got {rim!r}")
+    return rim
+
+
+def _box(mask: Tensor, reach: int) -> tuple[int, int, int, int] | None:
+    """``(y0, y1, x0, x1)``: the bounding box of ``mask`` ``(B, 1, H, W)`` over the batch, grown by ``reach``
+    and clipped to the image; None when the mask is empty."""
+    H, W = mask.shape[2], mask.shape[3]
+    rows = mask.any(dim=3).any(dim=0).view(H).nonzero()
+    if rows.numel() == 0:
+        return None
+    cols = mask.any(dim=2).any(dim=0).view(W).nonzero()
+    y0, y1 = int(rows[0]), int(rows[-1]) + 1
+    x0, x1 = int(cols[0]), int(cols[-1]) + 1
+    return max(0, y0 - reach), min(H, y1 + reach), max(0, x0 - reach), min(W, x1 + reach)
+
+
+def emitter_segment(mask: Tensor, rim: int = EMITTER_RIM) -> Tensor:
+    """The mask dilated by ``rim`` pixels (8-connected: a ``(2 rim + 1)^2`` square), ``(B, 1, H, W)`` bool.
+
+    Args:
+        mask: ``(B, 1, H, W)`` bool, e.g. :func:`torch_ssgi.emitters.find_emitters`.
+        rim: pixels of dilation, >= 0 (0: the mask itself).
+
+    Returns:
+        ``(B, 1, H, W)`` bool, a new tensor.
+
+    Example:
+        >>> import torch
+        >>> m = torch.zeros(1, 1, 5, 6, dtype=torch.bool); m[0, 0, 2, 2] = True
+        >>> int(emitter_segment(m).sum()), int(emitter_segment(m, rim=0).sum())
+        (9, 1)
+    """
+    if not isinstance(mask, Tensor) or mask.dtype != torch.bool or mask.dim() != 4 or mask.shape[1] != 1:
+        got = f"{mask.dtype} {tuple(mask.shape)}" if isinstance(mask, Tensor) else type(mask).__name__
+        raise ValueError(f"mask: expected a bool tensor of shape (B, 1, H, W), got {got}")
+    rim = _check_rim(rim)
+    out = mask.clone()
+    box = _box(mask, rim) if rim > 0 else None
+    if box is None:
+        return out
+    y0, y1, x0, x1 = box
+    crop = mask[:, :, y0:y1, x0:x1].to(torch.float32)
+    out[:, :, y0:y1, x0:x1] = F.max_pool2d(crop, 2 * rim + 1, 1, rim) > 0
+    return out
+
+
+def _core(radiance, depth, normal, segment, kernel_size, sigma_spatial, sigma_depth, sigma_normal, strategy):
+    box = _box(segment, kernel_size // 2)
+    if box is None:
+        return radiance
+    y0, y1, x0, x1 = box
+    win = (slice(None), slice(None), slice(y0, y1), slice(x0, x1))
+    seg = segment[win]
+    filtered = atrous_filter(
+        radiance[win],
+        depth[win],
+        normal[win],
+        exclude=~seg,
+        passes=1,
+        kernel_size=kernel_size,
+        sigma_spatial=sigma_spatial,
+        sigma_depth=sigma_depth,
+        sigma_normal=sigma_normal,
+        sigma_luminance=None,
+        strategy=strategy,
+    )
+    inside = torch.where(seg, filtered, radiance[win])
+    if inside.requires_grad or radiance.requires_grad:
+        top = radiance[:, :, :y0]
+        mid = torch.cat([radiance[:, :, y0:y1, :x0], inside, radiance[:, :, y0:y1, x1:]], dim=3)
+        return torch.cat([top, mid, radiance[:, :, y1:]], dim=2)
+    out = radiance.clone()
+    out[win] = inside
+    return out
+
+
+def filter_among(
+    radiance: Tensor,
+    depth: Tensor,
+    normal: Tensor,
+    segment: Tensor,
+    *,
+    kernel_size: int = 3,
+    sigma_spatial: float = 2.0,
+    sigma_depth: float = 0.1,
+    sigma_normal: float = 16.0,
+    strategy: str = AUTO,
+) -> Tensor:
+    """Filters the pixels of ``segment`` among themselves (see the module docstring); others unchanged.
+
+    Args:
+        radiance: ``(B, C, H, W)``, float16/bfloat16/float32/float64.
+        depth: ``(B, 1, H, W)``, same dtype and device.
+        normal: ``(B, 3, H, W)``, same dtype and device.
+        segment: ``(B, 1, H, W)`` bool, same device (e.g. :func:`emitter_segment`).
+        kernel_size: odd taps per axis of the one pass.
+        sigma_spatial, sigma_depth, sigma_normal: the seed's weight (as :func:`torch_ssgi.bilateral_blur`).
+        strategy: the a-trous filter's (``"auto"``, ``"fused"``, ``"native"``).
+
+    Returns:
+        ``(B, C, H, W)``, dtype of radiance: the filtered values on ``segment``, ``radiance`` elsewhere
+        (``radiance`` itself when the segment is empty).
+
+    Example:
+        >>> import torch
+        >>> x = torch.full((1, 3, 6, 8), 0.1); d = torch.ones(1, 1, 6, 8)
+        >>> n = torch.zeros(1, 3, 6, 8); n[:, 2] = 1
+        >>> x[:, :, 2, 2:5] = torch.tensor([10.0, 0.0, 5.0])      # a rim at 2 spp: L, 0, L/2
+        >>> s = torch.zeros(1, 1, 6, 8, dtype=torch.bool); s[:, :, 2, 2:5] = True
+        >>> out = filter_among(x, d, n, s)
+        >>> bool(out[0, 0, 0, 0] == 0.1), 0.0 < out[0, 0, 2, 3].item() < 10.0
+        (True, True)
+    """
+    check_blur_inputs(radiance, depth, normal)
+    check_blur_params(kernel_size, sigma_spatial, sigma_depth, sigma_normal)
+    check_mask("segment", segment, radiance)
+    return _core(
+        radiance,
+        depth,
+        normal,
+        segment,
+        kernel_size,
+        float(sigma_spatial),
+        float(sigma_depth),
+        float(sigma_normal),
+        strategy,
+    )
+
+
+class FilterAmong(nn.Module):
+    """Module form of :func:`filter_among`, with the ``rim`` of its segments (:meth:`segment`).
+
+    Args:
+        rim: dilation of the emitter mask (default :data:`EMITTER_RIM`).
+        kernel_size, sigma_spatial, sigma_depth, sigma_normal, strategy: see :func:`filter_among`.
+
+    Shape:
+        - radiance ``(B, C, H, W)``, depth ``(B, 1, H, W)``, normal ``(B, 3, H, W)``, segment
+          ``(B, 1, H, W)`` bool
+        - output ``(B, C, H, W)``, dtype of radiance
+
+    Example:
+        >>> import torch
+        >>> x, d = torch.rand(1, 3, 8, 10), torch.ones(1, 1, 8, 10)
+        >>> n = torch.zeros(1, 3, 8, 10); n[:, 2] = 1
+        >>> m = torch.zeros(1, 1, 8, 10, dtype=torch.bool); m[..., 3:5, 3:6] = True
+        >>> f = FilterAmong()
+        >>> f(x, d, n, f.segment(m)).shape
+        torch.Size([1, 3, 8, 10])
+    """
+
+    def __init__(
+        self,
+        rim: int = EMITTER_RIM,
+        kernel_size: int = 3,
+        sigma_spatial: float = 2.0,
+        sigma_depth: float = 0.1,
+        sigma_normal: float = 16.0,
+        *,
+        strategy: str = AUTO,
+    ) -> None:
+        super().__init__()
+        self.rim = _check_rim(rim)
+        check_odd_size("kernel_size", kernel_size)
+        check_blur_params(kernel_size, sigma_spatial, sigma_depth, sigma_normal)
+        self.kernel_size = kernel_size
+        self.sigma_spatial, self.sigma_depth = float(sigma_spatial), float(sigma_depth)
+        self.sigma_normal = float(sigma_normal)
+        self.strategy = strategy
+
+    def segment(self, mask: Tensor) -> Tensor:
+        """:func:`emitter_segment` with this module's ``rim``."""
+        return emitter_segment(mask, self.rim)
+
+    def forward(self, radiance: Tensor, depth: Tensor, normal: Tensor, segment: Tensor) -> Tensor:
+        return filter_among(
+            radiance,
+            depth,
+            normal,
+            segment,
+            kernel_size=self.kernel_size,
+            sigma_spatial=self.sigma_spatial,
+            sigma_depth=self.sigma_depth,
+            sigma_normal=self.sigma_normal,
+            strategy=self.strategy,
+        )
+
+    def extra_repr(self) -> str:
+        return (
+            f"rim={self.rim}, kernel_size={self.kernel_size}, sigma_spatial={self.sigma_spatial}, "
+            f"sigma_depth={self.sigma_depth}, sigma_normal={self.sigma_normal}, strategy={self.strategy!r}"
+        )
