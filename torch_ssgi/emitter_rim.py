@@ -15,7 +15,7 @@ weighted 0. Along a light's edge the neighbours share the edge's coverage, so th
 :func:`filter_among` is :func:`torch_ssgi.atrous.atrous_filter` with ``exclude=~S`` and one pass, run on
 the bounding box of ``S`` (plus the window's reach), so it costs nothing on a frame without lights and
 follows every path of the a-trous filter (torch, native; the WGSL twin takes the same ``exclude``). The
-dilation also runs on that box. Pixels outside ``S`` come back unchanged. Not differentiable through the
+dilation is sparse (a light is ~1% of a frame). Pixels outside ``S`` come back unchanged. Not differentiable through the
 mask (a bool); differentiable in ``radiance`` as the a-trous filter is.
 """
 
@@ -77,16 +77,30 @@ def emitter_segment(mask: Tensor, rim: int = EMITTER_RIM) -> Tensor:
         raise ValueError(f"mask: expected a bool tensor of shape (B, 1, H, W), got {got}")
     rim = _check_rim(rim)
     out = mask.clone()
-    box = _box(mask, rim) if rim > 0 else None
-    if box is None:
+    if rim == 0:
         return out
-    y0, y1, x0, x1 = box
-    crop = mask[:, :, y0:y1, x0:x1].to(torch.float32)
-    out[:, :, y0:y1, x0:x1] = F.max_pool2d(crop, 2 * rim + 1, 1, rim) > 0
+    # Sparse: the lights are ~1% of a frame, so each of their pixels marks its window.
+    B, _, H, W = mask.shape
+    b, _, y, x = mask.nonzero(as_tuple=True)
+    flat = out.view(-1) if out.is_contiguous() else None
+    for dy in range(-rim, rim + 1):
+        qy = y + dy
+        for dx in range(-rim, rim + 1):
+            if dy == 0 and dx == 0:
+                continue
+            qx = x + dx
+            ok = (qy >= 0) & (qy < H) & (qx >= 0) & (qx < W)
+            if flat is not None:
+                flat[((b * H + qy) * W + qx)[ok]] = True
+            else:
+                out[b[ok], 0, qy[ok], qx[ok]] = True
     return out
 
 
-def _core(radiance, depth, normal, segment, kernel_size, sigma_spatial, sigma_depth, sigma_normal, strategy):
+def _core(
+    radiance, depth, normal, segment, kernel_size, sigma_spatial, sigma_depth, sigma_normal, strategy, inplace
+):
+    """``inplace``: ``radiance`` is written in place and returned when no gradient is recorded."""
     box = _box(segment, kernel_size // 2)
     if box is None:
         return radiance
@@ -94,9 +108,9 @@ def _core(radiance, depth, normal, segment, kernel_size, sigma_spatial, sigma_de
     win = (slice(None), slice(None), slice(y0, y1), slice(x0, x1))
     seg = segment[win]
     filtered = atrous_filter(
-        radiance[win],
-        depth[win],
-        normal[win],
+        radiance[win].contiguous(),
+        depth[win].contiguous(),
+        normal[win].contiguous(),
         exclude=~seg,
         passes=1,
         kernel_size=kernel_size,
@@ -107,11 +121,11 @@ def _core(radiance, depth, normal, segment, kernel_size, sigma_spatial, sigma_de
         strategy=strategy,
     )
     inside = torch.where(seg, filtered, radiance[win])
-    if inside.requires_grad or radiance.requires_grad:
+    if inside.requires_grad:
         top = radiance[:, :, :y0]
         mid = torch.cat([radiance[:, :, y0:y1, :x0], inside, radiance[:, :, y0:y1, x1:]], dim=3)
         return torch.cat([top, mid, radiance[:, :, y1:]], dim=2)
-    out = radiance.clone()
+    out = radiance if inplace else radiance.clone()
     out[win] = inside
     return out
 
@@ -166,6 +180,7 @@ def filter_among(
         float(sigma_depth),
         float(sigma_normal),
         strategy,
+        False,
     )
 
 
@@ -214,17 +229,36 @@ class FilterAmong(nn.Module):
         """:func:`emitter_segment` with this module's ``rim``."""
         return emitter_segment(mask, self.rim)
 
-    def forward(self, radiance: Tensor, depth: Tensor, normal: Tensor, segment: Tensor) -> Tensor:
-        return filter_among(
+    def forward(
+        self, radiance: Tensor, depth: Tensor, normal: Tensor, segment: Tensor, *, inplace: bool = False
+    ) -> Tensor:
+        """:func:`filter_among`; ``inplace``: write into ``radiance`` (a tensor the caller owns, no
+        gradient recorded) instead of a copy."""
+        if not inplace:
+            return filter_among(
+                radiance,
+                depth,
+                normal,
+                segment,
+                kernel_size=self.kernel_size,
+                sigma_spatial=self.sigma_spatial,
+                sigma_depth=self.sigma_depth,
+                sigma_normal=self.sigma_normal,
+                strategy=self.strategy,
+            )
+        check_blur_inputs(radiance, depth, normal)
+        check_mask("segment", segment, radiance)
+        return _core(
             radiance,
             depth,
             normal,
             segment,
-            kernel_size=self.kernel_size,
-            sigma_spatial=self.sigma_spatial,
-            sigma_depth=self.sigma_depth,
-            sigma_normal=self.sigma_normal,
-            strategy=self.strategy,
+            self.kernel_size,
+            self.sigma_spatial,
+            self.sigma_depth,
+            self.sigma_normal,
+            self.strategy,
+            True,
         )
 
     def extra_repr(self) -> str:

@@ -401,7 +401,7 @@ class SSGIDenoiser(nn.Module):
         """The emitters' segment filtered among itself (``emitter_rim``; the a-trous filter kept it out)."""
         if self.emitter_rim is None or segment is None:
             return out
-        return self.emitter_rim(out, depth, normal, segment)
+        return self.emitter_rim(out, depth, normal, segment, inplace=True)  # out: the filter's fresh output
 
     def _spatial_variance(self, x: Tensor, depth: Tensor, normal: Tensor) -> Tensor:
         f = self.atrous
