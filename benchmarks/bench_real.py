@@ -5,7 +5,8 @@ For every still scene (frame 0 of ``emitter``, ``cornell``, ``hard-cases`` at 2 
 
 * the noisy input, the seed blur (``SSGIDenoiser(enable_temporal=False)``), the quality preset's spatial
   filter (``SSGIDenoiser(preset="quality", enable_temporal=False)`` with the frame's albedo) and its
-  ablations (no albedo; the filter as it was before the real renders: no emitter exclusion), and Open Image
+  ablations (no albedo; the filter as it was before the real renders: no emitter exclusion; the found
+  emitters kept raw instead of their segment filtered among itself), and Open Image
   Denoise (:mod:`torch_ssgi.peers`) in its three qualities, colour only and with albedo + normal;
 * PSNR in **display** space (the project's: exposure, Reinhard, gamma, ``torch_ssgi.scenes.metrics``), in
   **tonemap** space (Reinhard and gamma with no exposure: the metric of the issue's first table) and in
@@ -41,6 +42,7 @@ from PIL import Image
 
 from torch_ssgi import SSGIDenoiser
 from torch_ssgi.benchtools import interleaved_rounds
+from torch_ssgi.emitters import find_emitters
 from torch_ssgi.peers import OIDN_QUALITIES, oidn_denoise
 from torch_ssgi.render import LowReferenceWarning, render_scene
 from torch_ssgi.render._mitsuba import versions as render_versions
@@ -81,12 +83,16 @@ def _still_methods():
 
     seed, quality = den(), den(preset="quality")
     before = den(preset="quality", emitters=False)
+    raw = den(preset="quality", emitter_rim=False)
     methods = {
         "noisy": lambda f: f.noisy,
         "seed blur": lambda f: seed(f.noisy, f.depth, f.normal),
         "quality": lambda f: quality(f.noisy, f.depth, f.normal, albedo=f.albedo),
         "quality, no albedo": lambda f: quality(f.noisy, f.depth, f.normal),
         "quality before (no emitter exclusion, no albedo)": lambda f: before(f.noisy, f.depth, f.normal),
+        "quality, emitters kept raw (no rim segment)": lambda f: raw(
+            f.noisy, f.depth, f.normal, albedo=f.albedo
+        ),
         "quality + firefly clamp": lambda f: den(preset="quality", firefly=True)(
             f.noisy, f.depth, f.normal, albedo=f.albedo
         ),
@@ -114,10 +120,13 @@ def _timing_fns(f):
     seed = SSGIDenoiser(enable_temporal=False)
     quality = SSGIDenoiser(preset="quality", enable_temporal=False)
     before = SSGIDenoiser(preset="quality", enable_temporal=False, emitters=False)
+    raw = SSGIDenoiser(preset="quality", enable_temporal=False, emitter_rim=False)
     return {
         "seed blur": lambda: seed(f.noisy, f.depth, f.normal),
         "quality filter (before)": lambda: before(f.noisy, f.depth, f.normal),
+        "quality filter, emitters kept raw": lambda: raw(f.noisy, f.depth, f.normal, albedo=f.albedo),
         "quality filter": lambda: quality(f.noisy, f.depth, f.normal, albedo=f.albedo),
+        "find_emitters": lambda: find_emitters(f.noisy, f.depth, f.normal),
         "OIDN fast, albedo + normal": lambda: oidn_denoise(f.noisy, f.albedo, f.normal, quality="fast"),
         "OIDN high, albedo + normal": lambda: oidn_denoise(f.noisy, f.albedo, f.normal, quality="high"),
     }
@@ -310,6 +319,7 @@ def write_results(still, moving, t_small, t_1080, sim, f, ref_spp, mref_spp, rep
     e = still[EMITTER_SCENE]
     gain = {sp: e["quality"][sp] - e["seed blur"][sp] for sp in ("disp", "tone")}
     worst = min(still[s]["quality"][sp] - still[s]["seed blur"][sp] for s in still for sp in ("disp",))
+    worst_lin = min(still[s]["quality"]["lin"] - still[s]["seed blur"]["lin"] for s in still)
     worst_moving = min(
         min(
             r["quality spatial only"]["disp"] - r["seed blur"]["disp"],
@@ -332,7 +342,8 @@ def write_results(still, moving, t_small, t_1080, sim, f, ref_spp, mref_spp, rep
         f"{worst:+.2f} dB "
         f"-> {_verdict(worst >= -0.1)}; moving frames (quality spatial vs seed blur, quality + motion vs the "
         "seed pipeline + motion): worst "
-        f"{worst_moving:+.2f} dB -> {_verdict(worst_moving >= -0.1)}.",
+        f"{worst_moving:+.2f} dB -> {_verdict(worst_moving >= -0.1)}; stills in linear HDR: worst "
+        f"{worst_lin:+.2f} dB -> {_verdict(worst_lin >= -0.1)}.",
         f"3. stills, mean gap to OIDN high with albedo + normal <= 2.5 dB (display): {gap:.2f} dB -> "
         f"{_verdict(gap <= 2.5)}.",
         f"4. {MOVING}: quality + motion >= +1.5 dB over its spatial filter alone by frame "
@@ -341,7 +352,9 @@ def write_results(still, moving, t_small, t_1080, sim, f, ref_spp, mref_spp, rep
         f"-> {_verdict(min(m_gain) >= 0)}.",
         f"5. quality filter time at 1920x1080 no worse than before: {t_1080['quality filter']:.0f} ms vs "
         f"{t_1080['quality filter (before)']:.0f} ms (same run; bench_quality.py times it paired) -> "
-        f"{_verdict(t_1080['quality filter'] <= 1.05 * t_1080['quality filter (before)'])} (5% tolerance).",
+        f"{_verdict(t_1080['quality filter'] <= 1.05 * t_1080['quality filter (before)'])} (5% tolerance); "
+        f"find_emitters <= 10 ms: {t_1080['find_emitters']:.1f} ms -> "
+        f"{_verdict(t_1080['find_emitters'] <= 10)}.",
         "",
     ]
     path = RESULTS / "real_renders.md"

@@ -96,7 +96,9 @@ def test_gradcheck():
 def test_module_matches_function():
     x, d, n, m = _lit()
     f = FilterAmong(rim=2, sigma_spatial=1.0)
-    assert torch.equal(f(x, d, n, f.segment(m)), filter_among(x, d, n, emitter_segment(m, 2), sigma_spatial=1.0))
+    want = filter_among(x, d, n, emitter_segment(m, 2), sigma_spatial=1.0)
+    assert torch.equal(f(x, d, n, f.segment(m)), want)
+    assert torch.equal(f(x.clone(), d, n, f.segment(m), inplace=True), want)
     assert "rim=2" in repr(f) and FilterAmong().rim == EMITTER_RIM
 
 

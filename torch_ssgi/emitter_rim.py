@@ -15,8 +15,8 @@ weighted 0. Along a light's edge the neighbours share the edge's coverage, so th
 :func:`filter_among` is :func:`torch_ssgi.atrous.atrous_filter` with ``exclude=~S`` and one pass, run on
 the bounding box of ``S`` (plus the window's reach), so it costs nothing on a frame without lights and
 follows every path of the a-trous filter (torch, native; the WGSL twin takes the same ``exclude``). The
-dilation is sparse (a light is ~1% of a frame). Pixels outside ``S`` come back unchanged. Not differentiable through the
-mask (a bool); differentiable in ``radiance`` as the a-trous filter is.
+dilation is sparse (a light is ~1% of a frame). Pixels outside ``S`` come back unchanged. Not
+differentiable through the mask (a bool); differentiable in ``radiance`` as the a-trous filter is.
 """
 
 from __future__ import annotations

@@ -22,7 +22,10 @@ by ``k`` of ``n`` samples, hold ``k L / n`` like the edge pixels beside them, wh
 (the floor under a lamp, ``ratio`` times the median) has no two neighbours within 0.1% of each other,
 and a firefly (a rare path that found a light) is an isolated bright pixel: both are left to the
 filter. With ``ratio`` 64, the renders' lights (150-1500x the median) are found and nothing else is.
-A frame with no valid pixel, or with no positive luminance, has no emitter. The mask is not differentiable (a bool).
+A frame with no valid pixel, or with no positive luminance, has no emitter. The mask is not differentiable
+(a bool). The neighbour test runs only at the bright pixels (a light is ~1% of a frame): the frame-sized
+work is the luminance, one comparison and one ``nonzero``. What the quality preset does with the mask:
+:mod:`torch_ssgi.emitter_rim`.
 """
 
 from __future__ import annotations

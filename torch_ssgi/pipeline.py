@@ -21,7 +21,8 @@ Presets (``preset=``, :data:`PRESETS`): ``"seed"`` (the default) is exactly the 
    ``emitter_rim`` pixels (their edge's other side) and kept out of the filter (``exclude=``: they give no
    weight, so a light is never smeared onto the ceiling around it), then filtered among themselves only
    (:mod:`torch_ssgi.emitter_rim`: the sub-pixel coverage noise of a light's edge, ``0``, ``L/2`` or ``L``
-   at 2 spp, averaged along the edge, where it carried most of the linear HDR error); with ``albedo``, ``radiance / albedo`` where albedo > ``ALBEDO_EPS`` (elsewhere, e.g.
+   at 2 spp, averaged along the edge, where it carried most of the linear HDR error); with ``albedo``,
+   ``radiance / albedo`` where albedo > ``ALBEDO_EPS`` (elsewhere, e.g.
    emitters, the radiance itself), multiplied back at the end;
 2. ``accumulate_first``: these raw samples are accumulated in the reprojected history (the moving mode of
    :class:`TemporalAccumulation`, zero motion for a static camera; history length, disocclusion tests, no
