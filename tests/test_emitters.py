@@ -6,7 +6,7 @@ import math
 
 import pytest
 import torch
-from conftest import make_gbuffer
+from conftest import NATIVE, make_gbuffer
 
 from torch_ssgi.emitters import LEVEL_SAMPLES, FindEmitters, find_emitters
 
@@ -146,12 +146,16 @@ def test_bright_noisy_surface_is_not_a_light():
         find_emitters(x, d, n, tolerance=0.0)
 
 
-def _dense_rule(x, d, n, ratio=64.0, min_neighbours=2, tolerance=1e-3):
-    """The module docstring's rule on whole frames (every pixel's 8 neighbours), written independently."""
+def _dense_rule(x, d, n, ratio=64.0, min_neighbours=2, tolerance=1e-3, fused=True):
+    """The module docstring's rule on whole frames (every pixel's 8 neighbours), written independently.
+    ``fused``: the luminance as torch's add(alpha=) rounds it (once on CPUs with fma), else rounded twice."""
     x = x.float()
     valid = torch.isfinite(x).all(1, keepdim=True) & torch.isfinite(d).all(1, keepdim=True)
     valid &= torch.isfinite(n).all(1, keepdim=True)
-    lum = torch.mul(x[:, 0:1], 0.2126).add_(x[:, 1:2], alpha=0.7152).add_(x[:, 2:3], alpha=0.0722)
+    if fused:
+        lum = torch.mul(x[:, 0:1], 0.2126).add_(x[:, 1:2], alpha=0.7152).add_(x[:, 2:3], alpha=0.0722)
+    else:
+        lum = (x[:, 0:1] * 0.2126 + x[:, 1:2] * 0.7152) + x[:, 2:3] * 0.0722
     lum = torch.where(valid, lum, 0.0)
     B, _, H, W = x.shape
     s = max(1, math.ceil(math.sqrt(H * W / LEVEL_SAMPLES)))
@@ -176,8 +180,9 @@ def _dense_rule(x, d, n, ratio=64.0, min_neighbours=2, tolerance=1e-3):
     return out
 
 
+@pytest.mark.parametrize("strategy", ["torch", NATIVE])
 @pytest.mark.parametrize("seed", [0, 1, 2])
-def test_matches_the_dense_rule(seed):
+def test_matches_the_dense_rule(seed, strategy):
     # Lights on the borders and corners, partial-coverage rims, noisy bright patches, NaN and sky pixels,
     # a batch: the sparse neighbour test gives the dense rule's mask bit for bit.
     g = torch.Generator().manual_seed(seed)
@@ -191,7 +196,7 @@ def test_matches_the_dense_rule(seed):
     d[1, :, 12, 28] = math.inf
     n[0, :, 3, 3] = math.nan
     for kw in ({}, {"min_neighbours": 0}, {"min_neighbours": 5, "tolerance": 0.5}, {"ratio": 8.0}):
-        assert torch.equal(find_emitters(x, d, n, **kw), _dense_rule(x, d, n, **kw)), kw
+        assert torch.equal(find_emitters(x, d, n, strategy=strategy, **kw), _dense_rule(x, d, n, **kw)), kw
 
 
 def test_single_channel_and_four_channels_match_the_dense_mean():

@@ -35,12 +35,14 @@ import math
 import torch
 from torch import Tensor, nn
 
-from ._checks import check_positive, check_tensor
+from ._checks import check_choice, check_positive, check_tensor
 from .bilateral import accumulation_dtype, check_blur_inputs
+from .strategy import AUTO, NATIVE, native_op, resolve
 from .variance import luminance
 
 __all__ = [
     "EMITTER_RATIO",
+    "EMITTER_STRATEGIES",
     "EMITTER_TOLERANCE",
     "FindEmitters",
     "LEVEL_SAMPLES",
@@ -59,6 +61,42 @@ EMITTER_TOLERANCE = 1e-3
 MIN_EMITTER_NEIGHBOURS = 2
 #: Most pixels the median of a frame reads (a strided subsample beyond it).
 LEVEL_SAMPLES = 1 << 16
+#: ``strategy=`` choices: ``"auto"`` (default, :mod:`torch_ssgi.strategy`: native where it can), ``"torch"``
+#: (the torch path below), ``"native"`` (the C++ kernel ``native/emitters.cpp``: CPU, 3 channels, float16,
+#: bfloat16 or float32; the same mask bit for bit).
+EMITTER_STRATEGIES: tuple[str, ...] = (AUTO, "torch", NATIVE)
+#: The C++ source behind ``strategy="native"``.
+NATIVE_KERNEL = "emitters.cpp"
+
+
+def native_unsupported(radiance: Tensor) -> str | None:
+    """Why the C++ kernel cannot run this call (a sentence naming the argument), or None when it can."""
+    if radiance.device.type != "cpu":
+        return f"radiance: strategy='native' runs on CPU tensors, got device {radiance.device}"
+    if radiance.dtype == torch.float64:
+        return "radiance: strategy='native' computes in float32, got float64 (the torch path keeps float64)"
+    if radiance.shape[1] != 3:
+        return f"radiance: strategy='native' reads 3 channels (Rec.709 luminance), got {radiance.shape[1]}"
+    return None
+
+
+def emitters_path(strategy: str, radiance: Tensor) -> str:
+    """The path one call runs: ``strategy`` with ``"auto"`` resolved; ``ValueError`` for ``"native"`` with
+    what the kernel does not support."""
+    check_choice("strategy", strategy, EMITTER_STRATEGIES)
+    if strategy == "torch":
+        return strategy
+    why = native_unsupported(radiance)
+    if why is not None:
+        if strategy == NATIVE:
+            raise ValueError(f"{why}; use strategy='torch' or 'auto'")
+        return "torch"
+    return resolve(strategy, "torch", NATIVE_KERNEL, radiance.detach())
+
+
+def _stride(H: int, W: int) -> int:
+    """The level's subsample step: at most ``LEVEL_SAMPLES`` pixels read."""
+    return max(1, math.ceil(math.sqrt(H * W / LEVEL_SAMPLES)))
 
 
 def check_mask(name: str, mask: object, ref: Tensor) -> Tensor:
@@ -100,7 +138,7 @@ def _valid_at(radiance: Tensor, depth: Tensor, normal: Tensor, b: Tensor, pix: T
 def _levels(lum: Tensor, radiance: Tensor, depth: Tensor, normal: Tensor) -> Tensor:
     """The per-image level ``(B, 1, 1, 1)`` of the module docstring (0: nothing valid and positive)."""
     B, _, H, W = lum.shape
-    s = max(1, math.ceil(math.sqrt(H * W / LEVEL_SAMPLES)))
+    s = _stride(H, W)
     sub = lum[:, :, ::s, ::s]
     ok = torch.isfinite(radiance[:, :, ::s, ::s]).all(dim=1, keepdim=True)
     ok &= torch.isfinite(depth[:, :, ::s, ::s]).all(dim=1, keepdim=True)
@@ -162,6 +200,7 @@ def find_emitters(
     ratio: float = EMITTER_RATIO,
     min_neighbours: int = MIN_EMITTER_NEIGHBOURS,
     tolerance: float = EMITTER_TOLERANCE,
+    strategy: str = AUTO,
 ) -> Tensor:
     """Marks the directly visible emitters of a noisy frame (see the module docstring for the rule).
 
@@ -173,6 +212,8 @@ def find_emitters(
         min_neighbours: alike bright neighbours (of 8) a bright pixel needs to count, in [0, 8]; 0 takes
             every bright pixel (fireflies and bright surfaces too).
         tolerance: relative luminance difference of alike neighbours, > 0.
+        strategy: ``"auto"`` (default), ``"torch"`` or ``"native"`` (:data:`EMITTER_STRATEGIES`); every
+            path gives the same mask.
 
     Returns:
         ``(B, 1, H, W)`` bool, True on emitter pixels.
@@ -189,6 +230,11 @@ def find_emitters(
     """
     check_blur_inputs(radiance, depth, normal)
     ratio, min_neighbours, tolerance = _check_params(ratio, min_neighbours, tolerance)
+    if emitters_path(strategy, radiance) == NATIVE:
+        H, W = radiance.shape[2], radiance.shape[3]
+        return native_op("emitters_native")(
+            radiance, depth, normal, _stride(H, W), float(ratio), min_neighbours, float(tolerance)
+        )
     return _core(radiance, depth, normal, ratio, min_neighbours, tolerance)
 
 
@@ -199,6 +245,7 @@ class FindEmitters(nn.Module):
         ratio: times the frame's median luminance (default :data:`EMITTER_RATIO`).
         min_neighbours: alike bright neighbours of 8 (default :data:`MIN_EMITTER_NEIGHBOURS`).
         tolerance: relative difference of alike neighbours (default :data:`EMITTER_TOLERANCE`).
+        strategy: ``"auto"`` (default), ``"torch"`` or ``"native"`` (see :func:`find_emitters`).
 
     Shape:
         - radiance ``(B, C, H, W)``, depth ``(B, 1, H, W)``, normal ``(B, 3, H, W)``
@@ -217,9 +264,12 @@ class FindEmitters(nn.Module):
         ratio: float = EMITTER_RATIO,
         min_neighbours: int = MIN_EMITTER_NEIGHBOURS,
         tolerance: float = EMITTER_TOLERANCE,
+        *,
+        strategy: str = AUTO,
     ) -> None:
         super().__init__()
         self.ratio, self.min_neighbours, self.tolerance = _check_params(ratio, min_neighbours, tolerance)
+        self.strategy = check_choice("strategy", strategy, EMITTER_STRATEGIES)
 
     def forward(self, radiance: Tensor, depth: Tensor, normal: Tensor) -> Tensor:
         return find_emitters(
@@ -229,7 +279,11 @@ class FindEmitters(nn.Module):
             ratio=self.ratio,
             min_neighbours=self.min_neighbours,
             tolerance=self.tolerance,
+            strategy=self.strategy,
         )
 
     def extra_repr(self) -> str:
-        return f"ratio={self.ratio}, min_neighbours={self.min_neighbours}, tolerance={self.tolerance}"
+        return (
+            f"ratio={self.ratio}, min_neighbours={self.min_neighbours}, tolerance={self.tolerance}, "
+            f"strategy={self.strategy!r}"
+        )
