@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import pytest
 import torch
-from conftest import make_gbuffer
+from conftest import NATIVE, make_gbuffer
 
 from torch_ssgi.atrous import atrous_filter
-from torch_ssgi.emitter_rim import EMITTER_RIM, FilterAmong, emitter_segment, filter_among
+from torch_ssgi.emitter_rim import EMITTER_RIM, TILE, FilterAmong, _tiles, emitter_segment, filter_among
 
 
 def _lit(B=1, H=13, W=19, dtype=torch.float32):
@@ -116,3 +116,27 @@ def test_bad_input():
         filter_among(x, d, n, m, kernel_size=2)
     with pytest.raises(ValueError, match=r"segment: expected shape \(1, 1, 13, 19\)"):
         filter_among(x, d, n, m[:, :, :5])
+
+
+@pytest.mark.parametrize("strategy", ["fused", NATIVE])
+def test_sparse_tiles_match_the_whole_frame(strategy):
+    # Lights far apart in a frame not a multiple of the tile (the last tiles overlap the ones before):
+    # the tiled pass equals the one pass over the whole frame with every pixel outside the segment excluded.
+    x, d, n = make_gbuffer(2, 3, 83, 101, seed=4)
+    x = x * 0.1 + 0.1
+    m = torch.zeros(2, 1, 83, 101, dtype=torch.bool)
+    for b, (y, xx) in enumerate([(0, 0), (40, 50)]):
+        m[b, :, y : y + 3, xx : xx + 4] = True
+    m[0, :, 79:83, 97:101] = True  # the bottom-right corner
+    m[1, :, 81:83, 3:9] = True
+    x = torch.where(m, torch.full_like(x, 40.0), x)
+    s = emitter_segment(m)
+    tb, *_ = _tiles(s, TILE, TILE)
+    assert tb.numel() == 4  # the sparse path runs (its tiles cover less than the bounding box)
+    kw = dict(passes=1, kernel_size=3, sigma_luminance=None, strategy=strategy)
+    full = atrous_filter(x, d, n, exclude=~s, **kw)
+    got = filter_among(x, d, n, s, strategy=strategy)
+    torch.testing.assert_close(got, torch.where(s, full, x), rtol=1e-6, atol=1e-6)
+    inplace = x.clone()
+    assert FilterAmong(strategy=strategy)(inplace, d, n, s, inplace=True) is inplace
+    torch.testing.assert_close(inplace, got, rtol=0, atol=0)

@@ -13,8 +13,9 @@ weighted 0. Along a light's edge the neighbours share the edge's coverage, so th
 ``c L``, and no light reaches a pixel outside ``S``.
 
 :func:`filter_among` is :func:`torch_ssgi.atrous.atrous_filter` with ``exclude=~S`` and one pass, run on
-the bounding box of ``S`` (plus the window's reach), so it costs nothing on a frame without lights and
-follows every path of the a-trous filter (torch, native; the WGSL twin takes the same ``exclude``). The
+the ``TILE``-sized tiles that hold a pixel of ``S`` (one batch, each with the window's reach around it), so
+it costs nothing on a frame without lights and follows every path of the a-trous filter (torch, native;
+the WGSL twin takes the same ``exclude``). The
 dilation is sparse (a light is ~1% of a frame). Pixels outside ``S`` come back unchanged. Not
 differentiable through the mask (a bool); differentiable in ``radiance`` as the a-trous filter is.
 """
@@ -31,10 +32,12 @@ from .bilateral import check_blur_inputs, check_blur_params
 from .emitters import check_mask
 from .strategy import AUTO
 
-__all__ = ["EMITTER_RIM", "FilterAmong", "emitter_segment", "filter_among"]
+__all__ = ["EMITTER_RIM", "TILE", "FilterAmong", "emitter_segment", "filter_among"]
 
 #: Default ``rim``: pixels around a found light that join its segment (its edge pixels' other side).
 EMITTER_RIM = 1
+#: Tile side of :func:`filter_among`'s sparse pass (tiles holding a segment pixel are filtered).
+TILE = 32
 
 
 def _check_rim(rim: object) -> int:
@@ -97,21 +100,39 @@ def emitter_segment(mask: Tensor, rim: int = EMITTER_RIM) -> Tensor:
     return out
 
 
+def _tiles(segment: Tensor, th: int, tw: int):
+    """``(b, y0, x0)``: the batch index and origin of every ``th x tw`` tile holding a pixel of ``segment``.
+
+    Tiles sit on a grid of their size, the last row and column of tiles moved back inside the image, so
+    every tile lies in the image (tiles may overlap there)."""
+    H, W = segment.shape[2], segment.shape[3]
+    b, _, y, x = segment.nonzero(as_tuple=True)
+    ny, nx = -(-H // th), -(-W // tw)
+    ids = torch.unique((b * ny + y // th) * nx + x // tw)
+    tb, rest = ids // (ny * nx), ids % (ny * nx)
+    y0 = (rest // nx * th).clamp_(max=H - th)
+    x0 = (rest % nx * tw).clamp_(max=W - tw)
+    return tb, y0, x0
+
+
+def _gather(t: Tensor, tb: Tensor, rows: Tensor, cols: Tensor) -> Tensor:
+    """``(K, C, h, w)``: ``t`` ``(B, C, H, W)`` at the tiles' rows ``(K, h)`` and columns ``(K, w)``."""
+    return t[tb[:, None, None], :, rows[:, :, None], cols[:, None, :]].permute(0, 3, 1, 2).contiguous()
+
+
 def _core(
     radiance, depth, normal, segment, kernel_size, sigma_spatial, sigma_depth, sigma_normal, strategy, inplace
 ):
-    """``inplace``: ``radiance`` is written in place and returned when no gradient is recorded."""
-    box = _box(segment, kernel_size // 2)
+    """``inplace``: ``radiance`` is written in place and returned when no gradient is recorded.
+
+    The pass runs on the ``TILE``-sized tiles that hold a pixel of the segment, gathered into one batch with
+    a margin of the window's reach (clamped coordinates: the image's own border rule), when they cover
+    less than the segment's bounding box; else on the bounding box."""
+    r = kernel_size // 2
+    box = _box(segment, r)
     if box is None:
         return radiance
-    y0, y1, x0, x1 = box
-    win = (slice(None), slice(None), slice(y0, y1), slice(x0, x1))
-    seg = segment[win]
-    filtered = atrous_filter(
-        radiance[win].contiguous(),
-        depth[win].contiguous(),
-        normal[win].contiguous(),
-        exclude=~seg,
+    kw = dict(
         passes=1,
         kernel_size=kernel_size,
         sigma_spatial=sigma_spatial,
@@ -119,6 +140,36 @@ def _core(
         sigma_normal=sigma_normal,
         sigma_luminance=None,
         strategy=strategy,
+    )
+    y0, y1, x0, x1 = box
+    H, W = radiance.shape[2], radiance.shape[3]
+    th, tw = min(TILE, H), min(TILE, W)
+    grad = torch.is_grad_enabled() and any(t.requires_grad for t in (radiance, depth, normal))
+    if not grad:
+        tb, ty, tx = _tiles(segment, th, tw)
+        if tb.numel() * (th + 2 * r) * (tw + 2 * r) < (y1 - y0) * (x1 - x0):
+            ry, rx = torch.arange(-r, th + r), torch.arange(-r, tw + r)
+            rows, cols = (ty[:, None] + ry).clamp_(0, H - 1), (tx[:, None] + rx).clamp_(0, W - 1)
+            seg = _gather(segment, tb, rows, cols)
+            f = atrous_filter(
+                _gather(radiance, tb, rows, cols),
+                _gather(depth, tb, rows, cols),
+                _gather(normal, tb, rows, cols),
+                exclude=~seg,
+                **kw,
+            )
+            inner = (slice(None), slice(None), slice(r, r + th), slice(r, r + tw))
+            out = radiance if inplace else radiance.clone()
+            ri, ci = rows[:, r : r + th], cols[:, r : r + tw]
+            index = (tb[:, None, None], slice(None), ri[:, :, None], ci[:, None, :])
+            current = out[index]  # (K, th, tw, C)
+            keep = seg[inner].permute(0, 2, 3, 1)
+            out[index] = torch.where(keep, f[inner].permute(0, 2, 3, 1), current)
+            return out
+    win = (slice(None), slice(None), slice(y0, y1), slice(x0, x1))
+    seg = segment[win]
+    filtered = atrous_filter(
+        radiance[win].contiguous(), depth[win].contiguous(), normal[win].contiguous(), exclude=~seg, **kw
     )
     inside = torch.where(seg, filtered, radiance[win])
     if inside.requires_grad:
