@@ -87,7 +87,10 @@ def test_non_contiguous_and_odd_sizes():
 
 
 def test_gradcheck():
-    x, d, n, m = _lit(H=8, W=12)
+    x, d, n = make_gbuffer(1, 1, 6, 7)
+    x[:, :, 2:4, 2:5] = 40.0
+    m = torch.zeros(1, 1, 6, 7, dtype=torch.bool)
+    m[:, :, 2:4, 2:5] = True
     s = emitter_segment(m)
     xg = x.double().requires_grad_()
     assert torch.autograd.gradcheck(lambda t: filter_among(t, d.double(), n.double(), s), (xg,))
