@@ -7,7 +7,16 @@ import torch
 from conftest import NATIVE, make_gbuffer
 
 from torch_ssgi.atrous import atrous_filter
-from torch_ssgi.emitter_rim import EMITTER_RIM, TILE, FilterAmong, _tiles, emitter_segment, filter_among
+from torch_ssgi.emitter_rim import (
+    EMITTER_RIM,
+    EVIDENCE_REACH,
+    TILE,
+    FilterAmong,
+    _tiles,
+    emitter_segment,
+    filter_among,
+)
+from torch_ssgi.emitters import bright_at, find_emitters
 
 
 def _lit(B=1, H=13, W=19, dtype=torch.float32):
@@ -143,3 +152,47 @@ def test_sparse_tiles_match_the_whole_frame(strategy):
     inplace = x.clone()
     assert FilterAmong(strategy=strategy)(inplace, d, n, s, inplace=True) is inplace
     torch.testing.assert_close(inplace, got, rtol=0, atol=0)
+
+
+def test_the_rim_joins_where_it_shows_coverage():
+    m = torch.zeros(1, 1, 9, 30, dtype=torch.bool)
+    m[:, :, 3:6, 2:28] = True  # a long light
+    ring = emitter_segment(m) & ~m
+    none = emitter_segment(m, bright=torch.zeros_like(m))
+    assert torch.equal(none, m)  # all-or-nothing edges: the light keeps to itself
+    hit = torch.zeros_like(m)
+    hit[0, 0, 2, 3] = True  # one partial pixel above the light's left end
+    s = emitter_segment(m, bright=hit, reach=4)
+    joined = s & ~m
+    assert bool(joined[0, 0, 2, 1:8].all()) and not joined[0, 0, :, 8:].any()  # within 4 pixels of it
+    assert torch.equal(emitter_segment(m, bright=hit, reach=40), emitter_segment(m))
+    assert torch.equal(emitter_segment(m, bright=hit | ~ring, reach=0), m | (ring & hit))  # read on the ring
+
+
+def test_bright_at_is_find_emitters_without_neighbours():
+    x, d, n, m = _lit(B=2)
+    x[1, :, 0, 0] = float("nan")
+    where = torch.ones_like(m)
+    where[:, :, ::2] = False
+    want = find_emitters(x, d, n, min_neighbours=0) & where
+    assert torch.equal(bright_at(x, d, n, where), want)
+    assert not bright_at(x, d, n, torch.zeros_like(m)).any()
+    assert torch.equal(bright_at(x, d, n, where, ratio=1e6), torch.zeros_like(m))
+
+
+def test_module_segment_reads_the_frame():
+    x, d, n, m = _lit()
+    f = FilterAmong()
+    ring = emitter_segment(m) & ~m
+    s = f.segment(m, x, d, n)
+    assert torch.equal(s, m | (ring & emitter_segment(ring & bright_at(x, d, n, ring), EVIDENCE_REACH)))
+    assert bool((s & ~m).any())  # the rim's 2-spp row (0, L/2, L) is evidence
+    x2 = torch.where(ring, torch.full_like(x, 0.1), x)
+    assert torch.equal(f.segment(m, x2, d, n), m)  # a clean edge
+    assert "reach=8" in repr(f)
+    with pytest.raises(ValueError, match="reach: expected an int >= 0, got -1"):
+        FilterAmong(reach=-1)
+    with pytest.raises(ValueError, match="reach: expected an int >= 0"):
+        emitter_segment(m, bright=m, reach=-2)
+    with pytest.raises(ValueError, match=r"bright: expected shape \(1, 1, 13, 19\)"):
+        emitter_segment(m, bright=m[:, :, :4])

@@ -12,8 +12,8 @@ from conftest import make_gbuffer
 
 from torch_ssgi import SSGIDenoiser, TemporalAccumulation, bilateral_blur
 from torch_ssgi.atrous import atrous_filter
-from torch_ssgi.emitter_rim import emitter_segment, filter_among
-from torch_ssgi.emitters import find_emitters
+from torch_ssgi.emitter_rim import EVIDENCE_REACH, emitter_segment, filter_among
+from torch_ssgi.emitters import bright_at, find_emitters
 from torch_ssgi.pipeline import PRESETS
 from torch_ssgi.scenes import builtin_scene, simulate
 from torch_ssgi.scenes.metrics import display, exposure_for
@@ -55,8 +55,10 @@ def test_quality_preset_accumulates_the_samples_then_filters(moving):
     cfg = PRESETS["quality"]
     assert cfg["accumulate_first"] and cfg["emitters"] and not cfg["firefly"]
     frames = [make_gbuffer(1, 3, 12, 16, seed=s) for s in range(6)]
-    for x, *_ in frames:
-        x[:, :, 2:4, 2:5] = 80.0  # a light
+    for i, (x, *_) in enumerate(frames):
+        x[:, :, 2:4, 2:5] = 200.0  # a light
+        if i % 2:
+            x[:, :, 4, 3] = 100.0  # half its samples: coverage evidence, the rim joins the light
     den = SSGIDenoiser(preset="quality")
     assert den.passes == ("temporal", "blur")
     assert not cfg["accumulate_clamp"] and not den.temporal.moving["clamp"]
@@ -72,7 +74,11 @@ def test_quality_preset_accumulates_the_samples_then_filters(moving):
         motion = torch.full((1, 2, 12, 16), 0.25 * i) if moving else torch.zeros(1, 2, 12, 16)
         found = find_emitters(x, d, n)
         assert found.sum() == 6
-        exclude = emitter_segment(found, cfg["emitter_rim"])  # the light and its rim
+        # The light and its rim where the rim shows coverage (a bright ring pixel within reach).
+        ring = emitter_segment(found, cfg["emitter_rim"]) & ~found
+        near = emitter_segment(ring & bright_at(x, d, n, ring), EVIDENCE_REACH)
+        exclude = found | (ring & near)
+        assert exclude.sum() == (20 if i % 2 else 6)
         acc = manual(x, motion=motion, depth=d, normal=n)
         m = moments(luminance_moments(x), motion=motion, depth=d, normal=n)
         length = moments.history_length
@@ -87,12 +93,13 @@ def test_quality_preset_accumulates_the_samples_then_filters(moving):
         want = filter_among(want, d, n, exclude, sigma_spatial=cfg["sigma_spatial"])
         got = den(x, d, n, motion if moving else None)
         torch.testing.assert_close(got, want, rtol=0, atol=0)
-        # No light reaches the room: outside the segment the filter never read it.
+        # No light reaches the room: outside the segment the filter never read it (50x the light changes
+        # nothing there beyond float rounding of the native variance estimate).
         away = ~emitter_segment(exclude).expand_as(x)
         lit = acc.clone()
-        lit[:, :, 2:4, 2:5] = 1e4
+        lit[exclude.expand_as(x)] = 1e4
         ref = atrous_filter(lit, d, n, var, exclude=exclude, **kw)
-        torch.testing.assert_close(got[away], ref[away], rtol=0, atol=0)
+        torch.testing.assert_close(got[away], ref[away], rtol=1e-3, atol=1e-4)
     assert bool((length >= 4).any()) or moving
 
 

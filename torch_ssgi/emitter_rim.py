@@ -5,12 +5,17 @@ surface beside it, so at 2 spp it holds ``0``, ``L/2`` or ``L`` where the refere
 pixel's coverage ``c``. Those pixels, on both sides of the edge that
 :func:`torch_ssgi.emitters.find_emitters` draws, carry most of a frame's linear HDR error. Kept raw they
 keep it; filtered with the room they smear the light onto the ceiling and are themselves pulled to the
-ceiling's value. The policy here: the *segment* ``S`` = the emitter mask dilated by ``rim`` pixels
-(:func:`emitter_segment`) is kept out of the room's filter (``atrous_filter(exclude=S)``), and its own
-pixels are filtered among themselves only (:func:`filter_among`): one pass of the seed's weight (Gaussian
-of the tap, depth and normal terms, no luminance term) over the ``k x k`` window, every tap outside ``S``
-weighted 0. Along a light's edge the neighbours share the edge's coverage, so their average is close to
-``c L``, and no light reaches a pixel outside ``S``.
+ceiling's value. The policy here: the *segment* ``S`` (:func:`emitter_segment`) = the emitter mask and the
+pixels of its ring (the mask dilated by ``rim`` pixels, less the mask) that lie within ``reach`` pixels of
+*coverage evidence*, a bright ring pixel (:func:`torch_ssgi.emitters.bright_at`: a hit on the light beside
+it that the mask did not take); ``S`` is kept out of the room's filter (``atrous_filter(exclude=S)``), and
+its own pixels are filtered among themselves only (:func:`filter_among`): one pass of the seed's weight
+(Gaussian of the tap, depth and normal terms, no luminance term) over the ``k x k`` window, every tap
+outside ``S`` weighted 0. Along a light's edge the neighbours share the edge's coverage, so their average is
+close to ``c L``, and no light reaches a pixel outside ``S``. An edge without evidence (all-or-nothing, as
+the simulator's, or pixel-aligned) has nothing to average: its ring stays out and the light is filtered
+among its own, flat, pixels. On the real renders the rim took the linear HDR PSNR above the seed blur's
+for a small loss of display PSNR on the brightest light (``benchmarks/results/real_renders.md``).
 
 :func:`filter_among` is :func:`torch_ssgi.atrous.atrous_filter` with ``exclude=~S`` and one pass, run on
 the ``TILE``-sized tiles that hold a pixel of ``S`` (one batch, each with the window's reach around it), so
@@ -29,13 +34,15 @@ from torch import Tensor, nn
 from ._checks import check_odd_size
 from .atrous import atrous_filter
 from .bilateral import check_blur_inputs, check_blur_params
-from .emitters import check_mask
+from .emitters import EMITTER_RATIO, bright_at, check_mask
 from .strategy import AUTO
 
-__all__ = ["EMITTER_RIM", "TILE", "FilterAmong", "emitter_segment", "filter_among"]
+__all__ = ["EMITTER_RIM", "EVIDENCE_REACH", "TILE", "FilterAmong", "emitter_segment", "filter_among"]
 
 #: Default ``rim``: pixels around a found light that join its segment (its edge pixels' other side).
 EMITTER_RIM = 1
+#: Default ``reach``: a bright pixel of a light's ring lets the ring within this many pixels join it.
+EVIDENCE_REACH = 8
 #: Tile side of :func:`filter_among`'s sparse pass (tiles holding a segment pixel are filtered).
 TILE = 32
 
@@ -59,12 +66,48 @@ def _box(mask: Tensor, reach: int) -> tuple[int, int, int, int] | None:
     return max(0, y0 - reach), min(H, y1 + reach), max(0, x0 - reach), min(W, x1 + reach)
 
 
-def emitter_segment(mask: Tensor, rim: int = EMITTER_RIM) -> Tensor:
-    """The mask dilated by ``rim`` pixels (8-connected: a ``(2 rim + 1)^2`` square), ``(B, 1, H, W)`` bool.
+def _dilate(mask: Tensor, r: int) -> Tensor:
+    """``mask`` dilated by a ``(2 r + 1)^2`` square (clipped to the image), sparse and separable: each
+    set pixel marks its row window, then each of those its column window."""
+    out = mask.clone()
+    if r == 0:
+        return out
+    H, W = mask.shape[2], mask.shape[3]
+    flat = out.view(-1)  # a clone is contiguous
+    for axis in (3, 2):
+        b, _, y, x = out.nonzero(as_tuple=True)
+        for o in range(-r, r + 1):
+            if o == 0:
+                continue
+            qy, qx = (y, x + o) if axis == 3 else (y + o, x)
+            ok = (qy >= 0) & (qy < H) & (qx >= 0) & (qx < W)
+            flat[((b * H + qy) * W + qx)[ok]] = True
+    return out
+
+
+def _check_mask4(name: str, mask: object) -> Tensor:
+    if not isinstance(mask, Tensor) or mask.dtype != torch.bool or mask.dim() != 4 or mask.shape[1] != 1:
+        got = f"{mask.dtype} {tuple(mask.shape)}" if isinstance(mask, Tensor) else type(mask).__name__
+        raise ValueError(f"{name}: expected a bool tensor of shape (B, 1, H, W), got {got}")
+    return mask
+
+
+def emitter_segment(
+    mask: Tensor, rim: int = EMITTER_RIM, bright: Tensor | None = None, reach: int = EVIDENCE_REACH
+) -> Tensor:
+    """The segment ``S`` of the module docstring: ``mask`` and the pixels of its ``rim`` that join it.
+
+    The ring ``R`` = ``mask`` dilated by ``rim`` pixels (a ``(2 rim + 1)^2`` square), less ``mask``. Without
+    ``bright``, ``S = mask | R``. With it (the bright pixels: :func:`torch_ssgi.emitters.bright_at` of the
+    ring), ``S = mask | (R & near)``, ``near`` the pixels within ``reach`` (a square) of a bright pixel of
+    ``R``: a light's rim joins where it shows sub-pixel coverage, hits beside the light that are not part
+    of it; an edge with none (all-or-nothing, e.g. pixel-aligned) keeps the light to itself.
 
     Args:
         mask: ``(B, 1, H, W)`` bool, e.g. :func:`torch_ssgi.emitters.find_emitters`.
         rim: pixels of dilation, >= 0 (0: the mask itself).
+        bright: optional ``(B, 1, H, W)`` bool, same shape: the coverage evidence (read on ``R`` only).
+        reach: how far (pixels, a square) a bright ring pixel lets the ring join, >= 0.
 
     Returns:
         ``(B, 1, H, W)`` bool, a new tensor.
@@ -74,30 +117,25 @@ def emitter_segment(mask: Tensor, rim: int = EMITTER_RIM) -> Tensor:
         >>> m = torch.zeros(1, 1, 5, 6, dtype=torch.bool); m[0, 0, 2, 2] = True
         >>> int(emitter_segment(m).sum()), int(emitter_segment(m, rim=0).sum())
         (9, 1)
+        >>> hit = torch.zeros_like(m); hit[0, 0, 1, 1] = True
+        >>> none = torch.zeros_like(m)
+        >>> int(emitter_segment(m, bright=none).sum()), int(emitter_segment(m, bright=hit).sum())
+        (1, 9)
     """
-    if not isinstance(mask, Tensor) or mask.dtype != torch.bool or mask.dim() != 4 or mask.shape[1] != 1:
-        got = f"{mask.dtype} {tuple(mask.shape)}" if isinstance(mask, Tensor) else type(mask).__name__
-        raise ValueError(f"mask: expected a bool tensor of shape (B, 1, H, W), got {got}")
+    _check_mask4("mask", mask)
     rim = _check_rim(rim)
-    out = mask.clone()
-    if rim == 0:
-        return out
-    # Sparse: the lights are ~1% of a frame, so each of their pixels marks its window.
-    B, _, H, W = mask.shape
-    b, _, y, x = mask.nonzero(as_tuple=True)
-    flat = out.view(-1) if out.is_contiguous() else None
-    for dy in range(-rim, rim + 1):
-        qy = y + dy
-        for dx in range(-rim, rim + 1):
-            if dy == 0 and dx == 0:
-                continue
-            qx = x + dx
-            ok = (qy >= 0) & (qy < H) & (qx >= 0) & (qx < W)
-            if flat is not None:
-                flat[((b * H + qy) * W + qx)[ok]] = True
-            else:
-                out[b[ok], 0, qy[ok], qx[ok]] = True
-    return out
+    grown = _dilate(mask, rim)
+    if bright is None:
+        return grown
+    _check_mask4("bright", bright)
+    if bright.shape != mask.shape:
+        raise ValueError(
+            f"bright: expected shape {tuple(mask.shape)} to match mask, got {tuple(bright.shape)}"
+        )
+    if isinstance(reach, bool) or not isinstance(reach, int) or reach < 0:
+        raise ValueError(f"reach: expected an int >= 0, got {reach!r}")
+    ring = grown & ~mask
+    return mask | (ring & _dilate(ring & bright, reach))
 
 
 def _tiles(segment: Tensor, th: int, tw: int):
@@ -240,6 +278,7 @@ class FilterAmong(nn.Module):
 
     Args:
         rim: dilation of the emitter mask (default :data:`EMITTER_RIM`).
+        reach: how far coverage evidence lets the ring join (default :data:`EVIDENCE_REACH`).
         kernel_size, sigma_spatial, sigma_depth, sigma_normal, strategy: see :func:`filter_among`.
 
     Shape:
@@ -265,10 +304,14 @@ class FilterAmong(nn.Module):
         sigma_depth: float = 0.1,
         sigma_normal: float = 16.0,
         *,
+        reach: int = EVIDENCE_REACH,
         strategy: str = AUTO,
     ) -> None:
         super().__init__()
         self.rim = _check_rim(rim)
+        if isinstance(reach, bool) or not isinstance(reach, int) or reach < 0:
+            raise ValueError(f"reach: expected an int >= 0, got {reach!r}")
+        self.reach = reach
         check_odd_size("kernel_size", kernel_size)
         check_blur_params(kernel_size, sigma_spatial, sigma_depth, sigma_normal)
         self.kernel_size = kernel_size
@@ -276,9 +319,22 @@ class FilterAmong(nn.Module):
         self.sigma_normal = float(sigma_normal)
         self.strategy = strategy
 
-    def segment(self, mask: Tensor) -> Tensor:
-        """:func:`emitter_segment` with this module's ``rim``."""
-        return emitter_segment(mask, self.rim)
+    def segment(
+        self,
+        mask: Tensor,
+        radiance: Tensor | None = None,
+        depth: Tensor | None = None,
+        normal: Tensor | None = None,
+        ratio: float = EMITTER_RATIO,
+    ) -> Tensor:
+        """:func:`emitter_segment` with this module's ``rim`` and ``reach``; with the frame (``radiance``,
+        ``depth``, ``normal``), its coverage evidence is the ring's bright pixels
+        (:func:`torch_ssgi.emitters.bright_at` with ``ratio``, read on the ring only)."""
+        if radiance is None:
+            return emitter_segment(mask, self.rim)
+        ring = _dilate(_check_mask4("mask", mask), self.rim) & ~mask
+        bright = bright_at(radiance, depth, normal, ring, ratio)
+        return mask | (ring & _dilate(bright, self.reach))
 
     def forward(
         self, radiance: Tensor, depth: Tensor, normal: Tensor, segment: Tensor, *, inplace: bool = False
@@ -314,6 +370,7 @@ class FilterAmong(nn.Module):
 
     def extra_repr(self) -> str:
         return (
-            f"rim={self.rim}, kernel_size={self.kernel_size}, sigma_spatial={self.sigma_spatial}, "
+            f"rim={self.rim}, reach={self.reach}, kernel_size={self.kernel_size}, "
+            f"sigma_spatial={self.sigma_spatial}, "
             f"sigma_depth={self.sigma_depth}, sigma_normal={self.sigma_normal}, strategy={self.strategy!r}"
         )

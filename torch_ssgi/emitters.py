@@ -41,6 +41,7 @@ from .strategy import AUTO, NATIVE, native_op, resolve
 from .variance import luminance
 
 __all__ = [
+    "bright_at",
     "EMITTER_RATIO",
     "EMITTER_STRATEGIES",
     "EMITTER_TOLERANCE",
@@ -135,10 +136,11 @@ def _valid_at(radiance: Tensor, depth: Tensor, normal: Tensor, b: Tensor, pix: T
     return ok & _finite_at(depth, b, pix) & _finite_at(normal, b, pix)
 
 
-def _levels(lum: Tensor, radiance: Tensor, depth: Tensor, normal: Tensor) -> Tensor:
-    """The per-image level ``(B, 1, 1, 1)`` of the module docstring (0: nothing valid and positive)."""
-    B, _, H, W = lum.shape
-    s = _stride(H, W)
+def _levels(lum: Tensor, radiance: Tensor, depth: Tensor, normal: Tensor, sub_given=None) -> Tensor:
+    """The per-image level ``(B, 1, 1, 1)`` of the module docstring (0: nothing valid and positive).
+    ``sub_given``: the tensors are the strided subsample already."""
+    B = lum.shape[0]
+    s = _stride(lum.shape[2], lum.shape[3]) if sub_given is None else 1
     sub = lum[:, :, ::s, ::s]
     ok = torch.isfinite(radiance[:, :, ::s, ::s]).all(dim=1, keepdim=True)
     ok &= torch.isfinite(depth[:, :, ::s, ::s]).all(dim=1, keepdim=True)
@@ -153,6 +155,42 @@ def _levels(lum: Tensor, radiance: Tensor, depth: Tensor, normal: Tensor) -> Ten
             level = positive.median() if positive.numel() else level
         levels.append(level)
     return torch.stack(levels).view(B, 1, 1, 1)
+
+
+def bright_at(radiance: Tensor, depth: Tensor, normal: Tensor, where: Tensor, ratio: float = EMITTER_RATIO):
+    """The pixels of ``where`` that are *bright* in the module docstring's sense (valid, luminance above
+    ``ratio`` times the frame's level), evaluated there only: ``(B, 1, H, W)`` bool.
+
+    Args:
+        radiance, depth, normal: as :func:`find_emitters`.
+        where: ``(B, 1, H, W)`` bool, the pixels to test (a few: the test gathers them).
+        ratio: as :func:`find_emitters`, > 0.
+
+    Example:
+        >>> import torch
+        >>> x = torch.full((1, 3, 6, 6), 0.1); x[:, :, 2, 2] = 50.0
+        >>> d = torch.ones(1, 1, 6, 6); n = torch.zeros(1, 3, 6, 6); n[:, 2] = 1
+        >>> w = torch.zeros(1, 1, 6, 6, dtype=torch.bool); w[..., 2, 1:4] = True
+        >>> bright_at(x, d, n, w)[0, 0, 2, 1:4].tolist()
+        [False, True, False]
+    """
+    check_blur_inputs(radiance, depth, normal)
+    where = check_mask("where", where, radiance)
+    ratio = check_positive("ratio", ratio)
+    x = radiance.detach().to(accumulation_dtype(radiance.dtype))
+    B, _, H, W = x.shape
+    s = _stride(H, W)
+    sub = (slice(None), slice(None), slice(None, None, s), slice(None, None, s))
+    level = _levels(luminance(x[sub]), x[sub], depth[sub], normal[sub], sub_given=True)
+    b, _, y, xx = where.nonzero(as_tuple=True)
+    pix = y * W + xx
+    values = x.reshape(B, x.shape[1], H * W)[b, :, pix]  # (K, C)
+    lum = luminance(values.T.unsqueeze(0).unsqueeze(-1)).view(-1)
+    threshold = torch.where(level > 0, ratio * level, math.inf).view(B)[b]
+    hit = (lum > threshold) & _valid_at(x, depth, normal, b, pix)
+    out = torch.zeros_like(where)
+    out[b[hit], 0, y[hit], xx[hit]] = True
+    return out
 
 
 def _core(radiance, depth, normal, ratio: float, min_neighbours: int, tolerance: float) -> Tensor:

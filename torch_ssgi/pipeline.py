@@ -17,13 +17,13 @@ Presets (``preset=``, :data:`PRESETS`): ``"seed"`` (the default) is exactly the 
 ``"quality"`` is SVGF's order, tuned on real path-traced frames (benchmarks/results/real_renders.md):
 
 1. the signal: ``emission`` subtracted when given (a renderer's emission pass of the same samples), else the
-   directly visible emitters found in the frame (:func:`torch_ssgi.emitters.find_emitters`), dilated by
-   ``emitter_rim`` pixels (their edge's other side) and kept out of the filter (``exclude=``: they give no
-   weight, so a light is never smeared onto the ceiling around it), then filtered among themselves only
-   (:mod:`torch_ssgi.emitter_rim`: the sub-pixel coverage noise of a light's edge, ``0``, ``L/2`` or ``L``
-   at 2 spp, averaged along the edge, where it carried most of the linear HDR error); with ``albedo``,
-   ``radiance / albedo`` where albedo > ``ALBEDO_EPS`` (elsewhere, e.g.
-   emitters, the radiance itself), multiplied back at the end;
+   directly visible emitters found in the frame (:func:`torch_ssgi.emitters.find_emitters`), with the
+   ``emitter_rim`` pixels around them that show sub-pixel coverage (their edge's other side), kept out of
+   the filter (``exclude=``: they give no weight, so a light is never smeared onto the ceiling around it),
+   then filtered among themselves only (:mod:`torch_ssgi.emitter_rim`: the coverage noise of a light's
+   edge, ``0``, ``L/2`` or ``L`` at 2 spp, averaged along the edge, where it carried most of the linear HDR
+   error); with ``albedo``, ``radiance / albedo`` where albedo > ``ALBEDO_EPS`` (elsewhere, e.g. emitters,
+   the radiance itself), multiplied back at the end;
 2. ``accumulate_first``: these raw samples are accumulated in the reprojected history (the moving mode of
    :class:`TemporalAccumulation`, zero motion for a static camera; history length, disocclusion tests, no
    clip box: ``accumulate_clamp`` False, since clipping the history to the neighbourhood of 2-4 raw samples
@@ -335,7 +335,7 @@ class SSGIDenoiser(nn.Module):
         elif self.emitters is not None:
             exclude = self.emitters(x, depth, normal)
             if self.emitter_rim is not None:
-                exclude = self.emitter_rim.segment(exclude)
+                exclude = self.emitter_rim.segment(exclude, x, depth, normal, self.emitters.ratio)
         keep = None
         if albedo is not None:
             keep = albedo > ALBEDO_EPS
