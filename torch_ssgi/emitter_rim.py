@@ -154,8 +154,12 @@ def _tiles(segment: Tensor, th: int, tw: int):
 
 
 def _gather(t: Tensor, tb: Tensor, rows: Tensor, cols: Tensor) -> Tensor:
-    """``(K, C, h, w)``: ``t`` ``(B, C, H, W)`` at the tiles' rows ``(K, h)`` and columns ``(K, w)``."""
-    return t[tb[:, None, None], :, rows[:, :, None], cols[:, None, :]].permute(0, 3, 1, 2).contiguous()
+    """``(1, C, K h, w)``: ``t`` ``(B, C, H, W)`` at the tiles' rows ``(K, h)`` and columns ``(K, w)``, the
+    tiles stacked in one column (a pass reads each tile's margin, never its neighbour tile, at the pixels
+    it keeps: one image, not a batch of small ones, so the filter's threads split its rows)."""
+    g = t[tb[:, None, None], :, rows[:, :, None], cols[:, None, :]]  # (K, h, w, C)
+    K, h, w, C = g.shape
+    return g.permute(3, 0, 1, 2).reshape(1, C, K * h, w)
 
 
 def _core(
@@ -196,13 +200,14 @@ def _core(
                 exclude=~seg,
                 **kw,
             )
-            inner = (slice(None), slice(None), slice(r, r + th), slice(r, r + tw))
+            K, h, w = tb.numel(), th + 2 * r, tw + 2 * r
+            inner = (slice(None), slice(r, r + th), slice(r, r + tw), slice(None))
+            f = f.view(-1, K, h, w).permute(1, 2, 3, 0)[inner]  # (K, th, tw, C)
+            keep = seg.view(K, h, w, 1)[inner]
             out = radiance if inplace else radiance.clone()
             ri, ci = rows[:, r : r + th], cols[:, r : r + tw]
             index = (tb[:, None, None], slice(None), ri[:, :, None], ci[:, None, :])
-            current = out[index]  # (K, th, tw, C)
-            keep = seg[inner].permute(0, 2, 3, 1)
-            out[index] = torch.where(keep, f[inner].permute(0, 2, 3, 1), current)
+            out[index] = torch.where(keep, f, out[index])
             return out
     win = (slice(None), slice(None), slice(y0, y1), slice(x0, x1))
     seg = segment[win]
