@@ -116,6 +116,27 @@ def test_emission_is_kept_out_of_the_filter():
         den(x, d, n, emission=emission[:, :2])
 
 
+def test_emitter_rim_flag():
+    assert SSGIDenoiser(preset="quality").emitter_rim.rim == PRESETS["quality"]["emitter_rim"]
+    assert SSGIDenoiser(preset="quality", emitter_rim=False).emitter_rim is None
+    assert SSGIDenoiser(preset="quality", emitters=False).emitter_rim is None  # goes with the emitters
+    assert SSGIDenoiser(preset="quality", emitter_rim=2).emitter_rim.rim == 2
+    with pytest.raises(ValueError, match="emitter_rim: needs the quality preset's a-trous filter"):
+        SSGIDenoiser(emitter_rim=1)
+    with pytest.raises(ValueError, match="emitter_rim: needs"):
+        SSGIDenoiser(preset="quality", emitters=False, emitter_rim=1)
+    with pytest.raises(ValueError, match="rim: expected an int >= 0, got -1"):
+        SSGIDenoiser(preset="quality", emitter_rim=-1)
+    # Kept raw, the light keeps its values; with its rim, the rim's 2-spp pixel is averaged.
+    x, d, n = make_gbuffer(1, 3, 12, 16, seed=3)
+    x[:, :, 2:4, 2:5] = 200.0
+    x[:, :, 4, 3] = 100.0
+    raw = SSGIDenoiser(preset="quality", enable_temporal=False, emitter_rim=False)(x, d, n)
+    rim = SSGIDenoiser(preset="quality", enable_temporal=False)(x, d, n)
+    assert torch.equal(raw[:, :, 2:4, 2:5], x[:, :, 2:4, 2:5])
+    assert 0.5 < rim[0, 0, 4, 3] < 200.0 and rim[0, 0, 4, 3] != raw[0, 0, 4, 3]
+
+
 def test_new_stage_flags():
     with pytest.raises(TypeError, match="emitters: expected a bool"):
         SSGIDenoiser(preset="quality", emitters="yes")

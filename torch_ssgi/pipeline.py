@@ -120,7 +120,8 @@ class SSGIDenoiser(nn.Module):
             it needs): accumulate the raw samples, then filter the accumulated signal.
         emitter_rim: override the preset's emitter segment (None: the preset's, ``EMITTER_RIM`` in
             ``"quality"``; False: found emitters keep their own values; an int >= 0: the found emitters
-            dilated by that many pixels are filtered among themselves, see :mod:`torch_ssgi.emitter_rim`).
+            and the pixels within that many of them that show sub-pixel coverage are filtered among
+            themselves, see :mod:`torch_ssgi.emitter_rim`).
 
     Attributes:
         blur: the :class:`BilateralBlur` stage (kept even when disabled, so its settings stay visible).
