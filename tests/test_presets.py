@@ -12,7 +12,8 @@ from conftest import make_gbuffer
 
 from torch_ssgi import SSGIDenoiser, TemporalAccumulation, bilateral_blur
 from torch_ssgi.atrous import atrous_filter
-from torch_ssgi.emitters import find_emitters
+from torch_ssgi.emitter_rim import EVIDENCE_REACH, emitter_segment, filter_among
+from torch_ssgi.emitters import bright_at, find_emitters
 from torch_ssgi.pipeline import PRESETS
 from torch_ssgi.scenes import builtin_scene, simulate
 from torch_ssgi.scenes.metrics import display, exposure_for
@@ -54,8 +55,10 @@ def test_quality_preset_accumulates_the_samples_then_filters(moving):
     cfg = PRESETS["quality"]
     assert cfg["accumulate_first"] and cfg["emitters"] and not cfg["firefly"]
     frames = [make_gbuffer(1, 3, 12, 16, seed=s) for s in range(6)]
-    for x, *_ in frames:
-        x[:, :, 2:4, 2:5] = 80.0  # a light
+    for i, (x, *_) in enumerate(frames):
+        x[:, :, 2:4, 2:5] = 200.0  # a light
+        if i % 2:
+            x[:, :, 4, 3] = 100.0  # half its samples: coverage evidence, the rim joins the light
     den = SSGIDenoiser(preset="quality")
     assert den.passes == ("temporal", "blur")
     assert not cfg["accumulate_clamp"] and not den.temporal.moving["clamp"]
@@ -71,20 +74,34 @@ def test_quality_preset_accumulates_the_samples_then_filters(moving):
     )
     for i, (x, d, n) in enumerate(frames):
         motion = torch.full((1, 2, 12, 16), 0.25 * i) if moving else torch.zeros(1, 2, 12, 16)
-        exclude = find_emitters(x, d, n)
-        assert exclude.sum() == 6
+        found = find_emitters(x, d, n)
+        assert found.sum() == 6
+        # The light and its rim where the rim shows coverage (a bright ring pixel within reach).
+        ring = emitter_segment(found, cfg["emitter_rim"]) & ~found
+        near = emitter_segment(ring & bright_at(x, d, n, ring), EVIDENCE_REACH)
+        exclude = found | (ring & near)
+        assert exclude.sum() == (20 if i % 2 else 6)
         acc = manual(x, motion=motion, depth=d, normal=n)
         m = moments(luminance_moments(x), motion=motion, depth=d, normal=n)
         length = moments.history_length
         var = None
         if bool((length >= 4).any()):
             var = torch.where(
-                length >= 4, moments_variance(m) / length.clamp(1, 19), spatial_variance(acc, d, n)
+                length >= 4, moments_variance(m) / length.clamp(1, 19),
+                spatial_variance(acc, d, n, kernel_size=cfg["variance_kernel_size"]),
             )
         want = atrous_filter(acc, d, n, var, exclude=exclude, **kw)
+        # ... then the light and its rim filtered among themselves only.
+        want = filter_among(want, d, n, exclude, sigma_spatial=cfg["sigma_spatial"])
         got = den(x, d, n, motion if moving else None)
         torch.testing.assert_close(got, want, rtol=0, atol=0)
-        assert torch.equal(got[:, :, 2:4, 2:5], acc[:, :, 2:4, 2:5])  # the light is not filtered
+        # No light reaches the room: outside the segment the filter never read it (50x the light changes
+        # nothing there beyond float rounding of the native variance estimate).
+        away = ~emitter_segment(exclude).expand_as(x)
+        lit = acc.clone()
+        lit[exclude.expand_as(x)] = 1e4
+        ref = atrous_filter(lit, d, n, var, exclude=exclude, **kw)
+        torch.testing.assert_close(got[away], ref[away], rtol=1e-3, atol=1e-4)
     assert bool((length >= 4).any()) or moving
 
 
@@ -99,6 +116,27 @@ def test_emission_is_kept_out_of_the_filter():
         torch.testing.assert_close(out - emission, den(x, d, n), rtol=1e-5, atol=1e-5)
     with pytest.raises(ValueError, match="emission: expected shape"):
         den(x, d, n, emission=emission[:, :2])
+
+
+def test_emitter_rim_flag():
+    assert SSGIDenoiser(preset="quality").emitter_rim.rim == PRESETS["quality"]["emitter_rim"]
+    assert SSGIDenoiser(preset="quality", emitter_rim=False).emitter_rim is None
+    assert SSGIDenoiser(preset="quality", emitters=False).emitter_rim is None  # goes with the emitters
+    assert SSGIDenoiser(preset="quality", emitter_rim=2).emitter_rim.rim == 2
+    with pytest.raises(ValueError, match="emitter_rim: needs the quality preset's a-trous filter"):
+        SSGIDenoiser(emitter_rim=1)
+    with pytest.raises(ValueError, match="emitter_rim: needs"):
+        SSGIDenoiser(preset="quality", emitters=False, emitter_rim=1)
+    with pytest.raises(ValueError, match="rim: expected an int >= 0, got -1"):
+        SSGIDenoiser(preset="quality", emitter_rim=-1)
+    # Kept raw, the light keeps its values; with its rim, the rim's 2-spp pixel is averaged.
+    x, d, n = make_gbuffer(1, 3, 12, 16, seed=3)
+    x[:, :, 2:4, 2:5] = 200.0
+    x[:, :, 4, 3] = 100.0
+    raw = SSGIDenoiser(preset="quality", enable_temporal=False, emitter_rim=False)(x, d, n)
+    rim = SSGIDenoiser(preset="quality", enable_temporal=False)(x, d, n)
+    assert torch.equal(raw[:, :, 2:4, 2:5], x[:, :, 2:4, 2:5])
+    assert 0.5 < rim[0, 0, 4, 3] < 200.0 and rim[0, 0, 4, 3] != raw[0, 0, 4, 3]
 
 
 def test_new_stage_flags():
