@@ -58,7 +58,7 @@ from .emitter_rim import EMITTER_RIM, FilterAmong
 from .emitters import FindEmitters
 from .firefly import FireflyClamp
 from .temporal import TEMPORAL_STRATEGIES, TemporalAccumulation
-from .variance import MIN_TEMPORAL_FRAMES, luminance_moments, moments_variance, spatial_variance
+from .variance import MIN_TEMPORAL_FRAMES, luminance_moments, moments_variance, spatial_variance_where
 
 if TYPE_CHECKING:
     from .scenes import Scene
@@ -344,16 +344,17 @@ class SSGIDenoiser(nn.Module):
             exclude = self.emitters(x, depth, normal)
             if self.emitter_rim is not None:
                 exclude = self.emitter_rim.segment(exclude, x, depth, normal, self.emitters.ratio)
-        keep = None
+        factor = None
         if albedo is not None:
-            keep = albedo > ALBEDO_EPS
-            x = torch.where(keep, x / torch.where(keep, albedo, 1.0), x)
+            # 1 where the albedo is not divided out: x / 1 and out * 1 are x and out exactly.
+            factor = torch.where(albedo > ALBEDO_EPS, albedo, 1.0)
+            x = x / factor
         if self.firefly is not None:
             x = self.firefly(x, depth, normal)
 
         def restore(out: Tensor) -> Tensor:
-            if keep is not None:
-                out = torch.where(keep, out * albedo, out)
+            if factor is not None:
+                out = out * factor
             return out + emission if emission is not None else out
 
         return x, exclude, restore
@@ -397,8 +398,8 @@ class SSGIDenoiser(nn.Module):
                 if bool(trusted.any()):
                     b = self.temporal.blend_factor
                     frames = length.clamp(1.0, (2.0 - b) / b if b > 0 else float("inf"))
-                    spatial = self._spatial_variance(x, depth, normal)
-                    var = torch.where(trusted, moments_variance(m) / frames, spatial)
+                    temporal = moments_variance(m) / frames
+                    var = self._spatial_variance_where(temporal, ~trusted, x, depth, normal)
         if not self.enable_blur:
             return restore(x)
         out = self._timed("blur", self.atrous, x, depth, normal, var, exclude=exclude)
@@ -410,9 +411,12 @@ class SSGIDenoiser(nn.Module):
             return out
         return self.emitter_rim(out, depth, normal, segment, inplace=True)  # out: the filter's fresh output
 
-    def _spatial_variance(self, x: Tensor, depth: Tensor, normal: Tensor) -> Tensor:
+    def _spatial_variance_where(self, base: Tensor, where: Tensor, x: Tensor, depth, normal) -> Tensor:
+        """``base`` with the filter's spatial estimate at ``where`` (computed on those rows' bands only)."""
         f = self.atrous
-        return spatial_variance(
+        return spatial_variance_where(
+            base,
+            where,
             x,
             depth,
             normal,
@@ -438,7 +442,7 @@ class SSGIDenoiser(nn.Module):
             return None
         m = self.moments(moments, motion=motion, depth=depth, normal=normal)
         trusted = self.moments.history_length >= MIN_TEMPORAL_FRAMES
-        return torch.where(trusted, moments_variance(m), self._spatial_variance(x, depth, normal))
+        return self._spatial_variance_where(moments_variance(m), ~trusted, x, depth, normal)
 
     def _moving_temporal(self, current: Tensor, depth: Tensor, normal: Tensor, motion: Tensor) -> Tensor:
         return self.temporal(current, motion=motion, depth=depth, normal=normal)
