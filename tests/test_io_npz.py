@@ -9,7 +9,7 @@ import pytest
 import torch
 
 from torch_ssgi.io.atomic import atomic_path, write_atomic
-from torch_ssgi.io.npz import NpzArrayWriter, read_frames
+from torch_ssgi.io.npz import FramesError, NpzArrayWriter, read_frames
 
 
 def test_old_import_path_still_works():
@@ -73,3 +73,29 @@ def test_atomic_path_replaces_only_on_success(tmp_path):
     mask = os.umask(0)
     os.umask(mask)
     assert target.stat().st_mode & 0o777 == 0o666 & ~mask  # as open() makes files, not mkstemp's 0600
+
+
+@pytest.mark.parametrize(
+    ("content", "found"),
+    [
+        (b"garbage bytes, not an archive", r"a file starting with b'garbage "),
+        (b"", r"an empty file"),
+        (b"\x93NUMPY\x01\x00v\x00{'descr': '<f8'}", r"a single \.npy array"),
+        # a real pickle: numpy would answer with its allow_pickle message
+        (b"\x80\x04\x95\x05\x00\x00\x00\x00\x00\x00\x00K\x01.", r"a file starting with b'\\x80"),
+    ],
+)
+def test_read_frames_names_the_file_and_what_was_expected_for_a_non_archive(tmp_path, content, found):
+    path = tmp_path / "frames.npz"
+    path.write_bytes(content)
+    with pytest.raises(FramesError, match=r"frames\.npz: cannot read as \.npz: expected a zip archive") as err:
+        read_frames(path)
+    assert "pickle" not in str(err.value)
+    with pytest.raises(FramesError, match=found):
+        read_frames(path)
+
+
+def test_read_frames_still_reads_a_compressed_archive(tmp_path):
+    path = tmp_path / "c.npz"
+    np.savez_compressed(path, radiance=np.ones((3, 4, 5)), depth=np.ones((4, 5)), normal=np.ones((3, 4, 5)))
+    assert read_frames(path).radiance.shape == (1, 3, 4, 5)

@@ -8,6 +8,7 @@ from .atrous import ATrousFilter, atrous_filter
 from .bilateral import STRATEGIES, BilateralBlur, bilateral_blur, gaussian_weights
 from .firefly import FireflyClamp, firefly_clamp
 from .pipeline import SSGIDenoiser
+from .sequence import DenoiseSettings, denoise_sequence
 from .temporal import TemporalAccumulation, temporal_blend
 from .variance import SpatialVariance, luminance, spatial_variance
 
@@ -16,12 +17,14 @@ __all__ = [
     "STRATEGIES",
     "ATrousFilter",
     "BilateralBlur",
+    "DenoiseSettings",
     "FireflyClamp",
     "SpatialVariance",
     "SSGIDenoiser",
     "TemporalAccumulation",
     "atrous_filter",
     "bilateral_blur",
+    "denoise_sequence",
     "firefly_clamp",
     "luminance",
     "spatial_variance",

@@ -82,6 +82,30 @@ def _shaped(
     return t if sequence else t[None]
 
 
+#: The first bytes of a zip archive (``numpy.savez`` writes one): a local file header, or an empty archive.
+ZIP_MAGIC = (b"PK\x03\x04", b"PK\x05\x06")
+NPY_MAGIC = b"\x93NUMPY"
+
+
+def _check_zip_magic(path: Path) -> None:
+    """Refuses a file that is not a zip archive before numpy reads it: numpy would take it for a pickle and
+    answer with a message about ``allow_pickle`` that says nothing of what was expected."""
+    with path.open("rb") as fh:
+        head = fh.read(8)
+    if head[:4] in ZIP_MAGIC:
+        return
+    if head[:6] == NPY_MAGIC:
+        found = "a single .npy array"
+    elif not head:
+        found = "an empty file"
+    else:
+        found = f"a file starting with {head!r}"
+    raise FramesError(
+        f"{path}: cannot read as .npz: expected a zip archive of arrays (numpy.savez or savez_compressed, "
+        f"keys radiance, depth, normal), got {found}"
+    )
+
+
 def read_frames(path: str | Path, *, albedo: str | None = None) -> GBufferFrames:
     """Reads and checks a ``.npz`` file in the layout above.
 
@@ -103,6 +127,7 @@ def read_frames(path: str | Path, *, albedo: str | None = None) -> GBufferFrames
     path = Path(path)
     if not path.is_file():
         raise FramesError(f"{path}: file not found")
+    _check_zip_magic(path)
     try:
         with np.load(path, allow_pickle=False) as data:
             arrays = {k: data[k] for k in data.files}
