@@ -88,7 +88,9 @@ def test_atomic_path_replaces_only_on_success(tmp_path):
 def test_read_frames_names_the_file_and_what_was_expected_for_a_non_archive(tmp_path, content, found):
     path = tmp_path / "frames.npz"
     path.write_bytes(content)
-    with pytest.raises(FramesError, match=r"frames\.npz: cannot read as \.npz: expected a zip archive") as err:
+    with pytest.raises(
+        FramesError, match=r"frames\.npz: cannot read as \.npz: expected a zip archive"
+    ) as err:
         read_frames(path)
     assert "pickle" not in str(err.value)
     with pytest.raises(FramesError, match=found):

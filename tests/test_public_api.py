@@ -36,6 +36,7 @@ def test_denoise_sequence_from_the_top_level(tmp_path):
 
 
 def test_import_leaves_the_optional_backends_out():
-    code = "import sys, torch_ssgi; print(sorted(m for m in ('wgpu', 'mitsuba', 'pyoidn') if m in sys.modules))"
+    optional = ("wgpu", "mitsuba", "pyoidn")
+    code = f"import sys, torch_ssgi; print(sorted(m for m in {optional!r} if m in sys.modules))"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[]"

@@ -12,9 +12,10 @@ motion     ``(2, H, W)``  (optional)   ``(T, 2, H, W)``  (optional)    backward 
 Channels first, like torch. ``radiance`` decides the layout: 3-D is one frame, 4-D a sequence with a
 leading frame axis. Any real dtype is read and converted to float32. Depth ``inf``/NaN marks pixels without
 geometry (see :mod:`torch_ssgi.bilateral`). Other keys are ignored (``simulate`` and ``render`` also write
-``clean``, ``albedo`` and, with motion, ``valid``; ``render --emission`` writes ``emission``; ``torch-ssgi denoise --albedo albedo`` reads that key, same layout as
-``radiance``). :class:`NpzArrayWriter` writes one array frame by frame, so a long sequence is never held
-in memory twice.
+``clean``, ``albedo`` and, with motion, ``valid``; ``render --emission`` writes ``emission``;
+``torch-ssgi denoise --albedo albedo`` reads that key, same layout as ``radiance``). A file that is not a
+zip archive is refused with a message naming it, before numpy would take it for a pickle.
+:class:`NpzArrayWriter` writes one array frame by frame, so a long sequence is never held in memory twice.
 """
 
 from __future__ import annotations
