@@ -31,6 +31,7 @@ def test_files_written(smoke):
         "## Floors",
         "## Blur settings",
         "## Temporal settings",
+        "## Whole denoisers",
         "## Quality",
         "## Scaling with pixel",
     ):
@@ -51,6 +52,7 @@ def test_rows_are_sane(smoke):
     assert floors["bandwidth_gbs"] > 0 and floors["gflops"] > 0
     blur = {r["config"]: r for r in data["blur"]}
     for name in (
+        "auto k5",
         "fused k3",
         "fused k5",
         "unfold k5",
@@ -76,6 +78,35 @@ def test_rows_are_sane(smoke):
     for r in data["quality"]:
         assert 0 < r["psnr"] < 100 and -1 <= r["ssim"] <= 1
     assert set(data["fits"]["pixels"]) == {"fused", "temporal"}
+    denoisers = {r["config"]: r for r in data["denoisers"]}
+    assert 'SSGIDenoiser(preset="quality") + motion' in denoisers and "SSGIDenoiser() spatial" in denoisers
+    assert all(r["median_ms"] > 0 and r["x_peer"] > 0 for r in denoisers.values())
+    if any(name.startswith("OIDN") for name in denoisers):
+        assert {"OIDN fast", "OIDN fast + albedo, normal"} <= set(denoisers)
+    # every whole denoiser also stands in the quality table, on every scene
+    quality = {(r["config"], r["scene"]) for r in data["quality"]}
+    assert {(c, s) for c in denoisers for s in scenes} <= quality
+    assert any("simulator's only" in n for n in data["notes"])
+
+
+def test_findings_are_in_the_report(smoke):
+    results, out = smoke
+    text = (out / "accuracy_vs_time_smoke.md").read_text()
+    for line in study.findings(results):
+        assert f"- {line}" in text
+    assert "Pareto front of PSNR vs time, hard-cases" in text
+
+
+@pytest.mark.parametrize("options", [study.quick_options, study.smoke_options])
+def test_fast_options_use_the_simulator_only(options):
+    assert options().real_scenes == ()
+
+
+def test_full_options_measure_the_defaults_and_the_renders():
+    opts = study.full_options()
+    assert "auto" in opts.strategies and "quality" in opts.denoiser_presets
+    assert set(opts.real_scenes) == {"emitter", "cornell", "hard-cases"}
+    assert set(opts.oidn_qualities) == {"fast", "balanced", "high"}
 
 
 def test_bench_command_is_registered():

@@ -18,9 +18,11 @@ Scaling: time against pixel count (256x256 to 3840x2160, fitted ``t = a + b * pi
 
 The modules, one job each: :mod:`.options` (what a run measures), :mod:`.inputs` (synthetic inputs),
 :mod:`.measure` (timing, errors, floors), :mod:`.blur` and :mod:`.temporal` (the settings and their timed
-runs), :mod:`.quality` (PSNR / SSIM / flicker on the scenes), :mod:`.scaling` (size and kernel fits),
-:mod:`.pareto` (fronts and findings), :mod:`.report` (markdown), :mod:`.plots` (PNGs) and :mod:`.run`
-(:func:`run_study`, :func:`render`). The timing and machine helpers are :mod:`torch_ssgi.benchtools`, shared
+runs), :mod:`.denoisers` (whole ``SSGIDenoiser`` presets and Open Image Denoise, timed beside kornia),
+:mod:`.quality` (the scenes, simulated and rendered, and PSNR / SSIM / flicker on them), :mod:`.scaling`
+(size and kernel fits), :mod:`.pareto` (fronts, time per frame), :mod:`.findings` (statements computed
+from the rows), :mod:`.report` (markdown), :mod:`.plots` (PNGs) and :mod:`.run` (:func:`run_study`,
+:func:`render`). The timing and machine helpers are :mod:`torch_ssgi.benchtools`, shared
 with ``benchmarks/``. Outputs: ``accuracy_vs_time.md`` (tables), ``accuracy_vs_time.json`` (every row) and
 three PNG plots (matplotlib, Agg) in the output folder; ``--quick`` writes ``*_quick.*`` names so that it
 never overwrites the committed full-run figures.
@@ -29,6 +31,8 @@ never overwrites the committed full-run figures.
 from __future__ import annotations
 
 from .blur import BUILT_STRATEGIES, BlurCase, blur_cases, blur_ops_per_pixel, run_blur
+from .denoisers import DenoiserCase, denoiser_cases, run_denoisers
+from .findings import findings
 from .inputs import gbuffer
 from .measure import measure_floors
 from .options import (
@@ -44,7 +48,7 @@ from .options import (
     quick_options,
     smoke_options,
 )
-from .pareto import findings, frame_times, pareto, psnr_front, quality_rows
+from .pareto import frame_times, pareto, psnr_front, quality_rows
 from .plots import write_plots
 from .quality import load_scenes, run_quality
 from .report import write_markdown
@@ -62,11 +66,13 @@ __all__ = [
     "SIGMA_SPATIAL",
     "TEMPORAL_MODES",
     "BlurCase",
+    "DenoiserCase",
     "StudyOptions",
     "TemporalCase",
     "blur_cases",
     "blur_ops_per_pixel",
     "default_out_dir",
+    "denoiser_cases",
     "findings",
     "frame_times",
     "full_options",
@@ -79,6 +85,7 @@ __all__ = [
     "quick_options",
     "render",
     "run_blur",
+    "run_denoisers",
     "run_quality",
     "run_scaling",
     "run_study",

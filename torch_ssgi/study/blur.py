@@ -24,7 +24,7 @@ def blur_ops_per_pixel(k: int, channels: int = 3) -> int:
 
 #: Strategies whose first call in a process compiles a graph or builds (or loads) a kernel, and whose rows
 #: repeat the quality of the fused row of the same formula.
-BUILT_STRATEGIES = ("compiled", "native")
+BUILT_STRATEGIES = ("auto", "compiled", "native")
 
 
 @dataclass
@@ -172,7 +172,7 @@ class BlurCase:
 
 
 def blur_cases(
-    opts: StudyOptions, have_wgpu: bool, have_cv2: bool, have_atrous: bool = False
+    opts: StudyOptions, have_wgpu: bool, have_cv2: bool, have_atrous: bool = True
 ) -> list[BlurCase]:
     cases: list[BlurCase] = []
     for k in opts.kernels:

@@ -92,7 +92,7 @@ def finish_row(row: dict, section: str, case, H: int, W: int, floors: dict | Non
         floor_cols(row, floors, H * W, case.bytes_per_pixel(), case.ops_per_pixel())
     err = row.get("rel_l2_err")
     say(
-        f"  {section} {case.name:32s} {W}x{H}: {row['median_ms']:8.1f} ms  rel L2 "
-        f"{err if err is not None else float('nan'):.2e}"
+        f"  {section} {case.name:32s} {W}x{H}: {row['median_ms']:8.1f} ms"
+        + (f"  rel L2 {err:.2e}" if err else "")
     )
     return row

@@ -30,7 +30,7 @@ class StudyOptions:
     label: str = "full"
     sizes: tuple[tuple[int, int], ...] = ((512, 512), (1080, 1920))  # (H, W)
     kernels: tuple[int, ...] = (3, 5, 7, 9)
-    strategies: tuple[str, ...] = ("fused", "unfold", "compiled", "native")
+    strategies: tuple[str, ...] = ("auto", "fused", "unfold", "compiled", "native")  # "auto": the default
     compiled_kernels: tuple[int, ...] = (3, 5, 7, 9)
     dtypes: tuple[str, ...] = ("float16", "bfloat16")  # besides float32, at kernel 5
     dtype_strategies: tuple[str, ...] = ("fused", "unfold", "compiled", "native")
@@ -53,6 +53,18 @@ class StudyOptions:
     scenes: tuple[str, ...] = tuple(BUILTIN_SCENES)
     scene_frames: int | None = None  # None: the scene's own
     scene_size: tuple[int, int] | None = None  # (W, H) override; None: the scene's own
+    # Mitsuba renders (torch_ssgi.render, cached) of these scenes' frame 0, beside the simulated ones; ()
+    # or no renderer installed: the simulator's scenes only (with a note)
+    real_scenes: tuple[str, ...] = ("emitter", "cornell", "hard-cases")
+    real_spp: int = 2
+    real_reference_spp: int = 4096
+    # whole denoisers (torch_ssgi.study.denoisers): SSGIDenoiser presets, Open Image Denoise qualities
+    denoiser_presets: tuple[str, ...] = ("seed", "quality")
+    oidn_qualities: tuple[str, ...] = ("fast", "balanced", "high")
+    oidn_sizes: tuple[tuple[int, int], ...] = ((512, 512),)  # (H, W): every OIDN setting timed here
+    oidn_large_qualities: tuple[str, ...] = ("fast", "high")  # with albedo + normal, at the other sizes
+    oidn_repeats: int = 2  # round-robin rounds at sizes above 1 Mpixel when OIDN runs there (seconds each)
+    oidn_frames: int = 4  # OIDN runs on the first frames of each scene (per frame: no history)
     scaling_sizes: tuple[tuple[int, int], ...] = (
         (256, 256),
         (512, 512),
@@ -76,7 +88,8 @@ def full_options() -> StudyOptions:
 
 
 def quick_options() -> StudyOptions:
-    """A ~2-minute subset: 512x512 only, fewer kernels, float32 peers at kernel 5, 4 scene frames."""
+    """A ~2-minute subset: 512x512 only, fewer kernels, float32 peers at kernel 5, 4 scene frames, the
+    simulator's scenes only (no renders)."""
     return StudyOptions(
         label="quick",
         sizes=((512, 512),),
@@ -90,6 +103,8 @@ def quick_options() -> StudyOptions:
         blends=(0.1,),
         temporal_dtypes=("float16",),
         scene_frames=4,
+        real_scenes=(),
+        oidn_frames=2,
         scaling_sizes=((256, 256), (512, 512), (720, 1280), (1080, 1920)),
         scaling_cases=("fused", "temporal"),
         repeats=5,
@@ -99,12 +114,13 @@ def quick_options() -> StudyOptions:
 
 
 def smoke_options() -> StudyOptions:
-    """The smallest configuration (tests): tiny images, one timed run, no torch.compile."""
+    """The smallest configuration (tests): tiny images, one timed run, no torch.compile, no renders, OIDN
+    "fast" only."""
     return StudyOptions(
         label="smoke",
         sizes=((40, 48),),
         kernels=(3, 5),
-        strategies=("fused", "unfold", "native"),
+        strategies=("auto", "fused", "unfold", "native"),
         compiled_kernels=(),
         dtype_strategies=("fused",),
         passes=((3, 2),),
@@ -117,6 +133,10 @@ def smoke_options() -> StudyOptions:
         scenes=("moving-camera", "hard-cases"),
         scene_frames=2,
         scene_size=(64, 48),
+        real_scenes=(),
+        oidn_qualities=("fast",),
+        oidn_sizes=((40, 48),),
+        oidn_frames=1,
         scaling_sizes=((24, 32), (48, 64)),
         scaling_cases=("fused", "temporal"),
         repeats=1,

@@ -1,10 +1,13 @@
-"""What the rows say: Pareto fronts (error and PSNR vs time), time per frame, and the findings."""
+"""Pareto fronts (error and PSNR vs time) and the time per frame each quality row's setting costs."""
 
 from __future__ import annotations
 
 import math
 
 from .blur import BUILT_STRATEGIES
+
+#: A quality row's name for a blur followed by a temporal setting: ``"<blur> -> <temporal>"``.
+THEN = " -> "
 
 
 def pareto(points: list[tuple[float, float, str]]) -> list[tuple[float, float, str]]:
@@ -15,6 +18,17 @@ def pareto(points: list[tuple[float, float, str]]) -> list[tuple[float, float, s
             front.append((t, e, name))
             best = e
     return front
+
+
+def timed_sizes(results: dict) -> list[tuple[int, str]]:
+    """``(pixels, "WxH")`` of every size the blur settings were timed at, smallest first."""
+    return sorted({(r["pixels"], r["size"]) for r in results["blur"]})
+
+
+def largest(results: dict) -> tuple[int, str]:
+    """``(pixels, "WxH")`` of the largest timed size (``(0, "?")`` for a run without blur rows)."""
+    sizes = timed_sizes(results)
+    return sizes[-1] if sizes else (0, "?")
 
 
 def quality_rows(results: dict) -> list[dict]:
@@ -36,9 +50,26 @@ def quality_rows(results: dict) -> list[dict]:
     return rows
 
 
-def psnr_front(results: dict, scene: str) -> list[tuple[float, float, str]]:
-    """Settings no other beats on both time per frame and mean PSNR on ``scene`` (faster and better)."""
-    times = frame_times(results)
+def frame_times(results: dict, pixels: int | None = None) -> dict[str, float]:
+    """Time per frame (ms) at ``pixels`` (default: the largest timed size) of each setting timed there:
+    blur rows, ``"<blur> -> <temporal>"`` quality rows (the sum of both) and whole denoisers."""
+    pixels = largest(results)[0] if pixels is None else pixels
+    out = {r["config"]: r["median_ms"] for r in results["blur"] if r["pixels"] == pixels}
+    temporal = {r["config"]: r["median_ms"] for r in results["temporal"] if r["pixels"] == pixels}
+    for r in results["quality"]:
+        base, _, then = r["config"].partition(THEN)
+        if then and base in out and then in temporal:
+            out[r["config"]] = out[base] + temporal[then]
+    for r in results.get("denoisers", []):
+        if r["pixels"] == pixels:
+            out[r["config"]] = r["median_ms"]
+    return out
+
+
+def psnr_front(results: dict, scene: str, pixels: int | None = None) -> list[tuple[float, float, str]]:
+    """Settings no other beats on both time per frame (at ``pixels``, default the largest size) and mean
+    PSNR on ``scene``: ``(ms, dB, name)``, fastest first."""
+    times = frame_times(results, pixels)
     pts = sorted(
         (times[r["config"]], r["psnr"], r["config"])
         for r in quality_rows(results)
@@ -50,75 +81,3 @@ def psnr_front(results: dict, scene: str) -> list[tuple[float, float, str]]:
             front.append((t, p, name))
             best = p
     return front
-
-
-def findings(results: dict) -> list[str]:
-    """Plain statements the data supports, computed from the rows (the README's recommendations)."""
-    out = []
-    blur = results["blur"]
-    big = max((r["pixels"] for r in blur), default=0)
-    at = {(r["config"]): r for r in blur if r["pixels"] == big}
-    size = next((r["size"] for r in blur if r["pixels"] == big), "?")
-    f32 = at.get("fused k5")
-    for dt in ("float16", "bfloat16"):
-        r = at.get(f"fused k5 {dt}")
-        if f32 and r:
-            out.append(
-                f"fused k5 {dt} at {size}: {r['median_ms']:.3g} ms vs {f32['median_ms']:.3g} ms float32 "
-                f"({r['median_ms'] / f32['median_ms']:.2f}x the time), relative L2 error "
-                f"{r['rel_l2_err']:.1e} vs "
-                f"{f32['rel_l2_err']:.1e} ({r['rel_l2_err'] / max(f32['rel_l2_err'], 1e-30):.0f}x)"
-            )
-    for s in ("native", "compiled", "unfold"):
-        r = at.get(f"{s} k5")
-        if f32 and r:
-            extra = f" (+ {r['compile_ms'] / 1e3:.1f} s compile)" if r.get("compile_ms") else ""
-            out.append(
-                f"{s} k5 at {size}: {r['median_ms']:.3g} ms, {f32['median_ms'] / r['median_ms']:.2f}x the "
-                f"speed of fused{extra}"
-            )
-    for peer in ("kornia joint_bilateral k5", "opencv jointBilateral k5", "wgpu k5"):
-        r = at.get(peer)
-        if f32 and r:
-            out.append(
-                f"{peer} at {size}: {r['median_ms']:.3g} ms "
-                f"({r['median_ms'] / f32['median_ms']:.2f}x fused k5)"
-            )
-    temporal = {r["config"]: r for r in results["temporal"] if r["pixels"] == big}
-    seed, full = temporal.get("seed b0.1"), temporal.get("+ clamping b0.1")
-    if seed and full:
-        out.append(
-            f"temporal at {size}: seed blend {seed['median_ms']:.3g} ms, full moving mode "
-            f"(reprojection + history length + clamping) {full['median_ms']:.3g} ms "
-            f"({full['median_ms'] / seed['median_ms']:.3g}x)"
-        )
-    times = frame_times(results)
-    for scene in dict.fromkeys(r["scene"] for r in results["quality"]):
-        rows = [r for r in quality_rows(results) if r["scene"] == scene and r["psnr"] is not None]
-        best = max(rows, key=lambda r: r["psnr"])
-        blur5 = next((r for r in rows if r["config"] == "fused k5"), None)
-        noisy = next((r for r in rows if r["config"] == "noisy input"), None)
-        text = f"{scene}: best mean PSNR {best['psnr']:.2f} dB with {best['config']}"
-        if best["config"] in times:
-            text += f" ({times[best['config']]:.3g} ms per frame at {size})"
-        if blur5 and noisy:
-            text += f"; noisy {noisy['psnr']:.2f} dB, fused k5 alone {blur5['psnr']:.2f} dB"
-        out.append(text)
-    if f32:
-        out.append(
-            f"fused k5 at {size} is {f32['x_mem_floor']:.0f}x its memory floor and "
-            f"{f32['x_compute_floor']:.0f}x its compute floor"
-        )
-    return out
-
-
-def frame_times(results: dict) -> dict:
-    """Time per frame at the largest timed size for each quality row's setting (blur + temporal)."""
-    big = max((r["pixels"] for r in results["blur"]), default=0)
-    blur = {r["config"]: r["median_ms"] for r in results["blur"] if r["pixels"] == big}
-    temporal = {r["config"]: r["median_ms"] for r in results["temporal"] if r["pixels"] == big}
-    out = dict(blur)
-    for name, t in temporal.items():
-        if "fused k5" in blur:
-            out["fused k5 -> " + name] = blur["fused k5"] + t
-    return out

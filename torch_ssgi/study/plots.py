@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from .options import TEMPORAL_MODES
-from .pareto import frame_times, pareto, psnr_front, quality_rows
+from .pareto import THEN, frame_times, pareto, psnr_front, quality_rows
 
 GROUP_STYLE = {
     "kernel": ("tab:blue", "o"),
@@ -16,6 +16,8 @@ GROUP_STYLE = {
     "peer": ("tab:gray", "X"),
     "atrous": ("tab:olive", "*"),
     "temporal": ("tab:brown", "P"),
+    "denoiser": ("crimson", "h"),
+    "oidn": ("darkgreen", "p"),
 }
 
 
@@ -84,8 +86,13 @@ def write_plots(results: dict, out: Path, suffix: str) -> list[str]:
     times = frame_times(results)
     scenes = list(dict.fromkeys(r["scene"] for r in q))
     fig, axes = plt.subplots(1, len(scenes), figsize=(7 * len(scenes), 6.5), squeeze=False)
-    group_of = {r["config"]: r["group"] for r in blur}
-    mode_of = {"fused k5 -> " + r["config"]: r for r in results["temporal"]}
+    group_of = {r["config"]: r["group"] for r in blur + results.get("denoisers", [])}
+    modes = {r["config"]: r for r in results["temporal"]}
+    mode_of = {
+        r["config"]: modes[r["config"].partition(THEN)[2]]
+        for r in q
+        if r["config"].partition(THEN)[2] in modes
+    }
     for ax, scene in zip(axes[0], scenes, strict=True):
         rows = [r for r in q if r["scene"] == scene and r["config"] in times and r["psnr"] is not None]
         for group, (color, marker) in GROUP_STYLE.items():
@@ -111,7 +118,7 @@ def write_plots(results: dict, out: Path, suffix: str) -> list[str]:
                     fontsize=7 if front_pt else 5.5,
                     color="black" if front_pt else "dimgray",
                 )
-        # temporal settings (after fused k5): colour = mode, size = blend factor, hollow = wgpu, no text
+        # temporal settings (after the k5 blur): colour = mode, size = blend factor, hollow = wgpu, no text
         for i, mode in enumerate(TEMPORAL_MODES):
             for backend, face in (("torch", None), ("wgpu", "none")):
                 pts = [

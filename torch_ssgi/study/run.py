@@ -11,7 +11,9 @@ from pathlib import Path
 import torch
 
 from ..benchtools import machine_header
+from ..io.atomic import write_atomic
 from .blur import blur_cases, run_blur
+from .denoisers import denoiser_cases, have_oidn, run_denoisers
 from .inputs import ximgproc
 from .measure import measure_floors, say
 from .options import StudyOptions, default_out_dir, full_options
@@ -39,14 +41,6 @@ def _raise_recompile_limit(notes: list[str]) -> None:
         f"torch._dynamo recompile limit raised to {RECOMPILE_LIMIT} for this study: with the default 8, the "
         "`compiled` strategy falls back to eager (seconds per call) after 8 (size, kernel, dtype) variants"
     )
-
-
-def _have_atrous() -> bool:
-    try:
-        from ..atrous import atrous_filter  # noqa: F401 - issue 7's filter, built beside this study
-    except ImportError:
-        return False
-    return True
 
 
 def _wgpu_runner(opts: StudyOptions, notes: list[str]):
@@ -90,8 +84,8 @@ def run_study(
 ) -> dict:
     """Runs the study; writes ``accuracy_vs_time{suffix}.md/.json`` and the PNGs into ``out_dir``.
 
-    Returns the results dict (``floors``, ``blur``, ``temporal``, ``quality``, ``scaling``, ``fits``,
-    ``files``).
+    Returns the results dict (``floors``, ``blur``, ``temporal``, ``denoisers``, ``quality``, ``scaling``,
+    ``fits``, ``files``).
     """
     opts = opts or full_options()
     out = Path(out_dir) if out_dir is not None else default_out_dir()
@@ -108,12 +102,6 @@ def run_study(
     else:
         cv2.setNumThreads(torch.get_num_threads())
     runner, wgpu_device, adapter = _wgpu_runner(opts, notes)
-    have_atrous = _have_atrous()
-    if not have_atrous:
-        notes.append(
-            "a-trous: torch_ssgi.atrous (issue 7) is not importable here; the wide-kernel knob is "
-            "repeated passes only"
-        )
     notes.append(
         "peers: non-finite depth (sky) is given as far depth 1e4 and non-finite normals as 0, since "
         "they have no 'no geometry' policy; radiance is passed as is"
@@ -130,15 +118,22 @@ def run_study(
     say(f"accuracy-vs-time study ({opts.label}): floors")
     floors = measure_floors(opts.floors_mib, m=opts.matmul_n)
     say(f"  bandwidth {floors['bandwidth_gbs']:.1f} GB/s, matmul {floors['gflops']:.0f} GFLOP/s")
-    bcases = blur_cases(opts, runner is not None, cv2 is not None, have_atrous)
+    bcases = blur_cases(opts, runner is not None, cv2 is not None, True)
     tcases = temporal_cases(opts, wgpu_device is not None)
+    oidn = have_oidn()
+    if not oidn:
+        notes.append("Open Image Denoise skipped: pyoidn is not installed (pip install 'torch-ssgi[bench]')")
+        say("note: " + notes[-1])
+    dcases = denoiser_cases(opts, oidn)
     say("blur")
     blur = run_blur(opts, bcases, floors, runner)
     say("temporal")
     temporal = run_temporal(opts, tcases, floors, wgpu_device)
+    say("denoisers")
+    denoisers = run_denoisers(opts, dcases)
     say("quality")
-    scenes = load_scenes(opts)
-    quality = run_quality(opts, scenes, bcases, tcases, runner, wgpu_device)
+    scenes = load_scenes(opts, notes)
+    quality = run_quality(opts, scenes, bcases, tcases, runner, wgpu_device, dcases)
     say("scaling")
     scaling = run_scaling(opts)
     results = {
@@ -146,6 +141,7 @@ def run_study(
         "floors": floors,
         "blur": blur,
         "temporal": temporal,
+        "denoisers": denoisers,
         "quality": quality,
         "scaling": scaling,
         "fits": scaling_fits(scaling, blur),
@@ -171,7 +167,8 @@ def run_study(
     flag = "" if opts.label == "full" else f" --{opts.label}"
     results["command"] = command or f"torch-ssgi bench{flag}"
     write_markdown(results, md, results["command"])
-    js.write_text(json.dumps(results, indent=1, default=str) + "\n", encoding="utf-8")
+    text = json.dumps(results, indent=1, default=str) + "\n"
+    write_atomic(js, lambda tmp: tmp.write_text(text, encoding="utf-8"))
     results["files"] = [md, js] + [out / p for p in results["plots"]]
     say(f"wrote {', '.join(str(p) for p in results['files'])} ({results['wall_s'] / 60:.1f} min)")
     return results
