@@ -93,7 +93,8 @@ def run_quality(
     denoisers: list[DenoiserCase] = (),
 ) -> list[dict]:
     """Mean PSNR / SSIM / flicker per scene. Strategies compute the same formula (the error columns show
-    how closely), so only fused / unfold-free settings run here: one row per distinct formula or backend.
+    how closely), so one row per distinct formula or backend runs here, named by its fused row and computed
+    by the default strategy (``"auto"``).
     Temporal rows run after :func:`temporal_base`; whole denoisers after nothing (OIDN: on the first
     ``opts.oidn_frames`` frames)."""
     rows = []
@@ -107,9 +108,12 @@ def run_quality(
             for case in blur:
                 if case.backend == "torch" and case.strategy != "fused":
                     continue  # same formula and dtype as a fused row: see the error columns
+                # the fused row's formula, computed by the default strategy (native where it can): the
+                # same output to float32 rounding, in a fraction of the time
+                run = dataclasses.replace(case, strategy="auto") if case.backend == "torch" else case
                 m = SequenceMetrics(("out",))
                 for f in frames:
-                    out = case.to_tensor(case.call(case.prepare(f.noisy, f.depth, f.normal), runner)).float()
+                    out = case.to_tensor(run.call(run.prepare(f.noisy, f.depth, f.normal), runner)).float()
                     m.add(f.clean, {"out": out}, f.geometry)
                 rows.append(_row(case.name, "blur", scene_name, m, len(frames)))
             blurred = [base.call(base.prepare(f.noisy, f.depth, f.normal)) for f in frames]
