@@ -7,6 +7,9 @@ from pathlib import Path
 from .options import TEMPORAL_MODES
 from .pareto import THEN, frame_times, pareto, psnr_front, quality_rows
 
+#: Scenes per row of the PSNR-vs-time figure.
+PANELS_PER_ROW = 3
+
 GROUP_STYLE = {
     "kernel": ("tab:blue", "o"),
     "strategy": ("tab:orange", "s"),
@@ -85,7 +88,11 @@ def write_plots(results: dict, out: Path, suffix: str) -> list[str]:
     q = quality_rows(results)
     times = frame_times(results)
     scenes = list(dict.fromkeys(r["scene"] for r in q))
-    fig, axes = plt.subplots(1, len(scenes), figsize=(7 * len(scenes), 6.5), squeeze=False)
+    cols = min(len(scenes), PANELS_PER_ROW)
+    rows_n = -(-len(scenes) // cols)
+    fig, axes = plt.subplots(rows_n, cols, figsize=(7 * cols, 6.5 * rows_n), squeeze=False)
+    for ax in axes.flat[len(scenes) :]:
+        ax.set_visible(False)
     group_of = {r["config"]: r["group"] for r in blur + results.get("denoisers", [])}
     modes = {r["config"]: r for r in results["temporal"]}
     mode_of = {
@@ -93,7 +100,7 @@ def write_plots(results: dict, out: Path, suffix: str) -> list[str]:
         for r in q
         if r["config"].partition(THEN)[2] in modes
     }
-    for ax, scene in zip(axes[0], scenes, strict=True):
+    for ax, scene in zip(axes.flat, scenes, strict=False):
         rows = [r for r in q if r["scene"] == scene and r["config"] in times and r["psnr"] is not None]
         for group, (color, marker) in GROUP_STYLE.items():
             pts = [r for r in rows if group_of.get(r["config"]) == group]
