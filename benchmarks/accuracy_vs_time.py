@@ -1,10 +1,14 @@
-"""The accuracy-vs-time study (issue 6): the thin script; the study itself is :mod:`torch_ssgi.study`.
+"""The accuracy-vs-time study: the thin script; the study itself is the package :mod:`torch_ssgi.study`.
 
-Run: ``.venv/bin/python benchmarks/accuracy_vs_time.py [--quick] [--out DIR]`` (the same as
-``torch-ssgi bench``). The full run (~15 min on 2 cores) writes ``benchmarks/results/accuracy_vs_time.md``,
-``accuracy_vs_time.json`` and the plots ``accuracy_vs_time_{error,psnr,scaling}.png``; ``--quick``
-(~2 min) writes ``*_quick.*`` beside them. Importable: ``run_study``, ``full_options``, ``quick_options``,
-``smoke_options`` and the per-part runners are re-exported from :mod:`torch_ssgi.study`.
+Run: ``.venv/bin/python benchmarks/accuracy_vs_time.py [--quick | --smoke] [--out DIR]`` (the same as
+``torch-ssgi bench``). The full run writes ``benchmarks/results/accuracy_vs_time.md``, ``.json``
+and the plots ``accuracy_vs_time_{error,psnr,scaling}.png``: every blur and temporal setting, the whole
+denoisers (``SSGIDenoiser`` presets with ``strategy="auto"``, Open Image Denoise) and the scenes, simulated
+and, where the ``render`` extra is installed, Mitsuba renders (read from the render cache; a missing render is
+rendered first, minutes each). ``--quick`` (512x512, the simulator's scenes) writes ``*_quick.*`` beside them;
+``--smoke`` is the tests' configuration (seconds). ``--replot FILE.json`` rewrites the md and plots of a run.
+Importable: ``run_study``, ``full_options``, ``quick_options``, ``smoke_options`` and the per-part runners are
+re-exported from :mod:`torch_ssgi.study`.
 """
 
 from __future__ import annotations
