@@ -9,7 +9,14 @@ import torch
 from test_study_denoisers import needs_oidn
 
 from torch_ssgi import render as render_pkg
-from torch_ssgi.study import blur_cases, denoiser_cases, load_scenes, run_quality, smoke_options
+from torch_ssgi.study import (
+    blur_cases,
+    denoiser_cases,
+    load_scenes,
+    run_quality,
+    smoke_options,
+    temporal_cases,
+)
 from torch_ssgi.study.quality import RENDER_SUFFIX, temporal_base
 
 
@@ -71,9 +78,13 @@ def test_rows_per_setting_and_scene():
 
 
 @pytest.mark.parametrize("frames", [1, 2])
-def test_oidn_runs_on_its_first_frames(frames):
+def test_settings_without_history_run_on_the_first_frames(frames):
     needs_oidn()
-    opts = _opts(oidn_frames=frames)
-    rows = run_quality(opts, load_scenes(opts), [], [], None, None, denoiser_cases(opts, True))
-    oidn = [r for r in rows if r["config"].startswith("OIDN")]
-    assert oidn and all(r["frames"] == frames for r in oidn)
+    opts = _opts(spatial_frames=frames)
+    blur = [c for c in blur_cases(opts, False, False) if c.name == "fused k3"]
+    temporal = [c for c in temporal_cases(opts, False) if c.mode == "seed"]
+    rows = run_quality(opts, load_scenes(opts), blur, temporal, None, None, denoiser_cases(opts, True))
+    per_frame = [r for r in rows if r["kind"] in ("input", "blur", "oidn") or r["config"].endswith("spatial")]
+    with_history = [r for r in rows if r not in per_frame]
+    assert len(per_frame) == 1 + 1 + 2 + 2 and all(r["frames"] == frames for r in per_frame)
+    assert len(with_history) == 1 + 2 and all(r["frames"] == 2 for r in with_history)

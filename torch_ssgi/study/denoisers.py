@@ -5,7 +5,7 @@ three qualities, colour only and with albedo + normal.
 They are timed round-robin with ``kornia.filters.joint_bilateral_blur`` 5x5 in the same rounds (this shared
 machine's speed drifts between runs: the ratio to the peer is what compares across runs), and run on every
 scene of the quality section. Open Image Denoise is slow on a CPU (seconds per 1920x1080 frame), so it is
-timed only at ``opts.oidn_sizes`` and runs on the first ``opts.oidn_frames`` frames of each scene.
+timed in every setting only at ``opts.oidn_sizes`` (elsewhere in ``opts.oidn_large_qualities``).
 """
 
 from __future__ import annotations

@@ -53,6 +53,9 @@ class StudyOptions:
     scenes: tuple[str, ...] = tuple(BUILTIN_SCENES)
     scene_frames: int | None = None  # None: the scene's own
     scene_size: tuple[int, int] | None = None  # (W, H) override; None: the scene's own
+    # settings without history (blur rows, spatial-only denoisers, OIDN) run on the first frames of each
+    # scene only (None: all); the quality metrics are most of the quality section's time
+    spatial_frames: int | None = 4
     # Mitsuba renders (torch_ssgi.render, cached) of these scenes' frame 0, beside the simulated ones; ()
     # or no renderer installed: the simulator's scenes only (with a note)
     real_scenes: tuple[str, ...] = ("emitter", "cornell", "hard-cases")
@@ -64,7 +67,6 @@ class StudyOptions:
     oidn_sizes: tuple[tuple[int, int], ...] = ((512, 512),)  # (H, W): every OIDN setting timed here
     oidn_large_qualities: tuple[str, ...] = ("fast", "high")  # with albedo + normal, at the other sizes
     oidn_repeats: int = 2  # round-robin rounds at sizes above 1 Mpixel when OIDN runs there (seconds each)
-    oidn_frames: int = 4  # OIDN runs on the first frames of each scene (per frame: no history)
     scaling_sizes: tuple[tuple[int, int], ...] = (
         (256, 256),
         (512, 512),
@@ -104,7 +106,6 @@ def quick_options() -> StudyOptions:
         temporal_dtypes=("float16",),
         scene_frames=4,
         real_scenes=(),
-        oidn_frames=2,
         scaling_sizes=((256, 256), (512, 512), (720, 1280), (1080, 1920)),
         scaling_cases=("fused", "temporal"),
         repeats=5,
@@ -136,7 +137,6 @@ def smoke_options() -> StudyOptions:
         real_scenes=(),
         oidn_qualities=("fast",),
         oidn_sizes=((40, 48),),
-        oidn_frames=1,
         scaling_sizes=((24, 32), (48, 64)),
         scaling_cases=("fused", "temporal"),
         repeats=1,

@@ -95,15 +95,18 @@ def run_quality(
     """Mean PSNR / SSIM / flicker per scene. Strategies compute the same formula (the error columns show
     how closely), so one row per distinct formula or backend runs here, named by its fused row and computed
     by the default strategy (``"auto"``).
-    Temporal rows run after :func:`temporal_base`; whole denoisers after nothing (OIDN: on the first
-    ``opts.oidn_frames`` frames)."""
+    Temporal rows run after :func:`temporal_base`; whole denoisers after nothing. Settings without
+    history (the noisy input, blur rows, spatial-only denoisers, OIDN) run on the first
+    ``opts.spatial_frames`` frames: their frames are independent, and the metrics (SSIM above all) are
+    most of this section's time."""
     rows = []
     base = temporal_base(blur)
     for scene_name, (_scene, frames) in scenes.items():
+        first = frames[: opts.spatial_frames] if opts.spatial_frames else frames
         noisy = SequenceMetrics(("out",))
-        for f in frames:
+        for f in first:
             noisy.add(f.clean, {"out": f.noisy}, f.geometry)
-        rows.append(_row("noisy input", "input", scene_name, noisy, len(frames)))
+        rows.append(_row("noisy input", "input", scene_name, noisy, len(first)))
         with torch.inference_mode():
             for case in blur:
                 if case.backend == "torch" and case.strategy != "fused":
@@ -112,10 +115,10 @@ def run_quality(
                 # same output to float32 rounding, in a fraction of the time
                 run = dataclasses.replace(case, strategy="auto") if case.backend == "torch" else case
                 m = SequenceMetrics(("out",))
-                for f in frames:
+                for f in first:
                     out = case.to_tensor(run.call(run.prepare(f.noisy, f.depth, f.normal), runner)).float()
                     m.add(f.clean, {"out": out}, f.geometry)
-                rows.append(_row(case.name, "blur", scene_name, m, len(frames)))
+                rows.append(_row(case.name, "blur", scene_name, m, len(first)))
             blurred = [base.call(base.prepare(f.noisy, f.depth, f.normal)) for f in frames]
             for case in temporal:
                 m = SequenceMetrics(("out",))
@@ -128,7 +131,7 @@ def run_quality(
             for case in denoisers:
                 m = SequenceMetrics(("out",))
                 run = case.make()
-                used = frames[: opts.oidn_frames] if case.kind == "oidn" else frames
+                used = first if case.per_frame else frames
                 for f in used:
                     out = run(f.noisy, f.depth, f.normal, _zero_motion(f), f.albedo).float()
                     m.add(f.clean, {"out": out}, f.geometry)

@@ -143,8 +143,9 @@ def _quality(results: dict) -> list[str]:
         "slower, is left out). Temporal rows: "
         "the blur named before `->`, then the temporal setting; static scenes get zero motion in the "
         "moving modes. "
-        f"Whole denoisers as in the section above; OIDN on the first {results['options']['oidn_frames']} "
-        f"frames of each scene (frames per scene and row: {counts}). `ms @ size`: time per frame there "
+        "Whole denoisers as in the section above. Settings without history (noisy input, blur rows, "
+        f"spatial-only denoisers, OIDN) on the first {results['options']['spatial_frames'] or 'all'} frames "
+        f"of each scene, the others on all (frames per scene: {counts}). `ms @ size`: time per frame there "
         "(blur + temporal; `-`: not timed at that size).",
         "",
         "| setting | "
