@@ -132,6 +132,7 @@ def _quality(results: dict) -> list[str]:
     frames = {}
     for r in results["quality"]:
         frames.setdefault(r["scene"], set()).add(r.get("frames"))
+    first = results["options"].get("spatial_frames") or "all"
     counts = "; ".join(f"{s}: {', '.join(str(n) for n in sorted(f, key=str))}" for s, f in frames.items())
     lines = [
         "## Quality against the ground truth",
@@ -144,7 +145,7 @@ def _quality(results: dict) -> list[str]:
         "the blur named before `->`, then the temporal setting; static scenes get zero motion in the "
         "moving modes. "
         "Whole denoisers as in the section above. Settings without history (noisy input, blur rows, "
-        f"spatial-only denoisers, OIDN) on the first {results['options']['spatial_frames'] or 'all'} frames "
+        f"spatial-only denoisers, OIDN) on the first {first} frames "
         f"of each scene, the others on all (frames per scene: {counts}). `ms @ size`: time per frame there "
         "(blur + temporal; `-`: not timed at that size).",
         "",
