@@ -68,6 +68,7 @@ def test_rows_are_sane(smoke):
         if r["backend"] != "opencv":
             assert math.isfinite(r["rel_l2_err"]) and r["rel_l2_err"] >= 0
     # float32 strategies agree with the float64 formula to float32 rounding; half precision does not
+    assert blur["auto k5"]["path"] in ("native", "fused") and blur["fused k5"]["path"] == "fused"
     for name in ("fused k5", "unfold k5", "native k5"):
         assert blur[name]["rel_l2_err"] < 1e-5, name
     assert blur["fused k5 bfloat16"]["rel_l2_err"] > blur["fused k5"]["rel_l2_err"]

@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 import torch
 from torch import Tensor
 
-from ..bilateral import bilateral_blur
+from ..bilateral import bilateral_blur, blur_path
 from .inputs import gbuffer, peer_guides, ximgproc
 from .measure import errors, finish_row, timed_row
 from .options import DTYPES, SIGMA_DEPTH, SIGMA_NORMAL, SIGMA_SPATIAL, StudyOptions
@@ -217,6 +217,8 @@ def run_blur(opts: StudyOptions, cases: list[BlurCase], floors: dict, runner) ->
                     return case.call(prepared, runner)
 
                 row = timed_row(fn, opts, H, W, case.builds, memory=not case.compiled)
+                if case.backend == "torch":  # the path it ran ("auto" resolved)
+                    row["path"] = blur_path(case.strategy, *prepared)
                 out = case.to_tensor(fn())
                 own = case.backend if case.backend in ("kornia", "atrous") else "torch"
                 key = (case.kernel, case.passes, own, case.extra.get("luminance"))

@@ -40,6 +40,8 @@ def _speed_lines(results: dict) -> list[str]:
     ref = at.get(ref_name)
     if ref is None:
         return out
+    if ref.get("path") and ref.get("strategy") == "auto":
+        out.append(f"{ref_name} (the default strategy) ran the {ref['path']} path at {size}")
     for s in ("auto", "native", "fused", "compiled", "unfold"):
         r = at.get(f"{s} k5")
         if r and r is not ref:

@@ -90,7 +90,7 @@ def full_options() -> StudyOptions:
 
 
 def quick_options() -> StudyOptions:
-    """A ~2-minute subset: 512x512 only, fewer kernels, float32 peers at kernel 5, 4 scene frames, the
+    """A few-minute subset: 512x512 only, fewer kernels, float32 peers at kernel 5, 4 scene frames, the
     simulator's scenes only (no renders)."""
     return StudyOptions(
         label="quick",
