@@ -28,7 +28,6 @@ differentiable through the mask (a bool); differentiable in ``radiance`` as the 
 from __future__ import annotations
 
 import torch
-import torch.nn.functional as F
 from torch import Tensor, nn
 
 from ._checks import check_odd_size

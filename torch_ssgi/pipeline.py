@@ -275,7 +275,7 @@ class SSGIDenoiser(nn.Module):
         return out
 
     def _path(self, name: str) -> str:
-        """The strategy pass ``name`` ran last (its main stage's ``last_path``; ``"torch"`` if it has none)."""
+        """The strategy pass ``name`` ran last: its main stage's ``last_path``, else ``"torch"``."""
         stage = self.temporal if name == "temporal" else (self.atrous or self.blur)
         return getattr(stage, "last_path", None) or "torch"
 
