@@ -262,7 +262,7 @@ def test_compiled_moving_mode_equals_eager_frame_by_frame(monkeypatch):
     # Tiles of 5 rows over 23 rows (an overlapping last tile), B = 2, random motion with NaN vectors,
     # NaN radiance, sky pixels and a depth step (disocclusion): the compiled reprojection must give the
     # eager results on every frame.
-    import torch_ssgi.temporal as temporal_module
+    import torch_ssgi.temporal_moving as temporal_module
 
     monkeypatch.setattr(temporal_module, "MOVING_TILE_PIXELS", 5 * 2 * 17)
     g = torch.Generator().manual_seed(11)

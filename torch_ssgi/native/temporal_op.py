@@ -131,7 +131,7 @@ def _seed_setup(ctx, inputs, output):
 
 
 def _seed_backward(ctx, grad, _grad_history):
-    from ..temporal import _accumulate
+    from ..temporal_seed import _accumulate
 
     history, current = ctx.saved_tensors
     leaf = current.detach().requires_grad_()
@@ -233,7 +233,7 @@ def _moving_setup(ctx, inputs, output):
 
 
 def _moving_backward(ctx, grad, _grad_slot):
-    from ..temporal import _accumulate_moving
+    from ..temporal_moving import _accumulate_moving
 
     prev_slot, current, motion, depth, normal = ctx.saved_tensors
     blend, history_length, max_history, clamp, gamma, space, depth_thr, normal_thr, moments = ctx.params
