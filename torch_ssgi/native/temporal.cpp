@@ -10,14 +10,15 @@
 // * seed blend: per vector, the finiteness of the current pixel (all channels) and the fill state of the
 //   history pixel (channel 0 not NaN), then per channel one select-lerp-select; new history and output
 //   streamed out in one sweep (memory bound).
-// * moving mode: per row, the validity of the current samples (with the luminance moments, when fused:
-//   flag 8), their sanitised values and the unit normals; with the clip box, the rows' inputs
-//   [v, x v, x^2 v] (x in YCoCg for C = 3) are prepared once into a ring of 3 rows with replicated border
-//   columns. Then one vector loop over the row: the four bilinear taps of the previous slot (planes: the
-//   G = C + M values, length, depth, unit normal) fetched by gathers (plain loads where a vector's taps
-//   are consecutive pixels) and tested (on screen, filled, same surface), the accepted ones averaged; the
-//   3x3 clip box in the row-major order of clamping.clip_box and the clip of the radiance (the moments
-//   are never clipped); the history-length blend; the output and the new slot streamed out.
+// * moving mode: with the clip box, the rows' inputs [v, x v, x^2 v] (v the validity of the current
+//   sample, x in YCoCg for C = 3) are prepared once into a ring of 3 rows with replicated border columns.
+//   Then one vector loop over the row, from the raw inputs: the current sample's validity, sanitised
+//   values and luminance moments (when fused: flag 8), the unit normal and geometry flag; the four
+//   bilinear taps of the previous slot (planes: the G = C + M values, length, depth, unit normal) fetched
+//   by gathers (plain loads where a vector's taps are consecutive pixels) and tested (on screen, filled,
+//   same surface), the accepted ones averaged; the 3x3 clip box in the row-major order of
+//   clamping.clip_box and the clip of the radiance (the moments are never clipped); the history-length
+//   blend; the output and the new slot streamed out.
 //
 // Floating-point contraction is off (no fused multiply-add), so every operation rounds as the torch ops
 // do, one kernel at a time (the luminance's explicit fma follows torch's vectorised add_(alpha=)). Built by
@@ -43,12 +44,10 @@ namespace {
 
 using ssgi::abs_of;
 using ssgi::gather;
-using ssgi::is_finite;
 using ssgi::Lanes;
 using ssgi::mask_not;
 using ssgi::max_of;
 using ssgi::min_of;
-using ssgi::nonfinite_probe;
 using ssgi::sqrt_of;
 using ssgi::store_stream;
 using ssgi::to_int;
@@ -148,19 +147,29 @@ struct Moving {
     int64_t K() const { return C + M + 5; }
 };
 
-// One thread's rows: the clip-box ring (3 rows of F = 1 + 2C fields of W + 2 columns), the sanitised
-// current row with its moments (G x W) and validity, the unit normals, geometry flags and sanitised depth
-// (scratch).
+// One thread's clip-box ring: 3 rows of F = 1 + 2C fields of W + 2 columns (the validity, x v, x^2 v).
 template <typename T>
 struct MovingSpace {
     int64_t F, Wp;
-    std::vector<T> ring, cur, ok, unit, geom, dscratch;
+    std::vector<T> ring;
     int64_t ring_row[3] = {-1, -1, -1};  // which image row each ring slot holds
     const T* box[3] = {};                // the ring slots of the current row's clip box: rows y - 1, y, y + 1
-    MovingSpace(int64_t C, int64_t G, int64_t W)
-        : F(1 + 2 * C), Wp(W + 2), ring(3 * F * Wp), cur(G * W), ok(W), unit(3 * W), geom(W), dscratch(W) {}
+    MovingSpace(int64_t C, int64_t W) : F(1 + 2 * C), Wp(W + 2), ring(3 * F * Wp) {}
     T* ring_slot(int64_t k) { return ring.data() + k * F * Wp; }
 };
+
+// a * b + c rounded once (std::fma), for any V.
+inline float fma_of(float a, float b, float c) { return std::fma(a, b, c); }
+inline double fma_of(double a, double b, double c) { return std::fma(a, b, c); }
+inline ssgi::vf fma_of(ssgi::vf a, ssgi::vf b, ssgi::vf c) {
+#if defined(__AVX512F__)
+    return (ssgi::vf)_mm512_fmadd_ps((__m512)a, (__m512)b, (__m512)c);
+#else
+    ssgi::vf r;
+    for (int l = 0; l < ssgi::kLanes; ++l) r[l] = std::fma(a[l], b[l], c[l]);
+    return r;
+#endif
+}
 
 // RGB <-> YCoCg as clamping.rgb_to_ycocg / ycocg_to_rgb compute them, for any V.
 template <typename V>
@@ -176,51 +185,54 @@ inline void from_ycocg(V y, V co, V cg, V& r, V& g, V& b) {
     b = y - co - cg;
 }
 
-// The validity (1 / 0) of the W current samples of image row y of image b into ok, and, with the moments,
-// their luminance moments (l, l^2: variance.luminance_moments) into moments[0..2W): a sample is valid when
-// its channels and its moments are finite (the moments of a finite sample overflow only for |l| > 1e19).
-template <typename T>
-void validity_row(const Moving<T>& p, int64_t b, int64_t y, T* __restrict ok, T* __restrict moments) {
-    const int64_t W = p.W, HW = p.H * W, C = p.C;
-    const T* x = p.cur + b * C * HW + y * W;
-    nonfinite_probe(ok, x, C, HW, W);  // 0 where every channel is finite, NaN otherwise
-    if (p.M == 0) {
-        for (int64_t i = 0; i < W; ++i) ok[i] = ok[i] == T(0) ? T(1) : T(0);
-        return;
+// The current samples of pixels [i, i + n) (x: their first channel in image row y): their validity (the
+// mask returned) and their sanitised values into cs[0..G): the C channels, then with the moments their
+// luminance moments (l, l^2: variance.luminance_moments), 0 where invalid. A sample is valid when its
+// channels (nonfinite_probe's sum of x * 0 is 0) and its moments are finite (the moments of a finite sample
+// overflow only for |l| > 1e19).
+template <typename V, typename T>
+inline auto current_sample(const Moving<T>& p, const T* x, int64_t i, V* cs) {
+    using L = Lanes<V>;
+    const int64_t HW = p.H * p.W, C = p.C;
+    V probe = V{};
+    for (int64_t c = 0; c < C; ++c) {
+        cs[c] = L::load(x + c * HW + i);
+        probe = probe + cs[c] * T(0);
     }
-    T* __restrict l = moments;
-    T* __restrict l2 = moments + W;
-    if (C == 3) {  // x0 r, then the fused multiply-adds of torch's add_(alpha=) on the vector path
-        const T r = T(kLuma[0]), g = T(kLuma[1]), bl = T(kLuma[2]);
-        for (int64_t i = 0; i < W; ++i) l[i] = std::fma(x[2 * HW + i], bl, std::fma(x[HW + i], g, x[i] * r));
-    } else {  // the channel mean
-        for (int64_t i = 0; i < W; ++i) l[i] = x[i];
-        for (int64_t c = 1; c < C; ++c)
-            for (int64_t i = 0; i < W; ++i) l[i] = l[i] + x[c * HW + i];
-        for (int64_t i = 0; i < W; ++i) l[i] = l[i] / T(C);
+    auto ok = probe == T(0);
+    if (p.M != 0) {
+        V l;
+        if (C == 3) {  // x0 r, then the fused multiply-adds of torch's add_(alpha=) on the vector path
+            l = fma_of(cs[2], V{} + T(kLuma[2]), fma_of(cs[1], V{} + T(kLuma[1]), cs[0] * T(kLuma[0])));
+        } else {  // the channel mean
+            l = cs[0];
+            for (int64_t c = 1; c < C; ++c) l = l + cs[c];
+            l = l / T(C);
+        }
+        cs[C] = l;
+        cs[C + 1] = l * l;
+        ok = ok & (cs[C + 1] - cs[C + 1] == T(0));
     }
-    for (int64_t i = 0; i < W; ++i) {
-        l2[i] = l[i] * l[i];
-        ok[i] = ok[i] == T(0) && is_finite(l2[i]) ? T(1) : T(0);
-    }
+    for (int64_t f = 0; f < p.G(); ++f) cs[f] = ok ? cs[f] : V{};
+    return ok;
 }
 
-// Pixels [i, i + n) (n the lanes of V) of the clip-box fields of one row: v (given), then x v (C), then
-// x x v (C), x in the clipping space; dst points at the fields' first image column.
+// Pixels [i, i + n) (n the lanes of V) of the clip-box fields of one row: the validity v (1 / 0), then
+// x v (C), then x x v (C), x in the clipping space; dst points at the fields' first image column.
 template <typename V, typename T>
 inline void clip_fields(const Moving<T>& p, T* dst, int64_t Wp, const T* x, int64_t i) {
     using L = Lanes<V>;
-    const int64_t HW = p.H * p.W, C = p.C;
-    const V v = L::load(dst + i);
-    const auto good = v != T(0);
+    const int64_t C = p.C;
+    V cs[kMaxFields];
+    const auto good = current_sample(p, x, i, cs);
+    const V v = good ? V{} + T(1) : V{};
+    L::store(dst + i, v);
     V xv[kMaxFields];
     if (p.ycocg) {
-        const V r = good ? L::load(x + i) : V{}, g = good ? L::load(x + HW + i) : V{};
-        const V bl = good ? L::load(x + 2 * HW + i) : V{};
-        to_ycocg(r, g, bl, xv[0], xv[1], xv[2]);
+        to_ycocg(cs[0], cs[1], cs[2], xv[0], xv[1], xv[2]);
         for (int c = 0; c < 3; ++c) xv[c] = xv[c] * v;
     } else {
-        for (int64_t c = 0; c < C; ++c) xv[c] = (good ? L::load(x + c * HW + i) : V{}) * v;
+        for (int64_t c = 0; c < C; ++c) xv[c] = cs[c] * v;
     }
     for (int64_t c = 0; c < C; ++c) {
         L::store(dst + (1 + c) * Wp + i, xv[c]);
@@ -235,7 +247,6 @@ void prepare_clip_row(const Moving<T>& p, MovingSpace<T>& s, int64_t b, int64_t 
     const int64_t W = p.W, Wp = s.Wp;
     T* dst = s.ring_slot(k);
     const T* x = p.cur + b * p.C * p.H * W + y * W;
-    validity_row(p, b, y, dst + 1, dst + 1 + Wp);  // the moments, if any: scratch, overwritten below
     int64_t i = 0;
     if constexpr (std::is_same_v<T, float>)
         for (; i + ssgi::kLanes <= W; i += ssgi::kLanes) clip_fields<ssgi::vf>(p, dst + 1, Wp, x, i);
@@ -306,8 +317,8 @@ inline void clip_start(const Moving<T>& p, const MovingSpace<T>& s, int64_t i, V
 
 // Pixels [i, i + n) of image row y, n the lanes of V (a vf, or one float / double): the bilinear
 // reprojection with its per-tap tests (reprojection.reproject), clip, history-length blend and the new slot
-// (temporal._moving_tile), branch-free. Row scratch in s: sanitised current and moments, validity, unit
-// normals, geometry, clip box.
+// (temporal_moving._moving_tile), branch-free, from the raw inputs (the current sample, its moments and
+// validity, the unit normal and geometry flag computed here); s: the clip box.
 template <typename V, typename T>
 inline void moving_pixels(const Moving<T>& p, const MovingSpace<T>& s, int64_t b, int64_t y, int64_t i) {
     using L = Lanes<V>;
@@ -317,9 +328,17 @@ inline void moving_pixels(const Moving<T>& p, const MovingSpace<T>& s, int64_t b
     const V mx = L::load(p.motion + b * 2 * HW + at), my = L::load(p.motion + b * 2 * HW + HW + at);
     const auto m_ok = mx * T(0) + my * T(0) == T(0);
     const V d = L::load(p.depth + b * HW + at);
-    const V u0 = L::load(s.unit.data() + i), u1 = L::load(s.unit.data() + W + i);
-    const V u2 = L::load(s.unit.data() + 2 * W + i);
-    const auto g = L::load(s.geom.data() + i) != T(0);
+    // Unit normal and geometry (reprojection.unit_normals, geometry_mask; ssgi::prepare_guides's
+    // sanitising): n / max(|n|, 1e-6) (a non-finite normal: 0), geometry where the depth and normal are
+    // finite and |unit normal|^2 > 1/4.
+    const T* nrm = p.normal + b * 3 * HW + at;
+    const V na = L::load(nrm), nb = L::load(nrm + HW), nc = L::load(nrm + 2 * HW);
+    const auto n_ok = ((na - na) + (nb - nb)) + (nc - nc) == T(0);
+    const V a0 = n_ok ? na : V{}, a1 = n_ok ? nb : V{}, a2 = n_ok ? nc : V{};
+    const V nlen2 = (a0 * a0 + a1 * a1) + a2 * a2;
+    const V inv = T(1) / sqrt_of(max_of(nlen2, V{} + T(1e-12)));
+    const V u0 = a0 * inv, u1 = a1 * inv, u2 = a2 * inv;
+    const auto g = n_ok & (d - d == T(0)) & ((u0 * u0 + u1 * u1) + u2 * u2 > T(0.25));
     V hist[kMaxFields];
     V len = V{};
     if (!p.prev) {
@@ -369,14 +388,11 @@ inline void moving_pixels(const Moving<T>& p, const MovingSpace<T>& s, int64_t b
     }
     // Clip and blend (temporal._moving_tile): the history seeds from the current sample where it is empty;
     // the radiance (not the moments) is clipped; a rejected sample holds the reprojected history.
-    const auto ok = L::load(s.ok.data() + i) != T(0);
+    V cs[kMaxFields], st[kMaxFields];
+    const auto ok = current_sample(p, p.cur + b * C * HW + y * W, i, cs);
     const auto has = hist[0] == hist[0];
     const V alpha = p.history_length ? max_of(T(1) / (len + T(1)), V{} + p.blend) : V{} + p.blend;
-    V cs[kMaxFields], st[kMaxFields];
-    for (int64_t f = 0; f < G; ++f) {
-        cs[f] = L::load(s.cur.data() + f * W + i);
-        st[f] = has ? hist[f] : cs[f];
-    }
+    for (int64_t f = 0; f < G; ++f) st[f] = has ? hist[f] : cs[f];
     if (p.clamp) clip_start(p, s, i, st);
     T* out = p.out + b * C * HW + at;
     T* slot = p.slot + b * K * HW + at;
@@ -395,27 +411,8 @@ inline void moving_pixels(const Moving<T>& p, const MovingSpace<T>& s, int64_t b
 
 template <typename T>
 void moving_row(const Moving<T>& p, MovingSpace<T>& s, int64_t row) {
-    const int64_t b = row / p.H, y = row % p.H, HW = p.H * p.W, W = p.W, C = p.C;
+    const int64_t b = row / p.H, y = row % p.H, W = p.W;
     if (p.clamp) clip_rows(p, s, b, y);
-    // Sanitised current row, its moments and validity.
-    T* ok = s.ok.data();
-    T* cur = s.cur.data();
-    validity_row(p, b, y, ok, cur + C * W);
-    const T* x = p.cur + b * C * HW + y * W;
-    for (int64_t c = 0; c < C; ++c)
-        for (int64_t i = 0; i < W; ++i) cur[c * W + i] = ok[i] != T(0) ? x[c * HW + i] : T(0);
-    for (int64_t f = C; f < p.G(); ++f)
-        for (int64_t i = 0; i < W; ++i) cur[f * W + i] = ok[i] != T(0) ? cur[f * W + i] : T(0);
-    // Unit normals and geometry (reprojection.unit_normals, geometry_mask): the shared sanitising (its
-    // depth output, sanitised, is scratch: the tests read the raw depth), then |unit normal|^2 > 1/4.
-    const T* n = p.normal + b * 3 * HW + y * W;
-    T *u0 = s.unit.data(), *u1 = u0 + W, *u2 = u1 + W, *geom = s.geom.data();
-    ssgi::prepare_guides(s.dscratch.data(), u0, u1, u2, geom, p.depth + b * HW + y * W, n, n + HW, n + 2 * HW,
-                         T(1), W);
-    for (int64_t i = 0; i < W; ++i) {
-        const T len2 = (u0[i] * u0[i] + u1[i] * u1[i]) + u2[i] * u2[i];
-        geom[i] = geom[i] != T(0) && len2 > T(0.25) ? T(1) : T(0);
-    }
     int64_t i = 0;
     if constexpr (std::is_same_v<T, float>)
         for (; i + ssgi::kLanes <= W; i += ssgi::kLanes) moving_pixels<ssgi::vf>(p, s, b, y, i);
@@ -427,7 +424,7 @@ void run_moving(const Moving<T>& p, int threads) {
     const int64_t bands = ssgi::band_count(threads, p.B * p.H);
     std::vector<MovingSpace<T>> spaces;
     spaces.reserve(bands);
-    for (int64_t t = 0; t < bands; ++t) spaces.emplace_back(p.C, p.G(), p.W);
+    for (int64_t t = 0; t < bands; ++t) spaces.emplace_back(p.C, p.W);
     parallel_rows(p.B * p.H, bands, [&](int64_t r0, int64_t r1, int64_t t) {
         MovingSpace<T>& s = spaces[t];
         for (int64_t row = r0; row < r1; ++row) {
