@@ -315,6 +315,67 @@ inline void clip_start(const Moving<T>& p, const MovingSpace<T>& s, int64_t i, V
     }
 }
 
+// The two horizontal taps (x0, x0 + 1) of one tap row (`row`: its first pixel's index in a plane), their
+// columns clamped to the image, for a V; fetch(plane, q) reads both taps' values q[0], q[1] of one plane.
+// For a vf the pair is read as one 8-byte element per lane at column clamp(x0, 0, W - 2) (W >= kLanes
+// there), each tap taking the pair's first or second value: half the gathered elements of two gathers.
+template <typename V>
+struct TapPair;
+template <typename T>
+struct ScalarTapPair {
+    int32_t idx[2];
+    ScalarTapPair(int32_t row, T x0, T xmax) {
+        for (int ox = 0; ox < 2; ++ox) idx[ox] = row + to_int(min_of(max_of(x0 + T(ox), T(0)), xmax));
+    }
+    void fetch(const T* plane, T* q) const {
+        q[0] = plane[idx[0]];
+        q[1] = plane[idx[1]];
+    }
+};
+template <>
+struct TapPair<float> : ScalarTapPair<float> {
+    using ScalarTapPair<float>::ScalarTapPair;
+};
+template <>
+struct TapPair<double> : ScalarTapPair<double> {
+    using ScalarTapPair<double>::ScalarTapPair;
+};
+template <>
+struct TapPair<ssgi::vf> {
+    using vf = ssgi::vf;
+    using vi = ssgi::vi;
+    vi pidx, first[2];  // first[ox]: the tap is the pair's first value
+    int32_t run;
+    TapPair(vi row, vf x0, float xmax) {
+        const vf left = min_of(max_of(x0, vf{}), vf{} + (xmax - 1.0f));
+        pidx = row + to_int(left);
+        for (int ox = 0; ox < 2; ++ox) first[ox] = min_of(max_of(x0 + float(ox), vf{}), vf{} + xmax) == left;
+        run = ssgi::consecutive_from(pidx);  // a smooth motion field: plain loads
+    }
+    void fetch(const float* plane, vf* q) const {
+        vf lo, hi;
+        if (run >= 0) {
+            lo = ssgi::load(plane + run);
+            hi = ssgi::load(plane + run + 1);
+        } else {
+#if defined(__AVX512F__)
+            const __m512i iv = (__m512i)pidx;
+            const __m512 pa = _mm512_castpd_ps(_mm512_i32gather_pd(_mm512_castsi512_si256(iv), plane, 4));
+            const __m512 pb = _mm512_castpd_ps(_mm512_i32gather_pd(_mm512_extracti64x4_epi64(iv, 1), plane, 4));
+            const __m512i even = _mm512_setr_epi32(0, 2, 4, 6, 8, 10, 12, 14, 16, 18, 20, 22, 24, 26, 28, 30);
+            const __m512i odd = _mm512_setr_epi32(1, 3, 5, 7, 9, 11, 13, 15, 17, 19, 21, 23, 25, 27, 29, 31);
+            lo = (vf)_mm512_permutex2var_ps(pa, even, pb);
+            hi = (vf)_mm512_permutex2var_ps(pa, odd, pb);
+#else
+            lo = ssgi::gather(plane, pidx);
+            hi = ssgi::gather(plane, pidx + 1);
+#endif
+        }
+        q[0] = first[0] ? lo : hi;
+        q[1] = first[1] ? lo : hi;
+    }
+};
+
 // Pixels [i, i + n) of image row y, n the lanes of V (a vf, or one float / double): the bilinear
 // reprojection with its per-tap tests (reprojection.reproject), clip, history-length blend and the new slot
 // (temporal_moving._moving_tile), branch-free, from the raw inputs (the current sample, its moments and
@@ -357,29 +418,37 @@ inline void moving_pixels(const Moving<T>& p, const MovingSpace<T>& s, int64_t b
         const auto no_g = mask_not(g);
         V a[kMaxFields];
         V wsum = V{};
-        for (int tap = 0; tap < 4; ++tap) {
-            const int ox = tap & 1, oy = tap >> 1;
-            const V tx = x0 + T(ox), ty = y0 + T(oy);
-            V w = (ox ? fx : T(1) - fx) * (oy ? fy : T(1) - fy);
-            const auto inside = (tx >= T(0)) & (tx <= xmax) & (ty >= T(0)) & (ty <= ymax) & m_ok;
-            const V cx = min_of(max_of(tx, V{}), V{} + xmax), cy = min_of(max_of(ty, V{}), V{} + ymax);
-            const auto idx = to_int(cy) * static_cast<int32_t>(W) + to_int(cx);
-            // Where the lanes' taps are consecutive pixels (a smooth motion field), plain loads fetch
-            // the same values as the gathers.
-            const int32_t run = ssgi::consecutive_from(idx);
-            auto fetch = [&](int64_t f) { return ssgi::gather_or_load<V>(prev + f * HW, idx, run); };
-            const V plen = fetch(G), pd = fetch(G + 1);
-            const auto filled = plen > T(0), pg = pd == pd;
-            const auto depth_ok = abs_of(pd - d) <= tol;
-            const V dot = (fetch(G + 2) * u0 + fetch(G + 3) * u1) + fetch(G + 4) * u2;
-            const auto same = (g & pg & depth_ok & (dot >= p.normal_threshold)) | (no_g & mask_not(pg));
-            w = inside & filled & same ? w : V{};
-            for (int64_t f = 0; f < G; ++f) {
-                const V q = fetch(f);
-                a[f] = tap == 0 ? w * q : a[f] + w * q;
+        for (int oy = 0; oy < 2; ++oy) {  // the taps in the order (0, 0), (1, 0), (0, 1), (1, 1)
+            const V ty = y0 + T(oy);
+            const auto row_in = (ty >= T(0)) & (ty <= ymax) & m_ok;
+            const V cy = min_of(max_of(ty, V{}), V{} + ymax);
+            const TapPair<V> pair(to_int(cy) * static_cast<int32_t>(W), x0, xmax);
+            V plen[2], pd[2], n0[2], n1[2], n2[2], w[2];
+            pair.fetch(prev + G * HW, plen);
+            pair.fetch(prev + (G + 1) * HW, pd);
+            pair.fetch(prev + (G + 2) * HW, n0);
+            pair.fetch(prev + (G + 3) * HW, n1);
+            pair.fetch(prev + (G + 4) * HW, n2);
+            for (int ox = 0; ox < 2; ++ox) {
+                const V tx = x0 + T(ox);
+                const auto inside = (tx >= T(0)) & (tx <= xmax) & row_in;
+                const auto filled = plen[ox] > T(0), pg = pd[ox] == pd[ox];
+                const auto depth_ok = abs_of(pd[ox] - d) <= tol;
+                const V dot = (n0[ox] * u0 + n1[ox] * u1) + n2[ox] * u2;
+                const auto same = (g & pg & depth_ok & (dot >= p.normal_threshold)) | (no_g & mask_not(pg));
+                const V wt = (ox ? fx : T(1) - fx) * (oy ? fy : T(1) - fy);
+                w[ox] = inside & filled & same ? wt : V{};
             }
-            len = tap == 0 ? w * plen : len + w * plen;
-            wsum = tap == 0 ? w : wsum + w;
+            for (int64_t f = 0; f < G; ++f) {
+                V q[2];
+                pair.fetch(prev + f * HW, q);
+                const V first = oy == 0 ? w[0] * q[0] : a[f] + w[0] * q[0];
+                a[f] = first + w[1] * q[1];
+            }
+            const V len0 = oy == 0 ? w[0] * plen[0] : len + w[0] * plen[0];
+            len = len0 + w[1] * plen[1];
+            const V wsum0 = oy == 0 ? w[0] : wsum + w[0];
+            wsum = wsum0 + w[1];
         }
         const auto kept = wsum >= T(kMinAcceptedWeight);
         const V den = kept ? wsum : V{} + T(1);
