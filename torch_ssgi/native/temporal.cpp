@@ -15,10 +15,10 @@
 //   Then one vector loop over the row, from the raw inputs: the current sample's validity, sanitised
 //   values and luminance moments (when fused: flag 8), the unit normal and geometry flag; the four
 //   bilinear taps of the previous slot (planes: the G = C + M values, length, depth, unit normal) fetched
-//   by gathers (plain loads where a vector's taps are consecutive pixels) and tested (on screen, filled,
-//   same surface), the accepted ones averaged; the 3x3 clip box in the row-major order of
-//   clamping.clip_box and the clip of the radiance (the moments are never clipped); the history-length
-//   blend; the output and the new slot streamed out.
+//   a tap row at a time, both horizontal taps by one gather of 8-byte pairs (plain loads where a vector's
+//   taps are consecutive pixels), and tested (on screen, filled, same surface), the accepted ones
+//   averaged; the 3x3 clip box in the row-major order of clamping.clip_box and the clip of the radiance
+//   (the moments are never clipped); the history-length blend; the output and the new slot streamed out.
 //
 // Floating-point contraction is off (no fused multiply-add), so every operation rounds as the torch ops
 // do, one kernel at a time (the luminance's explicit fma follows torch's vectorised add_(alpha=)). Built by
@@ -361,7 +361,8 @@ struct TapPair<ssgi::vf> {
 #if defined(__AVX512F__)
             const __m512i iv = (__m512i)pidx;
             const __m512 pa = _mm512_castpd_ps(_mm512_i32gather_pd(_mm512_castsi512_si256(iv), plane, 4));
-            const __m512 pb = _mm512_castpd_ps(_mm512_i32gather_pd(_mm512_extracti64x4_epi64(iv, 1), plane, 4));
+            const __m256i upper = _mm512_extracti64x4_epi64(iv, 1);
+            const __m512 pb = _mm512_castpd_ps(_mm512_i32gather_pd(upper, plane, 4));
             const __m512i even = _mm512_setr_epi32(0, 2, 4, 6, 8, 10, 12, 14, 16, 18, 20, 22, 24, 26, 28, 30);
             const __m512i odd = _mm512_setr_epi32(1, 3, 5, 7, 9, 11, 13, 15, 17, 19, 21, 23, 25, 27, 29, 31);
             lo = (vf)_mm512_permutex2var_ps(pa, even, pb);
@@ -455,8 +456,8 @@ inline void moving_pixels(const Moving<T>& p, const MovingSpace<T>& s, int64_t b
         for (int64_t f = 0; f < G; ++f) hist[f] = kept ? a[f] / den : nan;
         len = kept ? len / den : V{};
     }
-    // Clip and blend (temporal._moving_tile): the history seeds from the current sample where it is empty;
-    // the radiance (not the moments) is clipped; a rejected sample holds the reprojected history.
+    // Clip and blend (temporal_moving._moving_tile): the history seeds from the current sample where it is
+    // empty; the radiance (not the moments) is clipped; a rejected sample holds the reprojected history.
     V cs[kMaxFields], st[kMaxFields];
     const auto ok = current_sample(p, p.cur + b * C * HW + y * W, i, cs);
     const auto has = hist[0] == hist[0];

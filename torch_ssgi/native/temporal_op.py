@@ -5,9 +5,10 @@ Each comes twice: ``torch_ssgi::temporal_*_native_`` writes the new history into
 registers none for mutating ops); ``torch_ssgi::temporal_*_native`` returns ``(output, new_history)`` in
 fresh tensors, with autograd. Both run ``temporal.cpp`` on CPU tensors (float16/bfloat16 input is carried
 in float32, as the torch paths keep their history) with ``torch.get_num_threads()`` threads over the
-batch's rows. Backward recomputes the frame through the torch path of :mod:`torch_ssgi.temporal` and
-differentiates that with respect to ``current`` (the history carries no gradient). Being custom operators
-with fake implementations, they run inside ``torch.compile`` graphs as opaque calls.
+batch's rows. Backward recomputes the frame through the torch paths (:mod:`torch_ssgi.temporal_seed`,
+:mod:`torch_ssgi.temporal_moving`) and differentiates that with respect to ``current`` (the history
+carries no gradient). Being custom operators with fake implementations, they run inside ``torch.compile``
+graphs as opaque calls.
 """
 
 from __future__ import annotations
