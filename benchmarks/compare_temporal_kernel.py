@@ -1,6 +1,6 @@
 """A/B of the native moving-mode kernel: ``native/temporal.cpp`` at a git revision vs the working tree.
 
-Both sources (with their ``common.h``) are built with the flags of ``torch_ssgi/native/build.py`` into a
+Both sources (with their headers) are built with the flags of ``torch_ssgi/native/build.py`` into a
 temporary folder and called directly (ctypes) on one thread, the two taking turns (the order flipped every
 round), each call timed with ``time.process_time`` (CPU time of this process: what stays honest on a loaded
 machine). Motions: the camera pan with jitter of ``bench_pipeline.py``, the jittered field of
@@ -30,18 +30,22 @@ from rich.table import Table
 from torch_ssgi.native.build import BASE_FLAGS, HOST_FLAGS, SOURCE_DIR, find_compiler
 
 app = typer.Typer(add_completion=False)
-FILES = ("temporal.cpp", "common.h")
 
 
 def build(folder: Path, rev: str | None):
     """The moving kernel's f32 entry point built from ``rev`` (None: the working tree) in ``folder``."""
     folder.mkdir(parents=True)
-    for name in FILES:
+    git = ["git", "-C", str(SOURCE_DIR)]
+    if rev is None:
+        names = ["temporal.cpp", *(h.name for h in SOURCE_DIR.glob("*.h"))]
+    else:
+        listed = subprocess.check_output([*git, "ls-tree", "--full-name", "--name-only", rev, "."], text=True)
+        names = [Path(line).name for line in listed.split() if line.endswith((".h", "/temporal.cpp"))]
+    for name in names:
         if rev is None:
             text = (SOURCE_DIR / name).read_bytes()
         else:
-            spec = f"{rev}:torch_ssgi/native/{name}"
-            text = subprocess.check_output(["git", "-C", str(SOURCE_DIR), "show", spec])
+            text = subprocess.check_output([*git, "show", f"{rev}:torch_ssgi/native/{name}"])
         (folder / name).write_bytes(text)
     lib = folder / "temporal.so"
     cmd = [find_compiler(), *BASE_FLAGS, *HOST_FLAGS, str(folder / "temporal.cpp"), "-o", str(lib)]
