@@ -450,7 +450,8 @@ def list_scenes() -> None:
 @app.command()
 def bench(
     quick: Annotated[
-        bool, typer.Option("--quick", help="A ~2-minute subset: 512x512 only, fewer settings and frames.")
+        bool,
+        typer.Option("--quick", help="A short subset: 512x512, fewer settings and frames, simulated scenes."),
     ] = False,
     out: Annotated[
         Path | None,
@@ -463,9 +464,11 @@ def bench(
         ),
     ] = None,
 ) -> None:
-    """Run the accuracy-vs-time study (torch_ssgi.study): time, memory, error vs float64 and quality on the
-    built-in scenes for every blur/temporal setting, with kornia and OpenCV peers and this machine's floors.
-    The full run takes ~15 minutes on 2 cores; --quick writes *_quick.* files."""
+    """Run the accuracy-vs-time study (torch_ssgi.study): time, memory, error vs float64 and quality for
+    every blur/temporal setting and the whole denoisers (both presets, Open Image Denoise), on the built-in
+    scenes and the cached Mitsuba renders, with kornia and OpenCV peers and this machine's floors. The full
+    run takes several minutes on 2 cores (benchmarks/results/accuracy_vs_time.md states its own duration);
+    --quick writes *_quick.* files."""
     from . import study  # imported here: the study pulls in kornia, matplotlib and wgpu when it runs
 
     with _user_errors():
