@@ -20,13 +20,13 @@ from torch_ssgi.native.bilateral_op import bilateral_blur_native
 pytestmark = needs_native
 
 
-# float with C = 1, 3, 4 and sigma_normal 0 or a power of two <= 1024 takes the pair path; the rest the
-# general one.
+# float with C = 1, 3, 4, sigma_normal 0 or a power of two <= 1024 and k = 3, 5, 7, 9 takes the pair path (one
+# unrolled loop per radius); the rest (k = 1, k >= 11 too) the general one.
 @pytest.mark.parametrize("channels", [1, 2, 3, 4, 5])
 @pytest.mark.parametrize("sigma_normal", [0.0, 1.0, 2.0, 16.0, 1024.0, 3.0, 0.5, 2048.0])
 def test_every_loop_matches_the_reference(channels, sigma_normal):
     x, d, n = make_gbuffer(2, channels, 9, 13, seed=channels)
-    for k in (3, 7):
+    for k in (1, 3, 5, 7, 9, 11):
         out = bilateral_blur(x, d, n, kernel_size=k, sigma_normal=sigma_normal, strategy="native")
         ref = reference_bilateral_blur(x, d, n, k, 2.0, 0.1, sigma_normal)
         tol = max(2e-6, sigma_normal * 1e-7)  # float32 rounding of cos, amplified sigma_normal times
@@ -34,12 +34,12 @@ def test_every_loop_matches_the_reference(channels, sigma_normal):
 
 
 @pytest.mark.parametrize("width", [15, 16, 17, 33, 47])
-@pytest.mark.parametrize("kernel_size", [1, 3, 5, 9])
+@pytest.mark.parametrize("kernel_size", [1, 3, 5, 7, 9])
 def test_pair_path_across_block_seams(width, kernel_size):
     # The pair path sums blocks of one vector register (16 pixels with AVX-512, 8 with AVX, 4 otherwise;
-    # the last block overlaps its neighbour, narrower images are padded) and reads each pair weight back
-    # at a column shift: widths around multiples of 16, with hard pixels on the seams, against the float64
-    # reference.
+    # rows are rounded up to whole blocks, images narrower than a block prepared through a padded copy) and
+    # reads each pair weight back at a column shift: widths around multiples of 16, with hard pixels on the
+    # seams, against the float64 reference.
     x, d, n = make_gbuffer(2, 3, 11, width, seed=width)
     for col in {0, 14, 15, 16, 31, 32, width - 1} & set(range(width)):
         x[0, 1, 3, col] = math.nan

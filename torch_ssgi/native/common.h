@@ -244,4 +244,58 @@ int guarded(const Fn& fn) {
     return 0;
 }
 
+// ---- split exponentials: exp(-|a - b|) of pair weights without an exp per pair -------------------------------
+
+// 2^x for |x| <= 1/2 (plus a rounding): Cephes exp2f's polynomial, within an ulp; for a float or a vf.
+template <typename V>
+inline V exp2_half(V x) {
+    V p = V{} + 1.535336188319500e-4f;
+    p = p * x + 1.339887440266574e-3f;
+    p = p * x + 9.618437357674640e-3f;
+    p = p * x + 5.550332471162809e-2f;
+    p = p * x + 2.402264791363012e-1f;
+    p = p * x + 6.931472028550421e-1f;
+    return p * x + 1.0f;
+}
+
+#if defined(__AVX512F__)
+// exp(d) = 2^t, t = d log2(e), as n + f with n integral and f in [-1/2, 1/2], P = 2^f and Q = 2^-f: then
+// exp(-|d_a - d_b|) = min(Q_a P_b 2^(n_b - n_a), P_a Q_b 2^(n_a - n_b)), two multiplies, two exact scalings
+// (scale_pow2) and a min per pair instead of an exp, the exp evaluated once per pixel here. t is d log2(e)
+// to twice float precision (the product's rounding error by an FMA), so f carries what the float t loses;
+// the scalings are exact while |n| < 2^24 (|d| < 1.1e7). For |t| >= 2^23, n = t, f = 0; t = +-inf gives
+// n = t, P = Q = 1, so that a pair's weight is 0 against a finite d and NaN between equal infinities, as
+// exp(-|a - b|) is.
+inline void split_exponent(vf d, vf& n, vf& P, vf& Q) {
+    constexpr float kHi = 1.44269502162933349609375f, kLo = 1.925963033500011079e-8f;  // log2(e) = kHi + kLo
+    const __m512 dv = (__m512)d, hi = _mm512_mul_ps(dv, _mm512_set1_ps(kHi));
+    const vf lo = (vf)_mm512_fmsub_ps(dv, _mm512_set1_ps(kHi), hi) + d * kLo;
+    n = (vf)_mm512_roundscale_ps(hi, _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC);
+    const auto small = abs_of((vf)hi) < 8388608.0f;  // 2^23: larger floats are integral
+    const vf f = small ? ((vf)hi - n) + lo : vf{};
+    P = exp2_half(f);
+    Q = exp2_half(-f);
+}
+#endif
+
+// -|v| (one bitwise or on the sign), max(v, 0) (NaN: 0), min(a, b) for a vf.
+inline vf neg_abs(vf v) { return from_bits(bits_of(v) | (vi{} + INT32_MIN)); }
+#if defined(__AVX512F__)
+inline vf max0(vf v) { return (vf)_mm512_max_ps((__m512)v, _mm512_setzero_ps()); }
+// x * 2^e for integral e (vscalefps: exact, underflowing to 0 and overflowing to inf like the product).
+inline vf scale_pow2(vf x, vf e) { return (vf)_mm512_scalef_ps((__m512)x, (__m512)e); }
+#else
+inline vf max0(vf v) { return v > 0.0f ? v : vf{}; }
+#endif
+inline vf min_of(vf a, vf b) { return a < b ? a : b; }
+// sqrt of each lane.
+#if defined(__AVX512F__)
+inline vf sqrt_of(vf v) { return (vf)_mm512_sqrt_ps((__m512)v); }
+#else
+inline vf sqrt_of(vf v) {
+    for (int i = 0; i < kLanes; ++i) v[i] = std::sqrt(v[i]);
+    return v;
+}
+#endif
+
 }  // namespace ssgi
