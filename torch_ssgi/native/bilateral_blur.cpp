@@ -27,6 +27,8 @@
 //   24.9  one fused vector pass prepares a row (was 8 loops over it); depth's split exponent per pixel
 //   20.1  the next input row prefetched into L2 a block at a time (rows are a stride apart: the hardware
 //         prefetchers do not follow them)
+//   18.3  strips as wide as a thread's rows fit in ~1 MB of L2 per radius (k = 5: 2048 columns, one strip at
+//         1920; k = 3: 17.9 -> 10.8)
 // exp is the inline polynomial of common.h (no library call) where an exp is left, so that both paths
 // vectorise; the vector type, the guides' sanitising, the normal term and the thread bands are common.h's
 // too. Built by torch_ssgi/native/build.py with the host compiler (-O3 -march=native) and loaded with ctypes;
@@ -145,9 +147,9 @@ struct Aligned {
     void resize(size_t n) { storage.assign(n + 64 / sizeof(T), T(0)); }
 };
 
-// Column strips of at most kStripColumns (nearly equal), so a thread's prepared rows and g rings stay in its
-// L2 cache at any width. At 3840x2160 strips of 1024 columns ran 1.15x faster than whole rows (2 threads); at
-// 1920 wide no change.
+// Column strips of at most kStripColumns (nearly equal) for the general path, so a thread's prepared rows stay
+// in its L2 cache at any width (the pair path's: pair_columns). At 3840x2160 strips of 1024 columns ran 1.15x
+// faster than whole rows (2 threads); at 1920 wide no change.
 constexpr int64_t kStripColumns = 1024;
 
 // One thread's buffers, allocated before any thread starts (so that the threads never allocate or throw):
@@ -243,12 +245,17 @@ void general_band(const Params<T>& p, Workspace<T>& ws, int64_t b, int64_t y0, i
 // grow as r^3. Wider windows take the general path.
 constexpr int kMaxPairRadius = 4;
 
-// The pair path's rows (prepared rows and g rows) keep their fields kPairStride floats apart, a compile-time
-// constant: every field of a row is a constant displacement from one pointer, so the unrolled blocks address
-// the 2r + 1 prepared rows and r + 1 g slots with as many registers. Image column x0 of a strip sits at
-// kLanes (aligned, like the g stores), its halo before and after it.
+// The pair path's widest column strip per radius: a thread's (2r + 1) prepared rows of pair_fields(C) and r + 1
+// g rows per forward offset stay within ~1 MB of its L2 (measured with 2 MB: at k = 5 one strip of 1920
+// columns ran 1.12x faster than two of 960, at k = 3 1.6x; at k = 9 two of 960 ran 1.3x faster than one).
+constexpr int64_t pair_columns(int R) { return R <= 1 ? 4096 : R == 2 ? 2048 : 1024; }
+
+// The pair path's rows (prepared rows and g rows) keep their fields pair_stride(r) floats apart, a
+// compile-time constant: every field of a row is a constant displacement from one pointer, so the unrolled
+// blocks address the 2r + 1 prepared rows and r + 1 g slots with as many registers. Image column x0 of a strip
+// sits at kPairOrigin (aligned, like the g stores), its halo before and after it.
 constexpr int64_t kPairOrigin = kLanes;
-constexpr int64_t kPairStride = (kPairOrigin + kStripColumns + kMaxPairRadius + kLanes - 1) / kLanes * kLanes;
+constexpr int64_t pair_stride(int R) { return (kPairOrigin + pair_columns(R) + R + kLanes - 1) / kLanes * kLanes; }
 
 
 template <typename T>
@@ -256,9 +263,9 @@ Workspace<T>::Workspace(const Params<T>& p, bool pairs, int64_t strip) : Wp(stri
     if (pairs) {
         const auto offsets = forward_offsets(p.r);
         const size_t J = offsets.size();
-        ring.resize((2 * p.r + 1) * pair_fields(p.C) * kPairStride);
-        ok.resize(kPairStride);
-        g.resize(J * (p.r + 1) * kPairStride);
+        const int64_t S = pair_stride(p.r);
+        ring.resize((2 * p.r + 1) * pair_fields(p.C) * S);
+        g.resize(J * (p.r + 1) * S);
         spatial.resize(J);
         for (size_t j = 0; j < J; ++j)
             spatial[j] = p.spatial[(offsets[j].first + p.r) * (2 * p.r + 1) + offsets[j].second + p.r];
@@ -289,7 +296,7 @@ inline void unroll(const F& f) {
 }
 
 // One output row's pointers: prepared rows u - R ... u + R and the g slots of rows u, u - 1, ..., u - R, each
-// at image column x0 (g slot d: offset j's row at + j * kPairStride).
+// at image column x0 (g slot d: offset j's row at + j * pair_stride(R)).
 template <int R>
 struct PairRow {
     const float* row[2 * R + 1];
@@ -304,11 +311,10 @@ struct PairSums {
 
 // One block of kLanes pixels of a pair path row, prepared in registers (the same values as prepare_row, plus
 // the split exponent of depth / sigma_depth with AVX-512), from input planes `plane` floats apart, into the
-// fields of `row` (kPairStride apart) at its column.
-template <int CC>
+// fields of `row` (S apart) at its column.
+template <int CC, int64_t S>
 inline void prepare_pair_block(float* row, const float* dep, const float* nor, const float* rad, int64_t plane,
                                float inv_sd) {
-    constexpr int64_t S = kPairStride;
     const vf dv = load(dep), a = load(nor), bb = load(nor + plane), cc = load(nor + 2 * plane);
     const auto d_ok = dv - dv == 0.0f, n_ok = (a - a) + (bb - bb) + (cc - cc) == 0.0f;
     const vf a0 = n_ok ? a : vf{}, a1 = n_ok ? bb : vf{}, a2 = n_ok ? cc : vf{};
@@ -347,9 +353,8 @@ inline void prepare_pair_block(float* row, const float* dep, const float* nor, c
 // prepare_row for the pair path: image row y into `row` (its padded column 0), Wp padded columns from image
 // column x0 - r, blocks of kLanes (the last one overlapping its neighbour; rows narrower than kLanes through
 // a zero-padded copy), then the clamped columns.
-template <int CC>
+template <int CC, int64_t S>
 void prepare_pair_row(const Params<float>& p, int64_t b, int64_t y, int64_t x0, float* row, int64_t Wp) {
-    constexpr int64_t S = kPairStride;
     const int64_t W = p.W, HW = p.H * W, lo = x0 - p.r;
     const int64_t i0 = std::max<int64_t>(0, -lo), i1 = std::min<int64_t>(Wp, W - lo), n = i1 - i0;
     const float* dep = p.depth + b * HW + y * W + lo;
@@ -358,7 +363,7 @@ void prepare_pair_row(const Params<float>& p, int64_t b, int64_t y, int64_t x0, 
     if (n >= kLanes) {
         for (int64_t i = i0;; i += kLanes) {
             const int64_t c = std::min(i, i1 - kLanes);
-            prepare_pair_block<CC>(row + c, dep + c, nor + c, rad + c, HW, p.inv_sigma_depth);
+            prepare_pair_block<CC, S>(row + c, dep + c, nor + c, rad + c, HW, p.inv_sigma_depth);
             if (c == i1 - kLanes) break;
         }
     } else {
@@ -368,7 +373,7 @@ void prepare_pair_row(const Params<float>& p, int64_t b, int64_t y, int64_t x0, 
             for (int k = 0; k < 3; ++k) copy[(1 + k) * kLanes + i] = nor[k * HW + i0 + i];
             for (int ch = 0; ch < CC; ++ch) copy[(4 + ch) * kLanes + i] = rad[ch * HW + i0 + i];
         }
-        prepare_pair_block<CC>(row + i0, copy, copy + kLanes, copy + 4 * kLanes, kLanes, p.inv_sigma_depth);
+        prepare_pair_block<CC, S>(row + i0, copy, copy + kLanes, copy + 4 * kLanes, kLanes, p.inv_sigma_depth);
     }
     for (int64_t f = 0; f < pair_fields(CC); ++f) replicate_edges(row + f * S, i0, i1, Wp);
 }
@@ -384,8 +389,8 @@ struct PairGuides {
     vf n0, n1, n2;
 };
 
+template <int64_t S>
 inline PairGuides pair_guides(const float* p) {
-    constexpr int64_t S = kPairStride;
 #if defined(__AVX512F__)
     return {load(p + kPN * S), load(p + kPP * S), load(p + kPQ * S), load(p + kPN0 * S), load(p + kPN1 * S),
             load(p + kPN2 * S)};
@@ -404,8 +409,8 @@ inline vf pair_normal_term(vf a0, vf a1, vf a2, vf b0, vf b1, vf b2, int sq) {
 // The seed's weight of the pair (p, q), s * exp(-|d_p - d_q|) * max(n_p . n_q, 0)^(2^sq) (sq = -1: no normal
 // term): p's guides in registers, q's prepared row at its column. exp is common.h's split exponent with
 // AVX-512, else exp_approx.
+template <int64_t S>
 inline vf pair_weight(const PairGuides& a, const float* q, float s, int sq) {
-    constexpr int64_t S = kPairStride;
 #if defined(__AVX512F__)
     const vf nb = load(q + kPN * S);
     vf w = s * min_of(scale_pow2(a.Q * load(q + kPP * S), nb - a.n), scale_pow2(a.P * load(q + kPQ * S), a.n - nb));
@@ -417,9 +422,8 @@ inline vf pair_weight(const PairGuides& a, const float* q, float s, int sq) {
 }
 
 // sums += w * (gate, gated radiance) of the prepared row at q.
-template <int CC>
+template <int CC, int64_t S>
 inline void add_tap(PairSums<CC>& sums, vf w, const float* q) {
-    constexpr int64_t S = kPairStride;
     sums.den += w * load(q + kPGate * S);
     for (int ch = 0; ch < CC; ++ch) sums.num[ch] += w * load(q + (pair_gated(CC) + ch) * S);
 }
@@ -427,9 +431,9 @@ inline void add_tap(PairSums<CC>& sums, vf w, const float* q) {
 // g_o(u) of the block of kLanes pixels at column xs of row u, for forward offset j (stored).
 template <int R, int j>
 inline vf pair_g(const PairRow<R>& rw, const PairGuides& a, int64_t xs, int sq) {
-    constexpr int64_t S = kPairStride;
+    constexpr int64_t S = pair_stride(R);
     constexpr int dy = forward_dy(R, j), dx = forward_dx(R, j);
-    const vf g = pair_weight(a, rw.row[R + dy] + xs + dx, rw.s[j], sq);
+    const vf g = pair_weight<S>(a, rw.row[R + dy] + xs + dx, rw.s[j], sq);
     store(rw.g[0] + j * S + xs, g);
     return g;
 }
@@ -439,22 +443,22 @@ inline vf pair_g(const PairRow<R>& rw, const PairGuides& a, int64_t xs, int sq) 
 // very block: they come last, so that the stores have left the store buffer.
 template <int R, int CC>
 inline void pair_block(const PairRow<R>& rw, int64_t xs, int sq, float sc, PairSums<CC>& sums) {
-    constexpr int64_t S = kPairStride;
+    constexpr int64_t S = pair_stride(R);
     const float* P = rw.row[R] + xs;
-    const PairGuides a = pair_guides(P);
+    const PairGuides a = pair_guides<S>(P);
     // the centre tap: its depth term is exactly 1
     const vf w = sq >= 0 ? sc * pair_normal_term(a.n0, a.n1, a.n2, a.n0, a.n1, a.n2, sq) : splat(sc);
     sums.den = w * load(P + kPGate * S);
     for (int ch = 0; ch < CC; ++ch) sums.num[ch] = w * load(P + (pair_gated(CC) + ch) * S);
     unroll<forward_count(R)>([&](auto jc) {
         constexpr int j = jc, dy = forward_dy(R, j), dx = forward_dx(R, j);
-        add_tap(sums, pair_g<R, j>(rw, a, xs, sq), rw.row[R + dy] + xs + dx);  // tap +o
+        add_tap<CC, S>(sums, pair_g<R, j>(rw, a, xs, sq), rw.row[R + dy] + xs + dx);  // tap +o
         if constexpr (dy > 0)  // tap -o: g_o(u - dy) at column x - dx
-            add_tap(sums, load(rw.g[dy] + j * S + xs - dx), rw.row[R - dy] + xs - dx);
+            add_tap<CC, S>(sums, load(rw.g[dy] + j * S + xs - dx), rw.row[R - dy] + xs - dx);
     });
     unroll<R>([&](auto jc) {  // the taps -o of dy = 0: offset j = dx - 1
         constexpr int j = jc, dx = j + 1;
-        add_tap(sums, load(rw.g[0] + j * S + xs - dx), rw.row[R] + xs - dx);
+        add_tap<CC, S>(sums, load(rw.g[0] + j * S + xs - dx), rw.row[R] + xs - dx);
     });
 }
 
@@ -464,16 +468,17 @@ inline void pair_block(const PairRow<R>& rw, int64_t xs, int sq, float sc, PairS
 // only the latter (pair_block stores the former).
 template <int R>
 __attribute__((noinline)) void pair_g_row(const PairRow<R>& rw, int64_t Wv, int sq, bool blocks) {
+    constexpr int64_t S = pair_stride(R);
     unroll<forward_count(R)>([&](auto jc) {
         constexpr int j = jc, dx = forward_dx(R, j);
         if constexpr (dx != 0) {
             const int64_t xs = dx > 0 ? -dx : Wv - dx - kLanes;
-            pair_g<R, j>(rw, pair_guides(rw.row[R] + xs), xs, sq);
+            pair_g<R, j>(rw, pair_guides<S>(rw.row[R] + xs), xs, sq);
         }
     });
     if (blocks)
         for (int64_t xs = 0; xs < Wv; xs += kLanes) {
-            const PairGuides a = pair_guides(rw.row[R] + xs);
+            const PairGuides a = pair_guides<S>(rw.row[R] + xs);
             unroll<forward_count(R)>([&](auto jc) { pair_g<R, jc>(rw, a, xs, sq); });
         }
 }
@@ -484,11 +489,11 @@ template <int R, int CC>
 void pair_band(const Params<float>& p, Workspace<float>& ws, int64_t b, int64_t y0, int64_t y1, int64_t x0,
                int64_t W) {
     constexpr int k = 2 * R + 1, J = forward_count(R);
-    constexpr int64_t S = kPairStride;
+    constexpr int64_t S = pair_stride(R);
     const int64_t Wv = (W + kLanes - 1) / kLanes * kLanes, C = p.C, HW = p.H * p.W;
     float* ring = ws.ring.data();
     const auto slot = [&](int64_t u) { return ring + ring_slot(u, k) * pair_fields(CC) * S + kPairOrigin; };
-    const auto prepare = [&](int64_t u) { prepare_pair_row<CC>(p, b, clamp_index(u, p.H), x0, slot(u) - R, Wv + 2 * R); };
+    const auto prepare = [&](int64_t u) { prepare_pair_row<CC, S>(p, b, clamp_index(u, p.H), x0, slot(u) - R, Wv + 2 * R); };
     const float tiny = std::numeric_limits<float>::min(), sc = p.spatial[R * k + R];
     const int sq = squarings(p.sigma_normal);
     const int64_t u0 = y0 - R;  // rows u < y0 only fill the g rows that output rows >= y0 read back
@@ -569,9 +574,11 @@ template <typename T>
 void run(const Params<T>& p, int threads) {
     const int64_t bands = band_count(threads, p.H);
     const BandFn<T> band = pick_band(p);
-    const int64_t strips = (p.W + kStripColumns - 1) / kStripColumns, widest = (p.W + strips - 1) / strips;
+    const bool pairs = band != general_band<T>;
+    const int64_t columns = pairs ? pair_columns(p.r) : kStripColumns;
+    const int64_t strips = (p.W + columns - 1) / columns, widest = (p.W + strips - 1) / strips;
     std::vector<Workspace<T>> spaces;
-    for (int64_t t = 0; t < bands; ++t) spaces.emplace_back(p, band != general_band<T>, widest);
+    for (int64_t t = 0; t < bands; ++t) spaces.emplace_back(p, pairs, widest);
     run_bands(bands, [&](int64_t t) {
         const int64_t y0 = band_start(t, bands, p.H), y1 = band_start(t + 1, bands, p.H);
         for (int64_t b = 0; b < p.B; ++b)
