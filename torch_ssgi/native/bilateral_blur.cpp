@@ -29,6 +29,8 @@
 //         prefetchers do not follow them)
 //   18.3  strips as wide as a thread's rows fit in ~1 MB of L2 per radius (k = 5: 2048 columns, one strip at
 //         1920; k = 3: 17.9 -> 10.8)
+// At 3840x2160 a fresh output tensor's page faults took 134 -> 97 ms with huge pages (common.h
+// advise_huge_pages; 86 ms into an output already touched).
 // exp is the inline polynomial of common.h (no library call) where an exp is left, so that both paths
 // vectorise; the vector type, the guides' sanitising, the normal term and the thread bands are common.h's
 // too. Built by torch_ssgi/native/build.py with the host compiler (-O3 -march=native) and loaded with ctypes;
@@ -593,6 +595,7 @@ template <typename T>
 int entry(const T* x, const T* depth, const T* normal, T* out, int64_t B, int64_t C, int64_t H, int64_t W, int r,
           const T* spatial, T inv_sigma_depth, T sigma_normal, int threads) {
     if (B < 1 || C < 1 || H < 1 || W < 1 || r < 0 || threads < 1) return 1;
+    advise_huge_pages(out, static_cast<size_t>(B * C * H * W) * sizeof(T));
     return guarded(
         [&] { run(Params<T>{x, depth, normal, out, B, C, H, W, r, spatial, inv_sigma_depth, sigma_normal}, threads); });
 }

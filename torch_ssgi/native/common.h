@@ -19,6 +19,9 @@
 #endif
 #include <thread>
 #include <vector>
+#if defined(__linux__)
+#include <sys/mman.h>
+#endif
 
 namespace ssgi {
 
@@ -297,5 +300,22 @@ inline vf sqrt_of(vf v) {
     return v;
 }
 #endif
+
+// ---- output buffers ------------------------------------------------------------------------------------------
+
+// Asks the kernel to back the 2 MB aligned part of [p, p + bytes) with huge pages (Linux, transparent huge
+// pages in "madvise" or "always" mode; elsewhere, or when refused, nothing changes). A fresh output tensor is
+// fresh memory: its first touch takes a page fault per 4 KB page, a third of the native blur's time at 3840x2160
+// (100 MB of output: 134 -> 97 ms single-threaded with huge pages). Call before the first write.
+inline void advise_huge_pages(void* p, size_t bytes) {
+#if defined(__linux__) && defined(MADV_HUGEPAGE)
+    constexpr uintptr_t kHuge = uintptr_t(1) << 21;
+    const uintptr_t lo = (reinterpret_cast<uintptr_t>(p) + kHuge - 1) & ~(kHuge - 1);
+    const uintptr_t hi = (reinterpret_cast<uintptr_t>(p) + bytes) & ~(kHuge - 1);
+    if (hi > lo) madvise(reinterpret_cast<void*>(lo), hi - lo, MADV_HUGEPAGE);
+#else
+    (void)p, (void)bytes;
+#endif
+}
 
 }  // namespace ssgi
