@@ -44,13 +44,14 @@ Strategies (selectable with ``strategy=``; all agree within float32 rounding, cr
   shape, dtype and parameter set (seconds). Past ``torch._dynamo.config.recompile_limit`` (8 variants by
   default) torch runs new variants eagerly; raise that limit for sweeps.
 * ``"native"`` (CPU only): a C++ kernel (``torch_ssgi/native/bilateral_blur.cpp``) built for the host CPU
-  at first use with the host compiler (``-O3 -march=native``, 2-3 s, cached; see
+  at first use with the host compiler (``-O3 -march=native``, a few seconds, cached; see
   :mod:`torch_ssgi.native.build`). Each thread streams a band of output rows through a ring of ``k``
-  prepared input rows (each row prepared once). For float32 with C = 1, 3, 4 and ``sigma_normal`` 0 or a
-  power of two (the defaults) each symmetric pair weight is computed once for +o and -o and the whole
-  window is summed per vector register of pixels, accumulators in registers; other cases run one loop per
-  window offset. Peak extra memory: the output plus ``(k (2C + 6) + (k^2 - 1) (r + 1) / 2) (S + 2r)``
-  floats per thread, ``S <= 1024`` the column strip (0.4 MiB at the defaults). The fastest strategy on
+  prepared input rows (each row prepared once). For float32 with C = 1, 3, 4, ``sigma_normal`` 0 or a
+  power of two and ``k <= 9`` (the defaults) each symmetric pair weight is computed once for +o and -o and
+  the whole window is summed per vector register of pixels, accumulators in registers; other cases run one
+  loop per window offset. Peak extra memory: the output plus ``(k (2C + 8) + (k^2 - 1) (r + 1) / 2) S``
+  floats per thread, ``S`` the column strip plus ~20 (``S <= 4096`` at ``k = 3``, 2048 at 5, 1024 above;
+  0.9 MiB at the defaults). The fastest strategy on
   CPU (1920x1080: ~25 ms, ~5x ``"fused"``, ~9x kornia in ``benchmarks/bench_blur.py``), with no per-shape
   compile. Backward recomputes the blur through ``"fused"`` and differentiates that. A custom
   ``torch.library`` operator, so it also runs inside ``torch.compile`` graphs.

@@ -37,6 +37,7 @@
 // the C entry points at the end take contiguous NCHW arrays.
 
 #include <limits>
+#include <memory>
 #include <type_traits>
 #include <utility>
 #include <vector>
@@ -141,12 +142,14 @@ inline std::vector<std::pair<int, int>> forward_offsets(int r) {
     return offsets;
 }
 
-// Floats at a 64-byte aligned address (a vector register's width on AVX-512): n of them, zeroed.
+// n floats at a 64-byte aligned address (a vector register's width on AVX-512), not initialised: every value
+// the kernel reads is written first, and the pair path's rows are sized for its widest strip (zeroing them took
+// most of a small image's time).
 template <typename T>
 struct Aligned {
-    std::vector<T> storage;
-    T* data() { return reinterpret_cast<T*>((reinterpret_cast<uintptr_t>(storage.data()) + 63) & ~uintptr_t(63)); }
-    void resize(size_t n) { storage.assign(n + 64 / sizeof(T), T(0)); }
+    std::unique_ptr<T[]> storage;
+    T* data() { return reinterpret_cast<T*>((reinterpret_cast<uintptr_t>(storage.get()) + 63) & ~uintptr_t(63)); }
+    void resize(size_t n) { storage.reset(new T[n + 64 / sizeof(T)]); }
 };
 
 // Column strips of at most kStripColumns (nearly equal) for the general path, so a thread's prepared rows stay

@@ -33,15 +33,24 @@ def _entry(dtype: torch.dtype):
     return fn
 
 
+@functools.lru_cache(maxsize=32)
+def _spatial_weights(kernel_size: int, sigma_spatial: float, dtype: torch.dtype) -> Tensor:
+    """The window's spatial weights as the kernel reads them (cached: 11 us a call, a tenth of a small
+    image's); the kernel only reads them."""
+    from ..bilateral import gaussian_weights
+
+    return torch.tensor(gaussian_weights(kernel_size, sigma_spatial), dtype=dtype)
+
+
 def _blur_kernel_call(
     radiance, depth, normal, kernel_size, sigma_spatial, sigma_depth, sigma_normal
 ) -> Tensor:
-    from ..bilateral import accumulation_dtype, gaussian_weights
+    from ..bilateral import accumulation_dtype
 
     acc = accumulation_dtype(radiance.dtype)
     x, d, n = (t.to(acc).contiguous() for t in (radiance, depth, normal))
     out = torch.empty(x.shape, dtype=acc)
-    spatial = torch.tensor(gaussian_weights(kernel_size, sigma_spatial), dtype=acc)
+    spatial = _spatial_weights(kernel_size, sigma_spatial, acc)
     B, C, H, W = x.shape
     rc = _entry(acc)(
         x.data_ptr(),
