@@ -51,17 +51,21 @@ def test_pair_path_across_block_seams(width, kernel_size):
     torch.testing.assert_close(out.double(), ref, rtol=2e-6, atol=2e-6)
 
 
-@pytest.mark.parametrize("kernel_size", [3, 9])
-def test_column_strips_join_seamlessly(kernel_size):
-    # Images wider than 1024 columns run in strips, each with its neighbours' columns as halo (clamped only
-    # at the image border): the strips' seams must be invisible. The fused strategy is the reference here
-    # (it is tested against the float64 loop; that loop is too slow at this width).
-    x, d, n = make_gbuffer(1, 3, 6, 2100, seed=21)
-    x[0, 0, 2, 1049:1052] = math.nan  # hard pixels on the seam at column 1050
-    d[0, 0, 3, 1050] = math.inf
+# The pair path's strips are at most 4096 columns at k = 3, 2048 at k = 5, 1024 above; the general path's 1024.
+@pytest.mark.parametrize("kernel_size,width,columns", [(3, 4200, 4096), (5, 2100, 2048), (9, 2100, 1024)])
+def test_column_strips_join_seamlessly(kernel_size, width, columns):
+    # Images wider than a strip run in nearly equal strips, each with its neighbours' columns as halo (clamped
+    # only at the image border): the strips' seams must be invisible. The fused strategy is the reference
+    # here (it is tested against the float64 loop; that loop is too slow at this width).
+    x, d, n = make_gbuffer(1, 3, 6, width, seed=21)
+    for cols in (columns, 1024):  # the pair path's strips, the general path's
+        strips = -(-width // cols)
+        for seam in (width * i // strips for i in range(1, strips)):  # hard pixels on every seam
+            x[0, 0, 2, seam - 1 : seam + 2] = math.nan
+            d[0, 0, 3, seam] = math.inf
     for channels in (3, 2):  # the pair path and the general one
         out = bilateral_blur(x[:, :channels], d, n, kernel_size=kernel_size, strategy="native")
-        fused = bilateral_blur(x[:, :channels], d, n, kernel_size=kernel_size)
+        fused = bilateral_blur(x[:, :channels], d, n, kernel_size=kernel_size, strategy="fused")
         torch.testing.assert_close(out, fused, rtol=2e-6, atol=2e-6)
 
 

@@ -1,8 +1,8 @@
 // CPU kernel of torch_ssgi.bilateral_blur(strategy="native"): the seed's formula with the hard-case policy of
 // torch_ssgi/bilateral.py (see its module docstring), streamed one output row at a time.
 //
-// Each thread owns a band of output rows, processed in column strips of at most 1024 (so that its buffers
-// stay in its L2 cache at any width). The k input rows around the current output row are prepared once
+// Each thread owns a band of output rows, processed in column strips (so that its buffers stay in its L2
+// cache at any width: at most 1024 columns, or the pair path's pair_columns(r)). The k input rows around the current output row are prepared once
 // (sanitised, depth divided by sigma_depth, normals normalised, the strip's columns plus an r-column halo,
 // clamped by replication at the image border) in a ring of k slots, so every input row is prepared once per
 // band and strip. Two paths then sum the window:
@@ -20,8 +20,9 @@
 //   pixel), so a pair's depth term is two multiplies, two vscalefps and a min instead of an exp.
 // * the general path (any C, any sigma_normal, any k, double): every tap computes its weight, one loop per sum.
 //
-// Measured (single thread, time.process_time, 1920x1080 float32 C = 3 k = 5, variants interleaved in one
-// process on this 2-core AVX-512 VM; ms):
+// Measured (single thread, time.process_time, 1920x1080 float32 C = 3 k = 5 into a preallocated output, each
+// step against its predecessor interleaved in one process on the project's 2-core AVX-512 VM, which drifts
+// by ~10% between runs; ms):
 //   39.0  the pair path before (runtime offsets and strides, accumulators spilled to the stack)
 //   26.3  offsets unrolled per radius, fields a compile-time stride apart: accumulators stay in registers
 //   24.9  one fused vector pass prepares a row (was 8 loops over it); depth's split exponent per pixel
@@ -30,7 +31,14 @@
 //   18.3  strips as wide as a thread's rows fit in ~1 MB of L2 per radius (k = 5: 2048 columns, one strip at
 //         1920; k = 3: 17.9 -> 10.8)
 // At 3840x2160 a fresh output tensor's page faults took 134 -> 97 ms with huge pages (common.h
-// advise_huge_pages; 86 ms into an output already touched).
+// advise_huge_pages; 86 ms into an output already touched). Not zeroing the work buffers and caching the
+// spatial weights took a call's fixed cost (8x8 image, through bilateral_blur) from 104 to 54 us.
+// Tried and dropped: strips of 256/512 (1.3-2x slower), padding the field stride (4K aliasing: no change),
+// prefetching 2 rows ahead or into L1, prefetchw of the output rows (no change or slower), the normal
+// term's squarings as a template parameter (2-4% at sigma_normal = 16 for twice the build time). With all
+// loads aligned (a wrong-result experiment) the pair loop ran 1.3x faster: it is bound by its ~18 mostly
+// cache-line-splitting loads per pair and its ~26 vector operations per pair (llvm-mca: ~185 cycles per
+// block of 16 pixels on Ice Lake's ports 0 and 5).
 // exp is the inline polynomial of common.h (no library call) where an exp is left, so that both paths
 // vectorise; the vector type, the guides' sanitising, the normal term and the thread bands are common.h's
 // too. Built by torch_ssgi/native/build.py with the host compiler (-O3 -march=native) and loaded with ctypes;
