@@ -33,9 +33,14 @@
 // At 3840x2160 a fresh output tensor's page faults took 134 -> 97 ms with huge pages (common.h
 // advise_huge_pages; 86 ms into an output already touched). Not zeroing the work buffers and caching the
 // spatial weights took a call's fixed cost (8x8 image, through bilateral_blur) from 104 to 54 us.
+// Before -> now, interleaved in one run (single thread, ms): 1920x1080 38.6 -> 18.7, 3840x2160 (fresh output)
+// 196.6 -> 93.1, 640x480 5.8 -> 2.9, 256x256 1.7 -> 0.8; at 1920x1080 k = 3 23.3 -> 9.8, k = 7 63.6 -> 37.3,
+// k = 9 112.7 -> 79.5.
 // Tried and dropped: strips of 256/512 (1.3-2x slower), padding the field stride (4K aliasing: no change),
 // prefetching 2 rows ahead or into L1, prefetchw of the output rows (no change or slower), the normal
-// term's squarings as a template parameter (2-4% at sigma_normal = 16 for twice the build time). With all
+// term's squarings as a template parameter (2-4% at sigma_normal = 16 for twice the build time), x * (1 / den)
+// for x / den (no change), a loop over dy instead of unrolling every offset (k = 9: 83 -> 62 ms, but k = 5
+// and 7 slower as written; worth redoing for k = 9 alone). With all
 // loads aligned (a wrong-result experiment) the pair loop ran 1.3x faster: it is bound by its ~18 mostly
 // cache-line-splitting loads per pair and its ~26 vector operations per pair (llvm-mca: ~185 cycles per
 // block of 16 pixels on Ice Lake's ports 0 and 5).
