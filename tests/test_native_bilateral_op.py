@@ -20,13 +20,13 @@ from torch_ssgi.native.bilateral_op import bilateral_blur_native
 pytestmark = needs_native
 
 
-# float with C = 1, 3, 4 and sigma_normal 0 or a power of two <= 1024 takes the pair path; the rest the
-# general one.
+# float with C = 1, 3, 4, sigma_normal 0 or a power of two <= 1024 and k = 3, 5, 7, 9 takes the pair path (one
+# unrolled loop per radius); the rest (k = 1, k >= 11 too) the general one.
 @pytest.mark.parametrize("channels", [1, 2, 3, 4, 5])
 @pytest.mark.parametrize("sigma_normal", [0.0, 1.0, 2.0, 16.0, 1024.0, 3.0, 0.5, 2048.0])
 def test_every_loop_matches_the_reference(channels, sigma_normal):
     x, d, n = make_gbuffer(2, channels, 9, 13, seed=channels)
-    for k in (3, 7):
+    for k in (1, 3, 5, 7, 9, 11):
         out = bilateral_blur(x, d, n, kernel_size=k, sigma_normal=sigma_normal, strategy="native")
         ref = reference_bilateral_blur(x, d, n, k, 2.0, 0.1, sigma_normal)
         tol = max(2e-6, sigma_normal * 1e-7)  # float32 rounding of cos, amplified sigma_normal times
@@ -34,12 +34,12 @@ def test_every_loop_matches_the_reference(channels, sigma_normal):
 
 
 @pytest.mark.parametrize("width", [15, 16, 17, 33, 47])
-@pytest.mark.parametrize("kernel_size", [1, 3, 5, 9])
+@pytest.mark.parametrize("kernel_size", [1, 3, 5, 7, 9])
 def test_pair_path_across_block_seams(width, kernel_size):
     # The pair path sums blocks of one vector register (16 pixels with AVX-512, 8 with AVX, 4 otherwise;
-    # the last block overlaps its neighbour, narrower images are padded) and reads each pair weight back
-    # at a column shift: widths around multiples of 16, with hard pixels on the seams, against the float64
-    # reference.
+    # rows are rounded up to whole blocks, images narrower than a block prepared through a padded copy) and
+    # reads each pair weight back at a column shift: widths around multiples of 16, with hard pixels on the
+    # seams, against the float64 reference.
     x, d, n = make_gbuffer(2, 3, 11, width, seed=width)
     for col in {0, 14, 15, 16, 31, 32, width - 1} & set(range(width)):
         x[0, 1, 3, col] = math.nan
@@ -51,17 +51,21 @@ def test_pair_path_across_block_seams(width, kernel_size):
     torch.testing.assert_close(out.double(), ref, rtol=2e-6, atol=2e-6)
 
 
-@pytest.mark.parametrize("kernel_size", [3, 9])
-def test_column_strips_join_seamlessly(kernel_size):
-    # Images wider than 1024 columns run in strips, each with its neighbours' columns as halo (clamped only
-    # at the image border): the strips' seams must be invisible. The fused strategy is the reference here
-    # (it is tested against the float64 loop; that loop is too slow at this width).
-    x, d, n = make_gbuffer(1, 3, 6, 2100, seed=21)
-    x[0, 0, 2, 1049:1052] = math.nan  # hard pixels on the seam at column 1050
-    d[0, 0, 3, 1050] = math.inf
+# The pair path's strips are at most 4096 columns at k = 3, 2048 at k = 5, 1024 above; the general path's 1024.
+@pytest.mark.parametrize("kernel_size,width,columns", [(3, 4200, 4096), (5, 2100, 2048), (9, 2100, 1024)])
+def test_column_strips_join_seamlessly(kernel_size, width, columns):
+    # Images wider than a strip run in nearly equal strips, each with its neighbours' columns as halo (clamped
+    # only at the image border): the strips' seams must be invisible. The fused strategy is the reference
+    # here (it is tested against the float64 loop; that loop is too slow at this width).
+    x, d, n = make_gbuffer(1, 3, 6, width, seed=21)
+    for cols in (columns, 1024):  # the pair path's strips, the general path's
+        strips = -(-width // cols)
+        for seam in (width * i // strips for i in range(1, strips)):  # hard pixels on every seam
+            x[0, 0, 2, seam - 1 : seam + 2] = math.nan
+            d[0, 0, 3, seam] = math.inf
     for channels in (3, 2):  # the pair path and the general one
         out = bilateral_blur(x[:, :channels], d, n, kernel_size=kernel_size, strategy="native")
-        fused = bilateral_blur(x[:, :channels], d, n, kernel_size=kernel_size)
+        fused = bilateral_blur(x[:, :channels], d, n, kernel_size=kernel_size, strategy="fused")
         torch.testing.assert_close(out, fused, rtol=2e-6, atol=2e-6)
 
 
