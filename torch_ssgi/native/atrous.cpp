@@ -87,12 +87,13 @@ inline int64_t f_mgate(int64_t C) { return C + 5; }
 inline int64_t pass_fields(int64_t C) { return C + 3; }
 inline int64_t input_fields(int64_t C) { return C + 6; }
 
-// One forward offset's pointers for the current row, at image column 0 plus its column shift: the guides and
-// input fields at +s o, the input fields at -s o, its g row here (written) and s dy rows back (read at -s dx).
+// One forward offset's rows for the current row, at image column 0 plus its column shift: the guides and
+// input rows at +s o, the input row at -s o, its g row here (written) and s dy rows back (read at -s dx).
+// Five pointers per offset, the fields at multiples of the row stride from them (the stride's multiples are
+// loop invariants shared by every offset, where 21 pointers per offset did not fit the registers).
 struct TapPtrs {
-    const float *qd, *qn0, *qn1, *qn2, *ql, *qg, *qv, *rg, *rv, *ba, *bh, *bdl;
-    const float *qx[kMaxChannels], *rx[kMaxChannels];
-    float *ha, *hh, *hdl;
+    const float *q, *qi, *r, *gb;
+    float* gh;
     float s;
 };
 
@@ -151,14 +152,16 @@ struct RowOut {
 // kSq: the normal term's squarings as a constant (the default sigma_normal = 16: 4), or kAnySq (at run time).
 constexpr int kAnySq = -3;
 
-template <int CC, bool kLum, bool kVar, int kSq>
-void stage_row(const Params& p, Stage& st, Ring& guides, int64_t u, bool output, const RowOut<CC>& o) {
+template <int CC, bool kLum, bool kVar, int kSq, int kJ, bool output>
+void stage_row(const Params& p, Stage& st, Ring& guides, int64_t u, const RowOut<CC>& o) {
     const int64_t H = p.H, W = p.W, Wv = std::max<int64_t>(W, kLanes), Wp = guides.Wp, s = st.s;
     const int sq = kSq == kAnySq ? squarings(p.sigma_normal) : kSq;
-    const size_t J = st.offsets.size();
+    const size_t J = kJ > 0 ? size_t(kJ) : st.offsets.size();
     const float* P = guides.row(clamp_index(u, H));
     const float* I = st.in->row(clamp_index(u, H));
     const float* pl = kLum ? I + st.fl * Wp : nullptr;
+    // The input fields' offsets from a row pointer: first channel, gate, luminance, variance.
+    const int64_t fx = st.fx * Wp, fg = st.fg * Wp, fl = kLum ? st.fl * Wp : 0, fv = kVar ? st.fv * Wp : 0;
     for (size_t j = 0; j < J; ++j) {  // once per row, not per block: the ring lookups divide
         const auto [dy, dx] = st.offsets[j];
         const int64_t sdx = s * dx;
@@ -168,13 +171,7 @@ void stage_row(const Params& p, Stage& st, Ring& guides, int64_t u, bool output,
         float* gh = st.g.row(u) + j * st.gf * Wp;
         const float* gb = st.g.row(u - s * dy) + j * st.gf * Wp - sdx;
         TapPtrs& t = st.taps[j];
-        t.qd = Q + kD * Wp + sdx, t.qn0 = Q + kN0 * Wp + sdx, t.qn1 = Q + kN1 * Wp + sdx, t.qn2 = Q + kN2 * Wp + sdx;
-        t.ql = kLum ? QI + st.fl * Wp + sdx : nullptr;
-        t.qg = QI + st.fg * Wp + sdx, t.rg = R + st.fg * Wp - sdx;
-        t.qv = kVar ? QI + st.fv * Wp + sdx : nullptr, t.rv = kVar ? R + st.fv * Wp - sdx : nullptr;
-        for (int ch = 0; ch < CC; ++ch) t.qx[ch] = QI + (st.fx + ch) * Wp + sdx, t.rx[ch] = R + (st.fx + ch) * Wp - sdx;
-        t.ha = gh, t.hh = gh + Wp, t.hdl = gh + 2 * Wp;
-        t.ba = gb, t.bh = gb + Wp, t.bdl = gb + 2 * Wp;
+        t.q = Q + sdx, t.qi = QI + sdx, t.r = R - sdx, t.gh = gh, t.gb = gb;
         t.s = st.spatial_fwd[j];
         // The columns of g_o(u) outside [0, Wv) that tap -o reads: [-s dx, 0) for dx > 0, [Wv, Wv - s dx)
         // for dx < 0, one pixel at a time with the same arithmetic as the blocks.
@@ -182,7 +179,8 @@ void stage_row(const Params& p, Stage& st, Ring& guides, int64_t u, bool output,
         for (int64_t c = c0; c < c1; ++c) {
             float a, h, dl;
             pair_parts(P[kD * Wp + c], P[kN0 * Wp + c], P[kN1 * Wp + c], P[kN2 * Wp + c], kLum ? pl[c] : 0.0f,
-                       t.qd[c], t.qn0[c], t.qn1[c], t.qn2[c], kLum ? t.ql[c] : 0.0f, t.s, sq, a, h, dl);
+                       t.q[kD * Wp + c], t.q[kN0 * Wp + c], t.q[kN1 * Wp + c], t.q[kN2 * Wp + c],
+                       kLum ? t.qi[fl + c] : 0.0f, t.s, sq, a, h, dl);
             if (kLum) {
                 gh[c] = a, gh[Wp + c] = h, gh[2 * Wp + c] = dl;
             } else {
@@ -211,30 +209,33 @@ void stage_row(const Params& p, Stage& st, Ring& guides, int64_t u, bool output,
             for (int ch = 0; ch < CC; ++ch) num[ch] = wg * load(I + (st.fx + ch) * Wp + xs);
             if (kVar) vacc = (wg * self) * load(I + st.fv * Wp + xs);
         }
+#pragma GCC unroll 8
         for (size_t j = 0; j < J; ++j) {
             const TapPtrs& t = st.taps[j];
+            const float *q = t.q + xs, *qi = t.qi + xs, *rr = t.r + xs, *gb = t.gb + xs;
+            float* gh = t.gh + xs;
             vf a, h, dl, w;
-            pair_parts(pd, pn0, pn1, pn2, plv, load(t.qd + xs), load(t.qn0 + xs), load(t.qn1 + xs), load(t.qn2 + xs),
-                       kLum ? load(t.ql + xs) : vf{}, t.s, sq, a, h, dl);
+            pair_parts(pd, pn0, pn1, pn2, plv, load(q + kD * Wp), load(q + kN0 * Wp), load(q + kN1 * Wp),
+                       load(q + kN2 * Wp), kLum ? load(qi + fl) : vf{}, t.s, sq, a, h, dl);
             if (kLum) {
-                store(t.ha + xs, a), store(t.hh + xs, h), store(t.hdl + xs, dl);
+                store(gh, a), store(gh + Wp, h), store(gh + 2 * Wp, dl);
             } else {
                 w = exp_approx(a) * h;
-                store(t.ha + xs, w);
+                store(gh, w);
             }
             if (!output) continue;
             // tap +o
             if (kLum) w = exp_approx(a - dl * inv) * h;
-            vf wg = w * load(t.qg + xs);
+            vf wg = w * load(qi + fg);
             den += wg;
-            for (int ch = 0; ch < CC; ++ch) num[ch] += wg * load(t.qx[ch] + xs);
-            if (kVar) vacc += (wg * w) * load(t.qv + xs);
+            for (int ch = 0; ch < CC; ++ch) num[ch] += wg * load(qi + fx + ch * Wp);
+            if (kVar) vacc += (wg * w) * load(qi + fv);
             // tap -o: g_o(u - s dy) at column x - s dx (for dy = 0 stored by this block or the ones before)
-            w = kLum ? exp_approx(load(t.ba + xs) - load(t.bdl + xs) * inv) * load(t.bh + xs) : load(t.ba + xs);
-            wg = w * load(t.rg + xs);
+            w = kLum ? exp_approx(load(gb) - load(gb + 2 * Wp) * inv) * load(gb + Wp) : load(gb);
+            wg = w * load(rr + fg);
             den += wg;
-            for (int ch = 0; ch < CC; ++ch) num[ch] += wg * load(t.rx[ch] + xs);
-            if (kVar) vacc += (wg * w) * load(t.rv + xs);
+            for (int ch = 0; ch < CC; ++ch) num[ch] += wg * load(rr + fx + ch * Wp);
+            if (kVar) vacc += (wg * w) * load(rr + fv);
         }
         if (!output) continue;
         // num / den where the pixel has geometry and den does not underflow, else the centre value.
@@ -252,35 +253,40 @@ void stage_row(const Params& p, Stage& st, Ring& guides, int64_t u, bool output,
 
 using RowFn = void (*)(const Params&, Stage&, Ring&, int64_t, bool, const RowOut<kMaxChannels>&);
 
-template <int CC, bool kLum, bool kVar, int kSq>
+template <int CC, bool kLum, bool kVar, int kSq, int kJ>
 void stage_row_any(const Params& p, Stage& st, Ring& guides, int64_t u, bool output, const RowOut<kMaxChannels>& o) {
     RowOut<CC> oc;
     for (int ch = 0; ch < CC; ++ch) oc.x[ch] = o.x[ch];
     oc.var = o.var;
-    stage_row<CC, kLum, kVar, kSq>(p, st, guides, u, output, oc);
+    if (output)
+        stage_row<CC, kLum, kVar, kSq, kJ, true>(p, st, guides, u, oc);
+    else
+        stage_row<CC, kLum, kVar, kSq, kJ, false>(p, st, guides, u, oc);
 }
 
 // The row function of a stage of C channels, with or without the luminance term and the variance.
-template <int CC, int kSq>
+template <int CC, int kSq, int kJ>
 RowFn pick_row(bool lum, bool var) {
-    if (!lum) return stage_row_any<CC, false, false, kSq>;
-    return var ? stage_row_any<CC, true, true, kSq> : stage_row_any<CC, true, false, kSq>;
+    if (!lum) return stage_row_any<CC, false, false, kSq, kJ>;
+    return var ? stage_row_any<CC, true, true, kSq, kJ> : stage_row_any<CC, true, false, kSq, kJ>;
 }
 
-template <int kSq>
+template <int kSq, int kJ>
 RowFn pick_row(int64_t C, bool lum, bool var) {
     switch (C) {
-        case 1: return pick_row<1, kSq>(lum, var);
-        case 2: return pick_row<2, kSq>(lum, var);
-        case 3: return pick_row<3, kSq>(lum, var);
-        default: return pick_row<4, kSq>(lum, var);
+        case 1: return pick_row<1, kSq, kJ>(lum, var);
+        case 2: return pick_row<2, kSq, kJ>(lum, var);
+        case 3: return pick_row<3, kSq, kJ>(lum, var);
+        default: return pick_row<4, kSq, kJ>(lum, var);
     }
 }
 
 // The default sigma_normal = 16 with its squarings unrolled at compile time (a tenth of a pass's
 // instructions were the run-time count's compares and branches); any other exponent at run time.
-RowFn pick_row(int64_t C, bool lum, bool var, float sigma_normal) {
-    return squarings(sigma_normal) == 4 ? pick_row<4>(C, lum, var) : pick_row<kAnySq>(C, lum, var);
+// The 3x3 window (r = 1: 4 forward offsets) of the default sigma_normal also has its offset loop unrolled.
+RowFn pick_row(int64_t C, bool lum, bool var, float sigma_normal, int r) {
+    if (squarings(sigma_normal) != 4) return pick_row<kAnySq, 0>(C, lum, var);
+    return r == 1 ? pick_row<4, 4>(C, lum, var) : pick_row<4, 0>(C, lum, var);
 }
 
 struct Workspace {
@@ -479,7 +485,7 @@ void run(const Params& p, int threads) {
     std::vector<Workspace> spaces(bands);
     for (auto& ws : spaces) {
         build_workspace(p, ws);
-        for (const Stage& st : ws.stages) ws.fns.push_back(pick_row(st.cc, st.lum, st.var, p.sigma_normal));
+        for (const Stage& st : ws.stages) ws.fns.push_back(pick_row(st.cc, st.lum, st.var, p.sigma_normal, st.r));
     }
     run_bands(bands, [&](int64_t t) {
         const int64_t y0 = band_start(t, bands, p.H), y1 = band_start(t + 1, bands, p.H);
