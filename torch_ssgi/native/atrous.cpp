@@ -118,13 +118,40 @@ struct Stage {
 
 // Pair parts of (P, Q), depth already divided by sigma_depth, for a float or a vf: a = -|d_Q - d_P|,
 // h = spatial * max(n_P . n_Q, 0)^(2^sq), dl = |l_Q - l_P|.
+// -|v| and |v| as one bitwise operation on the sign (common.h abs_of is a compare and a select; the two differ
+// only in the sign of a zero, which no exp below tells apart).
+template <typename V>
+inline V neg_abs(V v) {
+    return from_bits(bits_of(v) | std::numeric_limits<int32_t>::min());
+}
+template <typename V>
+inline V abs_bits(V v) {
+    return from_bits(bits_of(v) & std::numeric_limits<int32_t>::max());
+}
+
 template <typename V>
 inline void pair_parts(V pd, V pn0, V pn1, V pn2, V pl, V qd, V qn0, V qn1, V qn2, V ql, float s, int sq, V& a,
                        V& h, V& dl) {
-    a = -abs_of(qd - pd);
+    a = neg_abs(qd - pd);
     h = sq >= 0 ? s * normal_power(pn0, pn1, pn2, qn0, qn1, qn2, sq) : V{} + s;
-    dl = abs_of(ql - pl);
+    dl = abs_bits(ql - pl);
 }
+
+// common.h exp_approx for the weights' exponents, which are never positive (a - dl / scale, a <= 0, dl >= 0,
+// scale > 0) or NaN: the same bits without the upper clamp on AVX-512.
+template <typename V>
+inline V exp_nonpositive(V x) {
+    return exp_approx(x);
+}
+#if defined(__AVX512F__)
+template <>
+inline vf exp_nonpositive(vf x) {
+    x = (vf)_mm512_max_ps(_mm512_set1_ps(kExpLo), (__m512)x);
+    vf n;
+    const vf p = exp_poly(x, n);
+    return (vf)_mm512_scalef_ps((__m512)p, (__m512)n);
+}
+#endif
 
 // The luminance term's 1 / (sigma_l sqrt(g3(var)) + eps) over columns [0, n): g3 is the 3x3 [1, 2, 1]^2 / 16
 // blur of the variance rows above, at and below (clamped; padded columns), summed along rows first as
@@ -184,7 +211,7 @@ void stage_row(const Params& p, Stage& st, Ring& guides, int64_t u, const RowOut
             if (kLum) {
                 gh[c] = a, gh[Wp + c] = h, gh[2 * Wp + c] = dl;
             } else {
-                gh[c] = exp_approx(a) * h;
+                gh[c] = exp_nonpositive(a) * h;
             }
         }
     }
@@ -220,18 +247,18 @@ void stage_row(const Params& p, Stage& st, Ring& guides, int64_t u, const RowOut
             if (kLum) {
                 store(gh, a), store(gh + Wp, h), store(gh + 2 * Wp, dl);
             } else {
-                w = exp_approx(a) * h;
+                w = exp_nonpositive(a) * h;
                 store(gh, w);
             }
             if (!output) continue;
             // tap +o
-            if (kLum) w = exp_approx(a - dl * inv) * h;
+            if (kLum) w = exp_nonpositive(a - dl * inv) * h;
             vf wg = w * load(qi + fg);
             den += wg;
             for (int ch = 0; ch < CC; ++ch) num[ch] += wg * load(qi + fx + ch * Wp);
             if (kVar) vacc += (wg * w) * load(qi + fv);
             // tap -o: g_o(u - s dy) at column x - s dx (for dy = 0 stored by this block or the ones before)
-            w = kLum ? exp_approx(load(gb) - load(gb + 2 * Wp) * inv) * load(gb + Wp) : load(gb);
+            w = kLum ? exp_nonpositive(load(gb) - load(gb + 2 * Wp) * inv) * load(gb + Wp) : load(gb);
             wg = w * load(rr + fg);
             den += wg;
             for (int ch = 0; ch < CC; ++ch) num[ch] += wg * load(rr + fx + ch * Wp);
