@@ -19,6 +19,25 @@
 // luminance scale differs between the two taps, so each tap runs one exp). Without the luminance term (the
 // moments blur, sigma_luminance None) the whole weight is symmetric: one exp per pair.
 //
+// Measured (single thread, time.process_time, 1920x1080 float32 C = 3 with the quality preset's settings,
+// each build against main's interleaved round-robin in one process, 30 rounds, median of the per-round
+// ratios, on the project's loaded 2-core AVX-512 VM; all builds give the same bits):
+//   1.000  (~104 ms) main: 21 pointers per forward offset (TapPtrs), reloaded from memory in every block
+//   0.976  5 row pointers per offset, the fields at multiples of the row stride shared by every offset; the
+//          3x3 window's 4 offsets unrolled at compile time
+//   0.960  the rows before a band (g rows only) in their own instantiation: the accumulators and the exp's
+//          constants no longer fenced by a branch inside the offset loop
+//   0.926  -|d| and |dl| as one sign-bit operation each (abs_of's compare and select), the weights' exp
+//          without the upper clamp (their exponents are never positive)
+// Tried and dropped (no change beyond the VM's ~4% noise): column strips of 512-2048 columns with a
+// compile-time field stride (a stride of exactly 1024 floats ran 1.17x slower: 4K aliasing between the
+// fields), one fused loop for sanitise_row, vmaxps for the normal term's max(c, 0), a compiler barrier
+// between offsets (fewer spills, no faster), prefer-vector-width=512 for the row loops. What is left per
+// block of 16 pixels and pass (C = 3, with the variance): ~270 vector operations (two exps per forward
+// offset, ~14 operations each, are 40% of them), ~70 register spills and ~100 pointer loads: the pass loop
+// is arithmetic- and load-port bound; the passes are ~70% of a call, the row preparation (input_row,
+// sanitise_row) ~15%, the moments blur ~8%, inverse_scale_row ~5% (perf).
+//
 // float32 only (float16/bfloat16 are accumulated in float32 by the caller); C = 1..4; sigma_normal 0 or a
 // power of two up to 1024. Built by build.py with the host compiler; the C entry point at the end takes
 // contiguous NCHW arrays.
