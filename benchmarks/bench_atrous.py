@@ -11,15 +11,22 @@ since this shared VM's speed drifts between phases. Then the native kernel alone
 the scaling exponent (log-log slope of time against pixels).
 
 Run: ``.venv/bin/python benchmarks/bench_atrous.py`` (``--repeats``; ``--quick``: 1920x1080 only, fewer
-repeats, no file). Writes ``benchmarks/results/atrous_cpu.md``. Targets (issue 14, 1920x1080 float32, 2
+repeats, no file; ``--baseline OTHER.cpp``: instead, this checkout's kernel against another version of
+``atrous.cpp`` built with the same flags, e.g. ``git show main:torch_ssgi/native/atrous.cpp > /tmp/a.cpp``,
+single thread, ``time.process_time``, interleaved per round, median of the per-round ratios, no file). Writes ``benchmarks/results/atrous_cpu.md``. Targets (issue 14, 1920x1080 float32, 2
 threads): the quality preset's spatial filter <= 45 ms, i.e. >= 4.8x kornia at the ~215 ms the issue assumes
 for it; time linear in pixels (exponent 0.9-1.1).
 """
 
 from __future__ import annotations
 
+import ctypes
 import math
 import statistics
+import subprocess
+import tempfile
+import time
+from pathlib import Path
 
 import kornia
 import torch
@@ -53,10 +60,63 @@ def _verdict(ok: bool) -> str:
     return "met" if ok else "NOT met"
 
 
+def _baseline_entry(source: Path, folder: Path):
+    """``ssgi_atrous_f32`` of ``source`` built as build.py builds the kernel (this checkout's common.h)."""
+    from torch_ssgi.native import atrous_op, build
+
+    compiler = build.find_compiler()
+    if compiler is None:
+        raise typer.BadParameter("no C++ compiler on PATH", param_hint="--baseline")
+    target = folder / "baseline.so"
+    flags = (*build.BASE_FLAGS, *build.HOST_FLAGS, f"-I{build.SOURCE_DIR}")
+    subprocess.run([compiler, *flags, str(source), "-o", str(target)], check=True)
+    fn = ctypes.CDLL(str(target)).ssgi_atrous_f32
+    ours = atrous_op._entry()
+    fn.argtypes, fn.restype = ours.argtypes, ours.restype
+    return fn
+
+
+def _against_baseline(source: Path, repeats: int) -> None:
+    """This checkout's kernel against ``source``'s: single thread, process time, same inputs, interleaved."""
+    from torch_ssgi.native import atrous_op
+
+    if not source.is_file():
+        raise typer.BadParameter(f"{source} is not a file", param_hint="--baseline")
+    kw = _quality_kwargs()
+    x, d, n = gbuffer(1080, 1920)
+    torch.set_num_threads(1)
+    original = atrous_op._entry
+    with tempfile.TemporaryDirectory() as folder:
+        entries = {"baseline": _baseline_entry(source, Path(folder)), "this checkout": original()}
+        times: dict[str, list[float]] = {k: [] for k in entries}
+        outs = {}
+        try:
+            with torch.no_grad():
+                for r in range(repeats + 1):
+                    for name, fn in entries.items():
+                        atrous_op._entry = lambda fn=fn: fn
+                        t0 = time.process_time()
+                        outs[name] = atrous_filter(x, d, n, strategy="native", **kw)
+                        if r:  # round 0 warms up
+                            times[name].append(time.process_time() - t0)
+        finally:
+            atrous_op._entry = original
+    ratio = statistics.median(a / b for a, b in zip(times["this checkout"], times["baseline"]))
+    for name, t in times.items():
+        print(f"{name}: median {1000 * statistics.median(t):.1f} ms process time (1 thread)")
+    diff = float((outs["this checkout"] - outs["baseline"]).abs().max())
+    print(f"this checkout / baseline, median of {repeats} per-round ratios: {ratio:.3f}; max |diff| {diff:.1e}")
+
+
 @app.command()
 def main(
-    repeats: int = 7, quick: bool = typer.Option(False, help="1920x1080 only, 3 rounds, no file")
+    repeats: int = 7,
+    quick: bool = typer.Option(False, help="1920x1080 only, 3 rounds, no file"),
+    baseline: Path | None = typer.Option(None, help="another atrous.cpp to time this checkout's against"),
 ) -> None:
+    if baseline is not None:
+        _against_baseline(baseline, repeats)
+        return
     kw = _quality_kwargs()
     x, d, n = gbuffer(1080, 1920)
     guide = torch.cat([d, n], dim=1)
