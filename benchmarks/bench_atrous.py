@@ -13,9 +13,10 @@ the scaling exponent (log-log slope of time against pixels).
 Run: ``.venv/bin/python benchmarks/bench_atrous.py`` (``--repeats``; ``--quick``: 1920x1080 only, fewer
 repeats, no file; ``--baseline OTHER.cpp``: instead, this checkout's kernel against another version of
 ``atrous.cpp`` built with the same flags, e.g. ``git show main:torch_ssgi/native/atrous.cpp > /tmp/a.cpp``,
-single thread, ``time.process_time``, interleaved per round, median of the per-round ratios, no file). Writes ``benchmarks/results/atrous_cpu.md``. Targets (issue 14, 1920x1080 float32, 2
-threads): the quality preset's spatial filter <= 45 ms, i.e. >= 4.8x kornia at the ~215 ms the issue assumes
-for it; time linear in pixels (exponent 0.9-1.1).
+single thread, ``time.process_time``, interleaved per round, median of the per-round ratios, no file).
+Writes ``benchmarks/results/atrous_cpu.md``. Targets (issue 14, 1920x1080 float32, 2 threads): the quality
+preset's spatial filter <= 45 ms, i.e. >= 4.8x kornia at the ~215 ms the issue assumes for it; time linear
+in pixels (exponent 0.9-1.1).
 """
 
 from __future__ import annotations
@@ -105,7 +106,8 @@ def _against_baseline(source: Path, repeats: int) -> None:
     for name, t in times.items():
         print(f"{name}: median {1000 * statistics.median(t):.1f} ms process time (1 thread)")
     diff = float((outs["this checkout"] - outs["baseline"]).abs().max())
-    print(f"this checkout / baseline, median of {repeats} per-round ratios: {ratio:.3f}; max |diff| {diff:.1e}")
+    print(f"this checkout / baseline, median of {repeats} per-round ratios: {ratio:.3f}")
+    print(f"max |this checkout - baseline|: {diff:.1e}")
 
 
 @app.command()
