@@ -23,12 +23,14 @@
 // each build against main's interleaved round-robin in one process, 30 rounds, median of the per-round
 // ratios, on the project's loaded 2-core AVX-512 VM; all builds give the same bits):
 //   1.000  (~104 ms) main: 21 pointers per forward offset (TapPtrs), reloaded from memory in every block
-//   0.976  5 row pointers per offset, the fields at multiples of the row stride shared by every offset; the
-//          3x3 window's 4 offsets unrolled at compile time
+//   0.976  5 row pointers per offset, the fields at multiples of the row stride shared by every offset (and
+//          the 3x3 window's 4 offsets unrolled at compile time: later dropped, 1-2% slower with the rest)
 //   0.960  the rows before a band (g rows only) in their own instantiation: the accumulators and the exp's
 //          constants no longer fenced by a branch inside the offset loop
 //   0.926  -|d| and |dl| as one sign-bit operation each (abs_of's compare and select), the weights' exp
 //          without the upper clamp (their exponents are never positive)
+//   same   the offset loop no longer unrolled (0.99-1.01 of the unrolled build in three runs; half the
+//          instantiations). Runs of 25-30 rounds put this build at 0.88-0.94 of main's.
 // Tried and dropped (no change beyond the VM's ~4% noise): column strips of 512-2048 columns with a
 // compile-time field stride (a stride of exactly 1024 floats ran 1.17x slower: 4K aliasing between the
 // fields), one fused loop for sanitise_row, vmaxps for the normal term's max(c, 0), a compiler barrier
@@ -198,11 +200,11 @@ struct RowOut {
 // kSq: the normal term's squarings as a constant (the default sigma_normal = 16: 4), or kAnySq (at run time).
 constexpr int kAnySq = -3;
 
-template <int CC, bool kLum, bool kVar, int kSq, int kJ, bool output>
+template <int CC, bool kLum, bool kVar, int kSq, bool output>
 void stage_row(const Params& p, Stage& st, Ring& guides, int64_t u, const RowOut<CC>& o) {
     const int64_t H = p.H, W = p.W, Wv = std::max<int64_t>(W, kLanes), Wp = guides.Wp, s = st.s;
     const int sq = kSq == kAnySq ? squarings(p.sigma_normal) : kSq;
-    const size_t J = kJ > 0 ? size_t(kJ) : st.offsets.size();
+    const size_t J = st.offsets.size();
     const float* P = guides.row(clamp_index(u, H));
     const float* I = st.in->row(clamp_index(u, H));
     const float* pl = kLum ? I + st.fl * Wp : nullptr;
@@ -255,7 +257,6 @@ void stage_row(const Params& p, Stage& st, Ring& guides, int64_t u, const RowOut
             for (int ch = 0; ch < CC; ++ch) num[ch] = wg * load(I + (st.fx + ch) * Wp + xs);
             if (kVar) vacc = (wg * self) * load(I + st.fv * Wp + xs);
         }
-#pragma GCC unroll 8
         for (size_t j = 0; j < J; ++j) {
             const TapPtrs& t = st.taps[j];
             const float *q = t.q + xs, *qi = t.qi + xs, *rr = t.r + xs, *gb = t.gb + xs;
@@ -299,40 +300,38 @@ void stage_row(const Params& p, Stage& st, Ring& guides, int64_t u, const RowOut
 
 using RowFn = void (*)(const Params&, Stage&, Ring&, int64_t, bool, const RowOut<kMaxChannels>&);
 
-template <int CC, bool kLum, bool kVar, int kSq, int kJ>
+template <int CC, bool kLum, bool kVar, int kSq>
 void stage_row_any(const Params& p, Stage& st, Ring& guides, int64_t u, bool output, const RowOut<kMaxChannels>& o) {
     RowOut<CC> oc;
     for (int ch = 0; ch < CC; ++ch) oc.x[ch] = o.x[ch];
     oc.var = o.var;
     if (output)
-        stage_row<CC, kLum, kVar, kSq, kJ, true>(p, st, guides, u, oc);
+        stage_row<CC, kLum, kVar, kSq, true>(p, st, guides, u, oc);
     else
-        stage_row<CC, kLum, kVar, kSq, kJ, false>(p, st, guides, u, oc);
+        stage_row<CC, kLum, kVar, kSq, false>(p, st, guides, u, oc);
 }
 
 // The row function of a stage of C channels, with or without the luminance term and the variance.
-template <int CC, int kSq, int kJ>
+template <int CC, int kSq>
 RowFn pick_row(bool lum, bool var) {
-    if (!lum) return stage_row_any<CC, false, false, kSq, kJ>;
-    return var ? stage_row_any<CC, true, true, kSq, kJ> : stage_row_any<CC, true, false, kSq, kJ>;
+    if (!lum) return stage_row_any<CC, false, false, kSq>;
+    return var ? stage_row_any<CC, true, true, kSq> : stage_row_any<CC, true, false, kSq>;
 }
 
-template <int kSq, int kJ>
+template <int kSq>
 RowFn pick_row(int64_t C, bool lum, bool var) {
     switch (C) {
-        case 1: return pick_row<1, kSq, kJ>(lum, var);
-        case 2: return pick_row<2, kSq, kJ>(lum, var);
-        case 3: return pick_row<3, kSq, kJ>(lum, var);
-        default: return pick_row<4, kSq, kJ>(lum, var);
+        case 1: return pick_row<1, kSq>(lum, var);
+        case 2: return pick_row<2, kSq>(lum, var);
+        case 3: return pick_row<3, kSq>(lum, var);
+        default: return pick_row<4, kSq>(lum, var);
     }
 }
 
 // The default sigma_normal = 16 with its squarings unrolled at compile time (a tenth of a pass's
 // instructions were the run-time count's compares and branches); any other exponent at run time.
-// The 3x3 window (r = 1: 4 forward offsets) of the default sigma_normal also has its offset loop unrolled.
-RowFn pick_row(int64_t C, bool lum, bool var, float sigma_normal, int r) {
-    if (squarings(sigma_normal) != 4) return pick_row<kAnySq, 0>(C, lum, var);
-    return r == 1 ? pick_row<4, 4>(C, lum, var) : pick_row<4, 0>(C, lum, var);
+RowFn pick_row(int64_t C, bool lum, bool var, float sigma_normal) {
+    return squarings(sigma_normal) == 4 ? pick_row<4>(C, lum, var) : pick_row<kAnySq>(C, lum, var);
 }
 
 struct Workspace {
@@ -531,7 +530,7 @@ void run(const Params& p, int threads) {
     std::vector<Workspace> spaces(bands);
     for (auto& ws : spaces) {
         build_workspace(p, ws);
-        for (const Stage& st : ws.stages) ws.fns.push_back(pick_row(st.cc, st.lum, st.var, p.sigma_normal, st.r));
+        for (const Stage& st : ws.stages) ws.fns.push_back(pick_row(st.cc, st.lum, st.var, p.sigma_normal));
     }
     run_bands(bands, [&](int64_t t) {
         const int64_t y0 = band_start(t, bands, p.H), y1 = band_start(t + 1, bands, p.H);
