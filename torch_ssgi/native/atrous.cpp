@@ -19,6 +19,27 @@
 // luminance scale differs between the two taps, so each tap runs one exp). Without the luminance term (the
 // moments blur, sigma_luminance None) the whole weight is symmetric: one exp per pair.
 //
+// Measured (single thread, time.process_time, 1920x1080 float32 C = 3 with the quality preset's settings,
+// each build against main's interleaved round-robin in one process, 30 rounds, median of the per-round
+// ratios, on the project's loaded 2-core AVX-512 VM; all builds give the same bits):
+//   1.000  (~104 ms) main: 21 pointers per forward offset (TapPtrs), reloaded from memory in every block
+//   0.976  5 row pointers per offset, the fields at multiples of the row stride shared by every offset (and
+//          the 3x3 window's 4 offsets unrolled at compile time: later dropped, 1-2% slower with the rest)
+//   0.960  the rows before a band (g rows only) in their own instantiation: the accumulators and the exp's
+//          constants no longer fenced by a branch inside the offset loop
+//   0.926  -|d| and |dl| as one sign-bit operation each (abs_of's compare and select), the weights' exp
+//          without the upper clamp (their exponents are never positive)
+//   same   the offset loop no longer unrolled (0.99-1.01 of the unrolled build in three runs; half the
+//          instantiations). Runs of 25-30 rounds put this build at 0.88-0.94 of main's.
+// Tried and dropped (no change beyond the VM's ~4% noise): column strips of 512-2048 columns with a
+// compile-time field stride (a stride of exactly 1024 floats ran 1.17x slower: 4K aliasing between the
+// fields), one fused loop for sanitise_row, vmaxps for the normal term's max(c, 0), a compiler barrier
+// between offsets (fewer spills, no faster), prefer-vector-width=512 for the row loops. What is left per
+// block of 16 pixels and pass (C = 3, with the variance): ~270 vector operations (two exps per forward
+// offset, ~14 operations each, are 40% of them), ~70 register spills and ~100 pointer loads: the pass loop
+// is arithmetic- and load-port bound; the passes are ~70% of a call, the row preparation (input_row,
+// sanitise_row) ~15%, the moments blur ~8%, inverse_scale_row ~5% (perf).
+//
 // float32 only (float16/bfloat16 are accumulated in float32 by the caller); C = 1..4; sigma_normal 0 or a
 // power of two up to 1024. Built by build.py with the host compiler; the C entry point at the end takes
 // contiguous NCHW arrays.
@@ -87,12 +108,13 @@ inline int64_t f_mgate(int64_t C) { return C + 5; }
 inline int64_t pass_fields(int64_t C) { return C + 3; }
 inline int64_t input_fields(int64_t C) { return C + 6; }
 
-// One forward offset's pointers for the current row, at image column 0 plus its column shift: the guides and
-// input fields at +s o, the input fields at -s o, its g row here (written) and s dy rows back (read at -s dx).
+// One forward offset's rows for the current row, at image column 0 plus its column shift: the guides and
+// input rows at +s o, the input row at -s o, its g row here (written) and s dy rows back (read at -s dx).
+// Five pointers per offset, the fields at multiples of the row stride from them (the stride's multiples are
+// loop invariants shared by every offset, where 21 pointers per offset did not fit the registers).
 struct TapPtrs {
-    const float *qd, *qn0, *qn1, *qn2, *ql, *qg, *qv, *rg, *rv, *ba, *bh, *bdl;
-    const float *qx[kMaxChannels], *rx[kMaxChannels];
-    float *ha, *hh, *hdl;
+    const float *q, *qi, *r, *gb;
+    float* gh;
     float s;
 };
 
@@ -117,13 +139,40 @@ struct Stage {
 
 // Pair parts of (P, Q), depth already divided by sigma_depth, for a float or a vf: a = -|d_Q - d_P|,
 // h = spatial * max(n_P . n_Q, 0)^(2^sq), dl = |l_Q - l_P|.
+// -|v| and |v| as one bitwise operation on the sign (common.h abs_of is a compare and a select; the two differ
+// only in the sign of a zero, which no exp below tells apart).
+template <typename V>
+inline V neg_abs(V v) {
+    return from_bits(bits_of(v) | std::numeric_limits<int32_t>::min());
+}
+template <typename V>
+inline V abs_bits(V v) {
+    return from_bits(bits_of(v) & std::numeric_limits<int32_t>::max());
+}
+
 template <typename V>
 inline void pair_parts(V pd, V pn0, V pn1, V pn2, V pl, V qd, V qn0, V qn1, V qn2, V ql, float s, int sq, V& a,
                        V& h, V& dl) {
-    a = -abs_of(qd - pd);
+    a = neg_abs(qd - pd);
     h = sq >= 0 ? s * normal_power(pn0, pn1, pn2, qn0, qn1, qn2, sq) : V{} + s;
-    dl = abs_of(ql - pl);
+    dl = abs_bits(ql - pl);
 }
+
+// common.h exp_approx for the weights' exponents, which are never positive (a - dl / scale, a <= 0, dl >= 0,
+// scale > 0) or NaN: the same bits without the upper clamp on AVX-512.
+template <typename V>
+inline V exp_nonpositive(V x) {
+    return exp_approx(x);
+}
+#if defined(__AVX512F__)
+template <>
+inline vf exp_nonpositive(vf x) {
+    x = (vf)_mm512_max_ps(_mm512_set1_ps(kExpLo), (__m512)x);
+    vf n;
+    const vf p = exp_poly(x, n);
+    return (vf)_mm512_scalef_ps((__m512)p, (__m512)n);
+}
+#endif
 
 // The luminance term's 1 / (sigma_l sqrt(g3(var)) + eps) over columns [0, n): g3 is the 3x3 [1, 2, 1]^2 / 16
 // blur of the variance rows above, at and below (clamped; padded columns), summed along rows first as
@@ -151,14 +200,16 @@ struct RowOut {
 // kSq: the normal term's squarings as a constant (the default sigma_normal = 16: 4), or kAnySq (at run time).
 constexpr int kAnySq = -3;
 
-template <int CC, bool kLum, bool kVar, int kSq>
-void stage_row(const Params& p, Stage& st, Ring& guides, int64_t u, bool output, const RowOut<CC>& o) {
+template <int CC, bool kLum, bool kVar, int kSq, bool output>
+void stage_row(const Params& p, Stage& st, Ring& guides, int64_t u, const RowOut<CC>& o) {
     const int64_t H = p.H, W = p.W, Wv = std::max<int64_t>(W, kLanes), Wp = guides.Wp, s = st.s;
     const int sq = kSq == kAnySq ? squarings(p.sigma_normal) : kSq;
     const size_t J = st.offsets.size();
     const float* P = guides.row(clamp_index(u, H));
     const float* I = st.in->row(clamp_index(u, H));
     const float* pl = kLum ? I + st.fl * Wp : nullptr;
+    // The input fields' offsets from a row pointer: first channel, gate, luminance, variance.
+    const int64_t fx = st.fx * Wp, fg = st.fg * Wp, fl = kLum ? st.fl * Wp : 0, fv = kVar ? st.fv * Wp : 0;
     for (size_t j = 0; j < J; ++j) {  // once per row, not per block: the ring lookups divide
         const auto [dy, dx] = st.offsets[j];
         const int64_t sdx = s * dx;
@@ -168,13 +219,7 @@ void stage_row(const Params& p, Stage& st, Ring& guides, int64_t u, bool output,
         float* gh = st.g.row(u) + j * st.gf * Wp;
         const float* gb = st.g.row(u - s * dy) + j * st.gf * Wp - sdx;
         TapPtrs& t = st.taps[j];
-        t.qd = Q + kD * Wp + sdx, t.qn0 = Q + kN0 * Wp + sdx, t.qn1 = Q + kN1 * Wp + sdx, t.qn2 = Q + kN2 * Wp + sdx;
-        t.ql = kLum ? QI + st.fl * Wp + sdx : nullptr;
-        t.qg = QI + st.fg * Wp + sdx, t.rg = R + st.fg * Wp - sdx;
-        t.qv = kVar ? QI + st.fv * Wp + sdx : nullptr, t.rv = kVar ? R + st.fv * Wp - sdx : nullptr;
-        for (int ch = 0; ch < CC; ++ch) t.qx[ch] = QI + (st.fx + ch) * Wp + sdx, t.rx[ch] = R + (st.fx + ch) * Wp - sdx;
-        t.ha = gh, t.hh = gh + Wp, t.hdl = gh + 2 * Wp;
-        t.ba = gb, t.bh = gb + Wp, t.bdl = gb + 2 * Wp;
+        t.q = Q + sdx, t.qi = QI + sdx, t.r = R - sdx, t.gh = gh, t.gb = gb;
         t.s = st.spatial_fwd[j];
         // The columns of g_o(u) outside [0, Wv) that tap -o reads: [-s dx, 0) for dx > 0, [Wv, Wv - s dx)
         // for dx < 0, one pixel at a time with the same arithmetic as the blocks.
@@ -182,11 +227,12 @@ void stage_row(const Params& p, Stage& st, Ring& guides, int64_t u, bool output,
         for (int64_t c = c0; c < c1; ++c) {
             float a, h, dl;
             pair_parts(P[kD * Wp + c], P[kN0 * Wp + c], P[kN1 * Wp + c], P[kN2 * Wp + c], kLum ? pl[c] : 0.0f,
-                       t.qd[c], t.qn0[c], t.qn1[c], t.qn2[c], kLum ? t.ql[c] : 0.0f, t.s, sq, a, h, dl);
+                       t.q[kD * Wp + c], t.q[kN0 * Wp + c], t.q[kN1 * Wp + c], t.q[kN2 * Wp + c],
+                       kLum ? t.qi[fl + c] : 0.0f, t.s, sq, a, h, dl);
             if (kLum) {
                 gh[c] = a, gh[Wp + c] = h, gh[2 * Wp + c] = dl;
             } else {
-                gh[c] = exp_approx(a) * h;
+                gh[c] = exp_nonpositive(a) * h;
             }
         }
     }
@@ -213,28 +259,30 @@ void stage_row(const Params& p, Stage& st, Ring& guides, int64_t u, bool output,
         }
         for (size_t j = 0; j < J; ++j) {
             const TapPtrs& t = st.taps[j];
+            const float *q = t.q + xs, *qi = t.qi + xs, *rr = t.r + xs, *gb = t.gb + xs;
+            float* gh = t.gh + xs;
             vf a, h, dl, w;
-            pair_parts(pd, pn0, pn1, pn2, plv, load(t.qd + xs), load(t.qn0 + xs), load(t.qn1 + xs), load(t.qn2 + xs),
-                       kLum ? load(t.ql + xs) : vf{}, t.s, sq, a, h, dl);
+            pair_parts(pd, pn0, pn1, pn2, plv, load(q + kD * Wp), load(q + kN0 * Wp), load(q + kN1 * Wp),
+                       load(q + kN2 * Wp), kLum ? load(qi + fl) : vf{}, t.s, sq, a, h, dl);
             if (kLum) {
-                store(t.ha + xs, a), store(t.hh + xs, h), store(t.hdl + xs, dl);
+                store(gh, a), store(gh + Wp, h), store(gh + 2 * Wp, dl);
             } else {
-                w = exp_approx(a) * h;
-                store(t.ha + xs, w);
+                w = exp_nonpositive(a) * h;
+                store(gh, w);
             }
             if (!output) continue;
             // tap +o
-            if (kLum) w = exp_approx(a - dl * inv) * h;
-            vf wg = w * load(t.qg + xs);
+            if (kLum) w = exp_nonpositive(a - dl * inv) * h;
+            vf wg = w * load(qi + fg);
             den += wg;
-            for (int ch = 0; ch < CC; ++ch) num[ch] += wg * load(t.qx[ch] + xs);
-            if (kVar) vacc += (wg * w) * load(t.qv + xs);
+            for (int ch = 0; ch < CC; ++ch) num[ch] += wg * load(qi + fx + ch * Wp);
+            if (kVar) vacc += (wg * w) * load(qi + fv);
             // tap -o: g_o(u - s dy) at column x - s dx (for dy = 0 stored by this block or the ones before)
-            w = kLum ? exp_approx(load(t.ba + xs) - load(t.bdl + xs) * inv) * load(t.bh + xs) : load(t.ba + xs);
-            wg = w * load(t.rg + xs);
+            w = kLum ? exp_nonpositive(load(gb) - load(gb + 2 * Wp) * inv) * load(gb + Wp) : load(gb);
+            wg = w * load(rr + fg);
             den += wg;
-            for (int ch = 0; ch < CC; ++ch) num[ch] += wg * load(t.rx[ch] + xs);
-            if (kVar) vacc += (wg * w) * load(t.rv + xs);
+            for (int ch = 0; ch < CC; ++ch) num[ch] += wg * load(rr + fx + ch * Wp);
+            if (kVar) vacc += (wg * w) * load(rr + fv);
         }
         if (!output) continue;
         // num / den where the pixel has geometry and den does not underflow, else the centre value.
@@ -257,7 +305,10 @@ void stage_row_any(const Params& p, Stage& st, Ring& guides, int64_t u, bool out
     RowOut<CC> oc;
     for (int ch = 0; ch < CC; ++ch) oc.x[ch] = o.x[ch];
     oc.var = o.var;
-    stage_row<CC, kLum, kVar, kSq>(p, st, guides, u, output, oc);
+    if (output)
+        stage_row<CC, kLum, kVar, kSq, true>(p, st, guides, u, oc);
+    else
+        stage_row<CC, kLum, kVar, kSq, false>(p, st, guides, u, oc);
 }
 
 // The row function of a stage of C channels, with or without the luminance term and the variance.
