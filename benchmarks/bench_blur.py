@@ -150,8 +150,9 @@ def main(quick: bool = typer.Option(False, help="512x512 only, fewer repeats"), 
             "the fastest run is the uncontended estimate). Peak extra memory: torch CPU allocations "
             "during one call (output included), from the profiler; not measured for the compiled path, whose "
             "buffers inductor allocates outside the profiler's view, and for the native kernel only its "
-            "output: its C++ work buffers, (k (2C + 6) + (k^2 - 1) (r + 1) / 2) (S + 2r) floats per thread "
-            "for column strips of S <= 1024 (0.4 MiB), are outside torch's allocator.\n\n"
+            "output: its C++ work buffers, (k (2C + 8) + (k^2 - 1) (r + 1) / 2) S floats per thread for "
+            "column strips of S (<= 4096 at k = 3, 2048 at 5, 1024 above; 0.9 MiB at the defaults; see "
+            "torch_ssgi/bilateral.py), are outside torch's allocator.\n\n"
             + "\n".join(md)
             + "\n\n## Targets (1920x1080)\n\n"
             + "\n".join(targets)

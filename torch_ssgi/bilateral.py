@@ -52,8 +52,7 @@ Strategies (selectable with ``strategy=``; all agree within float32 rounding, cr
   loop per window offset. Peak extra memory: the output plus ``(k (2C + 8) + (k^2 - 1) (r + 1) / 2) S``
   floats per thread, ``S`` the column strip plus ~20 (``S <= 4096`` at ``k = 3``, 2048 at 5, 1024 above;
   0.9 MiB at the defaults). The fastest strategy on
-  CPU (1920x1080: ~25 ms, ~5x ``"fused"``, ~9x kornia in ``benchmarks/bench_blur.py``), with no per-shape
-  compile. Backward recomputes the blur through ``"fused"`` and differentiates that. A custom
+  CPU (figures: ``benchmarks/results/blur_cpu.md``), with no per-shape compile. Backward recomputes the blur through ``"fused"`` and differentiates that. A custom
   ``torch.library`` operator, so it also runs inside ``torch.compile`` graphs.
 * Under ``torch.compile`` every strategy is one opaque call: ``"native"`` is a custom operator, and the
   torch strategies' row-tile loops are ``torch.compiler.disable`` boundaries (they run as they do eagerly).
