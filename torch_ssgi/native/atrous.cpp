@@ -552,6 +552,7 @@ int ssgi_atrous_f32(const float* x, const float* depth, const float* normal, con
         return 1;
     const Params p{x,      depth,     normal,          variance,     out, var_out, B, C, H, W, passes, r, rv,
                    spatial, spatial_v, inv_sigma_depth, sigma_normal, sigma_luminance, eps, luma};
+    advise_huge_pages(out, static_cast<size_t>(B * C * H * W) * sizeof(float));  // a fresh tensor
     return guarded([&] { run(p, threads); });
 }
 

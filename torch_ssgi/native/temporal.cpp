@@ -9,7 +9,9 @@
 //
 // * seed blend: per vector, the finiteness of the current pixel (all channels) and the fill state of the
 //   history pixel (channel 0 not NaN), then per channel one select-lerp-select; new history and output
-//   streamed out in one sweep (memory bound).
+//   streamed out in one sweep (memory bound). The fresh output tensor is advised onto huge pages before the
+//   first write (common.h advise_huge_pages): at 3840x2160, 2 threads, 49.7 -> 22.3 ms (its page faults);
+//   1920x1080 unchanged (old and new builds interleaved in one process).
 // * moving mode: with the clip box, the rows' inputs [v, x v, x^2 v] (v the validity of the current
 //   sample, x in YCoCg for C = 3) are prepared once into a ring of 3 rows with replicated border columns.
 //   Then one vector loop over the row, from the raw inputs: the current sample's validity, sanitised
@@ -425,6 +427,7 @@ template <typename T>
 int seed_entry(const T* history, const T* cur, T* out, T* next, int64_t B, int64_t C, int64_t H, int64_t W,
                T blend, int threads) {
     if (B < 1 || C < 1 || H < 1 || W < 1 || threads < 1) return 1;
+    ssgi::advise_huge_pages(out, static_cast<size_t>(B * C * H * W) * sizeof(T));  // a fresh tensor
     return ssgi::guarded([&] { run_seed(Seed<T>{history, cur, out, next, B, C, H, W, blend}, threads); });
 }
 
@@ -438,6 +441,7 @@ int moving_entry(const T* prev, const T* cur, const T* motion, const T* depth, c
                       out,       slot,      B,                C,               M,
                       H,         W,         params[0],        params[1],       params[2],
                       params[3], params[4], (flags & 1) != 0, (flags & 2) != 0, (flags & 4) != 0 && C == 3};
+    ssgi::advise_huge_pages(out, static_cast<size_t>(B * C * H * W) * sizeof(T));  // a fresh tensor
     return ssgi::guarded([&] { run_moving(p, threads); });
 }
 
