@@ -19,6 +19,7 @@ import functools
 import torch
 from torch import Tensor
 
+from ..temporal_slots import history_dtype as _history_dtype
 from .build import load_kernel
 
 __all__ = [
@@ -55,10 +56,6 @@ def _run(kind: str, dtype: torch.dtype, shape, *args) -> None:
         raise RuntimeError(
             f"native temporal {kind} kernel failed (code {rc}: {reason}) on current {tuple(shape)}"
         )
-
-
-def _history_dtype(dtype: torch.dtype) -> torch.dtype:
-    return torch.float64 if dtype == torch.float64 else torch.float32
 
 
 def _check_buffer(name: str, t: Tensor, shape, dtype, channels_last: bool) -> None:
