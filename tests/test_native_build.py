@@ -2,7 +2,11 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
+
 import pytest
+import torch
 from conftest import needs_native
 
 from torch_ssgi.native import build
@@ -75,3 +79,41 @@ def test_a_header_change_rebuilds(fresh_cache, monkeypatch):
     monkeypatch.setattr(build, "_header_texts", lambda: [*real, "extra.h\n// changed"])
     build.load_kernel("bilateral_blur.cpp")
     assert len(list(fresh_cache.glob("bilateral_blur-*.so"))) == 2
+
+
+def _loaded_openmp_runtimes() -> set[str]:
+    with open("/proc/self/maps") as maps:
+        return {
+            line.split()[-1] for line in maps if "libgomp" in line or "libomp" in line or "libiomp" in line
+        }
+
+
+@needs_native
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc/self/maps")
+@pytest.mark.skipif(not torch.backends.openmp.is_available(), reason="torch is not built with OpenMP")
+def test_kernels_share_torchs_openmp_runtime(fresh_cache):
+    # The kernels' bands run on torch's OpenMP team: one runtime in the process, not a second pool of
+    # threads competing with torch's spin-waiting workers.
+    before = _loaded_openmp_runtimes()
+    assert build.openmp_flags() == build.OPENMP_FLAGS
+    lib = build.load_kernel("bilateral_blur.cpp")
+    assert lib is not None
+    assert _loaded_openmp_runtimes() == before and len(before) == 1
+
+
+@needs_native
+def test_a_compiler_without_openmp_falls_back(fresh_cache, monkeypatch):
+    real = build._compile
+    tried = []
+
+    def no_openmp(compiler, source, target, flags):
+        tried.append(flags)
+        if any(f in build.OPENMP_FLAGS for f in flags):
+            return subprocess.CompletedProcess([compiler], 1, "", "error: unsupported option '-fopenmp'")
+        return real(compiler, source, target, flags)
+
+    monkeypatch.setattr(build, "_compile", no_openmp)
+    monkeypatch.setattr(build, "openmp_flags", lambda: build.OPENMP_FLAGS)
+    lib = build.load_kernel("bilateral_blur.cpp")
+    assert lib is not None
+    assert any(build.OPENMP_FLAGS[0] in f for f in tried) and build.OPENMP_FLAGS[0] not in tried[-1]

@@ -7,7 +7,8 @@ headers, compiler, flags, CPU) and cached under ``$TORCH_SSGI_CACHE`` (default
 ``$XDG_CACHE_HOME/torch_ssgi`` or ``~/.cache/torch_ssgi``); later processes only load it. The compiler is
 ``$CXX``, else the first of ``c++``, ``g++``, ``clang++`` on ``PATH``. Flags: ``-O3 -fno-math-errno
 -march=native`` (the kernels rely on the compiler vectorising their loops, ``sqrt`` included, for the host's
-vector width), retried without ``-march=native`` for compilers that lack it.
+vector width), retried without ``-march=native`` for compilers that lack it; ``-fopenmp`` where torch runs
+its own parallel work on OpenMP (:func:`openmp_flags`), retried without it for compilers that lack it.
 """
 
 from __future__ import annotations
@@ -22,11 +23,14 @@ import tempfile
 import threading
 from pathlib import Path
 
+import torch
+
 __all__ = ["NativeBuildError", "cache_dir", "find_compiler", "load_kernel"]
 
 SOURCE_DIR = Path(__file__).resolve().parent
 BASE_FLAGS = ("-std=c++17", "-O3", "-fno-math-errno", "-shared", "-fPIC", "-pthread")
 HOST_FLAGS = ("-march=native",)
+OPENMP_FLAGS = ("-fopenmp",)
 
 _lock = threading.Lock()
 _loaded: dict[tuple[str, Path], ctypes.CDLL] = {}  # (source name, cache folder) -> library
@@ -52,6 +56,23 @@ def find_compiler() -> str | None:
         if found:
             return found
     return None
+
+
+def openmp_flags() -> tuple[str, ...]:
+    """``("-fopenmp",)`` where torch's parallel backend is OpenMP, else ``()``.
+
+    A kernel built with it runs its row bands on the process's one OpenMP team (the ``libgomp.so.1`` torch
+    loaded, which the kernel's library binds to by its soname): torch's workers spin-wait after each torch op,
+    so threads of the kernel's own would compete with them for the cores until they sleep.
+    """
+    return OPENMP_FLAGS if torch.backends.openmp.is_available() else ()
+
+
+def _flag_sets() -> list[tuple[str, ...]]:
+    """The flag sets to try, best first: host CPU and OpenMP, then without each (deduplicated)."""
+    omp = openmp_flags()
+    sets = [BASE_FLAGS + omp + HOST_FLAGS, BASE_FLAGS + HOST_FLAGS, BASE_FLAGS + omp, BASE_FLAGS]
+    return list(dict.fromkeys(sets))
 
 
 def _cpu_signature() -> str:
@@ -115,7 +136,7 @@ def load_kernel(source_name: str, cache: Path | None = None) -> ctypes.CDLL:
                     *_header_texts(),
                     compiler,
                     version,
-                    " ".join(BASE_FLAGS + HOST_FLAGS),
+                    " ".join(_flag_sets()[0]),
                     _cpu_signature(),
                 )
             )
@@ -138,9 +159,10 @@ def _build(compiler: str, source: Path, target: Path) -> None:
             f"native kernel cache {target.parent} is not writable ({e}); set TORCH_SSGI_CACHE"
         ) from e
     try:
-        result = _compile(compiler, source, Path(tmp), BASE_FLAGS + HOST_FLAGS)
-        if result.returncode != 0:
-            result = _compile(compiler, source, Path(tmp), BASE_FLAGS)
+        for flags in _flag_sets():
+            result = _compile(compiler, source, Path(tmp), flags)
+            if result.returncode == 0:
+                break
         if result.returncode != 0:
             raise NativeBuildError(f"building {source.name} with {compiler} failed:\n{result.stderr[-4000:]}")
         os.replace(tmp, target)  # atomic: a concurrent process sees no half-written library

@@ -17,8 +17,12 @@
 #if defined(__AVX512F__)
 #include <immintrin.h>
 #endif
+#include <exception>
 #include <thread>
 #include <vector>
+#if defined(_OPENMP)
+#include <omp.h>
+#endif
 #if defined(__linux__)
 #include <sys/mman.h>
 #endif
@@ -220,10 +224,40 @@ inline int64_t band_count(int threads, int64_t H) { return std::max<int64_t>(1, 
 inline int64_t band_start(int64_t t, int64_t bands, int64_t H) { return H * t / bands; }
 
 // Runs work(t) for t in [0, bands), band 0 on the calling thread. Each band's result must not depend on the
-// number of bands (what makes 1 vs N threads bitwise equal). If a thread cannot be started, the started ones
-// finish and the std::system_error propagates (the C entry points turn it into an error code).
+// number of bands or on which thread runs it (what makes 1 vs N threads bitwise equal).
+//
+// Built with OpenMP (build.py adds -fopenmp when torch's own parallel backend is OpenMP), the bands run on
+// the process's one OpenMP team, torch's: after a torch op its workers spin-wait for more work, and threads
+// of our own would share the cores with them (a 1080p blur after a kornia call: 23 ms instead of 10), where
+// the team picks the bands up at once. Otherwise, and inside an enclosing parallel region, one std::thread
+// per band beyond the first; if a thread cannot be started, the started ones finish and the
+// std::system_error propagates. An exception in a band is rethrown on the calling thread either way (the
+// C entry points turn it into an error code).
 template <typename Work>
 void run_bands(int64_t bands, const Work& work) {
+    if (bands <= 1) {
+        work(int64_t(0));
+        return;
+    }
+#if defined(_OPENMP)
+    if (!omp_in_parallel()) {
+        std::exception_ptr error;
+#pragma omp parallel num_threads(static_cast<int>(bands))
+        {
+            // The team may be smaller than asked for: each thread takes every team-size-th band.
+            for (int64_t t = omp_get_thread_num(); t < bands; t += omp_get_num_threads()) {
+                try {
+                    work(t);
+                } catch (...) {
+#pragma omp critical(ssgi_run_bands_error)
+                    if (!error) error = std::current_exception();
+                }
+            }
+        }
+        if (error) std::rethrow_exception(error);
+        return;
+    }
+#endif
     std::vector<std::thread> pool;
     try {
         for (int64_t t = 1; t < bands; ++t) pool.emplace_back(work, t);
