@@ -62,7 +62,7 @@ def reference_bilateral_blur(
                         if sigma_normal == 0:
                             normal_term = 1.0
                         else:
-                            cos = sum(a * c for a, c in zip(np_, unit(b, qy, qx)))
+                            cos = sum(a * c for a, c in zip(np_, unit(b, qy, qx), strict=True))
                             normal_term = max(cos, 0.0) ** sigma_normal
                         w = spatial * depth_term * normal_term
                         num += w * xq

@@ -40,7 +40,7 @@ def test_weight_falls_as_depth_difference_grows():
     for dd in [0.0, 0.01, 0.05, 0.1, 0.3]:
         depth = torch.tensor([[[[1.0, 1.0 + dd]]]])
         outs.append(bilateral_blur(x, depth, n, kernel_size=3)[0, 0, 0, 0].item())
-    assert all(a > b for a, b in zip(outs, outs[1:]))
+    assert all(a > b for a, b in zip(outs, outs[1:], strict=False))
     # Clamped coordinates: the 3x3 window at pixel 0 sees pixel 0 at 6 positions and pixel 1 at 3.
     g1, g2 = math.exp(-1 / 8), math.exp(-2 / 8)
     w_far = (g1 + 2 * g2) * math.exp(-0.3 / 0.1)
@@ -104,7 +104,7 @@ def test_strategies_agree_float32_multi_tile(monkeypatch):
 
     monkeypatch.setattr(bilateral, "FUSED_TILE_PIXELS", 3 * 37 * 2)
     x, d, n = make_gbuffer(2, 3, 29, 37, seed=5)
-    fused = bilateral_blur(x, d, n)
+    fused = bilateral_blur(x, d, n, strategy="fused")
     unfold = bilateral_blur(x, d, n, strategy="unfold", tile_bytes=1)  # one row per tile
     whole = bilateral_blur(x, d, n, strategy="unfold", tile_bytes=2**30)  # one tile
     ref = reference_bilateral_blur(x, d, n).float()
@@ -124,7 +124,7 @@ def test_compiled_matches_reference_across_tiles(monkeypatch, kernel_size):
     compiled = bilateral_blur(x, d, n, kernel_size=kernel_size, strategy="compiled")
     ref = reference_bilateral_blur(x, d, n, kernel_size=kernel_size).float()
     torch.testing.assert_close(compiled, ref, rtol=2e-6, atol=2e-6)
-    fused = bilateral_blur(x, d, n, kernel_size=kernel_size)
+    fused = bilateral_blur(x, d, n, kernel_size=kernel_size, strategy="fused")
     torch.testing.assert_close(compiled, fused, rtol=1e-6, atol=1e-6)
 
 
@@ -443,7 +443,10 @@ def test_import_does_not_import_wgpu():
     import subprocess
     import sys
 
-    code = "import sys, torch_ssgi; assert 'wgpu' not in sys.modules, 'wgpu imported'; print(torch_ssgi.__version__)"
+    code = (
+        "import sys, torch_ssgi; assert 'wgpu' not in sys.modules, 'wgpu imported'; "
+        "print(torch_ssgi.__version__)"
+    )
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert res.stdout.strip() == torch_ssgi.__version__
 

@@ -121,7 +121,10 @@ def test_demo_noise_free_scene_is_identity(tmp_path):
         (["demo", "--frames", "0"], r"--frames: frames: expected an int in \[1, 10000\], got 0"),
         (["demo", "--size", "big"], r"--size: expected WIDTHxHEIGHT"),
         (["demo", "--size", "4x4"], r"--size: width: expected an int in \[8, 8192\], got 4"),
-        (["demo", "--strategy", "magic"], r"--strategy: expected one of auto, fused, unfold, compiled, native"),
+        (
+            ["demo", "--strategy", "magic"],
+            r"--strategy: expected one of auto, fused, unfold, compiled, native",
+        ),
         (["denoise", "nothing.npz", "--out", "o"], r"nothing\.npz: file not found"),
     ],
 )

@@ -51,7 +51,7 @@ def test_pair_path_across_block_seams(width, kernel_size):
     torch.testing.assert_close(out.double(), ref, rtol=2e-6, atol=2e-6)
 
 
-# The pair path's strips are at most 4096 columns at k = 3, 2048 at k = 5, 1024 above; the general path's 1024.
+# The pair path's strips: at most 4096 columns at k = 3, 2048 at k = 5, 1024 above; the general path's 1024.
 @pytest.mark.parametrize("kernel_size,width,columns", [(3, 4200, 4096), (5, 2100, 2048), (9, 2100, 1024)])
 def test_column_strips_join_seamlessly(kernel_size, width, columns):
     # Images wider than a strip run in nearly equal strips, each with its neighbours' columns as halo (clamped

@@ -63,7 +63,7 @@ def test_first_frame_returns_current_then_recurrence(strategy):
     first = temporal(frames[0])
     torch.testing.assert_close(first, frames[0], rtol=0, atol=0)
     outs = [first] + [temporal(f) for f in frames[1:]]
-    for got, want in zip(outs, _expected_sequence(frames, 0.1)):
+    for got, want in zip(outs, _expected_sequence(frames, 0.1), strict=True):
         torch.testing.assert_close(got.double(), want, rtol=1e-6, atol=1e-6)
     assert temporal.frames_accumulated == 12
 

@@ -51,9 +51,9 @@ Strategies (selectable with ``strategy=``; all agree within float32 rounding, cr
   the whole window is summed per vector register of pixels, accumulators in registers; other cases run one
   loop per window offset. Peak extra memory: the output plus ``(k (2C + 8) + (k^2 - 1) (r + 1) / 2) S``
   floats per thread, ``S`` the column strip plus ~20 (``S <= 4096`` at ``k = 3``, 2048 at 5, 1024 above;
-  0.9 MiB at the defaults). The fastest strategy on
-  CPU (figures: ``benchmarks/results/blur_cpu.md``), with no per-shape compile. Backward recomputes the blur through ``"fused"`` and differentiates that. A custom
-  ``torch.library`` operator, so it also runs inside ``torch.compile`` graphs.
+  0.9 MiB at the defaults). The fastest strategy on CPU (figures: ``benchmarks/results/blur_cpu.md``),
+  with no per-shape compile. Backward recomputes the blur through ``"fused"`` and differentiates that. A
+  custom ``torch.library`` operator, so it also runs inside ``torch.compile`` graphs.
 * Under ``torch.compile`` every strategy is one opaque call: ``"native"`` is a custom operator, and the
   torch strategies' row-tile loops are ``torch.compiler.disable`` boundaries (they run as they do eagerly).
   Traced, each tile became part of one graph that grows with the image (480x270 was still in inductor's
@@ -572,7 +572,7 @@ def _core_native(radiance, depth, normal, kernel_size, sigma_spatial, sigma_dept
 
 
 def blur_path(strategy: str, radiance: Tensor, depth: Tensor, normal: Tensor) -> str:
-    """The strategy one blur call runs: ``strategy``, with ``"auto"`` resolved (:mod:`torch_ssgi.strategy`)."""
+    """The strategy one blur call runs: ``strategy``, ``"auto"`` resolved (:mod:`torch_ssgi.strategy`)."""
     return resolve(strategy, AUTO_TORCH_PATH, NATIVE_KERNEL, radiance, depth, normal)
 
 
