@@ -602,7 +602,6 @@ def test_thin_wires_are_exactly_one_pixel_wide():
     assert torch.allclose(frame.normal.norm(dim=1)[is_wire], torch.ones(1, dtype=torch.float64))
 
 
-
 # --- textures, materials and proxy lights (what the renderer reads; the simulator approximates some) -------
 
 

@@ -65,7 +65,6 @@ class JobSummary:
         }
 
 
-
 def run_job(
     manifest: str | Path | list[SequenceSpec],
     out: str | Path,

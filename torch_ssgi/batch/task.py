@@ -107,7 +107,6 @@ def done_record(spec: SequenceSpec, out_root: Path, settings: DenoiseSettings) -
     return record if same else None
 
 
-
 #: The temporary names of :func:`torch_ssgi.io.atomic.temp_beside` (``.STEM.XXXXXXXX.tmp.SUFFIX``).
 _TEMP_NAME = re.compile(r"\..*\.[A-Za-z0-9_]{8}\.tmp(\.[A-Za-z0-9]+)?")
 
