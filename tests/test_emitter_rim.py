@@ -11,12 +11,14 @@ from torch_ssgi.emitter_rim import (
     EMITTER_RIM,
     EVIDENCE_REACH,
     TILE,
+    EmitterSegment,
     FilterAmong,
     _tiles,
     emitter_segment,
     filter_among,
+    find_segment,
 )
-from torch_ssgi.emitters import bright_at, find_emitters
+from torch_ssgi.emitters import FindEmitters, bright_at, find_emitters
 
 
 def _lit(B=1, H=13, W=19, dtype=torch.float32):
@@ -196,3 +198,126 @@ def test_module_segment_reads_the_frame():
         emitter_segment(m, bright=m, reach=-2)
     with pytest.raises(ValueError, match=r"bright: expected shape \(1, 1, 13, 19\)"):
         emitter_segment(m, bright=m[:, :, :4])
+
+
+# ---- find_segment: the emitters and their segment in one call ----------------------------------------------
+
+
+def _rimmed(B=2, H=29, W=37, seed=0):
+    """Lights on the borders and inside, rims at 2 spp, a noisy bright patch, invalid pixels."""
+    g = torch.Generator().manual_seed(seed)
+    x, d, n = make_gbuffer(B, 3, H, W, seed=seed)
+    x = x * 0.1 + 0.1
+    x[:, :, 0:4, 0:5] = 40.0
+    x[:, :, 4, 0:6] = torch.tensor([20.0, 0.0, 40.0, 20.0, 0.0, 20.0])  # coverage evidence below it
+    x[:, :, H // 2 : H // 2 + 4, W - 4 :] = 25.0
+    x[:, :, H // 2 - 1, W - 5 :] = 12.5
+    x[:, :, H - 6 : H - 1, 5:12] = 20.0 + 40.0 * torch.rand(B, 1, 5, 7, generator=g)
+    x[0, 1, 1, 1] = float("nan")
+    x[-1, :, 4, 2] = float("inf")
+    d[-1, :, H // 2 + 1, W - 2] = float("inf")
+    n[0, :, 3, 3] = float("nan")
+    return x, d, n
+
+
+def _reference(x, d, n, rim, reach, **kw):
+    """The two public calls find_segment stands for: find_emitters, then the module's segment of the frame."""
+    mask = find_emitters(x, d, n, strategy="torch", **kw)
+    f = FilterAmong(rim, reach=reach)
+    return mask, f.segment(mask, x, d, n, kw.get("ratio", 64.0))
+
+
+def _box_of(s):
+    if not s.any():
+        return None
+    rows, cols = s.any(dim=3).any(dim=0).view(-1).nonzero(), s.any(dim=2).any(dim=0).view(-1).nonzero()
+    return int(rows[0]), int(rows[-1]) + 1, int(cols[0]), int(cols[-1]) + 1
+
+
+@pytest.mark.parametrize("strategy", ["torch", NATIVE])
+@pytest.mark.parametrize("seed", range(3))
+@pytest.mark.parametrize(
+    "kw",
+    [{}, {"rim": 0}, {"rim": 2, "reach": 3}, {"reach": 0}, {"rim": 5, "reach": 40}, {"min_neighbours": 0}],
+)
+def test_find_segment_is_find_emitters_then_segment(strategy, seed, kw):
+    x, d, n = _rimmed(H=29 + seed, W=37 + 2 * seed, seed=seed)
+    rim, reach = kw.get("rim", EMITTER_RIM), kw.get("reach", EVIDENCE_REACH)
+    rest = {k: v for k, v in kw.items() if k not in ("rim", "reach")}
+    mask, want = _reference(x, d, n, rim, reach, **rest)
+    got = find_segment(x, d, n, rim=rim, reach=reach, strategy=strategy, **rest)
+    assert isinstance(got, EmitterSegment)
+    assert got.segment.dtype == torch.bool and got.segment.shape == (2, 1, x.shape[2], x.shape[3])
+    assert torch.equal(got.emitters, mask) and torch.equal(got.segment, want)
+    assert got.box == _box_of(want)
+    assert (want & ~mask).any() or rim == 0 or "min_neighbours" in kw  # the rim joins somewhere
+
+
+@pytest.mark.parametrize("strategy", ["torch", NATIVE])
+def test_find_segment_hard_frames(strategy):
+    x, d, n = _rimmed()
+    for frame in (torch.zeros_like(x), torch.full_like(x, float("nan")), x * 0.0 + 0.5):
+        got = find_segment(frame, d, n, strategy=strategy)
+        assert not got.segment.any() and not got.emitters.any() and got.box is None
+    # Missing geometry under a light: those pixels are not bright, the rest of the light is found.
+    d2, n2 = d.clone(), n.clone()
+    d2[:, :, 1, 1] = float("nan")
+    n2[:, :, 2, 2] = 0.0  # a zero normal is geometry (finite): found as the torch path finds it
+    mask, want = _reference(x, d2, n2, EMITTER_RIM, EVIDENCE_REACH)
+    got = find_segment(x, d2, n2, strategy=strategy)
+    assert torch.equal(got.segment, want) and not got.emitters[:, :, 1, 1].any()
+    # Heavy-tailed noise, a low ratio: many bright pixels, many lights, a segment over most of the frame
+    # (the kernel's threaded bands).
+    g = torch.Generator().manual_seed(3)
+    big = torch.rand(1, 3, 300, 301, generator=g) ** 8 * 1000
+    db, nb = torch.ones(1, 1, 300, 301), torch.zeros(1, 3, 300, 301)
+    nb[:, 2] = 1
+    kw = {"ratio": 2.0, "tolerance": 0.5}
+    mask, want = _reference(big, db, nb, EMITTER_RIM, EVIDENCE_REACH, **kw)
+    got = find_segment(big, db, nb, strategy=strategy, **kw)
+    assert torch.equal(got.segment, want) and torch.equal(got.emitters, mask) and got.box == _box_of(want)
+    assert want.sum() > 10000
+
+
+@pytest.mark.parametrize("dtype", [torch.float16, torch.bfloat16, torch.float64])
+def test_find_segment_dtypes_and_non_contiguous(dtype):
+    x, d, n = (t.to(dtype) for t in _rimmed())
+    mask, want = _reference(x, d, n, EMITTER_RIM, EVIDENCE_REACH)
+    assert torch.equal(find_segment(x, d, n).segment, want)
+    xs, ds, ns = (torch.cat([t, t], dim=3)[..., ::2] for t in (x, d, n))
+    assert not xs.is_contiguous()
+    want = _reference(*(t.contiguous() for t in (xs, ds, ns)), EMITTER_RIM, EVIDENCE_REACH)[1]
+    assert torch.equal(find_segment(xs, ds, ns).segment, want)
+
+
+def test_find_segment_bad_input():
+    x, d, n = _rimmed()
+    with pytest.raises(ValueError, match="rim: expected an int >= 0, got -1"):
+        find_segment(x, d, n, rim=-1)
+    with pytest.raises(ValueError, match="reach: expected an int >= 0, got 1.5"):
+        find_segment(x, d, n, reach=1.5)
+    with pytest.raises(ValueError, match="min_neighbours: expected an int in"):
+        find_segment(x, d, n, min_neighbours=9)
+    with pytest.raises(ValueError, match="strategy: expected one of"):
+        find_segment(x, d, n, strategy="fused")
+    with pytest.raises(ValueError, match="depth"):
+        find_segment(x, d[:, :, :5], n)
+
+
+def test_module_find_and_box():
+    x, d, n = _rimmed()
+    finder = FindEmitters(ratio=32.0, tolerance=1e-2)
+    f = FilterAmong(2, reach=4)
+    got = f.find(x, d, n, finder)
+    want = find_segment(x, d, n, rim=2, reach=4, ratio=32.0, tolerance=1e-2)
+    assert torch.equal(got.segment, want.segment) and got.box == want.box
+    assert torch.equal(f.find(x, d, n).segment, find_segment(x, d, n, rim=2, reach=4).segment)
+    # The known box gives the same filter as finding it; in place and into a copy.
+    ref = f(x, d, n, got.segment)
+    assert torch.equal(f(x, d, n, got.segment, box=got.box), ref)
+    y = x.clone()
+    assert f(y, d, n, got.segment, inplace=True, box=got.box) is y and torch.equal(y, ref)
+    with pytest.raises(ValueError, match=r"box: expected a non-empty \(y0, y1, x0, x1\) inside the image"):
+        f(x, d, n, got.segment, box=(0, 0, 1, 2))
+    with pytest.raises(ValueError, match="box: expected"):
+        f(x, d, n, got.segment, box=(0, 100, 0, 5))

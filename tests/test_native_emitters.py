@@ -156,3 +156,29 @@ def test_custom_op():
     torch.library.opcheck(emitters_native, (x, d, n, 1, 64.0, 2, 1e-3))
     compiled = torch.compile(lambda a, b, c: find_emitters(a, b, c, strategy="native"), fullgraph=True)
     assert torch.equal(compiled(x, d, n), find_emitters(x, d, n, strategy="torch"))
+
+
+def test_segment_op_threads_and_custom_op():
+    from torch_ssgi.emitter_rim import find_segment
+    from torch_ssgi.native.emitters_op import emitter_segment_native
+
+    g = torch.Generator().manual_seed(1)
+    x = torch.rand(1, 3, 260, 270, generator=g) ** 8 * 1000  # a segment over most of the frame: bands
+    d, n = torch.ones(1, 1, 260, 270), torch.zeros(1, 3, 260, 270)
+    n[:, 2] = 1
+    kw = {"ratio": 2.0, "tolerance": 0.5, "strategy": "native"}
+    before = torch.get_num_threads()
+    try:
+        torch.set_num_threads(1)
+        one = find_segment(x, d, n, **kw)
+        torch.set_num_threads(max(3, before))
+        many = find_segment(x, d, n, **kw)
+    finally:
+        torch.set_num_threads(before)
+    assert torch.equal(one.segment, many.segment) and one.box == many.box and one.segment.sum() > 10000
+    assert torch.equal(many.segment, find_segment(x, d, n, **{**kw, "strategy": "torch"}).segment)
+    xs, ds, ns = _scene()
+    torch.library.opcheck(emitter_segment_native, (xs, ds, ns, 1, 64.0, 2, 1e-3, 1, 8))
+    # The box is read on the host: the call runs eagerly inside a compiled function.
+    compiled = torch.compile(lambda a, b, c: find_segment(a, b, c, strategy="native").segment)
+    assert torch.equal(compiled(xs, ds, ns), find_segment(xs, ds, ns, strategy="torch").segment)

@@ -27,16 +27,38 @@ differentiable through the mask (a bool); differentiable in ``radiance`` as the 
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import torch
 from torch import Tensor, nn
 
 from ._checks import check_odd_size
 from .atrous import atrous_filter
 from .bilateral import check_blur_inputs, check_blur_params
-from .emitters import EMITTER_RATIO, bright_at, check_mask
-from .strategy import AUTO
+from .emitters import (
+    EMITTER_RATIO,
+    EMITTER_TOLERANCE,
+    MIN_EMITTER_NEIGHBOURS,
+    FindEmitters,
+    _check_params,
+    _stride,
+    bright_and_emitters,
+    bright_at,
+    check_mask,
+    emitters_path,
+)
+from .strategy import AUTO, NATIVE, native_op
 
-__all__ = ["EMITTER_RIM", "EVIDENCE_REACH", "TILE", "FilterAmong", "emitter_segment", "filter_among"]
+__all__ = [
+    "EMITTER_RIM",
+    "EVIDENCE_REACH",
+    "TILE",
+    "EmitterSegment",
+    "FilterAmong",
+    "emitter_segment",
+    "filter_among",
+    "find_segment",
+]
 
 #: Default ``rim``: pixels around a found light that join its segment (its edge pixels' other side).
 EMITTER_RIM = 1
@@ -82,6 +104,17 @@ def _dilate(mask: Tensor, r: int) -> Tensor:
             ok = (qy >= 0) & (qy < H) & (qx >= 0) & (qx < W)
             flat[((b * H + qy) * W + qx)[ok]] = True
     return out
+
+
+def _check_box(box: object, segment: Tensor) -> tuple[int, int, int, int]:
+    """A non-empty ``(y0, y1, x0, x1)`` inside ``segment``'s image."""
+    H, W = segment.shape[-2], segment.shape[-1]
+    ok = isinstance(box, tuple) and len(box) == 4 and all(isinstance(v, int) for v in box)
+    if not ok or not (0 <= box[0] < box[1] <= H and 0 <= box[2] < box[3] <= W):
+        raise ValueError(
+            f"box: expected a non-empty (y0, y1, x0, x1) inside the image ({H}x{W}), got {box!r}"
+        )
+    return box
 
 
 def _check_mask4(name: str, mask: object) -> Tensor:
@@ -131,19 +164,108 @@ def emitter_segment(
         raise ValueError(
             f"bright: expected shape {tuple(mask.shape)} to match mask, got {tuple(bright.shape)}"
         )
-    if isinstance(reach, bool) or not isinstance(reach, int) or reach < 0:
-        raise ValueError(f"reach: expected an int >= 0, got {reach!r}")
+    _check_reach(reach)
     ring = grown & ~mask
     return mask | (ring & _dilate(ring & bright, reach))
 
 
-def _tiles(segment: Tensor, th: int, tw: int):
-    """``(b, y0, x0)``: the batch index and origin of every ``th x tw`` tile holding a pixel of ``segment``.
+class EmitterSegment(NamedTuple):
+    """What :func:`find_segment` returns.
+
+    Attributes:
+        emitters: ``(B, 1, H, W)`` bool, :func:`torch_ssgi.emitters.find_emitters`'s mask.
+        segment: ``(B, 1, H, W)`` bool, its segment ``S`` (:meth:`FilterAmong.segment` of the frame).
+        box: ``(y0, y1, x0, x1)``, the bounding box of ``segment`` over the batch (ends exclusive); None
+            when the segment is empty.
+    """
+
+    emitters: Tensor
+    segment: Tensor
+    box: tuple[int, int, int, int] | None
+
+
+def _segment_box(segment: Tensor) -> tuple[int, int, int, int] | None:
+    """The bounding box of ``segment`` ``(B, 1, H, W)`` over the batch, ungrown; None when empty."""
+    return _box(segment, 0)
+
+
+@torch.compiler.disable  # the box is read on the host (data-dependent): under torch.compile as eagerly
+def _find_core(
+    radiance, depth, normal, ratio, min_neighbours, tolerance, rim, reach, strategy
+) -> EmitterSegment:
+    """The emitters, their segment and its box in one call: one C++ pass (``native/emitters.cpp``) where the
+    emitter search runs natively, else the torch path (the level computed once, the bright pixels of the
+    frame read on the ring, sparse dilations)."""
+    if emitters_path(strategy, radiance) == NATIVE:
+        H, W = radiance.shape[2], radiance.shape[3]
+        mask, segment, box = native_op("emitter_segment_native")(
+            radiance, depth, normal, _stride(H, W), float(ratio), min_neighbours, float(tolerance), rim, reach
+        )
+        y0, y1, x0, x1 = box.tolist()
+        return EmitterSegment(mask, segment, (y0, y1, x0, x1) if y1 > y0 else None)
+    bright, mask = bright_and_emitters(radiance, depth, normal, ratio, min_neighbours, tolerance)
+    ring = _dilate(mask, rim) & ~mask
+    segment = mask | (ring & _dilate(ring & bright, reach))
+    return EmitterSegment(mask, segment, _segment_box(segment))
+
+
+def _check_reach(reach: object) -> int:
+    if isinstance(reach, bool) or not isinstance(reach, int) or reach < 0:
+        raise ValueError(f"reach: expected an int >= 0, got {reach!r}")
+    return reach
+
+
+def find_segment(
+    radiance: Tensor,
+    depth: Tensor,
+    normal: Tensor,
+    *,
+    rim: int = EMITTER_RIM,
+    reach: int = EVIDENCE_REACH,
+    ratio: float = EMITTER_RATIO,
+    min_neighbours: int = MIN_EMITTER_NEIGHBOURS,
+    tolerance: float = EMITTER_TOLERANCE,
+    strategy: str = AUTO,
+) -> EmitterSegment:
+    """The frame's emitters and their segment in one call: what :func:`torch_ssgi.emitters.find_emitters`
+    and :meth:`FilterAmong.segment` of the frame give, computed together (one level, one pass over the
+    frame; the C++ kernel where ``strategy`` resolves to it), with the segment's box.
+
+    Args:
+        radiance, depth, normal: as :func:`torch_ssgi.emitters.find_emitters`.
+        rim, reach: as :func:`emitter_segment`, ints >= 0.
+        ratio, min_neighbours, tolerance, strategy: as :func:`torch_ssgi.emitters.find_emitters`; every
+            path gives the same masks.
+
+    Returns:
+        :class:`EmitterSegment` ``(emitters, segment, box)``: ``(B, 1, H, W)`` bool masks, the box a tuple
+        or None.
+
+    Example:
+        >>> import torch
+        >>> x = torch.full((1, 3, 8, 10), 0.1); x[:, :, 2:4, 2:6] = 20.0   # a 2x4 light
+        >>> x[:, :, 4, 3] = 10.0                                         # a half-covered rim pixel
+        >>> d = torch.ones(1, 1, 8, 10); n = torch.zeros(1, 3, 8, 10); n[:, 2] = 1
+        >>> found = find_segment(x, d, n)
+        >>> int(found.emitters.sum()), int(found.segment.sum()), found.box
+        (8, 24, (1, 5, 1, 7))
+    """
+    check_blur_inputs(radiance, depth, normal)
+    ratio, min_neighbours, tolerance = _check_params(ratio, min_neighbours, tolerance)
+    rim, reach = _check_rim(rim), _check_reach(reach)
+    return _find_core(radiance, depth, normal, ratio, min_neighbours, tolerance, rim, reach, strategy)
+
+
+def _tiles(segment: Tensor, th: int, tw: int, box: tuple[int, int, int, int] | None = None):
+    """``(b, y0, x0)``: the batch index and origin of every ``th x tw`` tile holding a pixel of ``segment``
+    (looked for in ``box`` ``(y0, y1, x0, x1)``, which holds them all; default the whole image).
 
     Tiles sit on a grid of their size, the last row and column of tiles moved back inside the image, so
     every tile lies in the image (tiles may overlap there)."""
     H, W = segment.shape[2], segment.shape[3]
-    b, _, y, x = segment.nonzero(as_tuple=True)
+    by0, by1, bx0, bx1 = (0, H, 0, W) if box is None else box
+    b, _, y, x = segment[:, :, by0:by1, bx0:bx1].nonzero(as_tuple=True)
+    y, x = y + by0, x + bx0
     ny, nx = -(-H // th), -(-W // tw)
     ids = torch.unique((b * ny + y // th) * nx + x // tw)
     tb, rest = ids // (ny * nx), ids % (ny * nx)
@@ -162,17 +284,30 @@ def _gather(t: Tensor, tb: Tensor, rows: Tensor, cols: Tensor) -> Tensor:
 
 
 def _core(
-    radiance, depth, normal, segment, kernel_size, sigma_spatial, sigma_depth, sigma_normal, strategy, inplace
+    radiance,
+    depth,
+    normal,
+    segment,
+    kernel_size,
+    sigma_spatial,
+    sigma_depth,
+    sigma_normal,
+    strategy,
+    inplace,
+    tight=None,
 ):
-    """``inplace``: ``radiance`` is written in place and returned when no gradient is recorded.
+    """``inplace``: ``radiance`` is written in place and returned when no gradient is recorded. ``tight``:
+    the segment's bounding box when known (:attr:`EmitterSegment.box`), else found here.
 
     The pass runs on the ``TILE``-sized tiles that hold a pixel of the segment, gathered into one batch with
     a margin of the window's reach (clamped coordinates: the image's own border rule), when they cover
     less than the segment's bounding box; else on the bounding box."""
     r = kernel_size // 2
-    box = _box(segment, r)
-    if box is None:
+    tight = _segment_box(segment) if tight is None else tight
+    if tight is None:
         return radiance
+    H, W = radiance.shape[2], radiance.shape[3]
+    box = max(0, tight[0] - r), min(H, tight[1] + r), max(0, tight[2] - r), min(W, tight[3] + r)
     kw = dict(
         passes=1,
         kernel_size=kernel_size,
@@ -183,11 +318,10 @@ def _core(
         strategy=strategy,
     )
     y0, y1, x0, x1 = box
-    H, W = radiance.shape[2], radiance.shape[3]
     th, tw = min(TILE, H), min(TILE, W)
     grad = torch.is_grad_enabled() and any(t.requires_grad for t in (radiance, depth, normal))
     if not grad:
-        tb, ty, tx = _tiles(segment, th, tw)
+        tb, ty, tx = _tiles(segment, th, tw, tight)
         if tb.numel() * (th + 2 * r) * (tw + 2 * r) < (y1 - y0) * (x1 - x0):
             ry, rx = torch.arange(-r, th + r), torch.arange(-r, tw + r)
             rows, cols = (ty[:, None] + ry).clamp_(0, H - 1), (tx[:, None] + rx).clamp_(0, W - 1)
@@ -313,9 +447,7 @@ class FilterAmong(nn.Module):
     ) -> None:
         super().__init__()
         self.rim = _check_rim(rim)
-        if isinstance(reach, bool) or not isinstance(reach, int) or reach < 0:
-            raise ValueError(f"reach: expected an int >= 0, got {reach!r}")
-        self.reach = reach
+        self.reach = _check_reach(reach)
         check_odd_size("kernel_size", kernel_size)
         check_blur_params(kernel_size, sigma_spatial, sigma_depth, sigma_normal)
         self.kernel_size = kernel_size
@@ -340,12 +472,39 @@ class FilterAmong(nn.Module):
         bright = bright_at(radiance, depth, normal, ring, ratio)
         return mask | (ring & _dilate(bright, self.reach))
 
+    def find(
+        self, radiance: Tensor, depth: Tensor, normal: Tensor, emitters: FindEmitters | None = None
+    ) -> EmitterSegment:
+        """:func:`find_segment` with this module's ``rim`` and ``reach`` and the settings of ``emitters``
+        (a :class:`torch_ssgi.emitters.FindEmitters`; None: its defaults)."""
+        e = FindEmitters() if emitters is None else emitters
+        check_blur_inputs(radiance, depth, normal)
+        return _find_core(
+            radiance,
+            depth,
+            normal,
+            e.ratio,
+            e.min_neighbours,
+            e.tolerance,
+            self.rim,
+            self.reach,
+            e.strategy,
+        )
+
     def forward(
-        self, radiance: Tensor, depth: Tensor, normal: Tensor, segment: Tensor, *, inplace: bool = False
+        self,
+        radiance: Tensor,
+        depth: Tensor,
+        normal: Tensor,
+        segment: Tensor,
+        *,
+        inplace: bool = False,
+        box: tuple[int, int, int, int] | None = None,
     ) -> Tensor:
         """:func:`filter_among`; ``inplace``: write into ``radiance`` (a tensor the caller owns, no
-        gradient recorded) instead of a copy."""
-        if not inplace:
+        gradient recorded) instead of a copy; ``box``: the segment's bounding box when known
+        (:attr:`EmitterSegment.box` of a non-empty segment), which saves finding it."""
+        if not inplace and box is None:
             return filter_among(
                 radiance,
                 depth,
@@ -359,6 +518,8 @@ class FilterAmong(nn.Module):
             )
         check_blur_inputs(radiance, depth, normal)
         check_mask("segment", segment, radiance)
+        if box is not None:
+            box = _check_box(box, segment)
         return _core(
             radiance,
             depth,
@@ -369,7 +530,8 @@ class FilterAmong(nn.Module):
             self.sigma_depth,
             self.sigma_normal,
             self.strategy,
-            True,
+            inplace,
+            box,
         )
 
     def extra_repr(self) -> str:

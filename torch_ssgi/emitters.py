@@ -196,6 +196,13 @@ def bright_at(radiance: Tensor, depth: Tensor, normal: Tensor, where: Tensor, ra
 def _core(radiance, depth, normal, ratio: float, min_neighbours: int, tolerance: float) -> Tensor:
     """The rule of the module docstring, its neighbour test read only at the bright pixels (a light is
     ~1% of a frame): the frame-sized work is the luminance, one comparison and one ``nonzero``."""
+    return bright_and_emitters(radiance, depth, normal, ratio, min_neighbours, tolerance)[1]
+
+
+def bright_and_emitters(radiance, depth, normal, ratio: float, min_neighbours: int, tolerance: float):
+    """``(bright, emitters)``, ``(B, 1, H, W)`` bool each: the *bright* pixels of the module docstring (what
+    :func:`bright_at` finds, evaluated everywhere with the level computed once) and :func:`find_emitters`'s
+    mask, by the torch path (inputs checked by the caller)."""
     x = radiance.detach().to(accumulation_dtype(radiance.dtype))
     B, _, H, W = x.shape
     # At a valid pixel this is the luminance of the module docstring; invalid pixels are dropped below
@@ -210,7 +217,7 @@ def _core(radiance, depth, normal, ratio: float, min_neighbours: int, tolerance:
     bright = torch.zeros(B * H * W, dtype=torch.bool, device=x.device)
     bright[flat] = True
     if min_neighbours == 0 or flat.numel() == 0:
-        return bright.view(B, 1, H, W)
+        return bright.view(B, 1, H, W), bright.view(B, 1, H, W)
     lum_flat = lum.reshape(-1)
     lp = lum_flat[flat]
     tol = lp * tolerance
@@ -227,7 +234,7 @@ def _core(radiance, depth, normal, ratio: float, min_neighbours: int, tolerance:
             count += like
     out = torch.zeros(B * H * W, dtype=torch.bool, device=x.device)
     out[flat[count >= min_neighbours]] = True
-    return out.view(B, 1, H, W)
+    return bright.view(B, 1, H, W), out.view(B, 1, H, W)
 
 
 def find_emitters(

@@ -334,16 +334,21 @@ class SSGIDenoiser(nn.Module):
         return out
 
     def _demodulate(self, x: Tensor, depth: Tensor, normal: Tensor, albedo, emission):
-        """``(signal, exclude, restore)``: the signal the passes filter (emission subtracted, albedo divided
-        out, fireflies clamped), the emitter mask to keep out of the filter, and the function that turns
-        a filtered signal back into radiance."""
-        exclude = None
+        """``(signal, exclude, box, restore)``: the signal the passes filter (emission subtracted, albedo
+        divided out, fireflies clamped), the emitter mask to keep out of the filter (None: nothing to keep
+        out), the bounding box of the emitters' segment (None: unknown or no segment), and the function
+        that turns a filtered signal back into radiance."""
+        exclude = box = None
         if emission is not None:
             x = x - emission
+        elif self.emitter_rim is not None:
+            # The emitters and their segment in one pass; an empty segment excludes nothing (the same
+            # output as an all-False mask, without its full-frame work).
+            found = self.emitter_rim.find(x, depth, normal, self.emitters)
+            if found.box is not None:
+                exclude, box = found.segment, found.box
         elif self.emitters is not None:
             exclude = self.emitters(x, depth, normal)
-            if self.emitter_rim is not None:
-                exclude = self.emitter_rim.segment(exclude, x, depth, normal, self.emitters.ratio)
         factor = None
         if albedo is not None:
             # 1 where the albedo is not divided out: x / 1 and out * 1 are x and out exactly.
@@ -357,14 +362,14 @@ class SSGIDenoiser(nn.Module):
                 out = out * factor
             return out + emission if emission is not None else out
 
-        return x, exclude, restore
+        return x, exclude, box, restore
 
     # Under torch.compile the spatial stages run as they do eagerly: their filters are opaque calls anyway,
     # and inductor's reordering of the variance glue (E[l^2] - E[l]^2 cancels) moved outputs by 5e-5 relative.
     @torch.compiler.disable
     def _spatial(self, x: Tensor, depth: Tensor, normal: Tensor, motion, albedo, emission=None) -> Tensor:
         """The spatial stage beyond the seed: demodulation, emitters, firefly clamp, variance, a-trous."""
-        x, exclude, restore = self._demodulate(x, depth, normal, albedo, emission)
+        x, exclude, box, restore = self._demodulate(x, depth, normal, albedo, emission)
         if self.atrous is None:
             # The seed blur has no exclusion input: the emitters keep their own values after it.
             out = self.blur(x, depth, normal)
@@ -372,7 +377,8 @@ class SSGIDenoiser(nn.Module):
                 out = torch.where(exclude, x, out)
         else:
             var = self._variance(x, depth, normal, motion)
-            out = self._among(self.atrous(x, depth, normal, var, exclude=exclude), depth, normal, exclude)
+            out = self.atrous(x, depth, normal, var, exclude=exclude)
+            out = self._among(out, depth, normal, exclude, box)
         return restore(out)
 
     @torch.compiler.disable  # as _spatial: the SVGF order's variance glue stays eager under compile
@@ -385,7 +391,7 @@ class SSGIDenoiser(nn.Module):
         exponential average's steady state) where the history holds at least ``MIN_TEMPORAL_FRAMES``
         frames, and the filter's own spatial estimate of the accumulated signal elsewhere.
         """
-        x, exclude, restore = self._demodulate(radiance, depth, normal, albedo, emission)
+        x, exclude, box, restore = self._demodulate(radiance, depth, normal, albedo, emission)
         var = None
         if self.enable_temporal:
             if motion is None:
@@ -403,13 +409,15 @@ class SSGIDenoiser(nn.Module):
         if not self.enable_blur:
             return restore(x)
         out = self._timed("blur", self.atrous, x, depth, normal, var, exclude=exclude)
-        return restore(self._among(out, depth, normal, exclude))
+        return restore(self._among(out, depth, normal, exclude, box))
 
-    def _among(self, out: Tensor, depth: Tensor, normal: Tensor, segment) -> Tensor:
-        """The emitters' segment filtered among itself (``emitter_rim``; the a-trous filter kept it out)."""
+    def _among(self, out: Tensor, depth: Tensor, normal: Tensor, segment, box) -> Tensor:
+        """The emitters' segment filtered among itself (``emitter_rim``; the a-trous filter kept it out);
+        ``box``: its bounding box, from :meth:`_demodulate`."""
         if self.emitter_rim is None or segment is None:
             return out
-        return self.emitter_rim(out, depth, normal, segment, inplace=True)  # out: the filter's fresh output
+        # out: the filter's fresh output, written in place
+        return self.emitter_rim(out, depth, normal, segment, inplace=True, box=box)
 
     def _spatial_variance_where(self, base: Tensor, where: Tensor, x: Tensor, depth, normal) -> Tensor:
         """``base`` with the filter's spatial estimate at ``where`` (computed on those rows' bands only)."""

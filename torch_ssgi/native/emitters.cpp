@@ -11,7 +11,16 @@
 //   pass 2 (row bands): at the bright pixels only, the count of bright 8-neighbours q (inside the image)
 //          with |lum(q) - lum(p)| <= lum(p) * tolerance (the luminance recomputed there); the bright pixels
 //          with fewer than min_neighbours are cleared once every band has read the flags.
-// valid: every channel of radiance, depth and normal finite. Nothing here depends on the number of bands.
+// valid: every channel of radiance, depth and normal finite.
+//
+// With a segment output (torch_ssgi/emitter_rim.py, find_segment), per image, on the box R of the mask grown
+// by rim (clipped to the image: everything below is zero outside it):
+//   ring   = the mask dilated by rim (a square, clipped to the image), less the mask;
+//   near   = (ring & bright) dilated by reach, bright the pass-1 flags (a bright ring pixel is a bright
+//            pixel that the neighbour test dropped);
+//   segment = mask | (ring & near),
+// the dilations separable, bytes OR-ed over the window (rows, then columns); and the segment's bounding box
+// over the batch. Nothing here depends on the number of bands.
 
 #include "common.h"
 
@@ -24,6 +33,9 @@ struct Params {
     const float* depth;
     const float* normal;
     uint8_t* out;
+    uint8_t* segment;  // null: no segment
+    int64_t* box;      // the segment's (y0, y1, x0, x1) over the batch, (0, 0, 0, 0) when empty
+    int64_t rim, reach;
     int64_t B, H, W, stride;
     float ratio, tolerance;
     int min_neighbours;
@@ -77,8 +89,106 @@ float level_of(const Params& p, int64_t b) {
     return level;
 }
 
+// Rows [y0, y1) x columns [x0, x1) of an image: a box (empty when y0 >= y1).
+struct Box {
+    int64_t y0 = INT64_MAX, y1 = INT64_MIN, x0 = INT64_MAX, x1 = INT64_MIN;
+    bool empty() const { return y0 >= y1; }
+    void add(int64_t y, int64_t x) {
+        y0 = std::min(y0, y), y1 = std::max(y1, y + 1), x0 = std::min(x0, x), x1 = std::max(x1, x + 1);
+    }
+    void merge(const Box& o) {
+        if (o.empty()) return;
+        y0 = std::min(y0, o.y0), y1 = std::max(y1, o.y1), x0 = std::min(x0, o.x0), x1 = std::max(x1, o.x1);
+    }
+};
+
+// out[x] = OR of in[x + o] over |o| <= r inside [0, w): one row's dilation (vectorises: bytes OR-ed).
+void dilate_row(uint8_t* __restrict out, const uint8_t* __restrict in, int64_t w, int64_t r) {
+    std::memcpy(out, in, w);
+    for (int64_t o = 1; o <= r && o < w; ++o) {
+        for (int64_t x = 0; x < w - o; ++x) out[x] |= in[x + o];
+        for (int64_t x = o; x < w; ++x) out[x] |= in[x - o];
+    }
+}
+
+// out = OR of the rows y - r .. y + r of in (row stride w) inside [0, h): a row of a column dilation.
+void dilate_column(uint8_t* __restrict out, const uint8_t* __restrict in, int64_t y, int64_t h, int64_t w,
+                   int64_t r) {
+    const int64_t a = std::max<int64_t>(0, y - r), b = std::min<int64_t>(h - 1, y + r);
+    std::memcpy(out, in + a * w, w);
+    for (int64_t yy = a + 1; yy <= b; ++yy) {
+        const uint8_t* row = in + yy * w;
+        for (int64_t x = 0; x < w; ++x) out[x] |= row[x];
+    }
+}
+
+// The segment of image b (header comment) into sb, given the mask (ob, final), the pass-1 bright flags on
+// the region R (bright, row stride R's width) and R. Returns the segment's box in image coordinates.
+Box segment_of(const Params& p, const uint8_t* ob, const uint8_t* bright, const Box& R, uint8_t* sb,
+               int threads) {
+    const int64_t h = R.y1 - R.y0, w = R.x1 - R.x0, W = p.W;
+    std::vector<uint8_t> grown(h * w), ring(h * w), evidence(h * w);
+    // Small regions (a light or two) run on one band: starting threads costs more than they save.
+    const int64_t bands = h * w >= (int64_t(1) << 16) ? band_count(threads, h) : 1;
+    auto rows_of = [&](int64_t t, int64_t& y0, int64_t& y1) {
+        y0 = band_start(t, bands, h), y1 = band_start(t + 1, bands, h);
+    };
+    // grown = the mask's rows dilated by rim.
+    run_bands(bands, [&](int64_t t) {
+        int64_t y0, y1;
+        rows_of(t, y0, y1);
+        for (int64_t y = y0; y < y1; ++y) dilate_row(&grown[y * w], ob + (R.y0 + y) * W + R.x0, w, p.rim);
+    });
+    // ring = grown's columns dilated by rim, less the mask; evidence = (ring & bright)'s rows dilated by
+    // reach.
+    run_bands(bands, [&](int64_t t) {
+        int64_t y0, y1;
+        rows_of(t, y0, y1);
+        std::vector<uint8_t> hit(w);
+        for (int64_t y = y0; y < y1; ++y) {
+            uint8_t* rr = &ring[y * w];
+            const uint8_t* m = ob + (R.y0 + y) * W + R.x0;
+            const uint8_t* br = bright + y * w;
+            dilate_column(rr, grown.data(), y, h, w, p.rim);
+            for (int64_t x = 0; x < w; ++x) {
+                rr[x] &= m[x] ^ 1;
+                hit[x] = rr[x] & br[x];
+            }
+            dilate_row(&evidence[y * w], hit.data(), w, p.reach);
+        }
+    });
+    // segment = mask | (ring & near), near = evidence's columns dilated by reach; and its box.
+    std::vector<Box> boxes(bands);
+    run_bands(bands, [&](int64_t t) {
+        int64_t y0, y1;
+        rows_of(t, y0, y1);
+        std::vector<uint8_t> near(w);
+        for (int64_t y = y0; y < y1; ++y) {
+            dilate_column(near.data(), evidence.data(), y, h, w, p.reach);
+            const uint8_t* m = ob + (R.y0 + y) * W + R.x0;
+            const uint8_t* rr = &ring[y * w];
+            uint8_t* s = sb + (R.y0 + y) * W + R.x0;
+            uint8_t any = 0;
+            for (int64_t x = 0; x < w; ++x) {
+                s[x] = m[x] | (rr[x] & near[x]);
+                any |= s[x];
+            }
+            if (!any) continue;
+            int64_t first = 0, last = w - 1;
+            while (!s[first]) ++first;
+            while (!s[last]) --last;
+            boxes[t].add(R.y0 + y, R.x0 + first);
+            boxes[t].add(R.y0 + y, R.x0 + last);
+        }
+    });
+    Box out;
+    for (const Box& b : boxes) out.merge(b);
+    return out;
+}
+
 void run(const Params& p, int threads) {
     const int64_t HW = p.H * p.W;
+    Box seg_box;
     for (int64_t b = 0; b < p.B; ++b) {
         const float level = level_of(p, b);
         const float threshold = level > 0.0f ? p.ratio * level : INFINITY;
@@ -92,33 +202,63 @@ void run(const Params& p, int threads) {
             for (int64_t i = i0; i < i1; ++i)
                 if (ob[i] && !valid_at(p, b, i)) ob[i] = 0;
         });
-        if (p.min_neighbours == 0) continue;
+        if (p.min_neighbours == 0 && p.segment == nullptr) continue;
         // Pass 2: the neighbour test at the bright pixels; the ones that fail are cleared after every band
-        // has read the flags.
+        // has read the flags. The mask's box: where the segment can be.
         std::vector<std::vector<int64_t>> drop(bands);
+        std::vector<Box> boxes(bands);
         run_bands(bands, [&](int64_t t) {
             const int64_t y0 = band_start(t, bands, p.H), y1 = band_start(t + 1, bands, p.H);
             for (int64_t y = y0; y < y1; ++y)
                 for (int64_t x = 0; x < p.W; ++x) {
                     const int64_t i = y * p.W + x;
                     if (!ob[i]) continue;
-                    const float lp = lum_at(p, xb + i, HW), tol = lp * p.tolerance;
                     int count = 0;
-                    for (int64_t dy = -1; dy <= 1; ++dy) {
-                        const int64_t qy = y + dy;
-                        if (qy < 0 || qy >= p.H) continue;
-                        for (int64_t dx = -1; dx <= 1; ++dx) {
-                            const int64_t qx = x + dx;
-                            if ((dy == 0 && dx == 0) || qx < 0 || qx >= p.W) continue;
-                            const int64_t q = qy * p.W + qx;
-                            count += ob[q] && std::fabs(lum_at(p, xb + q, HW) - lp) <= tol;
+                    if (p.min_neighbours > 0) {
+                        const float lp = lum_at(p, xb + i, HW), tol = lp * p.tolerance;
+                        for (int64_t dy = -1; dy <= 1; ++dy) {
+                            const int64_t qy = y + dy;
+                            if (qy < 0 || qy >= p.H) continue;
+                            for (int64_t dx = -1; dx <= 1; ++dx) {
+                                const int64_t qx = x + dx;
+                                if ((dy == 0 && dx == 0) || qx < 0 || qx >= p.W) continue;
+                                const int64_t q = qy * p.W + qx;
+                                count += ob[q] && std::fabs(lum_at(p, xb + q, HW) - lp) <= tol;
+                            }
                         }
                     }
-                    if (count < p.min_neighbours) drop[t].push_back(i);
+                    if (count < p.min_neighbours)
+                        drop[t].push_back(i);
+                    else
+                        boxes[t].add(y, x);
                 }
         });
+        Box mask_box;
+        for (const Box& bx : boxes) mask_box.merge(bx);
+        std::vector<uint8_t> bright;  // the pass-1 flags on R, before the drops
+        Box R;
+        if (p.segment != nullptr && !mask_box.empty()) {
+            R.y0 = std::max<int64_t>(0, mask_box.y0 - p.rim);
+            R.y1 = std::min<int64_t>(p.H, mask_box.y1 + p.rim);
+            R.x0 = std::max<int64_t>(0, mask_box.x0 - p.rim);
+            R.x1 = std::min<int64_t>(p.W, mask_box.x1 + p.rim);
+            const int64_t w = R.x1 - R.x0;
+            bright.resize((R.y1 - R.y0) * w);
+            for (int64_t y = R.y0; y < R.y1; ++y)
+                std::memcpy(&bright[(y - R.y0) * w], ob + y * p.W + R.x0, w);
+        }
         for (const auto& band : drop)
             for (int64_t i : band) ob[i] = 0;
+        if (p.segment == nullptr) continue;
+        // Outside R the segment is empty (R holds the mask and its ring).
+        uint8_t* sb = p.segment + b * HW;
+        std::memset(sb, 0, HW);
+        if (!mask_box.empty()) seg_box.merge(segment_of(p, ob, bright.data(), R, sb, threads));
+    }
+    if (p.box != nullptr) {
+        const bool none = seg_box.empty();
+        p.box[0] = none ? 0 : seg_box.y0, p.box[1] = none ? 0 : seg_box.y1;
+        p.box[2] = none ? 0 : seg_box.x0, p.box[3] = none ? 0 : seg_box.x1;
     }
 }
 
@@ -127,13 +267,16 @@ void run(const Params& p, int threads) {
 extern "C" {
 
 // Returns 0 on success, 1 for invalid sizes or options, 2 when memory or threads could not be had.
-// fused: torch's add(alpha=) rounds once (see torch_ssgi/native/emitters_op.py).
+// fused: torch's add(alpha=) rounds once (see torch_ssgi/native/emitters_op.py). segment (may be null: the
+// mask only) and box (4 int64, with segment): the segment of rim and reach (header comment).
 int ssgi_emitters_f32(const float* x, const float* depth, const float* normal, uint8_t* out, int64_t B,
                       int64_t H, int64_t W, int64_t stride, float ratio, int min_neighbours, float tolerance,
-                      const float* luma, int fused, int threads) {
+                      const float* luma, int fused, int threads, uint8_t* segment, int64_t* box, int64_t rim,
+                      int64_t reach) {
     if (B < 1 || H < 1 || W < 1 || stride < 1 || min_neighbours < 0 || min_neighbours > 8 || threads < 1)
         return 1;
-    const Params p{x,         depth,          normal,     out, B, H, W, stride, ratio, tolerance,
+    if (segment != nullptr && (box == nullptr || rim < 0 || reach < 0)) return 1;
+    const Params p{x, depth, normal, out, segment, box, rim, reach, B, H, W, stride, ratio, tolerance,
                    min_neighbours, fused != 0, {luma[0], luma[1], luma[2]}};
     return guarded([&] { run(p, threads); });
 }

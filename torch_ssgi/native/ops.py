@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from .atrous_op import atrous_native
 from .bilateral_op import bilateral_blur_native
-from .emitters_op import emitters_native
+from .emitters_op import emitter_segment_native, emitters_native
 from .temporal_op import (
     temporal_moving_native,
     temporal_moving_native_,
@@ -20,6 +20,7 @@ from .temporal_op import (
 __all__ = [
     "atrous_native",
     "bilateral_blur_native",
+    "emitter_segment_native",
     "emitters_native",
     "temporal_moving_native",
     "temporal_moving_native_",
