@@ -182,3 +182,24 @@ def test_segment_op_threads_and_custom_op():
     # The box is read on the host: the call runs eagerly inside a compiled function.
     compiled = torch.compile(lambda a, b, c: find_segment(a, b, c, strategy="native").segment)
     assert torch.equal(compiled(xs, ds, ns), find_segment(xs, ds, ns, strategy="torch").segment)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_level_is_the_torch_median(seed):
+    # ratio 1 and no neighbour test: the mask is "above the level", so a level one sample off changes it.
+    # Negative, zero, repeated and invalid samples; an odd and an even count; a level <= 0 (the positive
+    # median then), subsampled frames (stride 2).
+    g = torch.Generator().manual_seed(seed)
+    for H, W in ((13, 17), (14, 18), (300, 301)):
+        x = torch.randn(2, 3, H, W, generator=g)
+        x[:, :, ::3] = 0.0
+        x[0, :, :, ::4] = x[0, :, :1, ::4]  # repeated values
+        x[1] = x[1].abs() * (seed - 1.5)  # image 1: all <= 0 or all >= 0
+        x[0, 2, 1, 1] = math.nan
+        d, n = torch.ones(2, 1, H, W), torch.zeros(2, 3, H, W)
+        n[:, 2] = 1
+        d[1, :, 2, 3] = math.inf
+        kw = {"ratio": 1.0, "min_neighbours": 0}
+        a, b = _both(x, d, n, **kw)
+        assert torch.equal(a, b), (seed, H, W)
+        assert 0 < int(a[0].sum()) < H * W // 2 + 1

@@ -4,13 +4,14 @@
 // Per image of the batch:
 //   level  the median (the lower middle value, as torch.median) of the luminance over the valid pixels of
 //          the strided subsample (every s-th row and column), the median of its positive values if that
-//          is <= 0, 0 when there is none;
+//          is <= 0, 0 when there is none (a radix selection: linear in the samples);
 //   pass 1 (row bands, threads): the luminance of every pixel, fma(b, x2, fma(g, x1, r * x0)) as torch's
 //          mul then add(alpha=) kernels compute it, and bright = lum > ratio * level (level > 0) && valid,
 //          written to the output;
 //   pass 2 (row bands): at the bright pixels only, the count of bright 8-neighbours q (inside the image)
 //          with |lum(q) - lum(p)| <= lum(p) * tolerance (the luminance recomputed there); the bright pixels
-//          with fewer than min_neighbours are cleared once every band has read the flags.
+//          with fewer than min_neighbours are cleared once every band has read the flags (the flags are
+//          scanned 8 at a time: a light is ~1% of a frame).
 // valid: every channel of radiance, depth and normal finite.
 //
 // With a segment output (torch_ssgi/emitter_rim.py, find_segment), per image, on the box R of the mask grown
@@ -63,28 +64,95 @@ inline float lum_at(const Params& p, const float* x, int64_t HW) {
     return add_product(add_product(x[0] * p.luma[0], x[HW], p.luma[1]), x[2 * HW], p.luma[2]);
 }
 
-// The level of image b (see the header comment).
+// ob[i] = lum(i) > threshold for i in [i0, i1): restrict pointers and the constants in registers, so that
+// the loop vectorises (through the byte stores the compiler otherwise reloads every field of p).
+void bright_flags(const Params& p, const float* xb, uint8_t* __restrict ob, int64_t i0, int64_t i1,
+                  float threshold) {
+    const int64_t HW = p.H * p.W;
+    if (!p.fused) {
+        for (int64_t i = i0; i < i1; ++i) ob[i] = lum_at(p, xb + i, HW) > threshold;
+        return;
+    }
+    const float* __restrict x0 = xb;
+    const float* __restrict x1 = xb + HW;
+    const float* __restrict x2 = xb + 2 * HW;
+    const float r = p.luma[0], g = p.luma[1], bl = p.luma[2];
+    for (int64_t i = i0; i < i1; ++i) ob[i] = std::fma(x2[i], bl, std::fma(x1[i], g, x0[i] * r)) > threshold;
+}
+
+// The first i in [i, end) with flags[i] set, else end: 8 flags at a time across the runs of zeros (a
+// light is ~1% of a frame).
+inline int64_t next_set(const uint8_t* flags, int64_t i, int64_t end) {
+    for (; i + 8 <= end; i += 8) {
+        uint64_t word;
+        std::memcpy(&word, flags + i, 8);
+        if (word != 0) break;
+    }
+    while (i < end && !flags[i]) ++i;
+    return i;
+}
+
+// A float's bits as an unsigned key in the order of the values (-0 just below +0; no NaN here) and back.
+inline uint32_t order_key(float v) {
+    const uint32_t b = static_cast<uint32_t>(bits_of(v));
+    return (b & 0x80000000u) ? ~b : (b | 0x80000000u);
+}
+inline float from_key(uint32_t k) {
+    return from_bits(static_cast<int32_t>((k & 0x80000000u) ? (k & 0x7fffffffu) : ~k));
+}
+
+// The k-th smallest (0-based) of keys[0, n) by radix selection (11, 11 and 10 bits; keys unchanged): the
+// value std::nth_element would place at k (the same bits, but for the sign of a zero), in linear time.
+float kth_smallest(const uint32_t* keys, int64_t n, int64_t k) {
+    std::vector<int64_t> counts(2048);
+    std::vector<uint32_t> kept(keys, keys + n);  // the keys whose digits so far are the k-th's
+    for (int shift : {21, 10, 0}) {
+        const uint32_t m = shift == 0 ? 1023u : 2047u;
+        std::fill(counts.begin(), counts.end(), 0);
+        for (int64_t i = 0; i < n; ++i) ++counts[(kept[i] >> shift) & m];
+        uint32_t digit = 0;
+        while (k >= counts[digit]) k -= counts[digit++];
+        int64_t j = 0;
+        for (int64_t i = 0; i < n; ++i) {  // branch-free compaction (j <= i)
+            const uint32_t key = kept[i];
+            kept[j] = key;
+            j += ((key >> shift) & m) == digit;
+        }
+        n = j;
+    }
+    return from_key(kept[0]);
+}
+
+// The level of image b (see the header comment): the lower median, as torch.median, of the valid samples'
+// luminance (a sign of zero aside, which no threshold reads: a level <= 0 takes the positive median).
 float level_of(const Params& p, int64_t b) {
     const int64_t HW = p.H * p.W;
-    std::vector<float> values;
-    values.reserve(((p.H + p.stride - 1) / p.stride) * ((p.W + p.stride - 1) / p.stride));
+    const float* xb = p.x + b * 3 * HW;
+    const float *db = p.depth + b * HW, *nb = p.normal + b * 3 * HW;
+    std::vector<uint32_t> keys(((p.H + p.stride - 1) / p.stride) * ((p.W + p.stride - 1) / p.stride));
+    int64_t n = 0;
     for (int64_t y = 0; y < p.H; y += p.stride)
         for (int64_t x = 0; x < p.W; x += p.stride) {
             const int64_t i = y * p.W + x;
-            if (valid_at(p, b, i)) values.push_back(lum_at(p, p.x + b * 3 * HW + i, HW));
+            const float* xi = xb + i;
+            const float* ni = nb + i;
+            // valid_at without branches: the sum of v - v over the channels is 0 exactly when all are finite.
+            const float px = (xi[0] - xi[0]) + (xi[HW] - xi[HW]) + (xi[2 * HW] - xi[2 * HW]);
+            const float pg = (db[i] - db[i]) + (ni[0] - ni[0]) + (ni[HW] - ni[HW]) + (ni[2 * HW] - ni[2 * HW]);
+            keys[n] = order_key(lum_at(p, xi, HW));
+            n += px + pg == 0.0f;
         }
-    auto median = [](std::vector<float>& v) {
-        auto mid = v.begin() + (v.size() - 1) / 2;
-        std::nth_element(v.begin(), mid, v.end());
-        return *mid;
-    };
-    if (values.empty()) return 0.0f;
-    float level = median(values);
+    if (n == 0) return 0.0f;
+    float level = kth_smallest(keys.data(), n, (n - 1) / 2);
     if (level <= 0.0f) {
-        std::vector<float> positive;
-        for (float v : values)
-            if (v > 0.0f) positive.push_back(v);
-        if (!positive.empty()) level = median(positive);
+        // Again over the positive samples (keys above +0's).
+        const uint32_t zero = order_key(0.0f);
+        int64_t m = 0;
+        for (int64_t i = 0; i < n; ++i) {
+            keys[m] = keys[i];
+            m += keys[i] > zero;
+        }
+        if (m > 0) level = kth_smallest(keys.data(), m, (m - 1) / 2);
     }
     return level;
 }
@@ -198,9 +266,9 @@ void run(const Params& p, int threads) {
         // Pass 1: bright flags in out (the luminance test vectorises; validity only where it passes).
         run_bands(bands, [&](int64_t t) {
             const int64_t i0 = band_start(t, bands, p.H) * p.W, i1 = band_start(t + 1, bands, p.H) * p.W;
-            for (int64_t i = i0; i < i1; ++i) ob[i] = lum_at(p, xb + i, HW) > threshold;
-            for (int64_t i = i0; i < i1; ++i)
-                if (ob[i] && !valid_at(p, b, i)) ob[i] = 0;
+            bright_flags(p, xb, ob, i0, i1, threshold);
+            for (int64_t i = next_set(ob, i0, i1); i < i1; i = next_set(ob, i + 1, i1))
+                if (!valid_at(p, b, i)) ob[i] = 0;
         });
         if (p.min_neighbours == 0 && p.segment == nullptr) continue;
         // Pass 2: the neighbour test at the bright pixels; the ones that fail are cleared after every band
@@ -209,10 +277,10 @@ void run(const Params& p, int threads) {
         std::vector<Box> boxes(bands);
         run_bands(bands, [&](int64_t t) {
             const int64_t y0 = band_start(t, bands, p.H), y1 = band_start(t + 1, bands, p.H);
-            for (int64_t y = y0; y < y1; ++y)
-                for (int64_t x = 0; x < p.W; ++x) {
+            for (int64_t y = y0; y < y1; ++y) {
+                const uint8_t* row = ob + y * p.W;
+                for (int64_t x = next_set(row, 0, p.W); x < p.W; x = next_set(row, x + 1, p.W)) {
                     const int64_t i = y * p.W + x;
-                    if (!ob[i]) continue;
                     int count = 0;
                     if (p.min_neighbours > 0) {
                         const float lp = lum_at(p, xb + i, HW), tol = lp * p.tolerance;
@@ -232,6 +300,7 @@ void run(const Params& p, int threads) {
                     else
                         boxes[t].add(y, x);
                 }
+            }
         });
         Box mask_box;
         for (const Box& bx : boxes) mask_box.merge(bx);
