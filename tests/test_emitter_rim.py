@@ -321,3 +321,25 @@ def test_module_find_and_box():
         f(x, d, n, got.segment, box=(0, 0, 1, 2))
     with pytest.raises(ValueError, match="box: expected"):
         f(x, d, n, got.segment, box=(0, 100, 0, 5))
+
+
+@pytest.mark.parametrize("layout", ["transposed", "channels_last"])
+def test_sparse_tiles_non_contiguous(layout):
+    # Two distant lights: the tiled pass (not the bounding box), on strided inputs and outputs.
+    x, d, n = make_gbuffer(2, 3, 90, 110)
+    m = torch.zeros(2, 1, 90, 110, dtype=torch.bool)
+    m[0, :, 2:6, 3:9] = True
+    m[1, :, 80:85, 95:104] = True
+    x = torch.where(m, torch.full_like(x, 40.0), x)
+    s = emitter_segment(m)
+    want = filter_among(x, d, n, s)
+    if layout == "transposed":
+        xs, ds, ns = (t.transpose(2, 3).contiguous().transpose(2, 3) for t in (x, d, n))
+    else:
+        xs, ds, ns = (t.contiguous(memory_format=torch.channels_last) for t in (x, d, n))
+    assert not xs.is_contiguous()
+    assert torch.equal(filter_among(xs, ds, ns, s), want)
+    f = FilterAmong()
+    y = xs.clone()
+    assert f(y, ds, ns, s, inplace=True, box=_box_of(s)) is y and torch.equal(y, want)
+    assert not torch.equal(want, x)

@@ -274,13 +274,21 @@ def _tiles(segment: Tensor, th: int, tw: int, box: tuple[int, int, int, int] | N
     return tb, y0, x0
 
 
-def _gather(t: Tensor, tb: Tensor, rows: Tensor, cols: Tensor) -> Tensor:
-    """``(1, C, K h, w)``: ``t`` ``(B, C, H, W)`` at the tiles' rows ``(K, h)`` and columns ``(K, w)``, the
-    tiles stacked in one column (a pass reads each tile's margin, never its neighbour tile, at the pixels
-    it keeps: one image, not a batch of small ones, so the filter's threads split its rows)."""
-    g = t[tb[:, None, None], :, rows[:, :, None], cols[:, None, :]]  # (K, h, w, C)
-    K, h, w, C = g.shape
-    return g.permute(3, 0, 1, 2).reshape(1, C, K * h, w)
+def _flat_index(t: Tensor, tb: Tensor, pix: Tensor) -> Tensor:
+    """``(C, K, h, w)``: the flat indices in ``t`` ``(B, C, H, W)`` (contiguous) of every channel at the
+    tiles' pixels ``pix`` ``(K, h, w)`` (``y W + x``) of the images ``tb`` ``(K,)``."""
+    B, C, H, W = t.shape
+    channel = torch.arange(C, device=pix.device).view(C, 1, 1, 1) * (H * W)
+    return (tb.view(-1, 1, 1) * (C * H * W) + pix).unsqueeze(0) + channel
+
+
+def _gather(t: Tensor, tb: Tensor, pix: Tensor) -> Tensor:
+    """``(1, C, K h, w)``: ``t`` ``(B, C, H, W)`` at the tiles' pixels ``pix`` ``(K, h, w)`` (``y W + x``) of
+    the images ``tb``, the tiles stacked in one column (a pass reads each tile's margin, never its
+    neighbour tile, at the pixels it keeps: one image, not a batch of small ones, so the filter's threads
+    split its rows). One flat gather, already in that layout."""
+    C, (K, h, w) = t.shape[1], pix.shape
+    return t.reshape(-1).index_select(0, _flat_index(t, tb, pix).view(-1)).view(1, C, K * h, w)
 
 
 def _core(
@@ -323,24 +331,33 @@ def _core(
     if not grad:
         tb, ty, tx = _tiles(segment, th, tw, tight)
         if tb.numel() * (th + 2 * r) * (tw + 2 * r) < (y1 - y0) * (x1 - x0):
-            ry, rx = torch.arange(-r, th + r), torch.arange(-r, tw + r)
+            dev = segment.device
+            ry, rx = torch.arange(-r, th + r, device=dev), torch.arange(-r, tw + r, device=dev)
             rows, cols = (ty[:, None] + ry).clamp_(0, H - 1), (tx[:, None] + rx).clamp_(0, W - 1)
-            seg = _gather(segment, tb, rows, cols)
+            pix = rows[:, :, None] * W + cols[:, None, :]  # (K, h, w)
+            seg = _gather(segment, tb, pix)
             f = atrous_filter(
-                _gather(radiance, tb, rows, cols),
-                _gather(depth, tb, rows, cols),
-                _gather(normal, tb, rows, cols),
+                _gather(radiance, tb, pix),
+                _gather(depth, tb, pix),
+                _gather(normal, tb, pix),
                 exclude=~seg,
                 **kw,
             )
             K, h, w = tb.numel(), th + 2 * r, tw + 2 * r
-            inner = (slice(None), slice(r, r + th), slice(r, r + tw), slice(None))
-            f = f.view(-1, K, h, w).permute(1, 2, 3, 0)[inner]  # (K, th, tw, C)
-            keep = seg.view(K, h, w, 1)[inner]
+            inner = (slice(None), slice(None), slice(r, r + th), slice(r, r + tw))
+            f = f.view(-1, K, h, w)[inner]  # (C, K, th, tw)
+            keep = seg.view(1, K, h, w)[inner]
             out = radiance if inplace else radiance.clone()
+            if out.is_contiguous():  # one flat scatter of the kept pixels (overlapping tiles: equal values)
+                C = out.shape[1]
+                sel = keep.reshape(-1).nonzero().squeeze(1)
+                index = _flat_index(out, tb, pix[:, r : r + th, r : r + tw]).view(C, -1).index_select(1, sel)
+                out.view(-1).scatter_(0, index.view(-1), f.reshape(C, -1).index_select(1, sel).view(-1))
+                return out
             ri, ci = rows[:, r : r + th], cols[:, r : r + tw]
             index = (tb[:, None, None], slice(None), ri[:, :, None], ci[:, None, :])
-            out[index] = torch.where(keep, f, out[index])
+            kept = out[index].permute(3, 0, 1, 2)  # (K, th, tw, C) as (C, K, th, tw)
+            out[index] = torch.where(keep, f, kept).permute(1, 2, 3, 0)
             return out
     win = (slice(None), slice(None), slice(y0, y1), slice(x0, x1))
     seg = segment[win]
