@@ -56,3 +56,72 @@ def test_compiled_strategy_compiles_the_moving_temporal_mode_too():
     old_order = SSGIDenoiser(strategy="compiled", preset="quality", accumulate_first=False)
     assert old_order.moments.moving["compiled"] and not old_order.temporal.moving["moments"]
     assert "compiled=True" in repr(compiled.temporal)
+
+
+def _albedo_case(seed=0, H=12, W=16, dtype=torch.float32):
+    x, d, n = make_gbuffer(1, 3, H, W, seed=seed, dtype=dtype)
+    g = torch.Generator().manual_seed(seed)
+    albedo = torch.rand(1, 3, H, W, generator=g).to(dtype)
+    albedo[:, :, :3, :4] = 0.0  # not divided out (emitters, sky)
+    emission = torch.zeros_like(x)
+    emission[:, :, 5:7, 6:9] = 30.0
+    return x + emission, d, n, albedo, emission
+
+
+def test_albedo_and_emission_are_restored_exactly():
+    # The filter runs on (radiance - emission) / albedo where albedo > ALBEDO_EPS; the output is multiplied
+    # back and the emission added: bit for bit the plain expression, the caller's tensors left as they were.
+    from torch_ssgi.pipeline import ALBEDO_EPS
+
+    for preset, kw in (("quality", {}), ("seed", {}), ("quality", {"accumulate_first": False})):
+        x, d, n, albedo, emission = _albedo_case()
+        kept = [t.clone() for t in (x, d, n, albedo, emission)]
+        den = SSGIDenoiser(preset=preset, enable_temporal=False, **kw)
+        factor = torch.where(albedo > ALBEDO_EPS, albedo, 1.0)
+        signal = (x - emission) / factor
+        if den.atrous is not None:
+            want = den.atrous(signal, d, n, None) * factor + emission
+        else:
+            want = den.blur(signal, d, n) * factor + emission
+        with torch.no_grad():
+            got = den(x, d, n, albedo=albedo, emission=emission)
+        assert torch.equal(got, want), (preset, kw)
+        assert all(torch.equal(a, b) for a, b in zip((x, d, n, albedo, emission), kept))
+        assert torch.equal(den(x, d, n, albedo=albedo, emission=emission), want)  # gradient mode too
+
+
+def test_albedo_without_the_filter():
+    # With the blur off: the accumulated demodulated signal times the albedo, plus the emission, frame
+    # after frame (the history holds the demodulated signal).
+    frames = [_albedo_case(seed=s) for s in range(3)]
+    den = SSGIDenoiser(preset="quality", enable_blur=False)
+    plain = SSGIDenoiser(preset="quality", enable_blur=False)
+    from torch_ssgi.pipeline import ALBEDO_EPS
+
+    for x, d, n, albedo, emission in frames:
+        factor = torch.where(albedo > ALBEDO_EPS, albedo, 1.0)
+        want = plain(((x - emission) / factor), d, n, emission=None, albedo=None) * factor + emission
+        with torch.no_grad():
+            assert torch.equal(den(x, d, n, albedo=albedo, emission=emission), want)
+
+
+def test_gradients_flow_through_albedo_and_emission():
+    # The same gradients as the plain expression's, to the radiance, the albedo and the emission.
+    from torch_ssgi.pipeline import ALBEDO_EPS
+
+    x, d, n, albedo, emission = _albedo_case(H=9, W=11, dtype=torch.float64)
+    den = SSGIDenoiser(preset="quality", enable_temporal=False)
+    w = torch.rand(x.shape, generator=torch.Generator().manual_seed(1), dtype=x.dtype)
+    grads = []
+    for manual in (False, True):
+        r, a, e = (t.clone().requires_grad_() for t in (x, albedo, emission))
+        if manual:
+            factor = torch.where(a > ALBEDO_EPS, a, 1.0)
+            out = den.atrous((r - e) / factor, d, n, None) * factor + e
+        else:
+            out = den(r, d, n, albedo=a, emission=e)
+        (out * w).sum().backward()
+        grads.append((r.grad, a.grad, e.grad))
+    for got, want in zip(*grads):
+        assert torch.isfinite(got).all() and got.abs().sum() > 0
+        torch.testing.assert_close(got, want, rtol=1e-12, atol=1e-12)
