@@ -59,8 +59,8 @@ def build_kernel(folder: Path, rev: str):
     cmd = [find_compiler(), *BASE_FLAGS, *HOST_FLAGS, str(folder / "emitters.cpp"), "-o", str(lib)]
     subprocess.run(cmd, check=True)
     fn = ctypes.CDLL(str(lib)).ssgi_emitters_f32
-    P, I, F, C = ctypes.c_void_p, ctypes.c_int64, ctypes.c_float, ctypes.c_int
-    fn.argtypes = [P, P, P, P, I, I, I, I, F, C, F, P, C, C]
+    P, N, F, C = ctypes.c_void_p, ctypes.c_int64, ctypes.c_float, ctypes.c_int
+    fn.argtypes = [P, P, P, P, N, N, N, N, F, C, F, P, C, C]
     fn.restype = ctypes.c_int
     return fn
 
@@ -156,7 +156,7 @@ def main(
                     if not torch.equal(outs["base"], outs["tree"]):
                         raise SystemExit(f"outputs differ at {W}x{H}, lights={lights}, frame {i}")
                 b, t = statistics.median(times["base"]), statistics.median(times["tree"])
-                ratio = statistics.median(a / c for a, c in zip(times["tree"], times["base"]))
+                ratio = statistics.median(a / c for a, c in zip(times["tree"], times["base"], strict=True))
                 name = "2 lights" if lights else "no light"
                 table.add_row(name, f"{W}x{H}", f"{b:.2f}", f"{t:.2f}", f"{b - t:.2f}", f"{ratio:.3f}")
     Console().print(table)

@@ -86,7 +86,7 @@ def test_albedo_and_emission_are_restored_exactly():
         with torch.no_grad():
             got = den(x, d, n, albedo=albedo, emission=emission)
         assert torch.equal(got, want), (preset, kw)
-        assert all(torch.equal(a, b) for a, b in zip((x, d, n, albedo, emission), kept))
+        assert all(torch.equal(a, b) for a, b in zip((x, d, n, albedo, emission), kept, strict=True))
         assert torch.equal(den(x, d, n, albedo=albedo, emission=emission), want)  # gradient mode too
 
 
@@ -122,6 +122,6 @@ def test_gradients_flow_through_albedo_and_emission():
             out = den(r, d, n, albedo=a, emission=e)
         (out * w).sum().backward()
         grads.append((r.grad, a.grad, e.grad))
-    for got, want in zip(*grads):
+    for got, want in zip(*grads, strict=True):
         assert torch.isfinite(got).all() and got.abs().sum() > 0
         torch.testing.assert_close(got, want, rtol=1e-12, atol=1e-12)
