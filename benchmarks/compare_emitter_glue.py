@@ -12,8 +12,8 @@ without lights (nothing found: the benchmark's frame) and with two lights whose 
 (a segment to find and filter). Prints medians and the median of the paired ratios; writes no results file
 (a developer's comparison, not a target).
 
-Run: ``.venv/bin/python benchmarks/compare_emitter_glue.py --base main`` (``--threads 2`` for the
-threaded kernels).
+Run: ``.venv/bin/python benchmarks/compare_emitter_glue.py --base main`` (one thread: the CPU time of more
+counts the OpenMP team's spin-waits; ``--threads 2`` only on a quiet machine).
 """
 
 from __future__ import annotations
@@ -35,7 +35,7 @@ from rich.table import Table
 
 from torch_ssgi import SSGIDenoiser
 from torch_ssgi.emitters import _stride
-from torch_ssgi.native.build import BASE_FLAGS, HOST_FLAGS, SOURCE_DIR, find_compiler
+from torch_ssgi.native.build import BASE_FLAGS, HOST_FLAGS, SOURCE_DIR, find_compiler, openmp_flags
 from torch_ssgi.native.emitters_op import torch_add_fuses
 from torch_ssgi.pipeline import ALBEDO_EPS
 from torch_ssgi.variance import LUMA_WEIGHTS
@@ -56,7 +56,8 @@ def build_kernel(folder: Path, rev: str):
     for name in [Path(p).name for p in listed if p.endswith((".h", "/emitters.cpp"))]:
         (folder / name).write_bytes(_show(rev, f"torch_ssgi/native/{name}"))
     lib = folder / "emitters.so"
-    cmd = [find_compiler(), *BASE_FLAGS, *HOST_FLAGS, str(folder / "emitters.cpp"), "-o", str(lib)]
+    flags = (*BASE_FLAGS, *HOST_FLAGS, *openmp_flags())
+    cmd = [find_compiler(), *flags, str(folder / "emitters.cpp"), "-o", str(lib)]
     subprocess.run(cmd, check=True)
     fn = ctypes.CDLL(str(lib)).ssgi_emitters_f32
     P, N, F, C = ctypes.c_void_p, ctypes.c_int64, ctypes.c_float, ctypes.c_int

@@ -23,6 +23,12 @@ it costs nothing on a frame without lights and follows every path of the a-trous
 the WGSL twin takes the same ``exclude``). The
 dilation is sparse (a light is ~1% of a frame). Pixels outside ``S`` come back unchanged. Not
 differentiable through the mask (a bool); differentiable in ``radiance`` as the a-trous filter is.
+
+:func:`find_segment` (the pipeline's call, :meth:`FilterAmong.find`) gives the emitter mask, ``S`` and its
+bounding box in one call: the frame's level computed once, and on the CPU one pass of the C++ emitter kernel
+(``native/emitters.cpp``: the ring and its evidence built on the mask's box), the same masks bit for bit
+as :func:`torch_ssgi.emitters.find_emitters` followed by :meth:`FilterAmong.segment`. The box lets the
+filter skip looking for ``S``; an empty ``S`` lets the pipeline exclude nothing.
 """
 
 from __future__ import annotations
