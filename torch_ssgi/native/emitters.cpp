@@ -125,23 +125,41 @@ float kth_smallest(const uint32_t* keys, int64_t n, int64_t k) {
 
 // The level of image b (see the header comment): the lower median, as torch.median, of the valid samples'
 // luminance (a sign of zero aside, which no threshold reads: a level <= 0 takes the positive median).
-float level_of(const Params& p, int64_t b) {
+float level_of(const Params& p, int64_t b, int threads) {
     const int64_t HW = p.H * p.W;
     const float* xb = p.x + b * 3 * HW;
     const float *db = p.depth + b * HW, *nb = p.normal + b * 3 * HW;
-    std::vector<uint32_t> keys(((p.H + p.stride - 1) / p.stride) * ((p.W + p.stride - 1) / p.stride));
-    int64_t n = 0;
-    for (int64_t y = 0; y < p.H; y += p.stride)
-        for (int64_t x = 0; x < p.W; x += p.stride) {
-            const int64_t i = y * p.W + x;
-            const float* xi = xb + i;
-            const float* ni = nb + i;
-            // valid_at without branches: the sum of v - v over the channels is 0 exactly when all are finite.
-            const float px = (xi[0] - xi[0]) + (xi[HW] - xi[HW]) + (xi[2 * HW] - xi[2 * HW]);
-            const float pg = (db[i] - db[i]) + (ni[0] - ni[0]) + (ni[HW] - ni[HW]) + (ni[2 * HW] - ni[2 * HW]);
-            keys[n] = order_key(lum_at(p, xi, HW));
-            n += px + pg == 0.0f;
-        }
+    const int64_t rows = (p.H + p.stride - 1) / p.stride, cols = (p.W + p.stride - 1) / p.stride;
+    std::vector<uint32_t> keys(rows * cols);
+    // The samples' keys, gathered on bands of sampled rows (strided reads of 7 planes: memory-bound), each
+    // band's valid ones packed at the start of its rows' part; the selection does not read their order.
+    const int64_t bands = rows * cols >= (int64_t(1) << 14) ? band_count(threads, rows) : 1;
+    std::vector<int64_t> counts(bands);
+    run_bands(bands, [&](int64_t t) {
+        const int64_t r0 = band_start(t, bands, rows), r1 = band_start(t + 1, bands, rows);
+        uint32_t* out = keys.data() + r0 * cols;
+        int64_t n = 0;
+        for (int64_t y = r0 * p.stride; y < r1 * p.stride && y < p.H; y += p.stride)
+            for (int64_t x = 0; x < p.W; x += p.stride) {
+                const int64_t i = y * p.W + x;
+                const float* xi = xb + i;
+                const float* ni = nb + i;
+                // valid_at without branches: the sum of v - v over the channels is 0 exactly when all are
+                // finite.
+                const float px = (xi[0] - xi[0]) + (xi[HW] - xi[HW]) + (xi[2 * HW] - xi[2 * HW]);
+                const float pg =
+                    (db[i] - db[i]) + (ni[0] - ni[0]) + (ni[HW] - ni[HW]) + (ni[2 * HW] - ni[2 * HW]);
+                out[n] = order_key(lum_at(p, xi, HW));
+                n += px + pg == 0.0f;
+            }
+        counts[t] = n;
+    });
+    int64_t n = counts[0];
+    for (int64_t t = 1; t < bands; ++t) {
+        const uint32_t* from = keys.data() + band_start(t, bands, rows) * cols;
+        std::memmove(keys.data() + n, from, counts[t] * sizeof(uint32_t));
+        n += counts[t];
+    }
     if (n == 0) return 0.0f;
     float level = kth_smallest(keys.data(), n, (n - 1) / 2);
     if (level <= 0.0f) {
@@ -258,7 +276,7 @@ void run(const Params& p, int threads) {
     const int64_t HW = p.H * p.W;
     Box seg_box;
     for (int64_t b = 0; b < p.B; ++b) {
-        const float level = level_of(p, b);
+        const float level = level_of(p, b, threads);
         const float threshold = level > 0.0f ? p.ratio * level : INFINITY;
         uint8_t* ob = p.out + b * HW;
         const float* xb = p.x + b * 3 * HW;
