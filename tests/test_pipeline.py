@@ -5,7 +5,7 @@ from __future__ import annotations
 import torch
 from conftest import make_gbuffer, needs_native
 
-from torch_ssgi import SSGIDenoiser, TemporalAccumulation, bilateral_blur
+from torch_ssgi import ATrousFilter, SSGIDenoiser, TemporalAccumulation, bilateral_blur
 
 
 def test_denoiser_is_blur_then_temporal():
@@ -125,3 +125,18 @@ def test_gradients_flow_through_albedo_and_emission():
     for got, want in zip(*grads, strict=True):
         assert torch.isfinite(got).all() and got.abs().sum() > 0
         torch.testing.assert_close(got, want, rtol=1e-12, atol=1e-12)
+
+
+def test_a_frame_without_lights_excludes_nothing():
+    # No emitter found: the filter runs without an exclusion mask, which gives what an all-False mask
+    # gives, on every a-trous path; a found light is excluded (its values kept by the seed blur).
+    x, d, n = make_gbuffer(1, 3, 12, 16, seed=4)
+    none = torch.zeros(1, 1, 12, 16, dtype=torch.bool)
+    for kw in ({}, {"emitter_rim": False}):
+        den = SSGIDenoiser(preset="quality", enable_temporal=False, **kw)
+        assert torch.equal(den(x, d, n), den.atrous(x, d, n, None, exclude=none))
+        for strategy in ("fused", "auto"):
+            f = ATrousFilter(4, 3, 2.0, 0.1, 16.0, 6.0, 3, strategy=strategy)
+            assert torch.equal(f(x, d, n, None), f(x, d, n, None, exclude=none)), strategy
+    seed = SSGIDenoiser(enable_temporal=False, emitters=True)
+    assert torch.equal(seed(x, d, n), bilateral_blur(x, d, n))

@@ -54,7 +54,7 @@ from torch import Tensor, nn
 from ._checks import check_choice, check_image, check_same_layout
 from .atrous import ATrousFilter
 from .bilateral import BilateralBlur, Strategy
-from .emitter_rim import EMITTER_RIM, FilterAmong
+from .emitter_rim import EMITTER_RIM, FilterAmong, find_segment
 from .emitters import FindEmitters
 from .firefly import FireflyClamp
 from .temporal import TEMPORAL_STRATEGIES, TemporalAccumulation
@@ -341,14 +341,26 @@ class SSGIDenoiser(nn.Module):
         exclude = box = None
         if emission is not None:
             x = x - emission
-        elif self.emitter_rim is not None:
-            # The emitters and their segment in one pass; an empty segment excludes nothing (the same
-            # output as an all-False mask, without its full-frame work).
-            found = self.emitter_rim.find(x, depth, normal, self.emitters)
+        elif self.emitters is not None:
+            # The emitters and their segment (without a rim: the mask itself) in one pass; an empty one
+            # excludes nothing (the same output as an all-False mask, without its full-frame work).
+            if self.emitter_rim is not None:
+                found = self.emitter_rim.find(x, depth, normal, self.emitters)
+            else:
+                e = self.emitters
+                found = find_segment(
+                    x,
+                    depth,
+                    normal,
+                    rim=0,
+                    reach=0,
+                    ratio=e.ratio,
+                    min_neighbours=e.min_neighbours,
+                    tolerance=e.tolerance,
+                    strategy=e.strategy,
+                )
             if found.box is not None:
                 exclude, box = found.segment, found.box
-        elif self.emitters is not None:
-            exclude = self.emitters(x, depth, normal)
         factor = None
         if albedo is not None:
             # 1 where the albedo is not divided out: x / 1 and out * 1 are x and out exactly.
