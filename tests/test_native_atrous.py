@@ -181,8 +181,12 @@ def test_gradients_equal_the_torch_path():
 def test_custom_op_registration_passes_opcheck():
     x, d, n = make_gbuffer(1, 2, 6, 7, seed=9)
     x.requires_grad_()
-    for var, lum in ((None, 4.0), (_var(x), 4.0), (None, None)):
-        torch.library.opcheck(atrous_native, (x, d, n, var, 2, 3, 2.0, 0.1, 16.0, lum, 3, True))
+    m = torch.stack([x.detach().mean(1), x.detach().square().mean(1)], dim=1).requires_grad_()
+    h = torch.arange(42.0).view(1, 1, 6, 7) % 7
+    cases = ((None, None, None, 4.0), (_var(x), None, None, 4.0), (None, None, None, None), (None, m, h, 4.0))
+    for var, moments, history, lum in cases:
+        args = (x, d, n, var, moments, history, 9.0, 2, 3, 2.0, 0.1, 16.0, lum, 3, True)
+        torch.library.opcheck(atrous_native, args)
 
 
 @pytest.mark.parametrize(

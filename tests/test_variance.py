@@ -15,7 +15,6 @@ from torch_ssgi.variance import (
     luminance_moments,
     moments_variance,
     spatial_variance,
-    spatial_variance_where,
 )
 
 
@@ -103,48 +102,3 @@ def test_non_contiguous_module_and_gradcheck():
     torch.testing.assert_close(SpatialVariance(5)(x, d, n), spatial_variance(x, d, n, kernel_size=5))
     xs, ds, ns = (t.double().requires_grad_() for t in make_gbuffer(1, 3, 4, 5, seed=2))
     assert torch.autograd.gradcheck(lambda *a: spatial_variance(*a), (xs, ds, ns), eps=1e-6, atol=1e-5)
-
-
-def _bands_mask(B, H, W, rows):
-    where = torch.zeros(B, 1, H, W, dtype=torch.bool)
-    for b, y0, y1, x0, x1 in rows:
-        where[b, 0, y0:y1, x0:x1] = True
-    return where
-
-
-@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
-@pytest.mark.parametrize(
-    "rows",
-    [
-        [],  # nothing to fill: base unchanged
-        [(0, 0, 1, 0, 1)],  # the first row: its band starts at the image border
-        [(0, 5, 9, 3, 40), (1, 95, 97, 0, 131)],  # two bands, one at the last rows
-        [(0, 10, 12, 0, 5), (0, 30, 31, 7, 9), (1, 60, 61, 100, 131)],  # bands merged across small gaps
-        [(0, 0, 97, 0, 131)],  # every row: the whole-frame path
-    ],
-)
-def test_spatial_variance_where_equals_whole_frame(dtype, rows):
-    x, d, n = (t.to(dtype) for t in make_gbuffer(2, 3, 97, 131, seed=3))
-    where = _bands_mask(2, 97, 131, rows)
-    base = torch.rand(2, 1, 97, 131, dtype=dtype)
-    for k in (3, 5):
-        got = spatial_variance_where(base, where, x, d, n, kernel_size=k)
-        want = torch.where(where, spatial_variance(x, d, n, kernel_size=k), base)
-        assert torch.equal(got, want)
-        assert got.data_ptr() != base.data_ptr()
-
-
-def test_spatial_variance_where_gradient_and_bad_input():
-    x, d, n = (t.double() for t in make_gbuffer(1, 3, 40, 9, seed=1))
-    where = _bands_mask(1, 40, 9, [(0, 3, 5, 0, 9)])
-    base = torch.rand(1, 1, 40, 9, dtype=torch.float64)
-    x = x.requires_grad_()
-    g1 = torch.autograd.grad(spatial_variance_where(base, where, x, d, n).sum(), x)[0]
-    g2 = torch.autograd.grad(torch.where(where, spatial_variance(x, d, n), base).sum(), x)[0]
-    torch.testing.assert_close(g1, g2)
-    with pytest.raises(ValueError, match=r"base: expected shape \(1, 1, 40, 9\)"):
-        spatial_variance_where(base[..., :8], where, x, d, n)
-    with pytest.raises(TypeError, match="where: expected a bool tensor, got torch.float32"):
-        spatial_variance_where(base, where.float(), x, d, n)
-    with pytest.raises(ValueError, match="where: expected shape"):
-        spatial_variance_where(base, where[:, :, :30], x, d, n)

@@ -49,6 +49,8 @@ the spatial estimate when no variance is given).
 
 from __future__ import annotations
 
+import math
+
 import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
@@ -71,7 +73,7 @@ from .bilateral import (
 )
 from .emitters import check_mask
 from .strategy import AUTO
-from .variance import luminance, luminance_moments, moments_variance
+from .variance import MIN_TEMPORAL_FRAMES, luminance, luminance_moments, moments_variance
 
 __all__ = ["ATROUS_STRATEGIES", "ATrousFilter", "LUMINANCE_EPS", "atrous_filter", "prefilter_variance"]
 
@@ -106,6 +108,28 @@ def _check_params(passes, kernel_size, sigma_spatial, sigma_depth, sigma_normal,
     if sigma_luminance is not None:
         check_positive("sigma_luminance", sigma_luminance)
     check_odd_size("variance_kernel_size", vks)
+
+
+def _check_variance_inputs(radiance, variance, moments, history_length, max_frames) -> None:
+    if variance is not None:
+        check_image("variance", variance, channels=1)
+        check_same_layout("variance", variance, "radiance", radiance, channels=1, same_dtype=False)
+    if moments is not None:
+        if variance is not None:
+            raise ValueError("moments: give either variance or moments (with history_length), not both")
+        check_image("moments", moments, channels=2)
+        check_same_layout("moments", moments, "radiance", radiance, channels=2, same_dtype=False)
+        if history_length is None:
+            raise ValueError("moments: needs history_length, the frames each pixel's moments hold")
+    if history_length is not None:
+        if moments is None:
+            raise ValueError("history_length: only used with moments, got no moments")
+        check_image("history_length", history_length, channels=1)
+        check_same_layout(
+            "history_length", history_length, "radiance", radiance, channels=1, same_dtype=False
+        )
+    if isinstance(max_frames, bool) or not isinstance(max_frames, (int, float)) or not max_frames >= 1:
+        raise ValueError(f"max_frames: expected a number >= 1 (inf allowed), got {max_frames!r}")
 
 
 def _taps(xa, d, n, lum, inv, va, spatial, k, step, sigma_normal, h, W, self_n=None, pairs=None):
@@ -273,11 +297,27 @@ def _pass(
     return out, var_out
 
 
+def _given_variance(variance, moments, history, max_frames, acc):
+    """The variance the caller gives, sanitised (non-finite or negative: 0), in ``acc``: ``variance``, or
+    ``max(m2 - m1^2, 0) / min(max(history, 1), max_frames)`` of temporal ``moments``; None for neither."""
+    if moments is not None:
+        m1, m2 = moments[:, 0:1].to(acc), moments[:, 1:2].to(acc)
+        var = (m2 - m1 * m1) / history.to(acc).clamp(1.0, max_frames)
+    elif variance is not None:
+        var = variance.to(acc)
+    else:
+        return None
+    return torch.nan_to_num(var, nan=0.0, posinf=0.0, neginf=0.0).clamp_min_(0.0)
+
+
 def _core(
     radiance,
     depth,
     normal,
     variance,
+    moments,
+    history,
+    max_frames,
     passes,
     kernel_size,
     sigma_spatial,
@@ -296,30 +336,34 @@ def _core(
     P = max((kernel_size // 2) << (passes - 1), variance_kernel_size // 2)  # the widest reach
     self_n = _normal_term(_dot3(n, n), sigma_normal) if sigma_normal > 0 else None
     guides = (*(F.pad(t, (P, P, P, P), mode="replicate") for t in (d, n, geom.to(acc))), P, self_n)
+    var = estimate = None
+    if sigma_luminance is not None:
+        var = _given_variance(variance, moments, history, max_frames, acc)
+        if moments is not None:  # a history too short to trust (NaN too) takes the spatial estimate
+            estimate = ~(history >= MIN_TEMPORAL_FRAMES)
+    # The spatial estimate where no variance is given or the moments' history is too short.
+    own = sigma_luminance is not None and (var is None or estimate is not None)
     # The variance pass and pass 0 share their pair weights when they run on the same grid.
     vks = variance_kernel_size
     pairs = None
-    if variance is None and sigma_luminance is not None and vks == kernel_size:
+    if own and vks == kernel_size:
         pairs = {} if not _needs_grad(radiance, depth, normal) else None
-    var = None
-    if sigma_luminance is not None:
-        if variance is None:
-            # spatial_variance on the guides prepared above: its moments blur is the seed's bilateral
-            # blur, i.e. a pass without the luminance term (a third cheaper than preparing them again).
-            moments, _ = _pass(
-                luminance_moments(radiance),
-                guides,
-                None,
-                1,
-                gaussian_weights(vks, sigma_spatial),
-                vks,
-                sigma_normal,
-                None,
-                pairs=pairs,
-            )
-            variance = moments_variance(moments)
-        var = variance.to(acc)
-        var = torch.nan_to_num(var, nan=0.0, posinf=0.0, neginf=0.0).clamp_min_(0.0)
+    if own:
+        # spatial_variance on the guides prepared above: its moments blur is the seed's bilateral
+        # blur, i.e. a pass without the luminance term (a third cheaper than preparing them again).
+        blurred, _ = _pass(
+            luminance_moments(radiance),
+            guides,
+            None,
+            1,
+            gaussian_weights(vks, sigma_spatial),
+            vks,
+            sigma_normal,
+            None,
+            pairs=pairs,
+        )
+        own_var = moments_variance(blurred).to(acc)
+        var = own_var if var is None else torch.where(estimate, own_var, var)
     x = radiance
     finite = False
     for i in range(passes):
@@ -352,6 +396,9 @@ def atrous_filter(
     normal: Tensor,
     variance: Tensor | None = None,
     *,
+    moments: Tensor | None = None,
+    history_length: Tensor | None = None,
+    max_frames: float = math.inf,
     passes: int = 2,
     kernel_size: int = 5,
     sigma_spatial: float = 2.0,
@@ -412,12 +459,11 @@ def atrous_filter(
     _check_params(
         passes, kernel_size, sigma_spatial, sigma_depth, sigma_normal, sigma_luminance, variance_kernel_size
     )
-    if variance is not None:
-        check_image("variance", variance, channels=1)
-        check_same_layout("variance", variance, "radiance", radiance, channels=1, same_dtype=False)
+    _check_variance_inputs(radiance, variance, moments, history_length, max_frames)
     if exclude is not None:
         check_mask("exclude", exclude, radiance)
-    path = atrous_path(strategy, radiance, depth, normal, variance, passes, sigma_normal)
+    tensors = (variance, moments, history_length)
+    path = atrous_path(strategy, radiance, depth, normal, tensors, passes, sigma_normal)
     if path == NATIVE and exclude is not None:  # the kernel's own rule: excluded = no geometry
         depth = depth.masked_fill(exclude, float("nan"))
     out, var = (core_native if path == NATIVE else _core)(
@@ -425,6 +471,9 @@ def atrous_filter(
         depth,
         normal,
         variance,
+        moments,
+        history_length,
+        float(max_frames),
         passes,
         kernel_size,
         float(sigma_spatial),
@@ -507,16 +556,28 @@ class ATrousFilter(nn.Module):
         variance: Tensor | None = None,
         *,
         exclude: Tensor | None = None,
+        moments: Tensor | None = None,
+        history_length: Tensor | None = None,
+        max_frames: float = math.inf,
     ) -> Tensor:
         check_blur_inputs(radiance, depth, normal)
         self.last_path = atrous_path(
-            self.strategy, radiance, depth, normal, variance, self.passes, self.sigma_normal
+            self.strategy,
+            radiance,
+            depth,
+            normal,
+            (variance, moments, history_length),
+            self.passes,
+            self.sigma_normal,
         )
         return atrous_filter(
             radiance,
             depth,
             normal,
             variance,
+            moments=moments,
+            history_length=history_length,
+            max_frames=max_frames,
             exclude=exclude,
             passes=self.passes,
             kernel_size=self.kernel_size,

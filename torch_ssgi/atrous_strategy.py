@@ -61,4 +61,5 @@ def atrous_path(strategy, radiance, depth, normal, variance, passes, sigma_norma
             if strategy == NATIVE:
                 raise ValueError(f"{why}; use strategy='fused' or 'auto'")
             return AUTO_TORCH_PATH
-    return resolve(strategy, AUTO_TORCH_PATH, NATIVE_KERNEL, radiance, depth, normal, variance)
+    extra = variance if isinstance(variance, tuple) else (variance,)
+    return resolve(strategy, AUTO_TORCH_PATH, NATIVE_KERNEL, radiance, depth, normal, *extra)

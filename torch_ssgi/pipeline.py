@@ -45,6 +45,7 @@ enabled pass; CUDA is synchronised around each pass so the numbers are real, whi
 
 from __future__ import annotations
 
+import math
 import time
 from typing import TYPE_CHECKING
 
@@ -58,7 +59,7 @@ from .emitter_rim import EMITTER_RIM, FilterAmong, find_segment
 from .emitters import FindEmitters
 from .firefly import FireflyClamp
 from .temporal import TEMPORAL_STRATEGIES, TemporalAccumulation
-from .variance import MIN_TEMPORAL_FRAMES, luminance_moments, moments_variance, spatial_variance_where
+from .variance import MIN_TEMPORAL_FRAMES, luminance_moments, moments_variance
 
 if TYPE_CHECKING:
     from .scenes import Scene
@@ -388,8 +389,8 @@ class SSGIDenoiser(nn.Module):
             if exclude is not None:
                 out = torch.where(exclude, x, out)
         else:
-            var = self._variance(x, depth, normal, motion)
-            out = self.atrous(x, depth, normal, var, exclude=exclude)
+            variance = self._variance(x, depth, normal, motion)
+            out = self.atrous(x, depth, normal, exclude=exclude, **variance)
             out = self._among(out, depth, normal, exclude, box)
         return restore(out)
 
@@ -404,23 +405,20 @@ class SSGIDenoiser(nn.Module):
         frames, and the filter's own spatial estimate of the accumulated signal elsewhere.
         """
         x, exclude, box, restore = self._demodulate(radiance, depth, normal, albedo, emission)
-        var = None
+        variance = {}
         if self.enable_temporal:
             if motion is None:
                 motion = torch.zeros_like(depth, dtype=torch.float32).expand(-1, 2, -1, -1)
             x = self._timed("temporal", self._moving_temporal, x, depth, normal, motion)
             m = self.temporal.moments  # the samples' luminance moments, accumulated in the same pass
             if m is not None and self.enable_blur:
-                length = self.temporal.history_length
-                trusted = length >= MIN_TEMPORAL_FRAMES
-                if bool(trusted.any()):
-                    b = self.temporal.blend_factor
-                    frames = length.clamp(1.0, (2.0 - b) / b if b > 0 else float("inf"))
-                    temporal = moments_variance(m) / frames
-                    var = self._spatial_variance_where(temporal, ~trusted, x, depth, normal)
+                # The filter reads the variance off them (trusted pixels) or estimates it (the others).
+                b = self.temporal.blend_factor
+                frames = (2.0 - b) / b if b > 0 else math.inf
+                variance = {"moments": m, "history_length": self.temporal.history_length, "max_frames": frames}
         if not self.enable_blur:
             return restore(x)
-        out = self._timed("blur", self.atrous, x, depth, normal, var, exclude=exclude)
+        out = self._timed("blur", self.atrous, x, depth, normal, exclude=exclude, **variance)
         return restore(self._among(out, depth, normal, exclude, box))
 
     def _among(self, out: Tensor, depth: Tensor, normal: Tensor, segment, box) -> Tensor:
@@ -431,38 +429,24 @@ class SSGIDenoiser(nn.Module):
         # out: the filter's fresh output, written in place
         return self.emitter_rim(out, depth, normal, segment, inplace=True, box=box)
 
-    def _spatial_variance_where(self, base: Tensor, where: Tensor, x: Tensor, depth, normal) -> Tensor:
-        """``base`` with the filter's spatial estimate at ``where`` (computed on those rows' bands only)."""
-        f = self.atrous
-        return spatial_variance_where(
-            base,
-            where,
-            x,
-            depth,
-            normal,
-            kernel_size=f.variance_kernel_size,
-            sigma_spatial=f.sigma_spatial,
-            sigma_depth=f.sigma_depth,
-            sigma_normal=f.sigma_normal,
-        )
+    def _variance(self, x: Tensor, depth: Tensor, normal: Tensor, motion) -> dict[str, object]:
+        """The a-trous filter's variance arguments: the temporal moments where the history is long enough.
 
-    def _variance(self, x: Tensor, depth: Tensor, normal: Tensor, motion) -> Tensor | None:
-        """Luminance variance for the a-trous filter: temporal moments where the history is long enough.
-
-        None where every pixel takes the spatial estimate: the filter then computes it on its own prepared
-        guides (the same values, to rounding, and cheaper).
+        Empty where every pixel takes the spatial estimate: the filter then computes it on its own prepared
+        guides. With motion, the moments and their history length: the filter takes the moments' variance
+        where the history holds ``MIN_TEMPORAL_FRAMES`` frames, its own spatial estimate elsewhere.
         """
         if not (self.temporal_variance and self.enable_temporal):
-            return None
+            return {}
         moments = luminance_moments(x).detach()
         if motion is None:
             m = self.moments(moments)
             if self.moments.frames_accumulated >= MIN_TEMPORAL_FRAMES:
-                return moments_variance(m)
-            return None
+                return {"variance": moments_variance(m)}
+            return {}
         m = self.moments(moments, motion=motion, depth=depth, normal=normal)
-        trusted = self.moments.history_length >= MIN_TEMPORAL_FRAMES
-        return self._spatial_variance_where(moments_variance(m), ~trusted, x, depth, normal)
+        # The variance of the moments themselves (max_frames 1: not divided by the frames they hold).
+        return {"moments": m, "history_length": self.moments.history_length, "max_frames": 1.0}
 
     def _moving_temporal(self, current: Tensor, depth: Tensor, normal: Tensor, motion: Tensor) -> Tensor:
         return self.temporal(current, motion=motion, depth=depth, normal=normal)

@@ -40,7 +40,6 @@ __all__ = [
     "moments_of",
     "moments_variance",
     "spatial_variance",
-    "spatial_variance_where",
 ]
 
 #: Rec.709 luma weights, used for 3-channel signals.
@@ -150,86 +149,6 @@ def spatial_variance(
         sigma_normal=sigma_normal,
     )
     return moments_variance(moments)
-
-
-#: Row bands of :func:`spatial_variance_where` closer than this many rows are computed as one band.
-BAND_GAP = 32
-
-
-def _bands(rows: Tensor, gap: int) -> list[tuple[int, int]]:
-    """The runs ``[start, end)`` of True in ``rows`` ``(H,)``, runs less than ``gap`` rows apart merged."""
-    idx = torch.nonzero(rows).flatten().tolist()
-    bands: list[list[int]] = []
-    for y in idx:
-        if bands and y - bands[-1][1] < gap:
-            bands[-1][1] = y + 1
-        else:
-            bands.append([y, y + 1])
-    return [(a, b) for a, b in bands]
-
-
-def spatial_variance_where(
-    base: Tensor,
-    where: Tensor,
-    radiance: Tensor,
-    depth: Tensor,
-    normal: Tensor,
-    *,
-    kernel_size: int = 3,
-    sigma_spatial: float = 2.0,
-    sigma_depth: float = 0.1,
-    sigma_normal: float = 16.0,
-) -> Tensor:
-    """``torch.where(where, spatial_variance(radiance, ...), base)``, computed only on the rows that need it.
-
-    The spatial estimate is computed on the row bands that hold a ``where`` pixel, each with the window's
-    reach of rows above and below (so every value equals the whole frame's), and on the whole frame when
-    those bands cover more than half of it. A moving camera's history is trusted almost everywhere, and its
-    disocclusions sit in a few bands: those are all that is filtered.
-
-    Args:
-        base: ``(B, 1, H, W)`` variance where ``where`` is False (float32, float64 for float64 radiance).
-        where: ``(B, 1, H, W)`` bool, the pixels that take the spatial estimate.
-        radiance, depth, normal, kernel_size, sigma_spatial, sigma_depth, sigma_normal: as
-            :func:`spatial_variance`.
-
-    Returns:
-        ``(B, 1, H, W)`` in ``base``'s dtype (a new tensor).
-
-    Example:
-        >>> import torch
-        >>> x, d = torch.rand(1, 3, 16, 24), torch.ones(1, 1, 16, 24)
-        >>> n = torch.zeros(1, 3, 16, 24); n[:, 2] = 1
-        >>> where = torch.zeros(1, 1, 16, 24, dtype=torch.bool); where[..., 3:5, :] = True
-        >>> out = spatial_variance_where(torch.zeros(1, 1, 16, 24), where, x, d, n)
-        >>> torch.equal(out, torch.where(where, spatial_variance(x, d, n), 0.0))
-        True
-    """
-    check_blur_inputs(radiance, depth, normal)
-    check_blur_params(kernel_size, sigma_spatial, sigma_depth, sigma_normal)
-    B, _, H, W = radiance.shape
-    for name, t in (("base", base), ("where", where)):
-        if tuple(t.shape) != (B, 1, H, W):
-            raise ValueError(f"{name}: expected shape {(B, 1, H, W)} to match radiance, got {tuple(t.shape)}")
-    if where.dtype != torch.bool:
-        raise TypeError(f"where: expected a bool tensor, got {where.dtype}")
-    params = {
-        "kernel_size": kernel_size,
-        "sigma_spatial": sigma_spatial,
-        "sigma_depth": sigma_depth,
-        "sigma_normal": sigma_normal,
-    }
-    bands = _bands(where.any(dim=0).any(dim=-1).flatten(), BAND_GAP)
-    if sum(b - a for a, b in bands) * 2 > H:
-        return torch.where(where, spatial_variance(radiance, depth, normal, **params).to(base.dtype), base)
-    out = base.clone()
-    r = kernel_size // 2
-    for a, b in bands:
-        y0, y1 = max(0, a - r), min(H, b + r)
-        rows = (slice(None), slice(None), slice(y0, y1))
-        var = spatial_variance(radiance[rows], depth[rows], normal[rows], **params)[:, :, a - y0 : b - y0]
-        out[:, :, a:b] = torch.where(where[:, :, a:b], var.to(base.dtype), out[:, :, a:b])
-    return out
 
 
 class SpatialVariance(nn.Module):

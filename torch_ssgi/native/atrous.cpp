@@ -58,6 +58,11 @@ constexpr int kMaxChannels = 4;
 
 struct Params {
     const float *x, *depth, *normal, *variance;  // (B, C, H, W), (B, 1, H, W), (B, 3, H, W); variance or null
+    // Instead of a variance: temporal luminance moments (m1, m2) (B, 2, H, W) and the history length
+    // (B, 1, H, W) they hold, trusted from min_frames on (else the spatial estimate), divided by
+    // min(max(history, 1), max_frames); or null.
+    const float *moments, *history;
+    float min_frames, max_frames;
     float *out, *var_out;                         // (B, C, H, W); (B, 1, H, W) or null
     int64_t B, C, H, W;
     int passes, r, rv;                   // pass window radius (taps), moments window radius
@@ -66,6 +71,22 @@ struct Params {
     float sigma_luminance, eps;  // sigma_luminance <= 0: no luminance term (and no variance)
     const float* luma;           // the 3 luminance weights for C = 3
 };
+
+// Whether the filter estimates the variance itself (the moments blur stage runs): no variance given, or
+// temporal moments whose history may be too short (checked per row).
+inline bool spatial_estimate(const Params& p) { return p.sigma_luminance > 0.0f && p.variance == nullptr; }
+// Pixel `off + i` takes the spatial estimate: no moments given, or its history is too short (NaN too).
+inline bool estimates_at(const Params& p, int64_t off, int64_t i) {
+    return p.history == nullptr || !(p.history[off + i] >= p.min_frames);
+}
+// Any pixel of the row at `off` takes the spatial estimate (else the moments blur skips the row).
+bool row_estimates(const Params& p, int64_t off, int64_t W) {
+    if (p.history == nullptr) return true;
+    const float* h = p.history + off;
+    for (int64_t i = 0; i < W; ++i)
+        if (!(h[i] >= p.min_frames)) return true;
+    return false;
+}
 
 // The luminance the edge-stopping term reads (torch_ssgi.variance.luminance): Rec.709 weights for C = 3,
 // else the channel mean. The one place that defines the transform.
@@ -127,6 +148,7 @@ struct Stage {
     int64_t reach = 1;              // input rows read on each side: max(s r, 1)
     int64_t F = 0;                  // rows the later stages read ahead of this one
     int64_t start = 0, end = 0;     // this band's rows of the stage
+    int64_t done = 0;               // the last row whose pair rows (g) are written
     Ring* in = nullptr;             // its input rows, with the fields:
     int64_t fx = 0, fg = 0, fl = -1, fv = -1;  // first channel, gate, luminance, variance (-1: none)
     std::vector<std::pair<int, int>> offsets;  // forward offsets (dy > 0, or dy = 0 and dx > 0), in taps
@@ -377,9 +399,17 @@ void input_row(const Params& p, Workspace& ws, int64_t b, int64_t u, bool moment
             l2[i] = ok ? v2 : 0.0f;
             mg[i] = ok && geom[i] > 0.0f ? 1.0f : 0.0f;
         }
+    }
+    float* __restrict var = I + f_var(C) * Wp;
+    if (p.history != nullptr) {  // max(m2 - m1^2, 0) / min(max(history, 1), max_frames); non-finite: 0
+        const float *m1 = p.moments + 2 * b * HW + u * W, *m2 = m1 + HW, *h = p.history + b * HW + u * W;
+        const float lo = 1.0f, hi = p.max_frames;
+        for (int64_t i = 0; i < W; ++i) {
+            const float v = (m2[i] - m1[i] * m1[i]) / std::min(std::max(h[i], lo), hi);
+            var[i] = is_finite(v) && v > 0.0f ? v : 0.0f;
+        }
     } else if (p.variance != nullptr) {  // non-finite or negative counts as 0
         const float* __restrict v = p.variance + b * HW + u * W;
-        float* __restrict var = I + f_var(C) * Wp;
         for (int64_t i = 0; i < W; ++i) var[i] = is_finite(v[i]) && v[i] > 0.0f ? v[i] : 0.0f;
     }
     replicate_row(G, kGuideFields, Wp, pad, W);
@@ -414,7 +444,7 @@ std::vector<std::pair<int, int>> forward_offsets(int r) {
 
 // Builds a band's stages and rings (before any thread starts: threads never allocate).
 void build_workspace(const Params& p, Workspace& ws) {
-    const bool lum = p.sigma_luminance > 0.0f, moments = lum && p.variance == nullptr;
+    const bool lum = p.sigma_luminance > 0.0f, moments = spatial_estimate(p);
     const int64_t C = p.C, Wv = std::max<int64_t>(p.W, kLanes);
     if (moments) {
         Stage m;
@@ -471,7 +501,7 @@ void build_workspace(const Params& p, Workspace& ws) {
 }
 
 void run_band(const Params& p, Workspace& ws, int64_t b, int64_t y0, int64_t y1) {
-    const bool lum = p.sigma_luminance > 0.0f, moments = lum && p.variance == nullptr;
+    const bool lum = p.sigma_luminance > 0.0f, moments = spatial_estimate(p);
     const int64_t H = p.H, W = p.W, C = p.C, HW = H * W;
     const size_t S = ws.stages.size();
     // Rows of each stage in this band: the later stages' reaches behind y0, F_j ahead of y1.
@@ -495,9 +525,15 @@ void run_band(const Params& p, Workspace& ws, int64_t b, int64_t y0, int64_t y1)
             const int64_t v = t + st.F;
             if (v < st.start || v >= st.end) continue;
             RowOut<kMaxChannels> o{};
-            if (v == st.start)  // the g rows that the taps -o of the first rows read back
-                for (int64_t u = v - st.s * st.r; u < v; ++u) fns[j](p, st, ws.guides, u, false, o);
             const bool is_moments = moments && j == 0, last = j + 1 == S;
+            if (v == st.start) st.done = v - st.s * st.r - 1;
+            // A row without a pixel that takes the spatial estimate keeps its given variance: the moments blur
+            // skips it (and writes its pair rows only if a later row reads them, below).
+            if (is_moments && !row_estimates(p, b * HW + v * W, W)) continue;
+            // The g rows that the taps -o of this row read back, where no earlier call wrote them (the first
+            // rows of the band, or after skipped rows).
+            for (int64_t u = std::max(st.done + 1, v - st.s * st.r); u < v; ++u)
+                fns[j](p, st, ws.guides, u, false, o);
             float* next = nullptr;
             if (is_moments) {
                 o.x[0] = ws.m1.data(), o.x[1] = ws.m2.data();
@@ -510,12 +546,21 @@ void run_band(const Params& p, Workspace& ws, int64_t b, int64_t y0, int64_t y1)
                 o.var = next + f_var(C) * ws.guides.Wp;
             }
             fns[j](p, st, ws.guides, v, true, o);
+            st.done = v;
             if (is_moments) {  // var = max(m2 - m1^2, 0), non-finite: 0, into the input row's variance
                 float* var = ws.input.row(v) + f_var(C) * ws.input.Wp;
                 const float *m1 = ws.m1.data(), *m2 = ws.m2.data();
-                for (int64_t i = 0; i < W; ++i) {
-                    const float d = m2[i] - m1[i] * m1[i];
-                    var[i] = is_finite(d) && d > 0.0f ? d : 0.0f;
+                const int64_t off = b * HW + v * W;
+                if (p.history == nullptr) {
+                    for (int64_t i = 0; i < W; ++i) {
+                        const float d = m2[i] - m1[i] * m1[i];
+                        var[i] = is_finite(d) && d > 0.0f ? d : 0.0f;
+                    }
+                } else {  // the pixels that take the estimate; the others keep the given variance
+                    for (int64_t i = 0; i < W; ++i) {
+                        const float d = m2[i] - m1[i] * m1[i];
+                        if (estimates_at(p, off, i)) var[i] = is_finite(d) && d > 0.0f ? d : 0.0f;
+                    }
                 }
                 replicate_edges(var - ws.input.pad, ws.input.pad, ws.input.pad + W, ws.input.Wp);
             } else if (next != nullptr) {
@@ -543,15 +588,19 @@ void run(const Params& p, int threads) {
 extern "C" {
 
 // Returns 0 on success, 1 for invalid sizes or options, 2 when memory or threads could not be had.
-int ssgi_atrous_f32(const float* x, const float* depth, const float* normal, const float* variance, float* out,
-                    float* var_out, int64_t B, int64_t C, int64_t H, int64_t W, int passes, int r, int rv,
-                    const float* spatial, const float* spatial_v, float inv_sigma_depth, float sigma_normal,
-                    float sigma_luminance, float eps, const float* luma, int threads) {
+// At most one of variance and moments; history with moments.
+int ssgi_atrous_f32(const float* x, const float* depth, const float* normal, const float* variance,
+                    const float* moments, const float* history, float min_frames,
+                    float max_frames, float* out, float* var_out, int64_t B, int64_t C, int64_t H, int64_t W,
+                    int passes, int r, int rv, const float* spatial, const float* spatial_v, float inv_sigma_depth,
+                    float sigma_normal, float sigma_luminance, float eps, const float* luma, int threads) {
     if (B < 1 || C < 1 || C > kMaxChannels || H < 1 || W < 1 || passes < 1 || passes > 16 || r < 0 || rv < 0 ||
-        threads < 1 || squarings(sigma_normal) < -1)
+        threads < 1 || squarings(sigma_normal) < -1 || (variance != nullptr && moments != nullptr) ||
+        ((moments == nullptr) != (history == nullptr)) || !(max_frames >= 1.0f))
         return 1;
-    const Params p{x,      depth,     normal,          variance,     out, var_out, B, C, H, W, passes, r, rv,
-                   spatial, spatial_v, inv_sigma_depth, sigma_normal, sigma_luminance, eps, luma};
+    const Params p{x,     depth,   normal,  variance, moments,   history,   min_frames,      max_frames,
+                   out,   var_out, B,       C,        H,         W,         passes,          r,
+                   rv,    spatial, spatial_v, inv_sigma_depth, sigma_normal, sigma_luminance, eps, luma};
     advise_huge_pages(out, static_cast<size_t>(B * C * H * W) * sizeof(float));  // a fresh tensor
     return guarded([&] { run(p, threads); });
 }

@@ -28,7 +28,7 @@ _P, _I, _F, _C = ctypes.c_void_p, ctypes.c_int64, ctypes.c_float, ctypes.c_int
 @functools.cache
 def _entry():
     fn = load_kernel(NATIVE_KERNEL).ssgi_atrous_f32
-    fn.argtypes = [_P, _P, _P, _P, _P, _P, _I, _I, _I, _I, _C, _C, _C, _P, _P, _F, _F, _F, _F, _P, _C]
+    fn.argtypes = [_P, _P, _P, _P, _P, _P, _F, _F, _P, _P, _I, _I, _I, _I, _C, _C, _C, _P, _P, _F, _F, _F, _F, _P, _C]
     fn.restype = ctypes.c_int
     return fn
 
@@ -39,6 +39,9 @@ def atrous_native(
     depth: Tensor,
     normal: Tensor,
     variance: Tensor | None,
+    moments: Tensor | None,
+    history: Tensor | None,
+    max_frames: float,
     passes: int,
     kernel_size: int,
     sigma_spatial: float,
@@ -57,11 +60,14 @@ def atrous_native(
     """
     from ..atrous import LUMINANCE_EPS
     from ..bilateral import gaussian_weights
-    from ..variance import LUMA_WEIGHTS
+    from ..variance import LUMA_WEIGHTS, MIN_TEMPORAL_FRAMES
 
     f32 = torch.float32
     x, d, n = (t.to(f32).contiguous() for t in (radiance, depth, normal))
-    v = variance.to(f32).contiguous() if variance is not None and sigma_luminance is not None else None
+    lum = sigma_luminance is not None
+    v = variance.to(f32).contiguous() if variance is not None and lum else None
+    m = moments.to(f32).contiguous() if moments is not None and lum else None
+    h = history.to(f32).contiguous() if m is not None else None
     B, C, H, W = x.shape
     out = torch.empty(x.shape, dtype=f32)
     want_var = return_variance and sigma_luminance is not None
@@ -74,6 +80,10 @@ def atrous_native(
         d.data_ptr(),
         n.data_ptr(),
         v.data_ptr() if v is not None else None,
+        m.data_ptr() if m is not None else None,
+        h.data_ptr() if h is not None else None,
+        float(MIN_TEMPORAL_FRAMES),
+        max_frames,
         out.data_ptr(),
         var_out.data_ptr() if want_var else None,
         B,
@@ -102,29 +112,33 @@ def atrous_native(
 
 
 @atrous_native.register_fake
-def _(radiance, depth, normal, variance, *params):
+def _(radiance, depth, normal, variance, moments, history, max_frames, *params):
     B, _, H, W = radiance.shape
     sigma_luminance, _, return_variance = params[-3:]
     var_shape = (B, 1, H, W) if return_variance and sigma_luminance is not None else (0,)
     return radiance.new_empty(radiance.shape), radiance.new_empty(var_shape, dtype=torch.float32)
 
 
+#: The op's tensor inputs: its first arguments (radiance, depth, normal, variance, moments, history).
+_TENSORS = 6
+
+
 def _setup_context(ctx, inputs, output):
-    radiance, depth, normal, variance, *params = inputs
-    ctx.save_for_backward(radiance, depth, normal, variance)
-    ctx.params = params
+    ctx.save_for_backward(*(t for t in inputs[:_TENSORS] if t is not None))
+    ctx.present = [t is not None for t in inputs[:_TENSORS]]
+    ctx.params = inputs[_TENSORS:]
 
 
 def _backward(ctx, grad_out, grad_var):
     from ..atrous import _core
 
-    leaves = [
-        None if t is None else t.detach().requires_grad_(need)
-        for t, need in zip(ctx.saved_tensors, ctx.needs_input_grad[:4], strict=True)
-    ]
+    saved = iter(ctx.saved_tensors)
+    leaves = [next(saved) if present else None for present in ctx.present]
+    leaves = [None if t is None else t.detach().requires_grad_(need) for t, need in zip(leaves, ctx.needs_input_grad)]
     wanted = [t for t in leaves if t is not None and t.requires_grad]
+    n_args = _TENSORS + len(ctx.params)
     if not wanted:
-        return (None,) * 12
+        return (None,) * n_args
     with torch.enable_grad():
         out, var = _core(*leaves, *ctx.params)
         outputs, grads_in = [out], [grad_out]
@@ -132,7 +146,8 @@ def _backward(ctx, grad_out, grad_var):
             outputs.append(var)
             grads_in.append(grad_var)
         grads = iter(torch.autograd.grad(outputs, wanted, grads_in, allow_unused=True))
-    return (*(next(grads) if t is not None and t.requires_grad else None for t in leaves), *(None,) * 8)
+    leaf_grads = (next(grads) if t is not None and t.requires_grad else None for t in leaves)
+    return (*leaf_grads, *(None,) * len(ctx.params))
 
 
 atrous_native.register_autograd(_backward, setup_context=_setup_context)
