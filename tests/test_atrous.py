@@ -308,3 +308,158 @@ def test_exclude_gradcheck():
         return atrous_filter(x, d, n, var, passes=2, kernel_size=3, exclude=m)
 
     assert torch.autograd.gradcheck(fn, (x.requires_grad_(), var))
+
+
+# --- temporal moments: the variance chosen per pixel inside the filter ----------------------------------
+
+
+def _moments(x, seed=0):
+    """Temporal-like moments ``(B, 2, H, W)`` and a history length ``(B, 1, H, W)`` with every case: long,
+    short, 0, NaN and beyond max_frames; a variance m2 - m1^2 that is negative or non-finite at a few pixels;
+    whole rows trusted (the native kernel skips its moments blur there) and rows with one short pixel."""
+    g = torch.Generator().manual_seed(seed)
+    B, _, H, W = x.shape
+    lum = x.float().mean(1, keepdim=True).nan_to_num(0.0, 0.0, 0.0)
+    m = torch.cat([lum, lum.square() + 0.3 * torch.rand(B, 1, H, W, generator=g)], dim=1)
+    h = torch.randint(0, 30, (B, 1, H, W), generator=g).float()
+    h[:, :, 1::3] = 25.0  # rows that trust every pixel
+    h[:, :, 2::6, W // 2] = 2.0  # rows with one pixel that takes the spatial estimate
+    if H * W > 8:
+        h.view(-1)[3] = math.nan
+        m.view(B, 2, -1)[0, 1, 5] = -1.0  # m2 - m1^2 < 0: variance 0
+        m.view(B, 2, -1)[0, 0, 7] = math.inf  # a non-finite variance: 0
+    return m.to(x.dtype), h
+
+
+def _want_variance(x, d, n, m, h, max_frames, exclude=None):
+    """Pass 0's variance written out: the moments' where the history is trusted, else spatial_variance."""
+    d_sky = d if exclude is None else torch.where(exclude, math.inf, d)
+    own = spatial_variance(x, d_sky, n, kernel_size=3)
+    m = m.to(own.dtype)
+    temporal = ((m[:, 1:2] - m[:, 0:1].square()) / h.to(own.dtype).clamp(1.0, max_frames)).nan_to_num(0, 0, 0)
+    return torch.where(h >= 4, temporal.clamp_min(0.0), own)
+
+
+@pytest.mark.parametrize(
+    ("dtype", "strategy"),
+    [
+        (torch.float32, "fused"),
+        pytest.param(torch.float32, "native", marks=NATIVE.marks),
+        (torch.float64, "fused"),
+    ],
+)
+@pytest.mark.parametrize("max_frames", [math.inf, 9.0, 1.0])
+def test_moments_take_their_variance_where_trusted_and_the_estimate_elsewhere(dtype, strategy, max_frames):
+    x, d, n = (t.to(dtype) for t in make_gbuffer(2, 3, 19, 23, seed=5))
+    x[0, :, 3, 4] = math.nan
+    d[1, :, 5, 6] = math.inf
+    m, h = _moments(x)
+    exclude = _exclude_mask(2, 19, 23)
+    want_var = _want_variance(x, d, n, m, h, max_frames, exclude)
+    tol = {"rtol": 1e-5, "atol": 1e-6} if dtype == torch.float32 else {"rtol": 1e-12, "atol": 1e-14}
+    kw = {"passes": 3, "kernel_size": 3, "return_variance": True, "strategy": strategy, "exclude": exclude}
+    got = atrous_filter(x, d, n, moments=m, history_length=h, max_frames=max_frames, **kw)
+    want = atrous_filter(x, d, n, want_var, **kw)
+    torch.testing.assert_close(got[0], want[0], **tol)
+    torch.testing.assert_close(got[1], want[1], **tol)
+
+
+@pytest.mark.parametrize("strategy", STRATEGIES)
+def test_moments_all_trusted_or_all_short(strategy):
+    x, d, n = make_gbuffer(1, 3, 12, 17, seed=2)
+    m, _ = _moments(x)
+    kw = {"passes": 2, "kernel_size": 3, "strategy": strategy}
+    short = atrous_filter(x, d, n, moments=m, history_length=torch.zeros(1, 1, 12, 17), **kw)
+    torch.testing.assert_close(short, atrous_filter(x, d, n, **kw), rtol=0, atol=0)
+    long = torch.full((1, 1, 12, 17), 8.0)
+    got = atrous_filter(x, d, n, moments=m, history_length=long, max_frames=4.0, **kw)
+    var = (m[:, 1:2] - m[:, 0:1].square()).clamp_min(0.0) / 4.0
+    torch.testing.assert_close(got, atrous_filter(x, d, n, var, **kw), rtol=1e-6, atol=1e-7)
+
+
+@pytest.mark.parametrize("strategy", STRATEGIES)
+@pytest.mark.parametrize("shape", [(1, 1, 1, 1), (2, 3, 7, 5), (1, 4, 17, 33), (1, 2, 1, 12)])
+def test_moments_shapes(shape, strategy):
+    x, d, n = make_gbuffer(*shape)
+    m, h = _moments(x)
+    out, var = atrous_filter(x, d, n, moments=m, history_length=h, return_variance=True, strategy=strategy)
+    assert out.shape == x.shape and var.shape == (shape[0], 1, *shape[2:])
+    assert torch.isfinite(out).all() and torch.isfinite(var).all() and (var >= 0).all()
+
+
+@pytest.mark.parametrize(
+    ("change", "exc", "match"),
+    [
+        ("variance too", ValueError, "moments: give either variance or moments"),
+        ("no history", ValueError, "moments: needs history_length"),
+        ("no moments", ValueError, "history_length: only used with moments, got no moments"),
+        ("3-channel moments", ValueError, r"moments: expected shape \(B, 2, H, W\)"),
+        ("small moments", ValueError, r"moments: expected shape \(1, 2, 5, 6\)"),
+        ("small history", ValueError, r"history_length: expected shape \(1, 1, 5, 6\)"),
+        ("int history", TypeError, r"history_length: expected a floating dtype .*got torch.int64"),
+        ("max_frames 0.5", ValueError, r"max_frames: expected a number >= 1 \(inf allowed\), got 0.5"),
+        ("max_frames nan", ValueError, "max_frames: expected a number >= 1"),
+        ("max_frames bool", ValueError, "max_frames: expected a number >= 1"),
+    ],
+)
+def test_moments_bad_input(change, exc, match):
+    x, d, n = make_gbuffer(1, 3, 5, 6)
+    m, h = _moments(x)
+    args = {"variance": None, "moments": m, "history_length": h}
+    args.update(
+        {
+            "variance too": {"variance": _var(x)},
+            "no history": {"history_length": None},
+            "no moments": {"moments": None},
+            "3-channel moments": {"moments": torch.ones(1, 3, 5, 6)},
+            "small moments": {"moments": m[..., :5]},
+            "small history": {"history_length": h[..., :5]},
+            "int history": {"history_length": h.long()},
+            "max_frames 0.5": {"max_frames": 0.5},
+            "max_frames nan": {"max_frames": math.nan},
+            "max_frames bool": {"max_frames": True},
+        }[change]
+    )
+    with pytest.raises(exc, match=match):
+        atrous_filter(x, d, n, args.pop("variance"), **args)
+
+
+def test_moments_module_equals_function_and_non_contiguous():
+    x, d, n = make_gbuffer(2, 3, 9, 13, seed=1)
+    m, h = _moments(x)
+    f = ATrousFilter(passes=3, kernel_size=3)
+    want = atrous_filter(x, d, n, passes=3, kernel_size=3, moments=m, history_length=h, max_frames=9.0)
+    torch.testing.assert_close(f(x, d, n, moments=m, history_length=h, max_frames=9.0), want, rtol=0, atol=0)
+    mt, ht = (t.transpose(2, 3).contiguous().transpose(2, 3) for t in (m, h))
+    m_strided = torch.cat([m, m], dim=1)[:, ::2]
+    assert not (mt.is_contiguous() or ht.is_contiguous() or m_strided.is_contiguous())
+    got = f(x, d, n, moments=mt, history_length=ht, max_frames=9.0)
+    torch.testing.assert_close(got, want, rtol=0, atol=0)
+    m_same = torch.cat([m[:, :1], m[:, :1], m[:, 1:], m[:, 1:]], dim=1)[:, ::2]
+    torch.testing.assert_close(f(x, d, n, moments=m_same, history_length=h, max_frames=9.0), want)
+
+
+@pytest.mark.parametrize("dtype", [torch.float16, torch.bfloat16, torch.float64])
+def test_moments_dtypes(dtype):
+    x, d, n = make_gbuffer(1, 3, 11, 13)
+    m, h = _moments(x)
+    out = atrous_filter(*(t.to(dtype) for t in (x, d, n)), moments=m.to(dtype), history_length=h.to(dtype))
+    assert out.dtype == dtype and torch.isfinite(out).all()
+    x32, d32, n32, m32 = (t.to(dtype).float() for t in (x, d, n, m))
+    ref = atrous_filter(x32, d32, n32, moments=m32, history_length=h)
+    tol = {torch.float16: 2e-2, torch.bfloat16: 8e-2, torch.float64: 1e-5}[dtype]
+    torch.testing.assert_close(out.float(), ref, rtol=tol, atol=tol)
+
+
+def test_moments_gradcheck():
+    # Through the spatial estimate (short histories) and the moments' variance (trusted ones).
+    x, d, n = (t.double() for t in make_gbuffer(1, 2, 4, 5, seed=3))
+    m, h = _moments(x)
+    h = torch.tensor([[1.0, 6.0, 6.0, 2.0, 9.0]]).expand(4, 5).reshape(1, 1, 4, 5)
+    m = m.nan_to_num(0.0, 0.0, 0.0).clamp(-0.5, 5.0).double()
+    m[:, 1] = m[:, 0].square() + 0.1 + m[:, 1].abs()  # a positive variance everywhere: smooth in m
+
+    def fn(x, m):
+        return atrous_filter(x, d, n, passes=2, kernel_size=3, moments=m, history_length=h, max_frames=5.0)
+
+    assert torch.autograd.gradcheck(fn, (x.requires_grad_(), m.requires_grad_()), eps=1e-6, atol=1e-5)

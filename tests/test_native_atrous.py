@@ -235,3 +235,89 @@ def test_runs_inside_a_full_torch_compile_graph():
     f = ATrousFilter(passes=4, kernel_size=3, strategy="native")
     compiled = torch.compile(f, fullgraph=True)  # fullgraph: the custom op must trace, no graph break
     torch.testing.assert_close(compiled(x, d, n), f(x, d, n), rtol=0, atol=0)
+
+
+# --- temporal moments: the per-pixel choice in the row preparation ---------------------------------------
+
+
+def _moments_and_history(x, trusted_rows, seed=0):
+    """Moments ``(B, 2, H, W)`` and a history ``(B, 1, H, W)``: rows in ``trusted_rows`` hold only long
+    histories (the kernel's moments blur skips them), the others a mix of short, long, 0 and NaN."""
+    g = torch.Generator().manual_seed(seed)
+    B, _, H, W = x.shape
+    lum = x.mean(1, keepdim=True).nan_to_num(0.0, 0.0, 0.0)
+    m = torch.cat([lum, lum.square() + 0.2 * torch.rand(B, 1, H, W, generator=g)], dim=1)
+    h = torch.randint(0, 12, (B, 1, H, W), generator=g).float()
+    h[:, :, :, ::5] = math.nan
+    h[:, :, trusted_rows] = 4.0
+    return m, h
+
+
+@pytest.mark.parametrize(
+    "trusted_rows",
+    [
+        slice(0, 0),  # no row skipped
+        slice(None),  # every row skipped: the given variance only
+        slice(1, None, 2),  # every other row
+        slice(3, 9),  # one run: the pair rows after it are rebuilt for the next row
+        slice(0, -1),  # all but the last row
+    ],
+)
+@pytest.mark.parametrize("size", [(1, 1), (7, 3), (21, 17), (26, 40)])
+def test_moments_rows_skipped_or_not_match_the_torch_path(trusted_rows, size):
+    x, d, n = make_gbuffer(2, 3, *size, seed=sum(size))
+    m, h = _moments_and_history(x, trusted_rows)
+    kw = {"passes": 4, "kernel_size": 3, "moments": m, "history_length": h, "max_frames": 9.0}
+    _close(*_both(x, d, n, **kw))
+
+
+@pytest.mark.parametrize("width", [15, 16, 17, 33])
+def test_moments_hard_pixels_and_excluded_ones(width):
+    x, d, n = make_gbuffer(2, 3, 13, width, seed=width)
+    m, h = _moments_and_history(x, slice(4, 7))
+    for col in {0, 7, 8, 15, 16, width - 1} & set(range(width)):
+        x[0, 1, 3, col] = math.nan
+        d[1, 0, 5, col] = math.inf
+        n[0, :, 8, col] = 0.0
+        x[1, :, 10, col] = math.inf
+        m[1, 0, 6, col] = math.nan  # a trusted row's non-finite moments: variance 0
+    exclude = torch.zeros(2, 1, 13, width, dtype=torch.bool)
+    exclude[:, :, 2:4, 1:5] = True
+    for ex in (None, exclude):
+        kw = {"moments": m, "history_length": h, "max_frames": 19.0, "exclude": ex}
+        a, b = _both(x, d, n, passes=4, kernel_size=3, **kw)
+        assert torch.isfinite(a[0]).all() and torch.isfinite(a[1]).all()
+        _close(a, b)
+
+
+def test_moments_result_does_not_depend_on_the_thread_count_and_batch():
+    x, d, n = make_gbuffer(3, 3, 31, 17, seed=8)
+    m, h = _moments_and_history(x, slice(2, 20))
+    kw = {"passes": 4, "kernel_size": 3, "return_variance": True, "strategy": "native"}
+    threads = torch.get_num_threads()
+    try:
+        outs = []
+        for t in (1, 2, 3, 8):
+            torch.set_num_threads(t)
+            outs.append(atrous_filter(x, d, n, moments=m, history_length=h, **kw))
+    finally:
+        torch.set_num_threads(threads)
+    for out, var in outs[1:]:
+        assert torch.equal(out, outs[0][0]) and torch.equal(var, outs[0][1])
+    for b in range(3):
+        x1, d1, n1, m1, h1 = (t[b : b + 1] for t in (x, d, n, m, h))
+        one = atrous_filter(x1, d1, n1, moments=m1, history_length=h1, **kw)
+        assert torch.equal(one[0], outs[0][0][b : b + 1]) and torch.equal(one[1], outs[0][1][b : b + 1])
+
+
+def test_moments_gradients_equal_the_torch_path():
+    x, d, n = make_gbuffer(1, 3, 9, 11, seed=4)
+    m, h = _moments_and_history(x, slice(2, 5))
+    grads = []
+    for strategy in ("native", "fused"):
+        xs, ms = x.clone().requires_grad_(), m.clone().requires_grad_()
+        kw = {"strategy": strategy, "passes": 2, "kernel_size": 3}
+        out = atrous_filter(xs, d, n, moments=ms, history_length=h, **kw)
+        grads.append(torch.autograd.grad(out.square().sum(), (xs, ms)))
+    for a, b in zip(*grads, strict=True):
+        torch.testing.assert_close(a, b, rtol=1e-4, atol=1e-5)

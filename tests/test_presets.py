@@ -86,15 +86,20 @@ def test_quality_preset_accumulates_the_samples_then_filters(moving):
         length = moments.history_length
         var = None
         if bool((length >= 4).any()):
+            # Too short a history: the filter's spatial estimate, which the excluded pixels (no geometry
+            # to the filter) give no weight either.
             var = torch.where(
                 length >= 4, moments_variance(m) / length.clamp(1, 19),
-                spatial_variance(acc, d, n, kernel_size=cfg["variance_kernel_size"]),
+                spatial_variance(
+                    acc, d.masked_fill(exclude, math.inf), n, kernel_size=cfg["variance_kernel_size"]
+                ),
             )
         want = atrous_filter(acc, d, n, var, exclude=exclude, **kw)
         # ... then the light and its rim filtered among themselves only.
         want = filter_among(want, d, n, exclude, sigma_spatial=cfg["sigma_spatial"])
         got = den(x, d, n, motion if moving else None)
-        torch.testing.assert_close(got, want, rtol=0, atol=0)
+        # The filter computes the variance itself: equal to the one above to float32 rounding.
+        torch.testing.assert_close(got, want, rtol=1e-5, atol=1e-6)
         # No light reaches the room: outside the segment the filter never read it (50x the light changes
         # nothing there beyond float rounding of the native variance estimate).
         away = ~emitter_segment(exclude).expand_as(x)

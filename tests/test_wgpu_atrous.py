@@ -131,3 +131,22 @@ def test_exclude(runners, wgpu_assert_fp16_close, variance_given):
     assert torch.equal(out[:, :, 6:9, 2:6], x[:, :, 6:9, 2:6])
     with pytest.raises(TypeError, match="exclude: expected a bool tensor"):
         runners[0](x, d, n, exclude=m.float())
+
+
+@pytest.mark.parametrize("max_frames", [math.inf, 9.0])
+def test_temporal_moments_choose_the_variance_per_pixel(runners, wgpu_assert_fp16_close, max_frames):
+    # The pipeline's input: the moments' variance where the history is long enough, the spatial estimate
+    # elsewhere (short, 0 or NaN histories), with excluded pixels and hard pixels.
+    x, d, n = _hard(H=17, W=19)
+    g = torch.Generator().manual_seed(4)
+    lum = x.mean(1, keepdim=True).nan_to_num(0.0, 0.0, 0.0)
+    m = torch.cat([lum, lum.square() + 0.2 * torch.rand(1, 1, 17, 19, generator=g)], dim=1)
+    h = torch.randint(0, 12, (1, 1, 17, 19), generator=g).float()
+    h[:, :, 5:9] = 6.0
+    h[:, :, 0, 3] = math.nan
+    exclude = torch.zeros(1, 1, 17, 19, dtype=torch.bool)
+    exclude[:, :, 12:14, 4:8] = True
+    kw = dict(passes=4, kernel_size=3, moments=m, history_length=h, max_frames=max_frames, exclude=exclude)
+    _close(wgpu_assert_fp16_close, runners[0](x, d, n, **kw), atrous_filter(x, d, n, **kw))
+    with pytest.raises(ValueError, match="moments: give either variance or moments"):
+        runners[0](x, d, n, torch.ones(1, 1, 17, 19), moments=m, history_length=h)

@@ -16,6 +16,22 @@ of the input; later passes: ``var'`` of the previous pass, as SVGF propagates it
 ``[1, 2, 1]^2 / 16`` blur of it (clamped coordinates), which steadies the estimate as SVGF does. With
 ``sigma_luminance=None`` the luminance term is 1 and one pass is the seed's :func:`bilateral_blur`.
 
+Pass 0's variance, per pixel (with temporal moments: SVGF's rule):
+
+* ``variance`` given: that value;
+* ``moments`` ``(m1, m2)`` and ``history_length`` given (e.g. :attr:`torch_ssgi.TemporalAccumulation.moments`
+  and ``.history_length``): ``max(m2 - m1^2, 0) / min(max(history_length, 1), max_frames)`` where
+  ``history_length >= MIN_TEMPORAL_FRAMES`` (:data:`torch_ssgi.variance.MIN_TEMPORAL_FRAMES`: the moments
+  are trusted; the division turns the variance of the samples into that of their mean), the spatial
+  estimate elsewhere (a short or NaN history);
+* neither: the spatial estimate everywhere.
+
+Non-finite or negative values count as 0. The spatial estimate is :func:`torch_ssgi.variance.spatial_variance`
+of the input with ``variance_kernel_size``, computed inside the filter on its own prepared guides (so the
+pixels kept out by ``exclude`` give it no weight either); with moments the native kernel runs it only on
+the rows that hold a pixel whose history is too short. Choosing inside the filter saves the caller the
+frame-sized temporaries of the variance, the division and the selection.
+
 The luminance term depends on ``var(p)``, so ``w`` is not symmetric in ``(p, q)``; its parts that are
 (depth, normal, spatial weight, ``|l(q) - l(p)|``) are computed once per pair of offsets ``+o``, ``-o``
 (shifted accumulation in row tiles, like the seed's fused path), and each tap adds one exp.
@@ -55,13 +71,14 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
-from ._checks import check_choice, check_image, check_odd_size, check_positive, check_same_layout
+from ._checks import check_choice, check_odd_size, check_positive
 from .atrous_strategy import ATROUS_STRATEGIES, NATIVE, atrous_path, core_native
+from .atrous_taps import symmetric_taps_, taps_out_of_place
+from .atrous_variance import check_variance_inputs, given_variance
 from .bilateral import (
     _dot3,
     _needs_grad,
     _normal_term,
-    _normal_term_,
     _padded_rows,
     _prepare_guides,
     _prepare_radiance,
@@ -110,116 +127,6 @@ def _check_params(passes, kernel_size, sigma_spatial, sigma_depth, sigma_normal,
     check_odd_size("variance_kernel_size", vks)
 
 
-def _check_variance_inputs(radiance, variance, moments, history_length, max_frames) -> None:
-    if variance is not None:
-        check_image("variance", variance, channels=1)
-        check_same_layout("variance", variance, "radiance", radiance, channels=1, same_dtype=False)
-    if moments is not None:
-        if variance is not None:
-            raise ValueError("moments: give either variance or moments (with history_length), not both")
-        check_image("moments", moments, channels=2)
-        check_same_layout("moments", moments, "radiance", radiance, channels=2, same_dtype=False)
-        if history_length is None:
-            raise ValueError("moments: needs history_length, the frames each pixel's moments hold")
-    if history_length is not None:
-        if moments is None:
-            raise ValueError("history_length: only used with moments, got no moments")
-        check_image("history_length", history_length, channels=1)
-        check_same_layout(
-            "history_length", history_length, "radiance", radiance, channels=1, same_dtype=False
-        )
-    if isinstance(max_frames, bool) or not isinstance(max_frames, (int, float)) or not max_frames >= 1:
-        raise ValueError(f"max_frames: expected a number >= 1 (inf allowed), got {max_frames!r}")
-
-
-def _taps(xa, d, n, lum, inv, va, spatial, k, step, sigma_normal, h, W, self_n=None, pairs=None):
-    """Sum over the taps of ``w * xa(q)`` (and of ``w^2 * va(q)`` when ``va`` is given), one tap at a time,
-    out of place (the autograd path). Inputs padded by ``R = r * step``; ``lum``/``inv`` None: no
-    luminance term. Returns ``(total, vacc)``. ``self_n`` and ``pairs`` (see :func:`_symmetric_taps_`)
-    are ignored: this path recomputes every weight from the guides, so gradients reach them."""
-    R = (k // 2) * step
-    centre = (slice(None), slice(None), slice(R, R + h), slice(R, R + W))
-    dc, nc = d[centre], n[centre]
-    lc = lum[centre] if lum is not None else None
-    total, vacc = 0.0, 0.0 if va is not None else None
-    for dy in range(k):
-        ys = slice(dy * step, dy * step + h)
-        for dx in range(k):
-            xs = slice(dx * step, dx * step + W)
-            logw = -(d[:, :, ys, xs] - dc).abs()
-            if lum is not None:
-                logw = logw - (lum[:, :, ys, xs] - lc).abs() * inv
-            w = torch.exp(logw) * spatial[dy * k + dx]
-            if sigma_normal > 0:
-                w = w * _normal_term((n[:, :, ys, xs] * nc).sum(dim=1, keepdim=True), sigma_normal)
-            total = total + xa[:, :, ys, xs] * w
-            if va is not None:
-                vacc = vacc + va[:, :, ys, xs] * (w * w)
-    return total, vacc
-
-
-def _symmetric_taps_(xa, d, n, lum, inv, va, spatial, k, step, sigma_normal, h, W, self_n, pairs):
-    """:func:`_taps` without autograd, in place, sharing the symmetric part of each pair's weight.
-
-    For the offsets ``+o`` and ``-o`` the depth difference, the normal term, the spatial weight and
-    ``|l(q) - l(p)|`` are the same pair quantity ``g_o(u)`` of ``(u, u + o)`` on the padded grid, read at
-    ``u = p`` and ``u = p - o`` (as in :func:`torch_ssgi.bilateral._symmetric_accumulate`): only the
-    luminance scale ``inv(p)`` differs, so each tap costs one exp and the pair work is done once.
-
-    ``self_n``: the centre tap's weight (its depth and luminance differences are exactly 0, so it is the
-    normal term of ``n(p)`` with itself, the same in every pass), or None for 1. ``pairs``: a dict that
-    carries the seed's pair weights ``exp(-|dd|) * normal * spatial`` of this tile from a pass without
-    the luminance term (which fills it) to a pass with it on the same grid (which reuses them), or None.
-    """
-    r = k // 2
-    R = r * step
-    centre = (slice(None), slice(None), slice(R, R + h), slice(R, R + W))
-    if self_n is None:
-        total = xa[centre].clone()
-        vacc = va[centre].clone() if va is not None else None
-    else:
-        total = xa[centre] * self_n
-        vacc = va[centre] * self_n.square() if va is not None else None
-    neg_inv = inv.neg() if inv is not None else None
-    for oy in range(0, r + 1):
-        for ox in range(-r, r + 1):
-            if oy == 0 and ox <= 0:
-                continue
-            sy, sx = oy * step, ox * step
-            # The pair grid: u and u + o for every centre p and every p - o of the tile.
-            r0, r1 = R - sy, R + h
-            c0, c1 = R - max(sx, 0), R + W + max(-sx, 0)
-            a = (slice(None), slice(None), slice(r0, r1), slice(c0, c1))
-            b = (slice(None), slice(None), slice(r0 + sy, r1 + sy), slice(c0 + sx, c1 + sx))
-            seed_w = pairs.get((oy, ox)) if pairs is not None and lum is not None else None
-            if seed_w is None:
-                neg_dd = torch.sub(d[b], d[a]).abs_().neg_()
-                s = spatial[(oy + r) * k + (ox + r)]  # same for +o and -o
-                if sigma_normal > 0:
-                    g = _normal_term_(_dot3(n[a], n[b]), sigma_normal).mul_(s)
-                else:
-                    g = torch.full_like(neg_dd, s)
-                if lum is None:  # the whole weight is symmetric: one exp per pair
-                    seed_w = neg_dd.exp_().mul_(g)
-                    if pairs is not None:
-                        pairs[(oy, ox)] = seed_w
-            dl = torch.sub(lum[b], lum[a]).abs_() if lum is not None else None
-            fwd = (slice(None), slice(None), slice(sy, sy + h), slice(max(sx, 0), max(sx, 0) + W))
-            bwd = (slice(None), slice(None), slice(0, h), slice(max(-sx, 0), max(-sx, 0) + W))
-            for grid, q in ((fwd, (R + sy, R + sx)), (bwd, (R - sy, R - sx))):
-                qs = (slice(None), slice(None), slice(q[0], q[0] + h), slice(q[1], q[1] + W))
-                if dl is None:
-                    w = seed_w[grid]  # a view: squared out of place below
-                elif seed_w is not None:
-                    w = torch.mul(dl[grid], neg_inv).exp_().mul_(seed_w[grid])
-                else:
-                    w = torch.addcmul(neg_dd[grid], dl[grid], neg_inv).exp_().mul_(g[grid])
-                total.addcmul_(xa[qs], w)
-                if va is not None:
-                    vacc.addcmul_(va[qs], w.square() if dl is None else w.square_())
-    return total, vacc
-
-
 def _pass(
     x,
     guides,
@@ -243,7 +150,8 @@ def _pass(
     padding, so each tile is a view.
 
     ``pairs``: ``{tile row: {offset: seed pair weight}}`` shared by the variance pass and pass 0 when they
-    run on the same grid (see :func:`_symmetric_taps_`). ``finite``: ``x`` is known to be finite
+    run on the same grid (see :func:`torch_ssgi.atrous_taps.symmetric_taps_`). ``finite``: ``x`` is known
+    to be finite
     everywhere (the output of an earlier pass, checked), so its tiles skip the non-finite sanitising and
     the gate is ``geom`` itself.
     """
@@ -267,7 +175,7 @@ def _pass(
         else:  # sqrt's derivative is infinite at 0: select 0 there
             std = torch.where(g > 0, g.clamp_min(torch.finfo(g.dtype).tiny).sqrt(), 0.0)
             inv_scale = torch.reciprocal(sigma_luminance * std + LUMINANCE_EPS)
-    taps = _symmetric_taps_ if inplace else _taps
+    taps = symmetric_taps_ if inplace else taps_out_of_place
     out = x.new_empty((B, C, H, W), dtype=acc)
     var_out = var.new_empty((B, 1, H, W)) if var is not None else None
     for y0 in range(0, H, rows_per_tile):
@@ -295,19 +203,6 @@ def _pass(
             # among distant neighbours), which gave 0/0. vacc / den <= max(var) * den, so both are finite.
             var_out[:, :, y0:y1] = torch.lerp(var[:, :, y0:y1].to(acc), vacc / den / den, ok)
     return out, var_out
-
-
-def _given_variance(variance, moments, history, max_frames, acc):
-    """The variance the caller gives, sanitised (non-finite or negative: 0), in ``acc``: ``variance``, or
-    ``max(m2 - m1^2, 0) / min(max(history, 1), max_frames)`` of temporal ``moments``; None for neither."""
-    if moments is not None:
-        m1, m2 = moments[:, 0:1].to(acc), moments[:, 1:2].to(acc)
-        var = (m2 - m1 * m1) / history.to(acc).clamp(1.0, max_frames)
-    elif variance is not None:
-        var = variance.to(acc)
-    else:
-        return None
-    return torch.nan_to_num(var, nan=0.0, posinf=0.0, neginf=0.0).clamp_min_(0.0)
 
 
 def _core(
@@ -338,7 +233,7 @@ def _core(
     guides = (*(F.pad(t, (P, P, P, P), mode="replicate") for t in (d, n, geom.to(acc))), P, self_n)
     var = estimate = None
     if sigma_luminance is not None:
-        var = _given_variance(variance, moments, history, max_frames, acc)
+        var = given_variance(variance, moments, history, max_frames, acc)
         if moments is not None:  # a history too short to trust (NaN too) takes the spatial estimate
             estimate = ~(history >= MIN_TEMPORAL_FRAMES)
     # The spatial estimate where no variance is given or the moments' history is too short.
@@ -417,10 +312,18 @@ def atrous_filter(
         depth: linear view depth ``(B, 1, H, W)``, same dtype and device.
         normal: normals ``(B, 3, H, W)`` (normalised internally), same dtype and device.
         variance: the luminance variance of ``radiance`` ``(B, 1, H, W)`` (any float dtype, same device;
-            non-finite or negative values count as 0), e.g. temporal moments; default: the spatial
-            estimate :func:`torch_ssgi.variance.spatial_variance` with ``variance_kernel_size``,
-            computed on the filter's own prepared guides (equal to it to float rounding, and cheaper
-            than passing it in).
+            non-finite or negative values count as 0); default: the spatial estimate
+            :func:`torch_ssgi.variance.spatial_variance` with ``variance_kernel_size``, computed on the
+            filter's own prepared guides (equal to it to float rounding, and cheaper than passing it in).
+        moments: instead of ``variance``, temporal luminance moments ``(m1, m2)`` ``(B, 2, H, W)`` of the
+            samples that ``radiance``'s pixels average (any float dtype, same device), with
+            ``history_length``: the filter takes their variance where the history is long enough and its
+            spatial estimate elsewhere (see the module docstring).
+        history_length: the frames each pixel's moments hold ``(B, 1, H, W)`` (any float dtype, same
+            device; NaN counts as too short); only with ``moments``.
+        max_frames: the most frames a pixel's mean holds, >= 1 (default ``inf``: ``history_length``
+            itself): an exponential average of blend ``b`` holds ``(2 - b) / b`` in its steady state;
+            ``1`` takes the moments' variance undivided.
         passes: number of passes, >= 1 (steps 1, 2, 4, ...).
         kernel_size: odd taps per axis of each pass, >= 1.
         sigma_spatial: Gaussian of the tap offset (in taps, not pixels), > 0.
@@ -454,12 +357,16 @@ def atrous_filter(
         >>> out, var = atrous_filter(x, d, n, passes=3, return_variance=True)
         >>> var.shape
         torch.Size([1, 1, 32, 48])
+        >>> m = torch.stack([x.mean(1), x.square().mean(1)], dim=1)  # e.g. temporal moments
+        >>> h = torch.full((1, 1, 32, 48), 6.0); h[..., :8, :] = 1  # the top rows: too short a history
+        >>> atrous_filter(x, d, n, moments=m, history_length=h, max_frames=19.0).shape
+        torch.Size([1, 3, 32, 48])
     """
     check_blur_inputs(radiance, depth, normal)
     _check_params(
         passes, kernel_size, sigma_spatial, sigma_depth, sigma_normal, sigma_luminance, variance_kernel_size
     )
-    _check_variance_inputs(radiance, variance, moments, history_length, max_frames)
+    check_variance_inputs(radiance, variance, moments, history_length, max_frames)
     if exclude is not None:
         check_mask("exclude", exclude, radiance)
     tensors = (variance, moments, history_length)
@@ -503,7 +410,9 @@ class ATrousFilter(nn.Module):
 
     Shape:
         - radiance ``(B, C, H, W)``, depth ``(B, 1, H, W)``, normal ``(B, 3, H, W)``, optional variance
-          ``(B, 1, H, W)``, optional ``exclude`` bool mask ``(B, 1, H, W)`` (keyword)
+          ``(B, 1, H, W)``, optional ``exclude`` bool mask ``(B, 1, H, W)`` (keyword); instead of the
+          variance, optional ``moments`` ``(B, 2, H, W)`` with ``history_length`` ``(B, 1, H, W)`` and
+          ``max_frames`` (keywords, see :func:`atrous_filter`)
         - output ``(B, C, H, W)``, dtype of radiance
 
     Example:

@@ -415,7 +415,8 @@ class SSGIDenoiser(nn.Module):
                 # The filter reads the variance off them (trusted pixels) or estimates it (the others).
                 b = self.temporal.blend_factor
                 frames = (2.0 - b) / b if b > 0 else math.inf
-                variance = {"moments": m, "history_length": self.temporal.history_length, "max_frames": frames}
+                length = self.temporal.history_length
+                variance = {"moments": m, "history_length": length, "max_frames": frames}
         if not self.enable_blur:
             return restore(x)
         out = self._timed("blur", self.atrous, x, depth, normal, exclude=exclude, **variance)

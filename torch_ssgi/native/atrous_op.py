@@ -28,7 +28,9 @@ _P, _I, _F, _C = ctypes.c_void_p, ctypes.c_int64, ctypes.c_float, ctypes.c_int
 @functools.cache
 def _entry():
     fn = load_kernel(NATIVE_KERNEL).ssgi_atrous_f32
-    fn.argtypes = [_P, _P, _P, _P, _P, _P, _F, _F, _P, _P, _I, _I, _I, _I, _C, _C, _C, _P, _P, _F, _F, _F, _F, _P, _C]
+    # x, depth, normal, variance, moments, history, min/max frames, out, var_out, B, C, H, W, passes, r, rv,
+    # spatial, spatial_v, 1 / sigma_depth, sigma_normal, sigma_luminance, eps, luma, threads
+    fn.argtypes = [_P] * 6 + [_F, _F, _P, _P, _I, _I, _I, _I, _C, _C, _C, _P, _P, _F, _F, _F, _F, _P, _C]
     fn.restype = ctypes.c_int
     return fn
 
@@ -134,7 +136,8 @@ def _backward(ctx, grad_out, grad_var):
 
     saved = iter(ctx.saved_tensors)
     leaves = [next(saved) if present else None for present in ctx.present]
-    leaves = [None if t is None else t.detach().requires_grad_(need) for t, need in zip(leaves, ctx.needs_input_grad)]
+    needs = ctx.needs_input_grad[:_TENSORS]
+    leaves = [None if t is None else t.detach().requires_grad_(g) for t, g in zip(leaves, needs, strict=True)]
     wanted = [t for t in leaves if t is not None and t.requires_grad]
     n_args = _TENSORS + len(ctx.params)
     if not wanted:

@@ -18,12 +18,12 @@ import torch
 import wgpu
 from torch import Tensor
 
-from .._checks import check_image, check_same_layout
 from ..atrous import _check_params as _check_atrous_params
+from ..atrous_variance import check_variance_inputs, given_variance
 from ..bilateral import accumulation_dtype, check_blur_inputs
 from ..emitters import check_mask
 from ..firefly import _check_params as _check_firefly_params
-from ..variance import spatial_variance
+from ..variance import MIN_TEMPORAL_FRAMES, spatial_variance
 from ._bindings import ATROUS_BINDINGS, ATROUS_PARAMS, FIREFLY_BINDINGS, FIREFLY_PARAMS
 from ._device import get_device
 from ._dispatch import UniformCache, bind, workgroups
@@ -109,14 +109,21 @@ class TensorATrousFilter:
         sigma_luminance: float | None = 4.0,
         variance_kernel_size: int = 3,
         exclude: Tensor | None = None,
+        moments: Tensor | None = None,
+        history_length: Tensor | None = None,
+        max_frames: float = math.inf,
     ) -> Tensor:
         """Filters ``radiance`` ``(B, C <= 4, H, W)``; see :func:`torch_ssgi.atrous.atrous_filter`.
 
         ``exclude`` (bool ``(B, 1, H, W)``): pixels kept out of the filter. The torch op treats them as
         pixels without geometry, so here their depth is uploaded as ``inf`` (the shader's own "no
-        geometry" case): the same rule, with no change to the shader.
+        geometry" case): the same rule, with no change to the shader. ``moments`` / ``history_length`` /
+        ``max_frames``: pass 0's variance chosen per pixel as the torch op does (the temporal moments'
+        variance, or the spatial estimate where the history is too short), computed here with torch and
+        uploaded as the variance texture: the shader is the same.
         """
         check_blur_inputs(radiance, depth, normal)
+        check_variance_inputs(radiance, variance, moments, history_length, max_frames)
         if exclude is not None:
             check_mask("exclude", exclude, radiance)
             depth = torch.where(exclude, math.inf, depth)
@@ -134,8 +141,16 @@ class TensorATrousFilter:
         B, C, H, W = radiance.shape
         acc = accumulation_dtype(radiance.dtype)
         if sigma_luminance is not None:
-            if variance is None:
-                variance = spatial_variance(
+            cpu = {"device": "cpu"}
+            given = given_variance(
+                None if variance is None else variance.detach().to(**cpu),
+                None if moments is None else moments.detach().to(**cpu),
+                None if history_length is None else history_length.detach().to(**cpu),
+                float(max_frames),
+                acc,
+            )
+            if given is None or moments is not None:
+                own = spatial_variance(
                     radiance,
                     depth,
                     normal,
@@ -143,11 +158,13 @@ class TensorATrousFilter:
                     sigma_spatial=sigma_spatial,
                     sigma_depth=sigma_depth,
                     sigma_normal=sigma_normal,
-                )
-            check_image("variance", variance, channels=1)
-            check_same_layout("variance", variance, "radiance", radiance, channels=1, same_dtype=False)
-            v = variance.detach().to(device="cpu", dtype=acc)
-            variance = torch.where(torch.isfinite(v), v, 0.0).clamp_min(0.0).float()
+                ).detach().to(device="cpu", dtype=acc)
+                if given is None:
+                    given = own
+                else:  # a history too short to trust (NaN too) takes the spatial estimate
+                    trusted = history_length.detach().to(**cpu) >= MIN_TEMPORAL_FRAMES
+                    given = torch.where(trusted, given, own)
+            variance = given.float()
         else:
             variance = torch.zeros(B, 1, H, W)
         if self._frames is None or self._frames.key != (B, H, W):

@@ -1,0 +1,135 @@
+"""A/B of one ``SSGIDenoiser(preset="quality")`` frame with motion: the package at a git revision vs the
+working tree, in one process.
+
+The revision's ``torch_ssgi`` is exported (``git archive``) into a temporary folder as the package
+``torch_ssgi_base``, its custom operators renamed to the ``torch_ssgi_base::`` namespace (the package's own
+imports are relative, and its native kernels build into the same cache under their own source hashes), so
+both run side by side. Each round runs one frame of each denoiser (the order flipped every round), both fed
+the same frame and camera motion (``bench_pipeline.gbuffer``: a pan with jitter) and timed with
+``time.process_time`` on one thread (CPU time of this process: what stays honest on a loaded machine). After
+the frames, the quality filter alone: the working tree's ``atrous_filter`` on the last frame's accumulated
+signal with the temporal moments (``moments=``, ``history_length=``), with a given variance, and with its own
+estimate only. Prints the medians, the per-round ratios' median and the largest output difference; writes no
+results file (a developer's comparison, not a target).
+
+Run: ``.venv/bin/python benchmarks/compare_quality_frame.py --base main`` (``--height/--width`` for the
+frame, ``--rounds`` for more rounds).
+"""
+
+from __future__ import annotations
+
+import importlib
+import io
+import statistics
+import subprocess
+import sys
+import tarfile
+import tempfile
+import time
+from pathlib import Path
+
+import torch
+import typer
+from bench_pipeline import gbuffer
+
+import torch_ssgi
+from torch_ssgi import SSGIDenoiser, atrous_filter
+from torch_ssgi.variance import moments_variance
+
+app = typer.Typer(add_completion=False)
+ROOT = Path(torch_ssgi.__file__).resolve().parent.parent
+
+
+def import_revision(rev: str, folder: Path):
+    """``torch_ssgi`` at ``rev`` imported as ``torch_ssgi_base`` from ``folder`` (op namespace renamed)."""
+    tar = subprocess.check_output(["git", "-C", str(ROOT), "archive", rev, "torch_ssgi"])
+    with tarfile.open(fileobj=io.BytesIO(tar)) as t:
+        t.extractall(folder, filter="data")
+    package = folder / "torch_ssgi_base"
+    (folder / "torch_ssgi").rename(package)
+    for path in package.rglob("*.py"):
+        text = path.read_text()
+        path.write_text(text.replace("torch_ssgi::", "torch_ssgi_base::"))
+    sys.path.insert(0, str(folder))
+    return importlib.import_module("torch_ssgi_base")
+
+
+def _median_ms(values: list[float]) -> float:
+    return 1000 * statistics.median(values)
+
+
+@app.command()
+def main(base: str = "main", height: int = 1080, width: int = 1920, rounds: int = 9, warmup: int = 5):
+    torch.set_num_threads(1)
+    x, d, n, motion = gbuffer(height, width)
+    with tempfile.TemporaryDirectory() as tmp:
+        old = import_revision(base, Path(tmp))
+        denoisers = {
+            base: old.SSGIDenoiser(preset="quality"),
+            "working tree": SSGIDenoiser(preset="quality"),
+        }
+        times: dict[str, list[float]] = {k: [] for k in denoisers}
+        outs = {}
+        seen = {}  # the working tree's filter inputs of the last frame (the accumulated signal, the mask)
+
+        def capture(module, args, kwargs):
+            seen.update(signal=args[0], exclude=kwargs.get("exclude"))
+
+        denoisers["working tree"].atrous.register_forward_pre_hook(capture, with_kwargs=True)
+        with torch.no_grad():
+            for r in range(warmup + rounds):
+                order = list(denoisers.items()) if r % 2 else list(denoisers.items())[::-1]
+                for name, q in order:
+                    t0 = time.process_time()
+                    outs[name] = q(x, d, n, motion)
+                    if r >= warmup:  # the first frames fill the history (and build the kernels)
+                        times[name].append(time.process_time() - t0)
+    ratio = statistics.median(a / b for a, b in zip(times["working tree"], times[base], strict=True))
+    print(f"SSGIDenoiser(preset='quality') + motion, {width}x{height}, 1 thread, CPU ms, {rounds} rounds")
+    for name, t in times.items():
+        print(f"  {name}: median {_median_ms(t):.1f} ms")
+    print(f"  working tree / {base}, median of per-round ratios: {ratio:.3f}")
+    print(f"  max |working tree - {base}|: {float((outs['working tree'] - outs[base]).abs().max()):.1e}")
+
+    # The filter alone, on the working tree's last accumulated frame.
+    q = denoisers["working tree"]
+    temporal = q.temporal
+    m, length = temporal.moments, temporal.history_length
+    frames = (2.0 - temporal.blend_factor) / temporal.blend_factor
+    signal, exclude = seen["signal"], seen["exclude"]
+    f = q.atrous
+    kw = {
+        "passes": f.passes,
+        "kernel_size": f.kernel_size,
+        "sigma_spatial": f.sigma_spatial,
+        "sigma_depth": f.sigma_depth,
+        "sigma_normal": f.sigma_normal,
+        "sigma_luminance": f.sigma_luminance,
+        "variance_kernel_size": f.variance_kernel_size,
+        "exclude": exclude,
+    }
+    given = moments_variance(m) / length.clamp(1.0, frames)
+    cases = {
+        "moments + history_length": lambda: atrous_filter(
+            signal, d, n, moments=m, history_length=length, max_frames=frames, **kw
+        ),
+        "variance given": lambda: atrous_filter(signal, d, n, given, **kw),
+        "own estimate only": lambda: atrous_filter(signal, d, n, **kw),
+    }
+    filter_times: dict[str, list[float]] = {k: [] for k in cases}
+    with torch.no_grad():
+        for r in range(rounds + 1):
+            order = list(cases.items()) if r % 2 else list(cases.items())[::-1]
+            for name, fn in order:
+                t0 = time.process_time()
+                fn()
+                if r:
+                    filter_times[name].append(time.process_time() - t0)
+    untrusted = float((length < 4).float().mean())
+    print(f"atrous_filter alone (native), {untrusted:.2%} of the pixels' histories too short, CPU ms:")
+    for name, t in filter_times.items():
+        print(f"  {name}: median {_median_ms(t):.1f} ms")
+
+
+if __name__ == "__main__":
+    app()
