@@ -5,15 +5,19 @@ The filter is ``atrous_filter`` with the quality preset's settings (``PRESETS["q
 steps 1, 2, 4, 8, ``sigma_luminance`` 4, the 3x3 spatial variance estimate computed by the filter), on a
 1920x1080 float32 G-buffer, ``torch.get_num_threads()`` threads (2 on the project's machine). Cases, timed
 round-robin (each round runs every case as a block of one untimed and 3 timed calls): ``native`` (one C++
-call), ``fused`` (the torch path), the native seed blur 5x5 and ``kornia.filters.joint_bilateral_blur`` 5x5
-(the issue's yardstick). Ratios are paired per round (median over rounds of the two block medians' ratio),
+call), ``native`` with temporal moments (``moments=``, ``history_length=``: the quality pipeline's call,
+histories of 1-19 frames so that a sixth of the pixels, in every row, take the spatial estimate), ``fused``
+(the torch path), the native seed blur 5x5 and ``kornia.filters.joint_bilateral_blur`` 5x5 (the issue's
+yardstick). Ratios are paired per round (median over rounds of the two block medians' ratio),
 since this shared VM's speed drifts between phases. Then the native kernel alone at 512x512 to 3840x2160 for
 the scaling exponent (log-log slope of time against pixels).
 
 Run: ``.venv/bin/python benchmarks/bench_atrous.py`` (``--repeats``; ``--quick``: 1920x1080 only, fewer
 repeats, no file; ``--baseline OTHER.cpp``: instead, this checkout's kernel against another version of
 ``atrous.cpp`` built with the same flags, e.g. ``git show main:torch_ssgi/native/atrous.cpp > /tmp/a.cpp``,
-single thread, ``time.process_time``, interleaved per round, median of the per-round ratios, no file).
+single thread, ``time.process_time``, interleaved per round, median of the per-round ratios, no file; the
+other version must have this checkout's C signature: ``benchmarks/compare_quality_frame.py`` compares whole
+revisions).
 Writes ``benchmarks/results/atrous_cpu.md``. Targets (issue 14, 1920x1080 float32, 2 threads): the quality
 preset's spatial filter <= 45 ms, i.e. >= 4.8x kornia at the ~215 ms the issue assumes for it; time linear
 in pixels (exponent 0.9-1.1).
@@ -51,6 +55,15 @@ def _quality_kwargs() -> dict:
     return {
         k: q[k] for k in ("passes", "kernel_size", "sigma_spatial", "sigma_luminance", "variance_kernel_size")
     }
+
+
+def _temporal_moments(x):
+    """Moments ``(1, 2, H, W)`` like a temporal accumulator's and a history length of 1-19 frames per pixel
+    (random: the pixels below ``MIN_TEMPORAL_FRAMES`` sit in every row, as under a jittered camera)."""
+    g = torch.Generator().manual_seed(0)
+    lum = x.mean(1, keepdim=True)
+    moments = torch.cat([lum, lum.square() + 0.05 * torch.rand(lum.shape, generator=g)], dim=1)
+    return moments, torch.randint(1, 20, lum.shape, generator=g).float()
 
 
 def _flat(rounds, name):
@@ -122,8 +135,12 @@ def main(
     kw = _quality_kwargs()
     x, d, n = gbuffer(1080, 1920)
     guide = torch.cat([d, n], dim=1)
+    moments, history = _temporal_moments(x)
     cases = {
         "native (one C++ call)": lambda: atrous_filter(x, d, n, strategy="native", **kw),
+        "native, temporal moments": lambda: atrous_filter(
+            x, d, n, moments=moments, history_length=history, max_frames=19.0, strategy="native", **kw
+        ),
         "fused (torch path)": lambda: atrous_filter(x, d, n, strategy="fused", **kw),
         "native seed blur 5x5": lambda: bilateral_blur(x, d, n, strategy="native"),
         KORNIA: lambda: kornia.filters.joint_bilateral_blur(
@@ -151,13 +168,14 @@ def main(
         for name, med, lo, hi, vk, vn in rows
     ]
     native = rows[0]
+    fused = next(row for row in rows if row[0].startswith("fused"))
     ratio_target = KORNIA_ASSUMED_MS / TARGET_MS
     targets = [
         f"- <= {TARGET_MS:.0f} ms: median {native[1]:.1f} ms ({_verdict(native[1] <= TARGET_MS)}), fastest "
         f"{native[2]:.1f} ms ({_verdict(native[2] <= TARGET_MS)})",
         f"- >= {ratio_target:.1f}x kornia (the same target at the issue's {KORNIA_ASSUMED_MS:.0f} ms for "
         f"kornia), paired: {native[4]:.2f}x ({_verdict(native[4] >= ratio_target)})",
-        f"- native vs the torch path: {rows[1][5]:.1f}x faster (paired); outputs differ by at most "
+        f"- native vs the torch path: {fused[5]:.1f}x faster (paired); outputs differ by at most "
         f"{max_diff:.1e}",
     ]
     scaling = []

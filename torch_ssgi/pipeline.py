@@ -402,7 +402,9 @@ class SSGIDenoiser(nn.Module):
         variance is that of the accumulated signal: the temporal moments' variance divided by the number
         of frames the pixel's mean holds (``min(history length, (2 - b) / b)`` for blend ``b``: the
         exponential average's steady state) where the history holds at least ``MIN_TEMPORAL_FRAMES``
-        frames, and the filter's own spatial estimate of the accumulated signal elsewhere.
+        frames, and the filter's own spatial estimate of the accumulated signal elsewhere: the filter
+        makes that choice itself from the moments and the history length (``moments=``,
+        ``history_length=``, ``max_frames=``), with no frame-sized temporaries here.
         """
         x, exclude, box, restore = self._demodulate(radiance, depth, normal, albedo, emission)
         variance = {}

@@ -1,7 +1,9 @@
 // CPU kernel of torch_ssgi.atrous_filter(strategy="native"): the quality preset's whole spatial stage in one
-// call, with the formula and hard-case policy of torch_ssgi/atrous.py (see its module docstring): the spatial
-// variance estimate (the seed blur of the luminance moments (l, l^2) over a vks x vks window, or a given
-// variance, sanitised), then every a-trous pass (step 2^i, the seed weight times the luminance term
+// call, with the formula and hard-case policy of torch_ssgi/atrous.py (see its module docstring): pass 0's
+// variance (the spatial estimate, i.e. the seed blur of the luminance moments (l, l^2) over a vks x vks
+// window; or a given variance, sanitised; or, per pixel, the temporal moments' max(m2 - m1^2, 0) divided by
+// min(max(history, 1), max_frames) where the history holds min_frames, the spatial estimate elsewhere: the
+// moments blur then runs only on the rows that hold such a pixel), then every a-trous pass (step 2^i, the seed weight times the luminance term
 // exp(-|l(q) - l(p)| / (sigma_l sqrt(g3(var)(p)) + eps)), the variance propagated as
 // sum w^2 var / (sum w)^2).
 //

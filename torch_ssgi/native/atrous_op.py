@@ -1,7 +1,9 @@
 """``torch_ssgi::atrous_native``: the C++ a-trous kernel (``atrous.cpp``) as a ``torch.library`` custom op.
 
-One call runs the whole filter of :func:`torch_ssgi.atrous_filter` on CPU tensors: the spatial variance
-estimate (or the given variance, sanitised), every pass, the variance propagation; float16/bfloat16 are
+One call runs the whole filter of :func:`torch_ssgi.atrous_filter` on CPU tensors: pass 0's variance (the
+given one, sanitised; or the temporal moments' where their history is long enough and the spatial estimate
+elsewhere, chosen per pixel in the row preparation; or the spatial estimate), every pass, the variance
+propagation; float16/bfloat16 are
 accumulated in float32 as in the torch path, with ``torch.get_num_threads()`` threads (the kernel releases
 the GIL). What it supports: :func:`torch_ssgi.atrous_strategy.native_unsupported` (float64 and the other
 cases run on the torch path). Backward recomputes the filter through the torch path and differentiates
@@ -56,7 +58,8 @@ def atrous_native(
     """The filter of :func:`torch_ssgi.atrous_filter` (inputs checked and supported) in C++.
 
     Shapes: radiance ``(B, C, H, W)``, depth ``(B, 1, H, W)``, normal ``(B, 3, H, W)``, variance
-    ``(B, 1, H, W)`` or None, all on the CPU. Returns ``(out, var)``: ``out`` ``(B, C, H, W)`` in
+    ``(B, 1, H, W)`` or None, moments ``(B, 2, H, W)`` with history ``(B, 1, H, W)`` (and ``max_frames``)
+    or None, all on the CPU (variance and moments not both). Returns ``(out, var)``: ``out`` ``(B, C, H, W)`` in
     radiance's dtype; ``var`` the propagated variance ``(B, 1, H, W)`` float32 when ``return_variance``
     and the luminance term is on, else an empty tensor.
     """
