@@ -364,6 +364,7 @@ struct Workspace {
     std::vector<Stage> stages;  // [the moments blur], the passes
     std::vector<RowFn> fns;     // each stage's row function
     std::vector<float> probe, m1, m2;
+    std::vector<uint8_t> estimates;  // per image row: the moments blur runs there (row_estimates)
 };
 
 // ---- the input stage: guides, sanitised radiance, its luminance and moments, the given variance ----------
@@ -498,6 +499,7 @@ void build_workspace(const Params& p, Workspace& ws) {
         }
     }
     ws.probe.resize(Wp);
+    if (moments) ws.estimates.resize(p.H);
     ws.m1.resize(Wv);
     ws.m2.resize(Wv);
 }
@@ -517,11 +519,23 @@ void run_band(const Params& p, Workspace& ws, int64_t b, int64_t y0, int64_t y1)
     const int64_t in_F = ws.stages[0].F + ws.stages[0].reach;
     const int64_t in_start = std::max<int64_t>(0, y0 - back), in_end = std::min<int64_t>(H, y1 + in_F);
     std::vector<RowFn>& fns = ws.fns;
+    if (moments)
+        for (int64_t v = ws.stages[0].start; v < ws.stages[0].end; ++v)
+            ws.estimates[v] = row_estimates(p, b * HW + v * W, W);
     int64_t t0 = in_start - in_F;
     for (size_t j = 0; j < S; ++j) t0 = std::min(t0, ws.stages[j].start - ws.stages[j].F);
     for (int64_t t = t0; t < y1; ++t) {
         const int64_t u_in = t + in_F;
-        if (u_in >= in_start && u_in < in_end) input_row(p, ws, b, u_in, moments);
+        if (u_in >= in_start && u_in < in_end) {
+            // The moments blur's inputs only where a row within its reach runs it.
+            bool read = false;
+            if (moments) {
+                const Stage& m = ws.stages[0];
+                const int64_t lo = std::max(u_in - m.reach, m.start), hi = std::min(u_in + m.reach + 1, m.end);
+                for (int64_t v = lo; v < hi && !read; ++v) read = ws.estimates[v] != 0;
+            }
+            input_row(p, ws, b, u_in, read);
+        }
         for (size_t j = 0; j < S; ++j) {
             Stage& st = ws.stages[j];
             const int64_t v = t + st.F;
@@ -531,7 +545,7 @@ void run_band(const Params& p, Workspace& ws, int64_t b, int64_t y0, int64_t y1)
             if (v == st.start) st.done = v - st.s * st.r - 1;
             // A row without a pixel that takes the spatial estimate keeps its given variance: the moments blur
             // skips it (and writes its pair rows only if a later row reads them, below).
-            if (is_moments && !row_estimates(p, b * HW + v * W, W)) continue;
+            if (is_moments && ws.estimates[v] == 0) continue;
             // The g rows that the taps -o of this row read back, where no earlier call wrote them (the first
             // rows of the band, or after skipped rows).
             for (int64_t u = std::max(st.done + 1, v - st.s * st.r); u < v; ++u)
