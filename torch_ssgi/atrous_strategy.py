@@ -52,8 +52,9 @@ def core_native(radiance, depth, normal, variance, *params):
 
 def atrous_path(strategy, radiance, depth, normal, variance, passes, sigma_normal) -> str:
     """The path one call runs: ``strategy``, with ``"auto"`` resolved (:mod:`torch_ssgi.strategy`; the
-    torch path where the kernel does not support the call). Raises ``ValueError`` for ``"native"`` with
-    what the kernel does not support."""
+    torch path where the kernel does not support the call). ``variance``: the call's variance inputs, a
+    tensor, None or a tuple of them (``(variance, moments, history_length)``). Raises ``ValueError`` for
+    ``"native"`` with what the kernel does not support."""
     check_choice("strategy", strategy, ATROUS_STRATEGIES)
     if strategy == AUTO or strategy == NATIVE:
         why = native_unsupported(radiance, passes, float(sigma_normal))
@@ -61,5 +62,5 @@ def atrous_path(strategy, radiance, depth, normal, variance, passes, sigma_norma
             if strategy == NATIVE:
                 raise ValueError(f"{why}; use strategy='fused' or 'auto'")
             return AUTO_TORCH_PATH
-    extra = variance if isinstance(variance, tuple) else (variance,)
-    return resolve(strategy, AUTO_TORCH_PATH, NATIVE_KERNEL, radiance, depth, normal, *extra)
+    others = variance if isinstance(variance, tuple) else (variance,)
+    return resolve(strategy, AUTO_TORCH_PATH, NATIVE_KERNEL, radiance, depth, normal, *others)

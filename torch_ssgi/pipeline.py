@@ -394,7 +394,7 @@ class SSGIDenoiser(nn.Module):
             out = self._among(out, depth, normal, exclude, box)
         return restore(out)
 
-    @torch.compiler.disable  # as _spatial: the SVGF order's variance glue stays eager under compile
+    @torch.compiler.disable  # as _spatial: the SVGF order's stages stay eager under compile
     def _accumulate_first(self, radiance, depth, normal, motion, albedo, emission) -> Tensor:
         """SVGF's order: the demodulated samples are accumulated in the reprojected history, then filtered.
 
