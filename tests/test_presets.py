@@ -89,7 +89,8 @@ def test_quality_preset_accumulates_the_samples_then_filters(moving):
             # Too short a history: the filter's spatial estimate, which the excluded pixels (no geometry
             # to the filter) give no weight either.
             var = torch.where(
-                length >= 4, moments_variance(m) / length.clamp(1, 19),
+                length >= 4,
+                moments_variance(m) / length.clamp(1, 19),
                 spatial_variance(
                     acc, d.masked_fill(exclude, math.inf), n, kernel_size=cfg["variance_kernel_size"]
                 ),

@@ -150,15 +150,19 @@ class TensorATrousFilter:
                 acc,
             )
             if given is None or moments is not None:
-                own = spatial_variance(
-                    radiance,
-                    depth,
-                    normal,
-                    kernel_size=variance_kernel_size,
-                    sigma_spatial=sigma_spatial,
-                    sigma_depth=sigma_depth,
-                    sigma_normal=sigma_normal,
-                ).detach().to(device="cpu", dtype=acc)
+                own = (
+                    spatial_variance(
+                        radiance,
+                        depth,
+                        normal,
+                        kernel_size=variance_kernel_size,
+                        sigma_spatial=sigma_spatial,
+                        sigma_depth=sigma_depth,
+                        sigma_normal=sigma_normal,
+                    )
+                    .detach()
+                    .to(device="cpu", dtype=acc)
+                )
                 if given is None:
                     given = own
                 else:  # a history too short to trust (NaN too) takes the spatial estimate
