@@ -8,9 +8,12 @@ both run side by side. Each round runs one frame of each denoiser (the order fli
 the same frame and camera motion (``bench_pipeline.gbuffer``: a pan with jitter) and timed with
 ``time.process_time`` on one thread (CPU time of this process: what stays honest on a loaded machine). After
 the frames, the quality filter alone: the working tree's ``atrous_filter`` on the last frame's accumulated
-signal with the temporal moments (``moments=``, ``history_length=``), with a given variance, and with its own
-estimate only. Prints the medians, the per-round ratios' median and the largest output difference; writes no
-results file (a developer's comparison, not a target).
+signal with the temporal moments (``moments=``, ``history_length=``), with a given variance, with its own
+estimate only, and the revision's variance glue (``spatial_variance_where`` and the rest of its
+``_accumulate_first``, where it has them) with its filter; once with the pipeline's history lengths and once
+with 1-19 frames per pixel (a sixth of the pixels too short, in every row). Prints the medians, the
+per-round ratios' median and the largest output difference; writes no results file (a developer's
+comparison, not a target).
 
 Run: ``.venv/bin/python benchmarks/compare_quality_frame.py --base main`` (``--height/--width`` for the
 frame, ``--rounds`` for more rounds).
@@ -84,18 +87,25 @@ def main(base: str = "main", height: int = 1080, width: int = 1920, rounds: int 
                     outs[name] = q(x, d, n, motion)
                     if r >= warmup:  # the first frames fill the history (and build the kernels)
                         times[name].append(time.process_time() - t0)
-    ratio = statistics.median(a / b for a, b in zip(times["working tree"], times[base], strict=True))
-    print(f"SSGIDenoiser(preset='quality') + motion, {width}x{height}, 1 thread, CPU ms, {rounds} rounds")
-    for name, t in times.items():
-        print(f"  {name}: median {_median_ms(t):.1f} ms")
-    print(f"  working tree / {base}, median of per-round ratios: {ratio:.3f}")
-    print(f"  max |working tree - {base}|: {float((outs['working tree'] - outs[base]).abs().max()):.1e}")
+        ratio = statistics.median(a / b for a, b in zip(times["working tree"], times[base], strict=True))
+        print(f"SSGIDenoiser(preset='quality') + motion, {width}x{height}, 1 thread, CPU ms, {rounds} rounds")
+        for name, t in times.items():
+            print(f"  {name}: median {_median_ms(t):.1f} ms")
+        print(f"  working tree / {base}, median of per-round ratios: {ratio:.3f}")
+        print(f"  max |working tree - {base}|: {float((outs['working tree'] - outs[base]).abs().max()):.1e}")
+        # The filter alone, on the working tree's last accumulated frame: with its history, and with one of
+        # 1-19 frames per pixel (a sixth too short, in every row: a jittered camera's disocclusions).
+        length = denoisers["working tree"].temporal.history_length
+        jittered = torch.randint(1, 20, length.shape, generator=torch.Generator().manual_seed(0)).float()
+        for label, history in (("the pipeline's history", length), ("histories of 1-19 frames", jittered)):
+            _filter_alone(old, base, denoisers["working tree"], seen, d, n, history, rounds, label)
 
-    # The filter alone, on the working tree's last accumulated frame.
-    q = denoisers["working tree"]
-    temporal = q.temporal
-    m, length = temporal.moments, temporal.history_length
-    frames = (2.0 - temporal.blend_factor) / temporal.blend_factor
+
+def _filter_alone(old, base, q, seen, d, n, history, rounds, label):
+    """``atrous_filter`` with the temporal moments against a given variance, its own estimate only, and
+    ``base``'s variance glue (``spatial_variance_where``, where ``base`` has it) with its filter."""
+    m = q.temporal.moments
+    frames = (2.0 - q.temporal.blend_factor) / q.temporal.blend_factor
     signal, exclude = seen["signal"], seen["exclude"]
     f = q.atrous
     kw = {
@@ -108,15 +118,27 @@ def main(base: str = "main", height: int = 1080, width: int = 1920, rounds: int 
         "variance_kernel_size": f.variance_kernel_size,
         "exclude": exclude,
     }
-    given = moments_variance(m) / length.clamp(1.0, frames)
+    given = moments_variance(m) / history.clamp(1.0, frames)
     cases = {
         "moments + history_length": lambda: atrous_filter(
-            signal, d, n, moments=m, history_length=length, max_frames=frames, **kw
+            signal, d, n, moments=m, history_length=history, max_frames=frames, **kw
         ),
         "variance given": lambda: atrous_filter(signal, d, n, given, **kw),
         "own estimate only": lambda: atrous_filter(signal, d, n, **kw),
     }
-    filter_times: dict[str, list[float]] = {k: [] for k in cases}
+    where = getattr(old.variance, "spatial_variance_where", None)
+    if where is not None:
+        blur = {k: kw[k] for k in ("sigma_spatial", "sigma_depth", "sigma_normal")}
+
+        def glue():  # base's _accumulate_first: the variance composed with torch ops, then the filter
+            trusted = history >= 4
+            frames_held = history.clamp(1.0, frames)
+            temporal = old.variance.moments_variance(m) / frames_held
+            var = where(temporal, ~trusted, signal, d, n, kernel_size=f.variance_kernel_size, **blur)
+            return old.atrous_filter(signal, d, n, var, **kw)
+
+        cases[f"{base}: variance glue + filter"] = glue
+    times: dict[str, list[float]] = {k: [] for k in cases}
     with torch.no_grad():
         for r in range(rounds + 1):
             order = list(cases.items()) if r % 2 else list(cases.items())[::-1]
@@ -124,10 +146,10 @@ def main(base: str = "main", height: int = 1080, width: int = 1920, rounds: int 
                 t0 = time.process_time()
                 fn()
                 if r:
-                    filter_times[name].append(time.process_time() - t0)
-    untrusted = float((length < 4).float().mean())
-    print(f"atrous_filter alone (native), {untrusted:.2%} of the pixels' histories too short, CPU ms:")
-    for name, t in filter_times.items():
+                    times[name].append(time.process_time() - t0)
+    short = float((history < 4).float().mean())
+    print(f"atrous_filter alone (native), {label} ({short:.2%} too short), 1 thread, CPU ms:")
+    for name, t in times.items():
         print(f"  {name}: median {_median_ms(t):.1f} ms")
 
 

@@ -77,10 +77,6 @@ struct Params {
 // Whether the filter estimates the variance itself (the moments blur stage runs): no variance given, or
 // temporal moments whose history may be too short (checked per row).
 inline bool spatial_estimate(const Params& p) { return p.sigma_luminance > 0.0f && p.variance == nullptr; }
-// Pixel `off + i` takes the spatial estimate: no moments given, or its history is too short (NaN too).
-inline bool estimates_at(const Params& p, int64_t off, int64_t i) {
-    return p.history == nullptr || !(p.history[off + i] >= p.min_frames);
-}
 // Any pixel of the row at `off` takes the spatial estimate (else the moments blur skips the row).
 bool row_estimates(const Params& p, int64_t off, int64_t W) {
     if (p.history == nullptr) return true;
@@ -573,9 +569,13 @@ void run_band(const Params& p, Workspace& ws, int64_t b, int64_t y0, int64_t y1)
                         var[i] = is_finite(d) && d > 0.0f ? d : 0.0f;
                     }
                 } else {  // the pixels that take the estimate; the others keep the given variance
+                    // A select, not a branch: short histories lie at random under a jittered camera.
+                    const float* __restrict h = p.history + off;
+                    const float lo = p.min_frames;
                     for (int64_t i = 0; i < W; ++i) {
                         const float d = m2[i] - m1[i] * m1[i];
-                        if (estimates_at(p, off, i)) var[i] = is_finite(d) && d > 0.0f ? d : 0.0f;
+                        const float own = is_finite(d) && d > 0.0f ? d : 0.0f;
+                        var[i] = h[i] >= lo ? var[i] : own;
                     }
                 }
                 replicate_edges(var - ws.input.pad, ws.input.pad, ws.input.pad + W, ws.input.Wp);
