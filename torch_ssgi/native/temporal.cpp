@@ -154,6 +154,20 @@ struct Moving {
     int64_t K() const { return C + M + 5; }
 };
 
+// The channel counts of a moving-mode call as the pixel bodies read them: compile-time constants for the
+// common cases (kC > 0: C = kC; kM >= 0: M = kM), so that their per-field loops unroll into registers,
+// else Moving's run-time values. The same operations either way (the same bits).
+template <int kC, int kM>
+struct Dims {
+    template <typename T>
+    static int64_t C(const Moving<T>& p) { return kC > 0 ? kC : p.C; }
+    template <typename T>
+    static int64_t M(const Moving<T>& p) { return kM >= 0 ? kM : p.M; }
+    template <typename T>
+    static int64_t G(const Moving<T>& p) { return C(p) + M(p); }
+};
+using AnyDims = Dims<0, -1>;
+
 // One thread's clip-box ring: 3 rows of F = 1 + 2C fields of W + 2 columns (the validity, x v, x^2 v).
 template <typename T>
 struct MovingSpace {
@@ -170,17 +184,17 @@ struct MovingSpace {
 // luminance moments (l, l^2: variance.luminance_moments), 0 where invalid. A sample is valid when its
 // channels (nonfinite_probe's sum of x * 0 is 0) and its moments are finite (the moments of a finite sample
 // overflow only for |l| > 1e19).
-template <typename V, typename T>
+template <typename D, typename V, typename T>
 inline auto current_sample(const Moving<T>& p, const T* x, int64_t i, V* cs) {
     using L = Lanes<V>;
-    const int64_t HW = p.H * p.W, C = p.C;
+    const int64_t HW = p.H * p.W, C = D::C(p);
     V probe = V{};
     for (int64_t c = 0; c < C; ++c) {
         cs[c] = L::load(x + c * HW + i);
         probe = probe + cs[c] * T(0);
     }
     auto ok = probe == T(0);
-    if (p.M != 0) {
+    if (D::M(p) != 0) {
         V l;
         if (C == 3) {  // x0 r, then the fused multiply-adds of torch's add_(alpha=) on the vector path
             l = fma_of(cs[2], V{} + T(kLuma[2]), fma_of(cs[1], V{} + T(kLuma[1]), cs[0] * T(kLuma[0])));
@@ -193,18 +207,18 @@ inline auto current_sample(const Moving<T>& p, const T* x, int64_t i, V* cs) {
         cs[C + 1] = l * l;
         ok = ok & (cs[C + 1] - cs[C + 1] == T(0));
     }
-    for (int64_t f = 0; f < p.G(); ++f) cs[f] = ok ? cs[f] : V{};
+    for (int64_t f = 0; f < D::G(p); ++f) cs[f] = ok ? cs[f] : V{};
     return ok;
 }
 
 // Pixels [i, i + n) (n the lanes of V) of the clip-box fields of one row: the validity v (1 / 0), then
 // x v (C), then x x v (C), x in the clipping space; dst points at the fields' first image column.
-template <typename V, typename T>
+template <typename D, typename V, typename T>
 inline void clip_fields(const Moving<T>& p, T* dst, int64_t Wp, const T* x, int64_t i) {
     using L = Lanes<V>;
-    const int64_t C = p.C;
+    const int64_t C = D::C(p);
     V cs[kMaxFields];
-    const auto good = current_sample(p, x, i, cs);
+    const auto good = current_sample<D>(p, x, i, cs);
     const V v = good ? V{} + T(1) : V{};
     L::store(dst + i, v);
     V xv[kMaxFields];
@@ -222,15 +236,15 @@ inline void clip_fields(const Moving<T>& p, T* dst, int64_t Wp, const T* x, int6
 }
 
 // Row y of image b into ring slot k (one replicated column on each side of every field).
-template <typename T>
+template <typename D, typename T>
 void prepare_clip_row(const Moving<T>& p, MovingSpace<T>& s, int64_t b, int64_t y, int64_t k) {
     const int64_t W = p.W, Wp = s.Wp;
     T* dst = s.ring_slot(k);
     const T* x = p.cur + b * p.C * p.H * W + y * W;
     int64_t i = 0;
     if constexpr (std::is_same_v<T, float>)
-        for (; i + ssgi::kLanes <= W; i += ssgi::kLanes) clip_fields<ssgi::vf>(p, dst + 1, Wp, x, i);
-    for (; i < W; ++i) clip_fields<T>(p, dst + 1, Wp, x, i);
+        for (; i + ssgi::kLanes <= W; i += ssgi::kLanes) clip_fields<D, ssgi::vf>(p, dst + 1, Wp, x, i);
+    for (; i < W; ++i) clip_fields<D, T>(p, dst + 1, Wp, x, i);
     for (int64_t f = 0; f < s.F; ++f) ssgi::replicate_edges(dst + f * Wp, 1, W + 1, Wp);
 }
 
@@ -252,13 +266,13 @@ inline V mean9(const T* r0, const T* r1, const T* r2, int64_t i) {
 }
 
 // The ring rows y - 1, y, y + 1 of image row y (clamped to the image), prepared where the ring lacks them.
-template <typename T>
+template <typename D, typename T>
 void clip_rows(const Moving<T>& p, MovingSpace<T>& s, int64_t b, int64_t y) {
     const int64_t rows[3] = {std::max<int64_t>(0, y - 1), y, std::min<int64_t>(p.H - 1, y + 1)};
     for (int k = 0; k < 3; ++k) {
         const int64_t slot = ssgi::ring_slot(rows[k], 3);
         if (s.ring_row[slot] != rows[k]) {
-            prepare_clip_row(p, s, b, rows[k], slot);
+            prepare_clip_row<D>(p, s, b, rows[k], slot);
             s.ring_row[slot] = rows[k];
         }
         s.box[k] = s.ring_slot(slot);
@@ -267,9 +281,9 @@ void clip_rows(const Moving<T>& p, MovingSpace<T>& s, int64_t b, int64_t y) {
 
 // The start values st[0..C) clipped into the clip box of pixels [i, i + n) (clamping.clip_box and
 // clip_history): mean -+ gamma std of the valid 3x3 neighbourhood, widened to the pixel's own sample.
-template <typename V, typename T>
+template <typename D, typename V, typename T>
 inline void clip_start(const Moving<T>& p, const MovingSpace<T>& s, int64_t i, V* st) {
-    const int64_t C = p.C, Wp = s.Wp;
+    const int64_t C = D::C(p), Wp = s.Wp;
     const T *r0 = s.box[0], *r1 = s.box[1], *r2 = s.box[2];
     const V safe = max_of(mean9<V>(r0, r1, r2, i), V{} + T(1e-6));
     const auto own_ok = Lanes<V>::load(r1 + 1 + i) != T(0);
@@ -299,10 +313,10 @@ inline void clip_start(const Moving<T>& p, const MovingSpace<T>& s, int64_t i, V
 // reprojection with its per-tap tests (reprojection.reproject), clip, history-length blend and the new slot
 // (temporal_moving._moving_tile), branch-free, from the raw inputs (the current sample, its moments and
 // validity, the unit normal and geometry flag computed here); s: the clip box.
-template <typename V, typename T>
+template <typename D, typename V, typename T>
 inline void moving_pixels(const Moving<T>& p, const MovingSpace<T>& s, int64_t b, int64_t y, int64_t i) {
     using L = Lanes<V>;
-    const int64_t H = p.H, W = p.W, HW = H * W, C = p.C, G = p.G(), K = p.K();
+    const int64_t H = p.H, W = p.W, HW = H * W, C = D::C(p), G = D::G(p), K = G + 5;
     const int64_t at = y * W + i;
     const V nan = V{} + std::numeric_limits<T>::quiet_NaN();
     const V mx = L::load(p.motion + b * 2 * HW + at), my = L::load(p.motion + b * 2 * HW + HW + at);
@@ -377,11 +391,11 @@ inline void moving_pixels(const Moving<T>& p, const MovingSpace<T>& s, int64_t b
     // Clip and blend (temporal_moving._moving_tile): the history seeds from the current sample where it is
     // empty; the radiance (not the moments) is clipped; a rejected sample holds the reprojected history.
     V cs[kMaxFields], st[kMaxFields];
-    const auto ok = current_sample(p, p.cur + b * C * HW + y * W, i, cs);
+    const auto ok = current_sample<D>(p, p.cur + b * C * HW + y * W, i, cs);
     const auto has = hist[0] == hist[0];
     const V alpha = p.history_length ? max_of(T(1) / (len + T(1)), V{} + p.blend) : V{} + p.blend;
     for (int64_t f = 0; f < G; ++f) st[f] = has ? hist[f] : cs[f];
-    if (p.clamp) clip_start(p, s, i, st);
+    if (p.clamp) clip_start<D>(p, s, i, st);
     T* out = p.out + b * C * HW + at;
     T* slot = p.slot + b * K * HW + at;
     for (int64_t f = 0; f < G; ++f) {
@@ -397,14 +411,22 @@ inline void moving_pixels(const Moving<T>& p, const MovingSpace<T>& s, int64_t b
     store_stream(slot + (G + 4) * HW, u2);
 }
 
-template <typename T>
+template <typename D, typename T>
 void moving_row(const Moving<T>& p, MovingSpace<T>& s, int64_t row) {
     const int64_t b = row / p.H, y = row % p.H, W = p.W;
-    if (p.clamp) clip_rows(p, s, b, y);
+    if (p.clamp) clip_rows<D>(p, s, b, y);
     int64_t i = 0;
     if constexpr (std::is_same_v<T, float>)
-        for (; i + ssgi::kLanes <= W; i += ssgi::kLanes) moving_pixels<ssgi::vf>(p, s, b, y, i);
-    for (; i < W; ++i) moving_pixels<T>(p, s, b, y, i);
+        for (; i + ssgi::kLanes <= W; i += ssgi::kLanes) moving_pixels<D, ssgi::vf>(p, s, b, y, i);
+    for (; i < W; ++i) moving_pixels<D, T>(p, s, b, y, i);
+}
+
+// One row through the pixel bodies for its channel counts (RGB with or without the moments: constants).
+template <typename T>
+void moving_row(const Moving<T>& p, MovingSpace<T>& s, int64_t row) {
+    if (p.C == 3 && p.M == 0) return moving_row<Dims<3, 0>>(p, s, row);
+    if (p.C == 3 && p.M == 2) return moving_row<Dims<3, 2>>(p, s, row);
+    moving_row<AnyDims>(p, s, row);
 }
 
 template <typename T>
