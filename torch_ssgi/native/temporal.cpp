@@ -17,8 +17,10 @@
 //   Then one vector loop over the row, from the raw inputs: the current sample's validity, sanitised
 //   values and luminance moments (when fused: flag 8), the unit normal and geometry flag; the four
 //   bilinear taps of the previous slot (planes: the G = C + M values, length, depth, unit normal) fetched
-//   a tap row at a time, both horizontal taps by one gather of 8-byte pairs (plain loads where a vector's
-//   taps are consecutive pixels), and tested (on screen, filled, same surface), the accepted ones
+//   a tap row at a time (temporal_lanes.h TapPair: where the vector's taps span at most 3 rows and 32
+//   columns, as smooth and jittered motion does, row loads and permutes, the next vectors' lines
+//   prefetched; elsewhere one gather of 8-byte pairs for both horizontal taps), and tested (on screen,
+//   filled, same surface), the accepted ones
 //   averaged; the 3x3 clip box in the row-major order of clamping.clip_box and the clip of the radiance
 //   (the moments are never clipped); the history-length blend; the output and the new slot streamed out.
 //
@@ -149,7 +151,7 @@ struct Moving {
     T* slot;          // (B, K, H, W) new slot
     int64_t B, C, M, H, W;  // M: 2 with the luminance moments, else 0
     T blend, depth_threshold, normal_threshold, gamma, max_history;
-    bool history_length, clamp, ycocg;
+    bool history_length, clamp, ycocg, window;  // window: the taps' window fetch (TapPair)
     int64_t G() const { return C + M; }
     int64_t K() const { return C + M + 5; }
 };
@@ -355,7 +357,7 @@ inline void moving_pixels(const Moving<T>& p, const MovingSpace<T>& s, int64_t b
             const V ty = y0 + T(oy);
             const auto row_in = (ty >= T(0)) & (ty <= ymax) & m_ok;
             const V cy = min_of(max_of(ty, V{}), V{} + ymax);
-            const TapPair<V> pair(to_int(cy) * static_cast<int32_t>(W), x0, xmax);
+            const TapPair<V> pair(cy, x0, xmax, static_cast<int32_t>(W), p.window);
             V plen[2], pd[2], n0[2], n1[2], n2[2], w[2];
             pair.fetch(prev + G * HW, plen);
             pair.fetch(prev + (G + 1) * HW, pd);
@@ -462,7 +464,8 @@ int moving_entry(const T* prev, const T* cur, const T* motion, const T* depth, c
     const Moving<T> p{prev,      cur,       motion,           depth,           normal,
                       out,       slot,      B,                C,               M,
                       H,         W,         params[0],        params[1],       params[2],
-                      params[3], params[4], (flags & 1) != 0, (flags & 2) != 0, (flags & 4) != 0 && C == 3};
+                      params[3], params[4], (flags & 1) != 0, (flags & 2) != 0, (flags & 4) != 0 && C == 3,
+                      (flags & 16) == 0};
     ssgi::advise_huge_pages(out, static_cast<size_t>(B * C * H * W) * sizeof(T));  // a fresh tensor
     return ssgi::guarded([&] { run_moving(p, threads); });
 }
@@ -484,7 +487,8 @@ int ssgi_temporal_seed_f64(const double* history, const double* cur, double* out
 
 // Moving mode: prev may be null (the first frame). params: blend, depth_threshold, normal_threshold,
 // clamp_gamma, max_history. flags: 1 history length, 2 clamp, 4 YCoCg clip space, 8 the luminance moments
-// (the slots then hold C + 2 values per pixel, the moments after the radiance).
+// (the slots then hold C + 2 values per pixel, the moments after the radiance), 16 the taps by gathers only
+// (no window fetch: the same bits, for tests).
 int ssgi_temporal_moving_f32(const float* prev, const float* cur, const float* motion, const float* depth,
                              const float* normal, float* out, float* slot, int64_t B, int64_t C, int64_t H,
                              int64_t W, const float* params, int flags, int threads) {

@@ -1,9 +1,11 @@
 // Lane helpers of the moving kernel of temporal.cpp (its only includer, after common.h), for any V (a vf, a
-// float, a double): a fused multiply-add, RGB <-> YCoCg, and the pair fetch of a tap row's two horizontal
-// bilinear taps. Header-only, in namespace ssgi_temporal; build.py hashes it into the kernels' cache key.
+// float, a double): a fused multiply-add, RGB <-> YCoCg, and the fetch of a tap row's two horizontal bilinear
+// taps (window loads and permutes, or gathers). Header-only, in namespace ssgi_temporal; build.py hashes it
+// into the kernels' cache key.
 
 #pragma once
 
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
 
@@ -42,16 +44,24 @@ inline void from_ycocg(V y, V co, V cg, V& r, V& g, V& b) {
     b = y - co - cg;
 }
 
-// The two horizontal taps (x0, x0 + 1) of one tap row (`row`: its first pixel's index in a plane), their
-// columns clamped to the image, for a V; fetch(plane, q) reads both taps' values q[0], q[1] of one plane.
-// For a vf the pair is read as one 8-byte element per lane at column clamp(x0, 0, W - 2) (W >= kLanes
-// there), each tap taking the pair's first or second value: half the gathered elements of two gathers.
+// The two horizontal taps (x0, x0 + 1) of one tap row, their row cy and columns clamped to the image, for
+// a V: fetch(plane, q) reads both taps' values q[0], q[1] of one plane (W columns per row), the same
+// elements whichever way it reads them.
+//
+// For a vf two ways: where the lanes' tap rows span at most kWindowRows rows and their columns fit one
+// window of 32 columns (a smooth or jittered motion field), per row of the span two vector loads of the
+// window and one permute per tap (vpermt2ps), merged by the lanes' rows: a few single-cycle shuffles
+// instead of gathers, which load one element per lane each. Elsewhere (divergent motion, narrow images,
+// or `window` false) the pair is gathered as one 8-byte element per lane at column clamp(x0, 0, W - 2)
+// (W >= kLanes there), each tap taking the pair's first or second value: half the gathered elements of two
+// gathers.
 template <typename V>
 struct TapPair;
 template <typename T>
 struct ScalarTapPair {
     int32_t idx[2];
-    ScalarTapPair(int32_t row, T x0, T xmax) {
+    ScalarTapPair(T cy, T x0, T xmax, int32_t W, bool) {
+        const int32_t row = to_int(cy) * W;
         for (int ox = 0; ox < 2; ++ox) idx[ox] = row + to_int(min_of(max_of(x0 + T(ox), T(0)), xmax));
     }
     void fetch(const T* plane, T* q) const {
@@ -67,38 +77,83 @@ template <>
 struct TapPair<double> : ScalarTapPair<double> {
     using ScalarTapPair<double>::ScalarTapPair;
 };
+
+// The most rows one window fetch spans (more: the gathers).
+constexpr int kWindowRows = 3;
+
+#if defined(__AVX512F__)
+// The window row's cache line kPrefetchAhead floats on (the vectors after the next): a row of planes read
+// one window at a time, in rows the hardware prefetcher does not follow (1920x1080, 1 thread: -10%).
+constexpr int kPrefetchAhead = 64;
+inline void prefetch_ahead(const float* p) {
+    _mm_prefetch(reinterpret_cast<const char*>(p + kPrefetchAhead), _MM_HINT_T0);
+}
+#endif
+
 template <>
 struct TapPair<ssgi::vf> {
     using vf = ssgi::vf;
     using vi = ssgi::vi;
-    vi pidx, first[2];  // first[ox]: the tap is the pair's first value
-    int32_t run;
-    TapPair(vi row, vf x0, float xmax) {
+    vi pidx, first[2];  // gathers: the pairs' indices; first[ox]: the tap is the pair's first value
+#if defined(__AVX512F__)
+    int32_t rows = 0;           // window: the rows it spans (0: the gathers)
+    int32_t start = 0;          // window: the index of its first row's first column
+    int32_t W;                  // the row stride
+    __m512i col[2];             // window: each tap's column within the window (0..31)
+    __mmask16 row_lanes[kWindowRows];  // window: the lanes whose tap row is the span's row k
+#endif
+    TapPair(vf cy, vf x0, float xmax, int32_t W_, bool window) {
+        const vi row = to_int(cy) * W_;
         const vf left = min_of(max_of(x0, vf{}), vf{} + (xmax - 1.0f));
         pidx = row + to_int(left);
         for (int ox = 0; ox < 2; ++ox) first[ox] = min_of(max_of(x0 + float(ox), vf{}), vf{} + xmax) == left;
-        run = ssgi::consecutive_from(pidx);  // a smooth motion field: plain loads
+#if defined(__AVX512F__)
+        W = W_;
+        if (!window || W < 32) return;
+        const __m512i c0 = _mm512_cvttps_epi32((__m512)left);  // the taps' columns: c0 and c0 + 1 - first
+        const int32_t lo = _mm512_reduce_min_epi32(c0), hi = _mm512_reduce_max_epi32(c0) + 1;
+        const int32_t from = std::min(lo, W - 32);
+        const __m512i r = _mm512_cvttps_epi32((__m512)cy);
+        const int32_t r0 = _mm512_reduce_min_epi32(r), span = _mm512_reduce_max_epi32(r) - r0 + 1;
+        if (hi - from > 31 || span > kWindowRows) return;
+        rows = span;
+        start = r0 * W + from;
+        const __m512i base = _mm512_sub_epi32(c0, _mm512_set1_epi32(from));
+        for (int ox = 0; ox < 2; ++ox) col[ox] = (__m512i)((vi)base + 1 + first[ox]);  // first: -1
+        for (int k = 0; k < span; ++k) row_lanes[k] = _mm512_cmpeq_epi32_mask(r, _mm512_set1_epi32(r0 + k));
+#endif
     }
     void fetch(const float* plane, vf* q) const {
-        vf lo, hi;
-        if (run >= 0) {
-            lo = ssgi::load(plane + run);
-            hi = ssgi::load(plane + run + 1);
-        } else {
 #if defined(__AVX512F__)
-            const __m512i iv = (__m512i)pidx;
-            const __m512 pa = _mm512_castpd_ps(_mm512_i32gather_pd(_mm512_castsi512_si256(iv), plane, 4));
-            const __m256i upper = _mm512_extracti64x4_epi64(iv, 1);
-            const __m512 pb = _mm512_castpd_ps(_mm512_i32gather_pd(upper, plane, 4));
-            const __m512i even = _mm512_setr_epi32(0, 2, 4, 6, 8, 10, 12, 14, 16, 18, 20, 22, 24, 26, 28, 30);
-            const __m512i odd = _mm512_setr_epi32(1, 3, 5, 7, 9, 11, 13, 15, 17, 19, 21, 23, 25, 27, 29, 31);
-            lo = (vf)_mm512_permutex2var_ps(pa, even, pb);
-            hi = (vf)_mm512_permutex2var_ps(pa, odd, pb);
-#else
-            lo = ssgi::gather(plane, pidx);
-            hi = ssgi::gather(plane, pidx + 1);
-#endif
+        if (rows > 0) {
+            const float* p = plane + start;
+            prefetch_ahead(p);
+            __m512 a = _mm512_loadu_ps(p), b = _mm512_loadu_ps(p + 16);
+            __m512 t0 = _mm512_permutex2var_ps(a, col[0], b), t1 = _mm512_permutex2var_ps(a, col[1], b);
+            for (int k = 1; k < rows; ++k) {
+                p += W;
+                prefetch_ahead(p);
+                a = _mm512_loadu_ps(p);
+                b = _mm512_loadu_ps(p + 16);
+                t0 = _mm512_mask_mov_ps(t0, row_lanes[k], _mm512_permutex2var_ps(a, col[0], b));
+                t1 = _mm512_mask_mov_ps(t1, row_lanes[k], _mm512_permutex2var_ps(a, col[1], b));
+            }
+            q[0] = (vf)t0;
+            q[1] = (vf)t1;
+            return;
         }
+        const __m512i iv = (__m512i)pidx;
+        const __m512 pa = _mm512_castpd_ps(_mm512_i32gather_pd(_mm512_castsi512_si256(iv), plane, 4));
+        const __m256i upper = _mm512_extracti64x4_epi64(iv, 1);
+        const __m512 pb = _mm512_castpd_ps(_mm512_i32gather_pd(upper, plane, 4));
+        const __m512i even = _mm512_setr_epi32(0, 2, 4, 6, 8, 10, 12, 14, 16, 18, 20, 22, 24, 26, 28, 30);
+        const __m512i odd = _mm512_setr_epi32(1, 3, 5, 7, 9, 11, 13, 15, 17, 19, 21, 23, 25, 27, 29, 31);
+        const vf lo = (vf)_mm512_permutex2var_ps(pa, even, pb), hi = (vf)_mm512_permutex2var_ps(pa, odd, pb);
+#else
+        const int32_t run = ssgi::consecutive_from(pidx);  // a smooth motion field: plain loads
+        const vf lo = run >= 0 ? ssgi::load(plane + run) : ssgi::gather(plane, pidx);
+        const vf hi = run >= 0 ? ssgi::load(plane + run + 1) : ssgi::gather(plane, pidx + 1);
+#endif
         q[0] = first[0] ? lo : hi;
         q[1] = first[1] ? lo : hi;
     }
