@@ -199,3 +199,27 @@ def test_smooth_motion_matches_the_torch_path(shift, moments):
     for (oe, se), (on, sn) in zip(eager, native, strict=True):
         torch.testing.assert_close(on, oe, rtol=1e-5, atol=1e-6)
         torch.testing.assert_close(sn, se, rtol=1e-5, atol=1e-6, equal_nan=True)
+
+
+@pytest.mark.parametrize("moments", [False, True])
+def test_plain_calls_equal_the_operators_bitwise(moments):
+    # temporal_*_into: the module's no-gradient calls, the kernels without the operators' dispatch.
+    d, n, frame = _hard_scene(2, 3, 7, 37, seed=4)
+    x, motion = frame(1)
+    hist = torch.rand(2, 3, 7, 37)
+    a, b = torch.empty(2, 3, 7, 37), torch.empty(2, 3, 7, 37)
+    version = b._version
+    out_op = temporal_op.temporal_seed_native_(hist, x, a, 0.1)
+    out_plain = temporal_op.temporal_seed_into(hist, x, b, 0.1)
+    assert torch.equal(out_op, out_plain) and torch.equal(a, b)
+    assert b._version > version  # as the mutating operator's
+    params = (0.1, True, 32, True, 2.0, "ycocg", 0.1, 0.9, moments)
+    prev = temporal_op._new_slot(x, moments)
+    temporal_op.temporal_moving_native_(None, x, motion, d, n, prev, *params)
+    sa, sb = temporal_op._new_slot(x, moments), temporal_op._new_slot(x, moments)
+    out_op = temporal_op.temporal_moving_native_(prev, x, motion, d, n, sa, *params)
+    out_plain = temporal_op.temporal_moving_into(prev, x, motion, d, n, sb, *params)
+    assert torch.equal(out_op, out_plain)
+    assert torch.equal(sa.view(torch.int32), sb.view(torch.int32))
+    with pytest.raises(ValueError, match="next_slot"):
+        temporal_op.temporal_moving_into(prev, x, motion, d, n, sb[:, :-1], *params)

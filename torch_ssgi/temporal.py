@@ -177,7 +177,17 @@ class TemporalAccumulation(nn.Module):
 
     @property
     def _read_slot(self) -> Tensor | None:
-        return self.history_b if self._read_b else self.history_a
+        return self._buffers["history_b" if self._read_b else "history_a"]
+
+    @property
+    def _write_name(self) -> str:
+        """The ping-pong buffer the next frame writes."""
+        return "history_a" if self._read_b else "history_b"
+
+    def _set_state(self, **state) -> None:
+        """Sets plain (non-tensor) attributes directly: nn.Module.__setattr__'s checks for parameters,
+        buffers and submodules cost a few microseconds per attribute, per frame."""
+        self.__dict__.update(state)
 
     @property
     def history(self) -> Tensor | None:
@@ -236,10 +246,9 @@ class TemporalAccumulation(nn.Module):
         :meth:`forward` does this itself unless called with ``advance=False``; ``forward(x,
         advance=False)`` followed by ``swap_history()`` is the seed's ``dispatch`` + ``swap_history``.
         """
-        if (self.history_a if self._read_b else self.history_b) is None:
+        if self._buffers[self._write_name] is None:
             raise RuntimeError("swap_history: no frame has been written since construction or reset()")
-        self._read_b = not self._read_b
-        self.frames_accumulated += 1
+        self._set_state(_read_b=not self._read_b, frames_accumulated=self.frames_accumulated + 1)
 
     def _matches(self, current: Tensor, mode: str) -> bool:
         h = self._read_slot  # the slot itself: ``history`` would build a masked copy in the moving mode
@@ -287,7 +296,7 @@ class TemporalAccumulation(nn.Module):
         if not self._matches(current, mode):
             self.reset()
         path = temporal_path(self.strategy, current, motion, depth, normal)
-        write = self.history_a if self._read_b else self.history_b
+        write = self._buffers[self._write_name]
         C = current.shape[1]
         fused = self.moving["moments"]
         if mode == "seed":  # with the moments: the blend of the radiance and its moments as one signal
@@ -307,17 +316,11 @@ class TemporalAccumulation(nn.Module):
             output, new_history = _accumulate_moving(
                 self._read_slot, current, motion, depth, normal, blend, cfg, out_slot=write
             )
-        self.last_path = path
-        self._mode = mode
-        self._channels = C
+        self._set_state(last_path=path, _mode=mode, _channels=C, _input_dtype=current.dtype)
         if fused:
             moments = new_history[:, C : C + 2]
-            self._moments = torch.nan_to_num(moments, nan=0.0) if mode == "seed" else moments
-        if self._read_b:
-            self.history_a = new_history
-        else:
-            self.history_b = new_history
-        self._input_dtype = current.dtype
+            self._set_state(_moments=torch.nan_to_num(moments, nan=0.0) if mode == "seed" else moments)
+        self._buffers[self._write_name] = new_history  # a registered buffer (what __setattr__ would do)
         if advance:
             self.swap_history()
         return output

@@ -41,15 +41,17 @@ def _check_native_device(current: Tensor) -> None:
 
 def _accumulate_native(history, current, blend_factor, write) -> tuple[Tensor, Tensor]:
     """The seed blend through the C++ kernel: ``(output, new_history)``, the new history in ``write`` when
-    it fits (a fresh buffer, through the differentiable op, where a gradient is needed)."""
+    it fits (a fresh buffer, through the differentiable op, where a gradient is needed). The caller runs
+    eagerly (``TemporalAccumulation.forward`` is excluded from ``torch.compile``), so the no-gradient call
+    skips the custom operator's dispatch."""
     _check_native_device(current)
     acc = history_dtype(current.dtype)
     if torch.is_grad_enabled() and current.requires_grad:
         out, buf = native_op("temporal_seed_native")(history, current, blend_factor)
-    else:
-        buf = write_buffer(write, history, current.shape, acc, current.device, torch.contiguous_format)
-        out = native_op("temporal_seed_native_")(history, current, buf, blend_factor)
-    return out.to(current.dtype), buf.detach()
+        return out.to(current.dtype), buf.detach()
+    buf = write_buffer(write, history, current.shape, acc, current.device, torch.contiguous_format)
+    out = native_op("temporal_seed_into")(history, current, buf, blend_factor)
+    return out.to(current.dtype), buf  # the module's buffer or a fresh one: never part of a graph
 
 
 def _accumulate_moving_native(slot, current, motion, depth, normal, blend_factor, cfg, write):
@@ -60,8 +62,8 @@ def _accumulate_moving_native(slot, current, motion, depth, normal, blend_factor
     params = (blend_factor, *(cfg[k] for k in MOVING_PARAMS))
     if torch.is_grad_enabled() and current.requires_grad:
         out, buf = native_op("temporal_moving_native")(slot, current, motion, depth, normal, *params)
-    else:
-        shape = (B, slot_channels(C, "moving", cfg["moments"]), H, W)
-        buf = write_buffer(write, slot, shape, acc, current.device, torch.contiguous_format)
-        out = native_op("temporal_moving_native_")(slot, current, motion, depth, normal, buf, *params)
-    return out.to(current.dtype), buf.detach()
+        return out.to(current.dtype), buf.detach()
+    shape = (B, slot_channels(C, "moving", cfg["moments"]), H, W)
+    buf = write_buffer(write, slot, shape, acc, current.device, torch.contiguous_format)
+    out = native_op("temporal_moving_into")(slot, current, motion, depth, normal, buf, *params)
+    return out.to(current.dtype), buf

@@ -11,8 +11,10 @@ from .atrous_op import atrous_native
 from .bilateral_op import bilateral_blur_native
 from .emitters_op import emitter_segment_native, emitters_native
 from .temporal_op import (
+    temporal_moving_into,
     temporal_moving_native,
     temporal_moving_native_,
+    temporal_seed_into,
     temporal_seed_native,
     temporal_seed_native_,
 )
@@ -24,6 +26,8 @@ __all__ = [
     "emitters_native",
     "temporal_moving_native",
     "temporal_moving_native_",
+    "temporal_moving_into",
     "temporal_seed_native",
     "temporal_seed_native_",
+    "temporal_seed_into",
 ]

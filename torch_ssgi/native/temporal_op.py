@@ -25,12 +25,15 @@ from .build import load_kernel
 __all__ = [
     "temporal_seed_native",
     "temporal_seed_native_",
+    "temporal_seed_into",
     "temporal_moving_native",
     "temporal_moving_native_",
+    "temporal_moving_into",
 ]
 
 _P, _I = ctypes.c_void_p, ctypes.c_int64
 _NAMES = {torch.float32: ("f32", ctypes.c_float), torch.float64: ("f64", ctypes.c_double)}
+_REALS = {torch.float32: ctypes.c_float, torch.float64: ctypes.c_double}
 
 
 @functools.cache
@@ -106,6 +109,17 @@ def _(history, current, next_history, blend_factor):
     return current.new_empty(current.shape, dtype=_history_dtype(current.dtype))
 
 
+def temporal_seed_into(
+    history: Tensor | None, current: Tensor, next_history: Tensor, blend_factor: float
+) -> Tensor:
+    """:func:`temporal_seed_native_` as a plain call, without the operator's dispatch (tens of microseconds
+    per frame), for eager callers (``TemporalAccumulation.forward``, which ``torch.compile`` never traces):
+    the same kernel, the same checks; ``next_history``'s version counter is bumped as the operator does."""
+    out = _seed_kernel(history, current, next_history, blend_factor)
+    torch.autograd.graph.increment_version(next_history)
+    return out
+
+
 @torch.library.custom_op("torch_ssgi::temporal_seed_native", mutates_args=(), device_types="cpu")
 def temporal_seed_native(
     history: Tensor | None, current: Tensor, blend_factor: float
@@ -165,9 +179,10 @@ def _moving_kernel(prev_slot, current, motion, depth, normal, next_slot, *params
     prev = None if prev_slot is None else prev_slot.to(acc).contiguous()
     _check_buffer("next_slot", next_slot, (B, slot_channels(C, moments), H, W), acc, False)
     out = torch.empty_like(cur)
-    values = torch.tensor([blend, depth_thr, normal_thr, gamma, float(max_history)], dtype=acc)
+    values = (_REALS[acc] * 5)(blend, depth_thr, normal_thr, gamma, float(max_history))
     flags = int(history_length) | 2 * int(clamp) | 4 * int(space == "ycocg") | 8 * int(moments)
-    _run("moving", acc, cur.shape, prev, cur, mot, dep, nor, out, next_slot, B, C, H, W, values, flags)
+    args = (prev, cur, mot, dep, nor, out, next_slot, B, C, H, W, ctypes.addressof(values), flags)
+    _run("moving", acc, cur.shape, *args)
     return out
 
 
@@ -203,6 +218,14 @@ def temporal_moving_native_(prev_slot, current, motion, depth, normal, next_slot
 @temporal_moving_native_.register_fake
 def _(prev_slot, current, motion, depth, normal, next_slot, *params):
     return current.new_empty(current.shape, dtype=_history_dtype(current.dtype))
+
+
+def temporal_moving_into(prev_slot, current, motion, depth, normal, next_slot, *params) -> Tensor:
+    """:func:`temporal_moving_native_` as a plain call, without the operator's dispatch (see
+    :func:`temporal_seed_into`)."""
+    out = _moving_kernel(prev_slot, current, motion, depth, normal, next_slot, *params)
+    torch.autograd.graph.increment_version(next_slot)
+    return out
 
 
 @torch.library.custom_op(
