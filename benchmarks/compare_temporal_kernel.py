@@ -1,22 +1,35 @@
-"""A/B of the native moving-mode kernel: ``native/temporal.cpp`` at a git revision vs the working tree.
+"""A/B of the native temporal kernels and module calls: a git revision vs the working tree.
 
-Both sources (with their headers) are built with the flags of ``torch_ssgi/native/build.py`` into a
-temporary folder and called directly (ctypes) on one thread, the two taking turns (the order flipped every
-round), each call timed with ``time.process_time`` (CPU time of this process: what stays honest on a loaded
-machine). Motions: the camera pan with jitter of ``bench_pipeline.py``, the jittered field of
-``bench_temporal.py`` and a uniform sub-pixel pan; with and without the fused luminance moments. Prints the
-medians, their ratio and whether the two kernels' outputs and slots are bitwise equal; writes no results file
-(a developer's comparison, not a target).
+Kernels: ``native/temporal.cpp`` of both trees (with their headers) built with the flags of
+``torch_ssgi/native/build.py`` into a temporary folder and called directly (ctypes) on one thread, the two
+taking turns (the order flipped every round), each call timed with ``time.process_time`` (CPU time of this
+process: what stays honest on a loaded machine). Cases: the moving mode as the presets run it, clamped
+(``TemporalAccumulation()``, the seed preset: YCoCg clip box, no moments) and unclamped with the fused
+luminance moments (``clamp=False, moments=True``, the quality preset), each on the camera pan with jitter of
+``bench_pipeline.py``, the jittered field of ``bench_temporal.py`` and a uniform sub-pixel pan; and the seed
+blend. Prints the medians, their ratio and whether the two kernels' outputs and histories are bitwise equal.
+
+Module calls (``--calls``): the per-call cost of ``TemporalAccumulation`` at a small frame (256x256 by
+default: the fixed cost of validation, dispatch and allocation), each tree's package imported in its own
+child process (the revision's from ``git archive``), the children taking turns, each reporting its median
+CPU time per call on one thread.
+
+Writes no results file (a developer's comparison, not a target).
 
 Run: ``.venv/bin/python benchmarks/compare_temporal_kernel.py --base main`` (``--height/--width`` for the
-frame, e.g. 128x256 to time it in cache).
+frame, e.g. 128x256 to time it in cache; ``--calls`` for the module calls).
 """
 
 from __future__ import annotations
 
 import ctypes
+import io
+import json
+import os
 import statistics
 import subprocess
+import sys
+import tarfile
 import tempfile
 import time
 from pathlib import Path
@@ -30,10 +43,11 @@ from rich.table import Table
 from torch_ssgi.native.build import BASE_FLAGS, HOST_FLAGS, SOURCE_DIR, find_compiler
 
 app = typer.Typer(add_completion=False)
+ROOT = SOURCE_DIR.parents[1]
 
 
 def build(folder: Path, rev: str | None):
-    """The moving kernel's f32 entry point built from ``rev`` (None: the working tree) in ``folder``."""
+    """The f32 entry points (moving, seed) of ``native/temporal.cpp`` at ``rev`` (None: the working tree)."""
     folder.mkdir(parents=True)
     git = ["git", "-C", str(SOURCE_DIR)]
     if rev is None:
@@ -50,16 +64,31 @@ def build(folder: Path, rev: str | None):
     lib = folder / "temporal.so"
     cmd = [find_compiler(), *BASE_FLAGS, *HOST_FLAGS, str(folder / "temporal.cpp"), "-o", str(lib)]
     subprocess.run(cmd, check=True)
-    fn = ctypes.CDLL(str(lib)).ssgi_temporal_moving_f32
+    so = ctypes.CDLL(str(lib))
     P, I = ctypes.c_void_p, ctypes.c_int64
-    fn.argtypes = [P] * 7 + [I] * 4 + [P, ctypes.c_int, ctypes.c_int]
-    fn.restype = ctypes.c_int
-    return fn
+    moving = so.ssgi_temporal_moving_f32
+    moving.argtypes = [P] * 7 + [I] * 4 + [P, ctypes.c_int, ctypes.c_int]
+    seed = so.ssgi_temporal_seed_f32
+    seed.argtypes = [P] * 4 + [I] * 4 + [ctypes.c_float, ctypes.c_int]
+    for fn in (moving, seed):
+        fn.restype = ctypes.c_int
+    return {"moving": moving, "seed": seed}
 
 
-@app.command()
-def main(base: str = "main", height: int = 1080, width: int = 1920, repeats: int = 9):
-    H, W = height, width
+def interleaved(calls: dict, repeats: int) -> dict:
+    """Median CPU ms per call of each of ``calls`` (name -> fn), in turns, the order flipped every round."""
+    times = {k: [] for k in calls}
+    for fn in calls.values():
+        fn()
+    for r in range(repeats):
+        for k in list(calls)[:: 1 if r % 2 == 0 else -1]:
+            t0 = time.process_time()
+            calls[k]()
+            times[k].append((time.process_time() - t0) * 1e3)
+    return {k: statistics.median(v) for k, v in times.items()}
+
+
+def kernel_rows(base: str, H: int, W: int, repeats: int):
     with tempfile.TemporaryDirectory() as tmp:
         kernels = {base: build(Path(tmp) / "base", base), "working tree": build(Path(tmp) / "tree", None)}
         x, d, n, pan = gbuffer(H, W)
@@ -70,38 +99,108 @@ def main(base: str = "main", height: int = 1080, width: int = 1920, repeats: int
             "uniform pan (0.5, 0.5)": torch.full((1, 2, H, W), 0.5),
         }
         params = torch.tensor([0.1, 0.1, 0.9, 2.0, 32.0])  # blend, depth/normal thresholds, gamma, max
-        table = Table(title=f"moving kernel, 1 thread, {W}x{H}, median CPU ms of {repeats}")
-        for col in ("moments", "motion", base, "working tree", "ratio", "bitwise equal"):
-            table.add_column(col)
-        for moments in (False, True):
-            G = 3 + (2 if moments else 0)
+        cases = {"clamp (seed preset)": 1 | 2 | 4, "moments, no clamp (quality)": 1 | 8}
+        for case, flags in cases.items():
+            G = 3 + (2 if flags & 8 else 0)
             prev = torch.rand(1, G + 5, H, W, generator=g)
             prev[:, G] = 5.0  # history length
             prev[:, G + 1 : G + 2] = d
             prev[:, G + 2 :] = n
-            flags = 1 | 2 | 4 | (8 if moments else 0)  # history length, clamp, YCoCg, moments
             for label, motion in motions.items():
                 bufs = {k: (torch.empty(1, 3, H, W), torch.empty(1, G + 5, H, W)) for k in kernels}
                 ptrs = [t.data_ptr() for t in (prev, x, motion, d, n)]
 
-                def call(k):
+                def call(k, flags=flags, bufs=bufs, ptrs=ptrs):
                     out, slot = bufs[k]
                     args = (*ptrs, out.data_ptr(), slot.data_ptr(), 1, 3, H, W, params.data_ptr(), flags, 1)
-                    if kernels[k](*args) != 0:
+                    if kernels[k]["moving"](*args) != 0:
                         raise RuntimeError(f"kernel {k} failed")
 
-                times = {k: [] for k in kernels}
-                for k in kernels:
-                    call(k)
-                for r in range(repeats):
-                    for k in list(kernels)[:: 1 if r % 2 == 0 else -1]:
-                        t0 = time.process_time()
-                        call(k)
-                        times[k].append((time.process_time() - t0) * 1e3)
-                a, b = (statistics.median(times[k]) for k in kernels)
+                ms = interleaved({k: (lambda k=k: call(k)) for k in kernels}, repeats)
                 same = all(torch.equal(bufs[base][i], bufs["working tree"][i]) for i in range(2))
-                table.add_row(str(moments), label, f"{a:.2f}", f"{b:.2f}", f"{b / a:.3f}", str(same))
-    Console().print(table)
+                yield case, label, ms[base], ms["working tree"], same
+        hist = torch.rand(1, 3, H, W, generator=g)
+        hist[:, :, :, : W // 8] = float("nan")  # empty pixels
+        bufs = {k: (torch.empty(1, 3, H, W), torch.empty(1, 3, H, W)) for k in kernels}
+
+        def blend(k):
+            out, nxt = bufs[k]
+            args = (hist.data_ptr(), x.data_ptr(), out.data_ptr(), nxt.data_ptr(), 1, 3, H, W, 0.1, 1)
+            if kernels[k]["seed"](*args) != 0:
+                raise RuntimeError(f"kernel {k} failed")
+
+        ms = interleaved({k: (lambda k=k: blend(k)) for k in kernels}, repeats)
+        same = all(torch.equal(*(bufs[k][i].nan_to_num(-7.0) for k in kernels)) for i in range(2))
+        yield "seed blend", "no motion", ms[base], ms["working tree"], same
+
+
+CHILD = r"""
+import json, statistics, sys, time
+import torch
+sys.path.insert(0, sys.argv[1])
+from bench_pipeline import gbuffer
+from torch_ssgi import TemporalAccumulation
+torch.set_num_threads(1)
+H, W, calls = int(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4])
+x, d, n, m = gbuffer(H, W)
+mods = {"seed blend": TemporalAccumulation(), "moving, clamp": TemporalAccumulation(),
+        "moving, moments": TemporalAccumulation(clamp=False, moments=True)}
+fns = {"seed blend": lambda: mods["seed blend"](x),
+       "moving, clamp": lambda: mods["moving, clamp"](x, motion=m, depth=d, normal=n),
+       "moving, moments": lambda: mods["moving, moments"](x, motion=m, depth=d, normal=n)}
+res = {}
+with torch.no_grad():
+    for k, f in fns.items():
+        f(); f()
+        ts = []
+        for _ in range(calls):
+            t0 = time.process_time(); f(); ts.append(time.process_time() - t0)
+        res[k] = statistics.median(ts) * 1e3
+print(json.dumps(res))
+"""
+
+
+def call_rows(base: str, size: int, rounds: int, calls: int):
+    with tempfile.TemporaryDirectory() as tmp:
+        archive = subprocess.check_output(["git", "-C", str(ROOT), "archive", base, "torch_ssgi"])
+        tarfile.open(fileobj=io.BytesIO(archive)).extractall(Path(tmp) / "base")
+        trees = {base: str(Path(tmp) / "base"), "working tree": str(ROOT)}
+        results = {k: [] for k in trees}
+        env = {**os.environ, "PYTHONPATH": str(Path(__file__).parent)}
+        for r in range(rounds):
+            for k in list(trees)[:: 1 if r % 2 == 0 else -1]:
+                cmd = [sys.executable, "-c", CHILD, trees[k], str(size), str(size), str(calls)]
+                results[k].append(json.loads(subprocess.check_output(cmd, env=env, text=True)))
+        for stage in results[base][0]:
+            a, b = (statistics.median(run[stage] for run in results[k]) for k in trees)
+            yield stage, a, b
+
+
+@app.command()
+def main(
+    base: str = "main",
+    height: int = 1080,
+    width: int = 1920,
+    repeats: int = 9,
+    calls: bool = typer.Option(False, "--calls", help="time the module calls instead of the kernels"),
+    call_size: int = 256,
+    call_rounds: int = 4,
+):
+    console = Console(width=150)
+    if calls:
+        table = Table(title=f"TemporalAccumulation calls, 1 thread, {call_size}x{call_size}, median CPU ms")
+        for col in ("call", base, "working tree", "ratio"):
+            table.add_column(col)
+        for stage, a, b in call_rows(base, call_size, call_rounds, 200):
+            table.add_row(stage, f"{a:.3f}", f"{b:.3f}", f"{b / a:.3f}")
+        console.print(table)
+        return
+    table = Table(title=f"temporal kernels, 1 thread, {width}x{height}, median CPU ms of {repeats}")
+    for col in ("case", "motion", base, "working tree", "ratio", "bitwise equal"):
+        table.add_column(col)
+    for case, label, a, b, same in kernel_rows(base, height, width, repeats):
+        table.add_row(case, label, f"{a:.2f}", f"{b:.2f}", f"{b / a:.3f}", str(same))
+    console.print(table)
 
 
 if __name__ == "__main__":
