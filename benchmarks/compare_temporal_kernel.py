@@ -65,11 +65,11 @@ def build(folder: Path, rev: str | None):
     cmd = [find_compiler(), *BASE_FLAGS, *HOST_FLAGS, str(folder / "temporal.cpp"), "-o", str(lib)]
     subprocess.run(cmd, check=True)
     so = ctypes.CDLL(str(lib))
-    P, I = ctypes.c_void_p, ctypes.c_int64
+    ptr, size = ctypes.c_void_p, ctypes.c_int64
     moving = so.ssgi_temporal_moving_f32
-    moving.argtypes = [P] * 7 + [I] * 4 + [P, ctypes.c_int, ctypes.c_int]
+    moving.argtypes = [ptr] * 7 + [size] * 4 + [ptr, ctypes.c_int, ctypes.c_int]
     seed = so.ssgi_temporal_seed_f32
-    seed.argtypes = [P] * 4 + [I] * 4 + [ctypes.c_float, ctypes.c_int]
+    seed.argtypes = [ptr] * 4 + [size] * 4 + [ctypes.c_float, ctypes.c_int]
     for fn in (moving, seed):
         fn.restype = ctypes.c_int
     return {"moving": moving, "seed": seed}

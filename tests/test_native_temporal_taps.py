@@ -47,6 +47,8 @@ def _scene(B, H, W, motion_kind, seed):
     )
     n[:, :, : H // 4, : W // 5] = 0.0  # sky
     jitter = torch.randn(B, 2, H, W, generator=g)
+    rows, cols = torch.meshgrid(torch.arange(H) - H / 2, torch.arange(W) - W / 2, indexing="ij")
+    zoom = 0.1 * torch.stack([cols, rows])  # the taps of a vector stretched over more columns than lanes
     motion = {
         "jittered pan": 0.5 + 0.3 * jitter,
         "wide jitter": 1.5 * jitter,  # tap rows spanning more than the window's rows: gathers
@@ -54,11 +56,7 @@ def _scene(B, H, W, motion_kind, seed):
         "off the right and bottom": torch.full((B, 2, H, W), 3.5) + 0.2 * jitter,
         "off the left and top": torch.full((B, 2, H, W), -2.75) + 0.2 * jitter,
         "far off screen": torch.full((B, 2, H, W), 1e6) * jitter.sign(),
-        "zoom": torch.stack(
-            torch.meshgrid(
-                0.1 * (torch.arange(H) - H / 2), 0.1 * (torch.arange(W) - W / 2), indexing="ij"
-            )[::-1]
-        ).expand(B, 2, H, W),
+        "zoom": zoom.expand(B, 2, H, W),
     }[motion_kind].clone()
     motion[-1, :, H // 2, W // 5] = math.nan
     return x, motion, d, n
