@@ -17,10 +17,10 @@
 //   Then one vector loop over the row, from the raw inputs: the current sample's validity, sanitised
 //   values and luminance moments (when fused: flag 8), the unit normal and geometry flag; the four
 //   bilinear taps of the previous slot (planes: the G = C + M values, length, depth, unit normal) fetched
-//   a tap row at a time (temporal_lanes.h TapPair: where the vector's taps span at most 3 rows and 32
-//   columns, as smooth and jittered motion does, row loads and permutes, the next vectors' lines
-//   prefetched; elsewhere one gather of 8-byte pairs for both horizontal taps), and tested (on screen,
-//   filled, same surface), the accepted ones
+//   a plane at a time, all four taps together (temporal_lanes.h TapQuad: where the vector's taps span at
+//   most 4 rows and 32 columns, as smooth and jittered motion does, row loads and permutes shared by both
+//   tap rows, the next vectors' lines prefetched; elsewhere per tap row one gather of 8-byte pairs for
+//   both horizontal taps), and tested (on screen, filled, same surface), the accepted ones
 //   averaged; the 3x3 clip box in the row-major order of clamping.clip_box and the clip of the radiance
 //   (the moments are never clipped); the history-length blend; the output and the new slot streamed out.
 //
@@ -59,7 +59,7 @@ using ssgi::to_int;
 using ssgi_temporal::fma_of;
 using ssgi_temporal::from_ycocg;
 using ssgi_temporal::to_ycocg;
-using ssgi_temporal::TapPair;
+using ssgi_temporal::TapQuad;
 
 // Runs fn(first_row, end_row, band) over `rows` rows (the B * H rows of a batch) in `bands` nearly equal
 // bands, one per thread (ssgi::run_bands).
@@ -353,38 +353,45 @@ inline void moving_pixels(const Moving<T>& p, const MovingSpace<T>& s, int64_t b
         const auto no_g = mask_not(g);
         V a[kMaxFields];
         V wsum = V{};
-        for (int oy = 0; oy < 2; ++oy) {  // the taps in the order (0, 0), (1, 0), (0, 1), (1, 1)
+        // The four taps (oy, ox), both tap rows read together (a window row serves both).
+        V cy[2];
+        std::remove_const_t<decltype(m_ok)> row_in[2];
+        for (int oy = 0; oy < 2; ++oy) {
             const V ty = y0 + T(oy);
-            const auto row_in = (ty >= T(0)) & (ty <= ymax) & m_ok;
-            const V cy = min_of(max_of(ty, V{}), V{} + ymax);
-            const TapPair<V> pair(cy, x0, xmax, static_cast<int32_t>(W), p.window);
-            V plen[2], pd[2], n0[2], n1[2], n2[2], w[2];
-            pair.fetch(prev + G * HW, plen);
-            pair.fetch(prev + (G + 1) * HW, pd);
-            pair.fetch(prev + (G + 2) * HW, n0);
-            pair.fetch(prev + (G + 3) * HW, n1);
-            pair.fetch(prev + (G + 4) * HW, n2);
-            for (int ox = 0; ox < 2; ++ox) {
-                const V tx = x0 + T(ox);
-                const auto inside = (tx >= T(0)) & (tx <= xmax) & row_in;
-                const auto filled = plen[ox] > T(0), pg = pd[ox] == pd[ox];
-                const auto depth_ok = abs_of(pd[ox] - d) <= tol;
-                const V dot = (n0[ox] * u0 + n1[ox] * u1) + n2[ox] * u2;
-                const auto same = (g & pg & depth_ok & (dot >= p.normal_threshold)) | (no_g & mask_not(pg));
-                const V wt = (ox ? fx : T(1) - fx) * (oy ? fy : T(1) - fy);
-                w[ox] = inside & filled & same ? wt : V{};
-            }
-            for (int64_t f = 0; f < G; ++f) {
-                V q[2];
-                pair.fetch(prev + f * HW, q);
-                const V first = oy == 0 ? w[0] * q[0] : a[f] + w[0] * q[0];
-                a[f] = first + w[1] * q[1];
-            }
-            const V len0 = oy == 0 ? w[0] * plen[0] : len + w[0] * plen[0];
-            len = len0 + w[1] * plen[1];
-            const V wsum0 = oy == 0 ? w[0] : wsum + w[0];
-            wsum = wsum0 + w[1];
+            row_in[oy] = (ty >= T(0)) & (ty <= ymax) & m_ok;
+            cy[oy] = min_of(max_of(ty, V{}), V{} + ymax);
         }
+        const TapQuad<V> taps(cy[0], cy[1], x0, xmax, static_cast<int32_t>(W), p.window);
+        V plen[2][2], w[2][2];
+        {
+            V pd[2][2], n0[2][2], n1[2][2], n2[2][2];
+            taps.fetch(prev + G * HW, plen);
+            taps.fetch(prev + (G + 1) * HW, pd);
+            taps.fetch(prev + (G + 2) * HW, n0);
+            taps.fetch(prev + (G + 3) * HW, n1);
+            taps.fetch(prev + (G + 4) * HW, n2);
+            for (int oy = 0; oy < 2; ++oy) {
+                for (int ox = 0; ox < 2; ++ox) {
+                    const V tx = x0 + T(ox);
+                    const auto inside = (tx >= T(0)) & (tx <= xmax) & row_in[oy];
+                    const auto filled = plen[oy][ox] > T(0), pg = pd[oy][ox] == pd[oy][ox];
+                    const auto depth_ok = abs_of(pd[oy][ox] - d) <= tol;
+                    const V dot = (n0[oy][ox] * u0 + n1[oy][ox] * u1) + n2[oy][ox] * u2;
+                    const auto same =
+                        (g & pg & depth_ok & (dot >= p.normal_threshold)) | (no_g & mask_not(pg));
+                    const V wt = (ox ? fx : T(1) - fx) * (oy ? fy : T(1) - fy);
+                    w[oy][ox] = inside & filled & same ? wt : V{};
+                }
+            }
+        }
+        // The taps in the order (0, 0), (1, 0), (0, 1), (1, 1).
+        for (int64_t f = 0; f < G; ++f) {
+            V q[2][2];
+            taps.fetch(prev + f * HW, q);
+            a[f] = ((w[0][0] * q[0][0] + w[0][1] * q[0][1]) + w[1][0] * q[1][0]) + w[1][1] * q[1][1];
+        }
+        len = ((w[0][0] * plen[0][0] + w[0][1] * plen[0][1]) + w[1][0] * plen[1][0]) + w[1][1] * plen[1][1];
+        wsum = ((w[0][0] + w[0][1]) + w[1][0]) + w[1][1];
         const auto kept = wsum >= T(kMinAcceptedWeight);
         const V den = kept ? wsum : V{} + T(1);
         for (int64_t f = 0; f < G; ++f) hist[f] = kept ? a[f] / den : nan;

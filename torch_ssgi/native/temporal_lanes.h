@@ -44,46 +44,48 @@ inline void from_ycocg(V y, V co, V cg, V& r, V& g, V& b) {
     b = y - co - cg;
 }
 
-// The two horizontal taps (x0, x0 + 1) of one tap row, their row cy and columns clamped to the image, for
-// a V: fetch(plane, q) reads both taps' values q[0], q[1] of one plane (W columns per row), the same
-// elements whichever way it reads them.
+// The four bilinear taps of a pixel: tap rows cy0 and cy1 (y0 and y0 + 1 clamped to the image), columns
+// x0 and x0 + 1 clamped to the image, for a V; fetch(plane, q) reads q[oy][ox] of one plane (W columns per
+// row), the same elements whichever way it reads them.
 //
 // For a vf two ways: where the lanes' tap rows span at most kWindowRows rows and their columns fit one
 // window of 32 columns (a smooth or jittered motion field), per row of the span two vector loads of the
-// window and one permute per tap (vpermt2ps), merged by the lanes' rows: a few single-cycle shuffles
-// instead of gathers, which load one element per lane each. Elsewhere (divergent motion, narrow images,
-// or `window` false) the pair is gathered as one 8-byte element per lane at column clamp(x0, 0, W - 2)
-// (W >= kLanes there), each tap taking the pair's first or second value: half the gathered elements of two
-// gathers.
+// window and one permute per tap column (vpermt2ps), shared by both tap rows and merged by the lanes' rows:
+// a few single-cycle shuffles instead of gathers, which load one element per lane each; the next vectors'
+// lines are prefetched. Elsewhere (divergent motion, narrow images, or `window` false) each tap row's pair
+// is gathered as one 8-byte element per lane at column clamp(x0, 0, W - 2) (W >= kLanes there), each tap
+// taking the pair's first or second value: half the gathered elements of two gathers.
 template <typename V>
-struct TapPair;
+struct TapQuad;
 template <typename T>
-struct ScalarTapPair {
-    int32_t idx[2];
-    ScalarTapPair(T cy, T x0, T xmax, int32_t W, bool) {
-        const int32_t row = to_int(cy) * W;
-        for (int ox = 0; ox < 2; ++ox) idx[ox] = row + to_int(min_of(max_of(x0 + T(ox), T(0)), xmax));
+struct ScalarTapQuad {
+    int32_t idx[2][2];
+    ScalarTapQuad(T cy0, T cy1, T x0, T xmax, int32_t W, bool) {
+        const int32_t row[2] = {to_int(cy0) * W, to_int(cy1) * W};
+        for (int oy = 0; oy < 2; ++oy)
+            for (int ox = 0; ox < 2; ++ox)
+                idx[oy][ox] = row[oy] + to_int(min_of(max_of(x0 + T(ox), T(0)), xmax));
     }
-    void fetch(const T* plane, T* q) const {
-        q[0] = plane[idx[0]];
-        q[1] = plane[idx[1]];
+    void fetch(const T* plane, T (*q)[2]) const {
+        for (int oy = 0; oy < 2; ++oy)
+            for (int ox = 0; ox < 2; ++ox) q[oy][ox] = plane[idx[oy][ox]];
     }
 };
 template <>
-struct TapPair<float> : ScalarTapPair<float> {
-    using ScalarTapPair<float>::ScalarTapPair;
+struct TapQuad<float> : ScalarTapQuad<float> {
+    using ScalarTapQuad<float>::ScalarTapQuad;
 };
 template <>
-struct TapPair<double> : ScalarTapPair<double> {
-    using ScalarTapPair<double>::ScalarTapPair;
+struct TapQuad<double> : ScalarTapQuad<double> {
+    using ScalarTapQuad<double>::ScalarTapQuad;
 };
 
-// The most rows one window fetch spans (more: the gathers).
-constexpr int kWindowRows = 3;
+// The most rows one window fetch spans, both tap rows together (more: the gathers).
+constexpr int kWindowRows = 4;
 
 #if defined(__AVX512F__)
 // The window row's cache line kPrefetchAhead floats on (the vectors after the next): a row of planes read
-// one window at a time, in rows the hardware prefetcher does not follow (1920x1080, 1 thread: -10%).
+// one window at a time, in rows the hardware prefetcher does not follow.
 constexpr int kPrefetchAhead = 64;
 inline void prefetch_ahead(const float* p) {
     _mm_prefetch(reinterpret_cast<const char*>(p + kPrefetchAhead), _MM_HINT_T0);
@@ -91,71 +93,82 @@ inline void prefetch_ahead(const float* p) {
 #endif
 
 template <>
-struct TapPair<ssgi::vf> {
+struct TapQuad<ssgi::vf> {
     using vf = ssgi::vf;
     using vi = ssgi::vi;
-    vi pidx, first[2];  // gathers: the pairs' indices; first[ox]: the tap is the pair's first value
+    vi pidx[2], first[2];  // gathers: each tap row's pair indices; first[ox]: the tap is the pair's first value
 #if defined(__AVX512F__)
-    int32_t rows = 0;           // window: the rows it spans (0: the gathers)
-    int32_t start = 0;          // window: the index of its first row's first column
-    int32_t W;                  // the row stride
-    __m512i col[2];             // window: each tap's column within the window (0..31)
-    __mmask16 row_lanes[kWindowRows];  // window: the lanes whose tap row is the span's row k
+    int32_t rows = 0;                     // window: the rows it spans (0: the gathers)
+    int32_t start = 0;                    // window: the index of its first row's first column
+    int32_t W;                            // the row stride
+    __m512i col[2];                       // window: each tap column within the window (0..31)
+    __mmask16 lanes[2][kWindowRows] = {};  // window: the lanes whose tap row oy is the span's row k
 #endif
-    TapPair(vf cy, vf x0, float xmax, int32_t W_, bool window) {
-        const vi row = to_int(cy) * W_;
+    TapQuad(vf cy0, vf cy1, vf x0, float xmax, int32_t W_, bool window) {
         const vf left = min_of(max_of(x0, vf{}), vf{} + (xmax - 1.0f));
-        pidx = row + to_int(left);
+        const vi c0 = to_int(left);
+        pidx[0] = to_int(cy0) * W_ + c0;
+        pidx[1] = to_int(cy1) * W_ + c0;
         for (int ox = 0; ox < 2; ++ox) first[ox] = min_of(max_of(x0 + float(ox), vf{}), vf{} + xmax) == left;
 #if defined(__AVX512F__)
         W = W_;
         if (!window || W < 32) return;
-        const __m512i c0 = _mm512_cvttps_epi32((__m512)left);  // the taps' columns: c0 and c0 + 1 - first
-        const int32_t lo = _mm512_reduce_min_epi32(c0), hi = _mm512_reduce_max_epi32(c0) + 1;
+        // The taps' columns are c0 (first) or c0 + 1; the tap rows cy0 <= cy1.
+        const int32_t lo = _mm512_reduce_min_epi32((__m512i)c0), hi = _mm512_reduce_max_epi32((__m512i)c0) + 1;
         const int32_t from = std::min(lo, W - 32);
-        const __m512i r = _mm512_cvttps_epi32((__m512)cy);
-        const int32_t r0 = _mm512_reduce_min_epi32(r), span = _mm512_reduce_max_epi32(r) - r0 + 1;
+        const vi r0 = to_int(cy0), r1 = to_int(cy1);
+        const int32_t top = _mm512_reduce_min_epi32((__m512i)r0);
+        const int32_t span = _mm512_reduce_max_epi32((__m512i)r1) - top + 1;
         if (hi - from > 31 || span > kWindowRows) return;
         rows = span;
-        start = r0 * W + from;
-        const __m512i base = _mm512_sub_epi32(c0, _mm512_set1_epi32(from));
-        for (int ox = 0; ox < 2; ++ox) col[ox] = (__m512i)((vi)base + 1 + first[ox]);  // first: -1
-        for (int k = 0; k < span; ++k) row_lanes[k] = _mm512_cmpeq_epi32_mask(r, _mm512_set1_epi32(r0 + k));
+        start = top * W + from;
+        for (int ox = 0; ox < 2; ++ox) col[ox] = (__m512i)(c0 - from + 1 + first[ox]);  // first: -1
+        for (int k = 1; k < span; ++k) {
+            lanes[0][k] = _mm512_cmpeq_epi32_mask((__m512i)r0, _mm512_set1_epi32(top + k));
+            lanes[1][k] = _mm512_cmpeq_epi32_mask((__m512i)r1, _mm512_set1_epi32(top + k));
+        }
 #endif
     }
-    void fetch(const float* plane, vf* q) const {
+    void fetch(const float* plane, vf (*q)[2]) const {
 #if defined(__AVX512F__)
         if (rows > 0) {
             const float* p = plane + start;
             prefetch_ahead(p);
             __m512 a = _mm512_loadu_ps(p), b = _mm512_loadu_ps(p + 16);
-            __m512 t0 = _mm512_permutex2var_ps(a, col[0], b), t1 = _mm512_permutex2var_ps(a, col[1], b);
+            __m512 t[2][2];
+            for (int ox = 0; ox < 2; ++ox) t[0][ox] = t[1][ox] = _mm512_permutex2var_ps(a, col[ox], b);
             for (int k = 1; k < rows; ++k) {
                 p += W;
                 prefetch_ahead(p);
                 a = _mm512_loadu_ps(p);
                 b = _mm512_loadu_ps(p + 16);
-                t0 = _mm512_mask_mov_ps(t0, row_lanes[k], _mm512_permutex2var_ps(a, col[0], b));
-                t1 = _mm512_mask_mov_ps(t1, row_lanes[k], _mm512_permutex2var_ps(a, col[1], b));
+                for (int ox = 0; ox < 2; ++ox) {
+                    const __m512 r = _mm512_permutex2var_ps(a, col[ox], b);
+                    for (int oy = 0; oy < 2; ++oy) t[oy][ox] = _mm512_mask_mov_ps(t[oy][ox], lanes[oy][k], r);
+                }
             }
-            q[0] = (vf)t0;
-            q[1] = (vf)t1;
+            for (int oy = 0; oy < 2; ++oy)
+                for (int ox = 0; ox < 2; ++ox) q[oy][ox] = (vf)t[oy][ox];
             return;
         }
-        const __m512i iv = (__m512i)pidx;
-        const __m512 pa = _mm512_castpd_ps(_mm512_i32gather_pd(_mm512_castsi512_si256(iv), plane, 4));
-        const __m256i upper = _mm512_extracti64x4_epi64(iv, 1);
-        const __m512 pb = _mm512_castpd_ps(_mm512_i32gather_pd(upper, plane, 4));
-        const __m512i even = _mm512_setr_epi32(0, 2, 4, 6, 8, 10, 12, 14, 16, 18, 20, 22, 24, 26, 28, 30);
-        const __m512i odd = _mm512_setr_epi32(1, 3, 5, 7, 9, 11, 13, 15, 17, 19, 21, 23, 25, 27, 29, 31);
-        const vf lo = (vf)_mm512_permutex2var_ps(pa, even, pb), hi = (vf)_mm512_permutex2var_ps(pa, odd, pb);
-#else
-        const int32_t run = ssgi::consecutive_from(pidx);  // a smooth motion field: plain loads
-        const vf lo = run >= 0 ? ssgi::load(plane + run) : ssgi::gather(plane, pidx);
-        const vf hi = run >= 0 ? ssgi::load(plane + run + 1) : ssgi::gather(plane, pidx + 1);
 #endif
-        q[0] = first[0] ? lo : hi;
-        q[1] = first[1] ? lo : hi;
+        for (int oy = 0; oy < 2; ++oy) {
+#if defined(__AVX512F__)
+            const __m512i iv = (__m512i)pidx[oy];
+            const __m512 pa = _mm512_castpd_ps(_mm512_i32gather_pd(_mm512_castsi512_si256(iv), plane, 4));
+            const __m256i upper = _mm512_extracti64x4_epi64(iv, 1);
+            const __m512 pb = _mm512_castpd_ps(_mm512_i32gather_pd(upper, plane, 4));
+            const __m512i even = _mm512_setr_epi32(0, 2, 4, 6, 8, 10, 12, 14, 16, 18, 20, 22, 24, 26, 28, 30);
+            const __m512i odd = _mm512_setr_epi32(1, 3, 5, 7, 9, 11, 13, 15, 17, 19, 21, 23, 25, 27, 29, 31);
+            const vf lo = (vf)_mm512_permutex2var_ps(pa, even, pb), hi = (vf)_mm512_permutex2var_ps(pa, odd, pb);
+#else
+            const int32_t run = ssgi::consecutive_from(pidx[oy]);  // a smooth motion field: plain loads
+            const vf lo = run >= 0 ? ssgi::load(plane + run) : ssgi::gather(plane, pidx[oy]);
+            const vf hi = run >= 0 ? ssgi::load(plane + run + 1) : ssgi::gather(plane, pidx[oy] + 1);
+#endif
+            q[oy][0] = first[0] ? lo : hi;
+            q[oy][1] = first[1] ? lo : hi;
+        }
     }
 };
 
