@@ -151,7 +151,7 @@ struct Moving {
     T* slot;          // (B, K, H, W) new slot
     int64_t B, C, M, H, W;  // M: 2 with the luminance moments, else 0
     T blend, depth_threshold, normal_threshold, gamma, max_history;
-    bool history_length, clamp, ycocg, window;  // window: the taps' window fetch (TapPair)
+    bool history_length, clamp, ycocg, window;  // window: the taps' window fetch (TapQuad)
     int64_t G() const { return C + M; }
     int64_t K() const { return C + M + 5; }
 };
