@@ -113,6 +113,19 @@ SETTINGS: dict[str, dict] = {
         "_proto": {"depth_step_power": 1.0, "guide_passes": (0,)}, "sigma_depth": 0.05,
         "_residual_variance": RESIDUAL_WHITE,
     },
+    "depth / step^1.5, sigma_depth 0.04, guide 0": {
+        "_proto": {"depth_step_power": 1.5, "guide_passes": (0,)}, "sigma_depth": 0.04
+    },
+    "depth / step^2, sigma_depth 0.03, guide 0": {
+        "_proto": {"depth_step_power": 2.0, "guide_passes": (0,)}, "sigma_depth": 0.03
+    },
+    "depth / step^2, sigma_depth 0.03, guide 0, sl 7": {
+        "_proto": {"depth_step_power": 2.0, "guide_passes": (0,)}, "sigma_depth": 0.03,
+        "sigma_luminance": 7.0,
+    },
+    "depth / step^2, sigma_depth 0.03, guide 0-1": {
+        "_proto": {"depth_step_power": 2.0, "guide_passes": (0, 1)}, "sigma_depth": 0.03
+    },
     "depth / step, sigma_depth 0.05, guide 0, 5 passes": {
         "_proto": {"depth_step_power": 1.0, "guide_passes": (0,)}, "sigma_depth": 0.05, "passes": 5
     },
