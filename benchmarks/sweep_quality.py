@@ -19,7 +19,9 @@ filter and its twins:
 
 * ``_proto``: a dict of :func:`proto_atrous.proto_atrous` options (the a-trous filter replaced by that
   torch re-implementation: ``depth_step_power``, ``depth_mode``, ``guide_passes``, ``sl_schedule``);
-* ``_residual_variance``: ``c``, the spatial variance estimate replaced by :func:`residual_variance`;
+* ``_residual_variance``: ``c``, the spatial variance estimate replaced by :func:`residual_variance`
+  (where the filter gets no variance: the stills and a first frame; a moving pipeline's short-history
+  pixels keep the filter's own estimate);
 * ``_firefly_k``: the firefly clamp on, with this ``k_sigma``.
 
 Renders come from :func:`torch_ssgi.render.render_scene`'s on-disk cache (rendered when missing: minutes).
@@ -224,11 +226,7 @@ def _use_residual_variance(den, c):
             variance = residual_variance(x, depth, normal, exclude, c, **kw)
         return forward(x, depth, normal, variance, exclude=exclude, **temporal)
 
-    def where(base, mask, x, depth, normal):
-        return torch.where(mask, residual_variance(x, depth, normal, None, c, **kw), base)
-
     f.forward = atrous_forward
-    den._spatial_variance_where = where
 
 
 def _guard_frames():
