@@ -17,6 +17,7 @@ Options beyond the filter's:
   the above, without the per-pixel slope).
 * ``guide_passes``: the passes whose luminance term compares the gated 3x3 ``[1, 2, 1]^2 / 16`` blur of
   the luminance instead of the raw one (one noisy sample, the centre's above all, no longer decides).
+  ``guide_mode="bilateral"``: the seed's 3x3 bilateral blur (depth and normal weights) instead.
 * ``sl_schedule``: per-pass factors of ``sigma_luminance``.
 """
 
@@ -28,7 +29,7 @@ import torch
 import torch.nn.functional as F
 
 from torch_ssgi.atrous import LUMINANCE_EPS, atrous_filter, prefilter_variance
-from torch_ssgi.bilateral import gaussian_weights
+from torch_ssgi.bilateral import bilateral_blur, gaussian_weights
 from torch_ssgi.variance import MIN_TEMPORAL_FRAMES, luminance, moments_variance, spatial_variance
 
 DEPTH_EPS = 1e-6
@@ -83,6 +84,7 @@ def proto_atrous(
     depth_mode="absolute",
     depth_step_power=0.0,
     guide_passes=(),
+    guide_mode="box",
     sl_schedule=None,
 ):
     """See the module docstring. Float32, finite ``x``; returns the filtered ``(B, C, H, W)``.
@@ -115,7 +117,12 @@ def proto_atrous(
         R = r * s
         sl = sigma_luminance * (sl_schedule[i] if sl_schedule else 1.0)
         lum = luminance(x)
-        if i in guide_passes:
+        if i in guide_passes and guide_mode == "bilateral":
+            lum = bilateral_blur(
+                lum, depth.masked_fill(~geom, float("nan")), normal, kernel_size=3,
+                sigma_spatial=sigma_spatial, sigma_depth=sigma_depth, sigma_normal=sigma_normal,
+            )
+        elif i in guide_passes:
             lum = _gated_blur(lum, g)
         inv = 1.0 / (sl * prefilter_variance(var).sqrt() + LUMINANCE_EPS)
         pads = [F.pad(t, (R, R, R, R), mode="replicate") for t in (x, lum, z, n, g, var)]

@@ -18,7 +18,8 @@ arguments: the filter takes them from the blur's); prototypes, measured before a
 filter and its twins:
 
 * ``_proto``: a dict of :func:`proto_atrous.proto_atrous` options (the a-trous filter replaced by that
-  torch re-implementation: ``depth_step_power``, ``depth_mode``, ``guide_passes``, ``sl_schedule``);
+  torch re-implementation: ``depth_step_power``, ``depth_mode``, ``guide_passes``, ``guide_mode``,
+  ``sl_schedule``);
 * ``_residual_variance``: ``c``, the spatial variance estimate replaced by :func:`residual_variance`
   (where the filter gets no variance: the stills and a first frame; a moving pipeline's short-history
   pixels keep the filter's own estimate);
@@ -127,6 +128,10 @@ SETTINGS: dict[str, dict] = {
     },
     "depth / step^2, sigma_depth 0.03, guide 0-1": {
         "_proto": {"depth_step_power": 2.0, "guide_passes": (0, 1)}, "sigma_depth": 0.03
+    },
+    "depth / step, sigma_depth 0.05, bilateral guide 0": {
+        "_proto": {"depth_step_power": 1.0, "guide_passes": (0,), "guide_mode": "bilateral"},
+        "sigma_depth": 0.05,
     },
     "depth / step, sigma_depth 0.05, guide 0, 5 passes": {
         "_proto": {"depth_step_power": 1.0, "guide_passes": (0,)}, "sigma_depth": 0.05, "passes": 5
