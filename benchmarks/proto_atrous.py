@@ -101,8 +101,13 @@ def proto_atrous(
     g = geom.to(x.dtype)
     if variance is None:
         variance = spatial_variance(
-            x, depth.masked_fill(~geom, float("nan")), normal, kernel_size=variance_kernel_size,
-            sigma_spatial=sigma_spatial, sigma_depth=sigma_depth, sigma_normal=sigma_normal,
+            x,
+            depth.masked_fill(~geom, float("nan")),
+            normal,
+            kernel_size=variance_kernel_size,
+            sigma_spatial=sigma_spatial,
+            sigma_depth=sigma_depth,
+            sigma_normal=sigma_normal,
         )
         if moments is not None:
             length = torch.nan_to_num(history_length.float(), nan=0.0)
@@ -119,8 +124,13 @@ def proto_atrous(
         lum = luminance(x)
         if i in guide_passes and guide_mode == "bilateral":
             lum = bilateral_blur(
-                lum, depth.masked_fill(~geom, float("nan")), normal, kernel_size=3,
-                sigma_spatial=sigma_spatial, sigma_depth=sigma_depth, sigma_normal=sigma_normal,
+                lum,
+                depth.masked_fill(~geom, float("nan")),
+                normal,
+                kernel_size=3,
+                sigma_spatial=sigma_spatial,
+                sigma_depth=sigma_depth,
+                sigma_normal=sigma_normal,
             )
         elif i in guide_passes:
             lum = _gated_blur(lum, g)

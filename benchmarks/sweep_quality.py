@@ -41,6 +41,7 @@ import contextlib
 import dataclasses
 import statistics
 import warnings
+from typing import Annotated
 
 import kornia
 import torch
@@ -50,9 +51,9 @@ from proto_atrous import proto_atrous
 
 from torch_ssgi import SSGIDenoiser
 from torch_ssgi.atrous import prefilter_variance
+from torch_ssgi.benchtools import interleaved_rounds
 from torch_ssgi.bilateral import bilateral_blur
 from torch_ssgi.firefly import FireflyClamp
-from torch_ssgi.benchtools import interleaved_rounds
 from torch_ssgi.peers import oidn_denoise
 from torch_ssgi.pipeline import PRESETS
 from torch_ssgi.render import LowReferenceWarning, render_scene
@@ -97,44 +98,58 @@ SETTINGS: dict[str, dict] = {
     "SVGF depth (slope), sigma_depth 1": {"_proto": {"depth_mode": "gradient"}, "sigma_depth": 1.0},
     "depth / step, sigma_depth 0.05": {"_proto": {"depth_step_power": 1.0}, "sigma_depth": 0.05},
     "depth / step, sigma_depth 0.05, sl 8": {
-        "_proto": {"depth_step_power": 1.0}, "sigma_depth": 0.05, "sigma_luminance": 8.0
+        "_proto": {"depth_step_power": 1.0},
+        "sigma_depth": 0.05,
+        "sigma_luminance": 8.0,
     },
     "depth / step^2, sigma_depth 0.03, sl 7": {
-        "_proto": {"depth_step_power": 2.0}, "sigma_depth": 0.03, "sigma_luminance": 7.0
+        "_proto": {"depth_step_power": 2.0},
+        "sigma_depth": 0.03,
+        "sigma_luminance": 7.0,
     },
     "depth / step, sigma_depth 0.05, guide 0": {
-        "_proto": {"depth_step_power": 1.0, "guide_passes": (0,)}, "sigma_depth": 0.05
+        "_proto": {"depth_step_power": 1.0, "guide_passes": (0,)},
+        "sigma_depth": 0.05,
     },
     "depth / step^1.25, sigma_depth 0.05, guide 0": {
-        "_proto": {"depth_step_power": 1.25, "guide_passes": (0,)}, "sigma_depth": 0.05
+        "_proto": {"depth_step_power": 1.25, "guide_passes": (0,)},
+        "sigma_depth": 0.05,
     },
     "depth / step, sigma_depth 0.05, guide 0, sl 6.5": {
-        "_proto": {"depth_step_power": 1.0, "guide_passes": (0,)}, "sigma_depth": 0.05,
+        "_proto": {"depth_step_power": 1.0, "guide_passes": (0,)},
+        "sigma_depth": 0.05,
         "sigma_luminance": 6.5,
     },
     "depth / step, sigma_depth 0.05, guide 0, residual variance": {
-        "_proto": {"depth_step_power": 1.0, "guide_passes": (0,)}, "sigma_depth": 0.05,
+        "_proto": {"depth_step_power": 1.0, "guide_passes": (0,)},
+        "sigma_depth": 0.05,
         "_residual_variance": RESIDUAL_WHITE,
     },
     "depth / step^1.5, sigma_depth 0.04, guide 0": {
-        "_proto": {"depth_step_power": 1.5, "guide_passes": (0,)}, "sigma_depth": 0.04
+        "_proto": {"depth_step_power": 1.5, "guide_passes": (0,)},
+        "sigma_depth": 0.04,
     },
     "depth / step^2, sigma_depth 0.03, guide 0": {
-        "_proto": {"depth_step_power": 2.0, "guide_passes": (0,)}, "sigma_depth": 0.03
+        "_proto": {"depth_step_power": 2.0, "guide_passes": (0,)},
+        "sigma_depth": 0.03,
     },
     "depth / step^2, sigma_depth 0.03, guide 0, sl 7": {
-        "_proto": {"depth_step_power": 2.0, "guide_passes": (0,)}, "sigma_depth": 0.03,
+        "_proto": {"depth_step_power": 2.0, "guide_passes": (0,)},
+        "sigma_depth": 0.03,
         "sigma_luminance": 7.0,
     },
     "depth / step^2, sigma_depth 0.03, guide 0-1": {
-        "_proto": {"depth_step_power": 2.0, "guide_passes": (0, 1)}, "sigma_depth": 0.03
+        "_proto": {"depth_step_power": 2.0, "guide_passes": (0, 1)},
+        "sigma_depth": 0.03,
     },
     "depth / step, sigma_depth 0.05, bilateral guide 0": {
         "_proto": {"depth_step_power": 1.0, "guide_passes": (0,), "guide_mode": "bilateral"},
         "sigma_depth": 0.05,
     },
     "depth / step, sigma_depth 0.05, guide 0, 5 passes": {
-        "_proto": {"depth_step_power": 1.0, "guide_passes": (0,)}, "sigma_depth": 0.05, "passes": 5
+        "_proto": {"depth_step_power": 1.0, "guide_passes": (0,)},
+        "sigma_depth": 0.05,
+        "passes": 5,
     },
 }
 
@@ -200,8 +215,15 @@ def residual_variance(x, depth, normal, exclude, c, kernel_size, sigma_spatial, 
     den = prefilter_variance(g)
     r2 = (lum - prefilter_variance(lum * g) / den.clamp_min(1e-12)).square() * g
     d = depth.masked_fill(~gate, float("nan"))
-    var = bilateral_blur(r2, d, normal, kernel_size=kernel_size, sigma_spatial=sigma_spatial,
-                         sigma_depth=sigma_depth, sigma_normal=sigma_normal)
+    var = bilateral_blur(
+        r2,
+        d,
+        normal,
+        kernel_size=kernel_size,
+        sigma_spatial=sigma_spatial,
+        sigma_depth=sigma_depth,
+        sigma_normal=sigma_normal,
+    )
     return var / c
 
 
@@ -211,9 +233,19 @@ def _use_proto(den, options):
 
     def forward(x, depth, normal, variance=None, *, exclude=None, **temporal):
         return proto_atrous(
-            x.float(), depth, normal, variance, exclude=exclude, passes=f.passes, kernel_size=f.kernel_size,
-            sigma_spatial=f.sigma_spatial, sigma_depth=f.sigma_depth, sigma_normal=f.sigma_normal,
-            sigma_luminance=f.sigma_luminance, variance_kernel_size=f.variance_kernel_size, **temporal,
+            x.float(),
+            depth,
+            normal,
+            variance,
+            exclude=exclude,
+            passes=f.passes,
+            kernel_size=f.kernel_size,
+            sigma_spatial=f.sigma_spatial,
+            sigma_depth=f.sigma_depth,
+            sigma_normal=f.sigma_normal,
+            sigma_luminance=f.sigma_luminance,
+            variance_kernel_size=f.variance_kernel_size,
+            **temporal,
             **options,
         ).to(x.dtype)
 
@@ -222,8 +254,12 @@ def _use_proto(den, options):
 
 def _use_residual_variance(den, c):
     f = den.atrous
-    kw = dict(kernel_size=f.variance_kernel_size, sigma_spatial=f.sigma_spatial,
-              sigma_depth=f.sigma_depth, sigma_normal=f.sigma_normal)
+    kw = dict(
+        kernel_size=f.variance_kernel_size,
+        sigma_spatial=f.sigma_spatial,
+        sigma_depth=f.sigma_depth,
+        sigma_normal=f.sigma_normal,
+    )
     forward = f.forward
 
     def atrous_forward(x, depth, normal, variance=None, *, exclude=None, **temporal):
@@ -263,8 +299,10 @@ def load(reference_spp=4096, moving_reference_spp=1024) -> Data:
     seed = SSGIDenoiser(enable_temporal=False)
     pipe = SSGIDenoiser()
     with torch.no_grad():
-        oidn = {n: metrics(oidn_denoise(f.noisy, f.albedo, f.normal, quality="high"), f)[0]
-                for n, f in stills.items()}
+        oidn = {
+            n: metrics(oidn_denoise(f.noisy, f.albedo, f.normal, quality="high"), f)[0]
+            for n, f in stills.items()
+        }
         seed_still = {n: metrics(seed(f.noisy, f.depth, f.normal), f) for n, f in stills.items()}
         seed_moving = [metrics(seed(f.noisy, f.depth, f.normal), f)[0] for f in moving]
         seed_pipe = [metrics(pipe(f.noisy, f.depth, f.normal, f.motion), f)[0] for f in moving]
@@ -279,7 +317,7 @@ def evaluate(data: Data, overrides: dict) -> dict:
         gaps = []
         for n, f in data.stills.items():
             q = metrics(spatial(f.noisy, f.depth, f.normal, albedo=f.albedo), f)
-            row[n] = [a - b for a, b in zip(q, data.seed_still[n])]
+            row[n] = [a - b for a, b in zip(q, data.seed_still[n], strict=True)]
             row[n + " abs"] = q[0]
             gaps.append(data.oidn[n] - q[0])
         row["oidn gap"] = statistics.mean(gaps)
@@ -288,10 +326,10 @@ def evaluate(data: Data, overrides: dict) -> dict:
         for f in data.moving:
             sp.append(metrics(spatial(f.noisy, f.depth, f.normal, albedo=f.albedo), f)[0])
             mo.append(metrics(pipe(f.noisy, f.depth, f.normal, f.motion, albedo=f.albedo), f)[0])
-        row["mov spatial-seed worst"] = min(a - b for a, b in zip(sp, data.seed_moving))
+        row["mov spatial-seed worst"] = min(a - b for a, b in zip(sp, data.seed_moving, strict=True))
         row["mov motion-spatial last"] = mo[-1] - sp[-1]
-        row["mov motion-spatial worst"] = min(a - b for a, b in zip(mo, sp))
-        row["mov motion-seedpipe worst"] = min(a - b for a, b in zip(mo, data.seed_pipe))
+        row["mov motion-spatial worst"] = min(a - b for a, b in zip(mo, sp, strict=True))
+        row["mov motion-seedpipe worst"] = min(a - b for a, b in zip(mo, data.seed_pipe, strict=True))
         row["mov last"] = mo[-1]
         guard = {}
         for n, (f, e, seed_db) in data.guard.items():
@@ -355,8 +393,11 @@ def parse_setting(text: str) -> dict:
 
 
 @app.command()
-def main(names: list[str] = typer.Argument(None), list_: bool = typer.Option(False, "--list"),
-         time: bool = typer.Option(False, "--time")) -> None:
+def main(
+    names: Annotated[list[str] | None, typer.Argument(help="Setting names or key=value lists.")] = None,
+    list_: bool = typer.Option(False, "--list"),
+    time: bool = typer.Option(False, "--time"),
+) -> None:
     if list_:
         for k, v in SETTINGS.items():
             print(f"{k}: {v}")
