@@ -15,7 +15,7 @@ from conftest import make_gbuffer, needs_native
 from reference import reference_bilateral_blur
 
 from torch_ssgi import BilateralBlur, bilateral_blur
-from torch_ssgi.native.bilateral_op import bilateral_blur_native
+from torch_ssgi.native.bilateral_op import bilateral_blur_native, bilateral_blur_op
 
 pytestmark = needs_native
 
@@ -102,7 +102,25 @@ def test_gradients_equal_the_fused_strategy():
 def test_custom_op_registration_passes_opcheck():
     x, d, n = make_gbuffer(1, 2, 6, 7, dtype=torch.float64, seed=9)
     x.requires_grad_()
-    torch.library.opcheck(bilateral_blur_native, (x, d, n, 3, 2.0, 0.1, 16.0))
+    torch.library.opcheck(bilateral_blur_op, (x, d, n, 3, 2.0, 0.1, 16.0))
+
+
+def test_direct_call_equals_the_operator_and_grad_takes_the_operator(monkeypatch):
+    # Eager calls on plain tensors without gradients skip the operator's dispatch: the same bits as the
+    # operator; with a gradient wanted the call goes through the operator (its autograd formula).
+    x, d, n = make_gbuffer(1, 3, 10, 21, seed=4)
+    args = (5, 2.0, 0.1, 16.0)
+    with torch.no_grad():
+        direct = bilateral_blur_native(x, d, n, *args)
+    assert torch.equal(direct, bilateral_blur_op(x, d, n, *args))
+    import torch_ssgi.native.bilateral_op as op_module
+
+    calls = []
+    monkeypatch.setattr(op_module, "bilateral_blur_op", lambda *a: calls.append(a) or direct)
+    bilateral_blur_native(x, d, n, *args)  # no input requires grad: direct
+    assert not calls
+    bilateral_blur_native(x.requires_grad_(), d, n, *args)
+    assert len(calls) == 1
 
 
 def test_non_cpu_tensors_are_rejected_with_the_device():

@@ -5,7 +5,9 @@ strategy) with ``torch.get_num_threads()`` threads; the kernel releases the GIL.
 blur through the eager ``"fused"`` strategy and differentiates that: the same function within float32
 rounding, so gradients are those of the other strategies (one extra eager forward per backward). Being a
 custom operator with a fake (meta) implementation, it works inside ``torch.compile`` graphs as one opaque
-call.
+call. :func:`bilateral_blur_native`, what callers use, calls the kernel directly where the operator's
+dispatch adds nothing (eager, plain CPU tensors, no gradient wanted: the dispatch cost about as much as the
+kernel on a small image), else the operator.
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ from torch import Tensor
 
 from .build import load_kernel
 
-__all__ = ["bilateral_blur_native"]
+__all__ = ["bilateral_blur_native", "bilateral_blur_op"]
 
 _P, _I = ctypes.c_void_p, ctypes.c_int64
 
@@ -76,7 +78,7 @@ def _blur_kernel_call(
 
 
 @torch.library.custom_op("torch_ssgi::bilateral_blur_native", mutates_args=(), device_types="cpu")
-def bilateral_blur_native(
+def bilateral_blur_op(
     radiance: Tensor,
     depth: Tensor,
     normal: Tensor,
@@ -93,7 +95,7 @@ def bilateral_blur_native(
     return _blur_kernel_call(radiance, depth, normal, kernel_size, sigma_spatial, sigma_depth, sigma_normal)
 
 
-@bilateral_blur_native.register_fake
+@bilateral_blur_op.register_fake
 def _(radiance, depth, normal, kernel_size, sigma_spatial, sigma_depth, sigma_normal):
     return radiance.new_empty(radiance.shape)
 
@@ -118,4 +120,37 @@ def _backward(ctx, grad):
     return (*(next(grads) if t.requires_grad else None for t in leaves), None, None, None, None)
 
 
-bilateral_blur_native.register_autograd(_backward, setup_context=_setup_context)
+bilateral_blur_op.register_autograd(_backward, setup_context=_setup_context)
+
+
+def bilateral_blur_native(
+    radiance: Tensor,
+    depth: Tensor,
+    normal: Tensor,
+    kernel_size: int,
+    sigma_spatial: float,
+    sigma_depth: float,
+    sigma_normal: float,
+) -> Tensor:
+    """:func:`bilateral_blur_op`, the kernel called directly (the same bits, the operator's dispatch skipped)
+    in eager mode on plain tensors when no gradient is wanted; else the operator.
+
+    Shapes: radiance ``(B, C, H, W)``, depth ``(B, 1, H, W)``, normal ``(B, 3, H, W)``, all on the CPU;
+    returns ``(B, C, H, W)`` contiguous, in radiance's dtype.
+
+    Example:
+        >>> x, d = torch.rand(1, 3, 8, 8), torch.ones(1, 1, 8, 8)
+        >>> n = torch.zeros(1, 3, 8, 8)
+        >>> n[:, 2] = 1
+        >>> bilateral_blur_native(x, d, n, 5, 2.0, 0.1, 16.0).shape
+        torch.Size([1, 3, 8, 8])
+    """
+    args = (radiance, depth, normal, kernel_size, sigma_spatial, sigma_depth, sigma_normal)
+    tensors = (radiance, depth, normal)
+    if (
+        torch.compiler.is_compiling()
+        or any(type(t) is not Tensor for t in tensors)
+        or (torch.is_grad_enabled() and any(t.requires_grad for t in tensors))
+    ):
+        return bilateral_blur_op(*args)
+    return _blur_kernel_call(*args)
