@@ -1,14 +1,21 @@
 """CPU benchmark of the bilateral blur strategies against kornia's joint bilateral blur, same inputs and run.
 
 Run: ``.venv/bin/python benchmarks/bench_blur.py`` (``--quick`` for 512x512 only). Prints a table and writes
-``benchmarks/results/blur_cpu.md``. Targets (issue 2, 1920x1080 fp32, 2 cores): fused <= 150 ms eager,
-the compiled fast path <= 60 ms and >= 5x faster than kornia (checked for both compiled kernels: the
-``torch.compile`` graph and the C++ ``native`` kernel), unfold peak extra memory <= 256 MiB.
+``benchmarks/results/blur_cpu.md``. ``--baseline OTHER.cpp``: instead, this checkout's kernel against another
+version of ``bilateral_blur.cpp`` built with the same flags (e.g. ``git show
+main:torch_ssgi/native/bilateral_blur.cpp > /tmp/b.cpp``): the C entry points called directly into
+preallocated outputs, 1920x1080, C = 3, the defaults, single thread, ``time.process_time``, interleaved per
+round, median of the per-round ratios, whether the outputs are bitwise equal; no file. Targets (issue 2,
+1920x1080 fp32, 2 cores): fused <= 150 ms eager, the compiled fast path <= 60 ms and >= 5x faster than kornia
+(checked for both compiled kernels: the ``torch.compile`` graph and the C++ ``native`` kernel), unfold peak
+extra memory <= 256 MiB.
 """
 
 from __future__ import annotations
 
+import ctypes
 import statistics
+import subprocess
 import tempfile
 import time
 from pathlib import Path
@@ -71,8 +78,73 @@ def native_build_seconds() -> float:
         return time.perf_counter() - t0
 
 
+def _baseline_entry(source: Path, folder: Path):
+    """``ssgi_bilateral_blur_f32`` of ``source``, built with build.py's flags (this checkout's headers)."""
+    from torch_ssgi.native import bilateral_op
+
+    compiler = build.find_compiler()
+    if compiler is None:
+        raise typer.BadParameter("no C++ compiler on PATH", param_hint="--baseline")
+    target = folder / "baseline.so"
+    flags = (*build._flag_sets()[0], f"-I{build.SOURCE_DIR}")
+    subprocess.run([compiler, *flags, str(source), "-o", str(target)], check=True)
+    fn = ctypes.CDLL(str(target)).ssgi_bilateral_blur_f32
+    ours = bilateral_op._entry(torch.float32)
+    fn.argtypes, fn.restype = ours.argtypes, ours.restype
+    return fn
+
+
+def _against_baseline(source: Path, repeats: int) -> None:
+    """This checkout's kernel against ``source``'s: single thread, process time, same inputs, interleaved."""
+    from torch_ssgi.bilateral import gaussian_weights
+    from torch_ssgi.native import bilateral_op
+
+    if not source.is_file():
+        raise typer.BadParameter(f"{source} is not a file", param_hint="--baseline")
+    H, W = 1080, 1920
+    x, d, n = gbuffer(H, W)
+    spatial = torch.tensor(gaussian_weights(5, 2.0), dtype=torch.float32)
+    with tempfile.TemporaryDirectory() as folder:
+        entries = {
+            "baseline": _baseline_entry(source, Path(folder)),
+            "this checkout": bilateral_op._entry(torch.float32),
+        }
+        outs = {name: torch.empty_like(x) for name in entries}
+
+        def call(fn, out, threads):
+            args = (x, d, n, out)
+            rc = fn(*(t.data_ptr() for t in args), 1, 3, H, W, 2, spatial.data_ptr(), 1 / 0.1, 16.0, threads)
+            if rc != 0:
+                raise RuntimeError(f"kernel failed with code {rc}")
+
+        times: dict[str, list[float]] = {k: [] for k in entries}
+        for r in range(repeats + 1):
+            for name, fn in entries.items():
+                t0 = time.process_time()
+                call(fn, outs[name], 1)
+                if r:  # round 0 warms up
+                    times[name].append(time.process_time() - t0)
+        threaded = torch.empty_like(x)
+        call(entries["this checkout"], threaded, 2)
+    ratio = statistics.median(a / b for a, b in zip(times["this checkout"], times["baseline"], strict=True))
+    for name, t in times.items():
+        print(f"{name}: median {1000 * statistics.median(t):.2f} ms process time (1 thread)")
+    print(f"this checkout / baseline, median of {repeats} per-round ratios: {ratio:.3f}")
+    print(f"outputs bitwise equal: {torch.equal(outs['this checkout'], outs['baseline'])}")
+    print(f"this checkout, 1 vs 2 threads bitwise equal: {torch.equal(outs['this checkout'], threaded)}")
+
+
 @app.command()
-def main(quick: bool = typer.Option(False, help="512x512 only, fewer repeats"), repeats: int = 7) -> None:
+def main(
+    quick: bool = typer.Option(False, help="512x512 only, fewer repeats"),
+    repeats: int = 7,
+    baseline: Path | None = typer.Option(
+        None, help="another bilateral_blur.cpp to time this checkout's against"
+    ),
+) -> None:
+    if baseline is not None:
+        _against_baseline(baseline, repeats)
+        return
     console = Console()
     sizes = [(512, 512)] if quick else [(512, 512), (1080, 1920)]
     rows = []
