@@ -86,7 +86,7 @@ def _baseline_entry(source: Path, folder: Path):
     if compiler is None:
         raise typer.BadParameter("no C++ compiler on PATH", param_hint="--baseline")
     target = folder / "baseline.so"
-    flags = (*build._flag_sets()[0], f"-I{build.SOURCE_DIR}")
+    flags = (*build.BASE_FLAGS, *build.openmp_flags(), *build.HOST_FLAGS, f"-I{build.SOURCE_DIR}")
     subprocess.run([compiler, *flags, str(source), "-o", str(target)], check=True)
     fn = ctypes.CDLL(str(target)).ssgi_bilateral_blur_f32
     ours = bilateral_op._entry(torch.float32)
