@@ -43,7 +43,17 @@
 // and 7 slower as written; worth redoing for k = 9 alone). With all
 // loads aligned (a wrong-result experiment) the pair loop ran 1.3x faster: it is bound by its ~18 mostly
 // cache-line-splitting loads per pair and its ~26 vector operations per pair (llvm-mca: ~185 cycles per
-// block of 16 pixels on Ice Lake's ports 0 and 5).
+// block of 16 pixels on Ice Lake's ports 0 and 5). Its shares of the time (wrong-result experiments, same
+// setup): the normal term ~21%, the depth term ~12%, the taps' fields loaded at shifted columns ~7%; an
+// image 128 columns wide (its rows in L1) runs no faster per pixel: it is bound by the core, not by L2.
+// Tried and dropped later (same setup, against the kernel as it is, ratio of the medians): two blocks per
+// iteration (1.19: spilled registers; 1.00 with a compile-time squaring count), shifted copies of the taps'
+// fields so that those loads are aligned (1.58: one more pass and twice the rows), the taps -o of dy = 0
+// from this block's registers and the previous block's whole store (valignd, no load across two stores in
+// flight: 1.00), the cosines of a row of offsets squared together (one squaring loop per row, not per pair:
+// 1.01), the taps -o summed into accumulators of their own (a shorter chain: 1.02, other bits), the squaring
+// count as a compile-time constant (0.98-0.99, other bits: the compiler contracts the centre tap otherwise),
+// streaming stores of the output (0.975; the output then leaves the caches its reader would find it in).
 // exp is the inline polynomial of common.h (no library call) where an exp is left, so that both paths
 // vectorise; the vector type, the guides' sanitising, the normal term and the thread bands are common.h's
 // too. Built by torch_ssgi/native/build.py with the host compiler (-O3 -march=native) and loaded with ctypes;
