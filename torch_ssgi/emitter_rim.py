@@ -293,7 +293,9 @@ def _gather(t: Tensor, tb: Tensor, pix: Tensor) -> Tensor:
     the images ``tb``, the tiles stacked in one column (a pass reads each tile's margin, never its
     neighbour tile, at the pixels it keeps: one image, not a batch of small ones, so the filter's threads
     split its rows). One flat gather, already in that layout."""
-    C, (K, h, w) = t.shape[1], pix.shape
+    (B, C, H, W), (K, h, w) = t.shape, pix.shape
+    if B == 1:  # the pixel index is the flat index within each channel's plane
+        return t.reshape(C, H * W).index_select(1, pix.reshape(-1)).view(1, C, K * h, w)
     return t.reshape(-1).index_select(0, _flat_index(t, tb, pix).view(-1)).view(1, C, K * h, w)
 
 
@@ -357,8 +359,13 @@ def _core(
             if out.is_contiguous():  # one flat scatter of the kept pixels (overlapping tiles: equal values)
                 C = out.shape[1]
                 sel = keep.reshape(-1).nonzero().squeeze(1)
-                index = _flat_index(out, tb, pix[:, r : r + th, r : r + tw]).view(C, -1).index_select(1, sel)
-                out.view(-1).scatter_(0, index.view(-1), f.reshape(C, -1).index_select(1, sel).view(-1))
+                kept = f.reshape(C, -1).index_select(1, sel)
+                inner_pix = pix[:, r : r + th, r : r + tw]
+                if out.shape[0] == 1:  # per-plane pixel indices, as in _gather
+                    out.view(C, -1).index_copy_(1, inner_pix.reshape(-1).index_select(0, sel), kept)
+                    return out
+                index = _flat_index(out, tb, inner_pix).view(C, -1).index_select(1, sel)
+                out.view(-1).scatter_(0, index.view(-1), kept.view(-1))
                 return out
             ri, ci = rows[:, r : r + th], cols[:, r : r + tw]
             index = (tb[:, None, None], slice(None), ri[:, :, None], ci[:, None, :])
