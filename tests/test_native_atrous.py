@@ -183,10 +183,13 @@ def test_custom_op_registration_passes_opcheck():
     x.requires_grad_()
     m = torch.stack([x.detach().mean(1), x.detach().square().mean(1)], dim=1).requires_grad_()
     h = torch.arange(42.0).view(1, 1, 6, 7) % 7
+    ex = torch.zeros(1, 1, 6, 7, dtype=torch.bool)
+    ex[..., 2:4, 1:3] = True
     cases = ((None, None, None, 4.0), (_var(x), None, None, 4.0), (None, None, None, None), (None, m, h, 4.0))
     for var, moments, history, lum in cases:
-        args = (x, d, n, var, moments, history, 9.0, 2, 3, 2.0, 0.1, 16.0, lum, 3, True)
-        torch.library.opcheck(atrous_native, args)
+        for exclude in (None, ex):
+            args = (x, d, n, var, moments, history, 9.0, 2, 3, 2.0, 0.1, 16.0, lum, 3, True, exclude)
+            torch.library.opcheck(atrous_native, args)
 
 
 @pytest.mark.parametrize(
@@ -321,3 +324,53 @@ def test_moments_gradients_equal_the_torch_path():
         grads.append(torch.autograd.grad(out.square().sum(), (xs, ms)))
     for a, b in zip(*grads, strict=True):
         torch.testing.assert_close(a, b, rtol=1e-4, atol=1e-5)
+
+
+# --- the exclusion plane and strided moments: read in place, the same bits as the copies they replace -------
+
+
+@pytest.mark.parametrize("variance", ["own", "given", "moments", "none"])
+@pytest.mark.parametrize("width", [5, 16, 33])
+def test_exclude_is_bitwise_a_non_finite_depth(variance, width):
+    x, d, n = make_gbuffer(2, 3, 15, width, seed=width)
+    ex = torch.zeros(2, 1, 15, width, dtype=torch.bool)
+    ex[0, :, 3:6, 1:4] = True
+    ex[1, :, 9:, width // 2 :] = True
+    ex[1, :, 0, 0] = True
+    kw = {"passes": 4, "kernel_size": 3, "return_variance": True, "strategy": "native"}
+    if variance == "given":
+        kw["variance"] = _var(x)
+    elif variance == "moments":
+        m, h = _moments_and_history(x, slice(4, 9))
+        kw.update(moments=m, history_length=h, max_frames=9.0)
+    elif variance == "none":
+        kw["sigma_luminance"] = None
+    out, var = atrous_filter(x, d, n, exclude=ex, **kw)
+    want, want_var = atrous_filter(x, d.masked_fill(ex, math.nan), n, **kw)
+    assert torch.equal(out, want)
+    assert (var is None and want_var is None) or torch.equal(var, want_var)
+    assert torch.equal(out[ex.expand_as(out)], x[ex.expand_as(x)])  # excluded pixels keep their value
+    # A non-contiguous mask (a channel of a larger one) reads the same.
+    wide = torch.cat([ex, ~ex], dim=1)
+    assert torch.equal(atrous_filter(x, d, n, exclude=wide[:, :1], **kw)[0], out)
+
+
+def test_moments_and_history_views_of_a_larger_batch_need_no_copy():
+    x, d, n = make_gbuffer(3, 3, 17, 21, seed=3)
+    m, h = _moments_and_history(x, slice(5, 11))
+    # As the temporal history holds them: channels of one (B, C + 2 + 1, H, W) buffer.
+    slot = torch.cat([x, m, h], dim=1)
+    mv, hv = slot[:, 3:5], slot[:, 5:6]
+    assert not mv.is_contiguous() and not hv.is_contiguous() and mv[0].is_contiguous()
+    kw = {"passes": 4, "kernel_size": 3, "max_frames": 9.0, "return_variance": True, "strategy": "native"}
+    want = atrous_filter(x, d, n, moments=m, history_length=h, **kw)
+    got = atrous_filter(x, d, n, moments=mv, history_length=hv, **kw)
+    assert torch.equal(got[0], want[0]) and torch.equal(got[1], want[1])
+    # A batch stride of 0 (one image's moments for all) and images that are themselves strided (a copy).
+    m0, h0 = m[:1].expand(3, -1, -1, -1), h[:1].expand(3, -1, -1, -1)
+    want0 = atrous_filter(x, d, n, moments=m0.contiguous(), history_length=h0.contiguous(), **kw)
+    got0 = atrous_filter(x, d, n, moments=m0, history_length=h0, **kw)
+    assert torch.equal(got0[0], want0[0]) and torch.equal(got0[1], want0[1])
+    mt, ht = m.transpose(2, 3).contiguous().transpose(2, 3), h.transpose(2, 3).contiguous().transpose(2, 3)
+    got_t = atrous_filter(x, d, n, moments=mt, history_length=ht, **kw)
+    assert torch.equal(got_t[0], want[0]) and torch.equal(got_t[1], want[1])

@@ -371,8 +371,6 @@ def atrous_filter(
         check_mask("exclude", exclude, radiance)
     tensors = (variance, moments, history_length)
     path = atrous_path(strategy, radiance, depth, normal, tensors, passes, sigma_normal)
-    if path == NATIVE and exclude is not None:  # the kernel's own rule: excluded = no geometry
-        depth = depth.masked_fill(exclude, float("nan"))
     out, var = (core_native if path == NATIVE else _core)(
         radiance,
         depth,
@@ -389,7 +387,7 @@ def atrous_filter(
         None if sigma_luminance is None else float(sigma_luminance),
         variance_kernel_size,
         return_variance,
-        *(() if path == NATIVE else (exclude,)),
+        exclude,
     )
     return (out, var) if return_variance else out
 

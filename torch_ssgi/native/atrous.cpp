@@ -44,7 +44,8 @@
 //
 // float32 only (float16/bfloat16 are accumulated in float32 by the caller); C = 1..4; sigma_normal 0 or a
 // power of two up to 1024. Built by build.py with the host compiler; the C entry point at the end takes
-// contiguous NCHW arrays.
+// contiguous NCHW arrays (moments and history: each image's planes contiguous, any batch stride), and the
+// exclusion mask as a byte plane.
 
 #include <limits>
 #include <utility>
@@ -64,7 +65,9 @@ struct Params {
     // (B, 1, H, W) they hold, trusted from min_frames on (else the spatial estimate), divided by
     // min(max(history, 1), max_frames); or null.
     const float *moments, *history;
+    int64_t moments_bs, history_bs;  // their batch strides (each image's planes contiguous)
     float min_frames, max_frames;
+    const uint8_t* exclude;  // (B, 1, H, W) 0/1, or null: 1 marks a pixel kept out (as one without geometry)
     float *out, *var_out;                         // (B, C, H, W); (B, 1, H, W) or null
     int64_t B, C, H, W;
     int passes, r, rv;                   // pass window radius (taps), moments window radius
@@ -77,10 +80,12 @@ struct Params {
 // Whether the filter estimates the variance itself (the moments blur stage runs): no variance given, or
 // temporal moments whose history may be too short (checked per row).
 inline bool spatial_estimate(const Params& p) { return p.sigma_luminance > 0.0f && p.variance == nullptr; }
-// Any pixel of the row at `off` takes the spatial estimate (else the moments blur skips the row).
-bool row_estimates(const Params& p, int64_t off, int64_t W) {
+// The history row v of image b (p.history non-null).
+inline const float* history_row(const Params& p, int64_t b, int64_t v) { return p.history + b * p.history_bs + v * p.W; }
+// Any pixel of row v of image b takes the spatial estimate (else the moments blur skips the row).
+bool row_estimates(const Params& p, int64_t b, int64_t v, int64_t W) {
     if (p.history == nullptr) return true;
-    const float* h = p.history + off;
+    const float* h = history_row(p, b, v);
     for (int64_t i = 0; i < W; ++i)
         if (!(h[i] >= p.min_frames)) return true;
     return false;
@@ -378,6 +383,15 @@ void input_row(const Params& p, Workspace& ws, int64_t b, int64_t u, bool moment
     const float* nor = p.normal + b * 3 * HW + u * W;
     prepare_guides(G + kD * Wp, G + kN0 * Wp, G + kN1 * Wp, G + kN2 * Wp, G + kGeom * Wp, p.depth + b * HW + u * W,
                    nor, nor + HW, nor + 2 * HW, p.inv_sigma_depth, W);
+    if (p.exclude != nullptr) {  // excluded: what a non-finite depth gives (depth 0, no geometry)
+        const uint8_t* __restrict ex = p.exclude + b * HW + u * W;
+        float* __restrict d = G + kD * Wp;
+        float* __restrict geom = G + kGeom * Wp;
+        for (int64_t i = 0; i < W; ++i) {
+            d[i] = ex[i] != 0 ? 0.0f : d[i];
+            geom[i] = ex[i] != 0 ? 0.0f : geom[i];
+        }
+    }
     nonfinite_probe(probe, rad, C, HW, W);
     for (int64_t ch = 0; ch < C; ++ch) {
         const float* __restrict src = rad + ch * HW;
@@ -401,7 +415,7 @@ void input_row(const Params& p, Workspace& ws, int64_t b, int64_t u, bool moment
     }
     float* __restrict var = I + f_var(C) * Wp;
     if (p.history != nullptr) {  // max(m2 - m1^2, 0) / min(max(history, 1), max_frames); non-finite: 0
-        const float *m1 = p.moments + 2 * b * HW + u * W, *m2 = m1 + HW, *h = p.history + b * HW + u * W;
+        const float *m1 = p.moments + b * p.moments_bs + u * W, *m2 = m1 + HW, *h = history_row(p, b, u);
         const float lo = 1.0f, hi = p.max_frames;
         for (int64_t i = 0; i < W; ++i) {
             const float v = (m2[i] - m1[i] * m1[i]) / std::min(std::max(h[i], lo), hi);
@@ -517,7 +531,7 @@ void run_band(const Params& p, Workspace& ws, int64_t b, int64_t y0, int64_t y1)
     std::vector<RowFn>& fns = ws.fns;
     if (moments)
         for (int64_t v = ws.stages[0].start; v < ws.stages[0].end; ++v)
-            ws.estimates[v] = row_estimates(p, b * HW + v * W, W);
+            ws.estimates[v] = row_estimates(p, b, v, W);
     int64_t t0 = in_start - in_F;
     for (size_t j = 0; j < S; ++j) t0 = std::min(t0, ws.stages[j].start - ws.stages[j].F);
     for (int64_t t = t0; t < y1; ++t) {
@@ -562,7 +576,6 @@ void run_band(const Params& p, Workspace& ws, int64_t b, int64_t y0, int64_t y1)
             if (is_moments) {  // var = max(m2 - m1^2, 0), non-finite: 0, into the input row's variance
                 float* var = ws.input.row(v) + f_var(C) * ws.input.Wp;
                 const float *m1 = ws.m1.data(), *m2 = ws.m2.data();
-                const int64_t off = b * HW + v * W;
                 if (p.history == nullptr) {
                     for (int64_t i = 0; i < W; ++i) {
                         const float d = m2[i] - m1[i] * m1[i];
@@ -570,7 +583,7 @@ void run_band(const Params& p, Workspace& ws, int64_t b, int64_t y0, int64_t y1)
                     }
                 } else {  // the pixels that take the estimate; the others keep the given variance
                     // A select, not a branch: short histories lie at random under a jittered camera.
-                    const float* __restrict h = p.history + off;
+                    const float* __restrict h = history_row(p, b, v);
                     const float lo = p.min_frames;
                     for (int64_t i = 0; i < W; ++i) {
                         const float d = m2[i] - m1[i] * m1[i];
@@ -604,18 +617,19 @@ void run(const Params& p, int threads) {
 extern "C" {
 
 // Returns 0 on success, 1 for invalid sizes or options, 2 when memory or threads could not be had.
-// At most one of variance and moments; history with moments.
+// At most one of variance and moments; history with moments (their batch strides in floats: each image's
+// planes contiguous, so views of a larger batch need no copy); exclude: a 0/1 byte plane or null.
 int ssgi_atrous_f32(const float* x, const float* depth, const float* normal, const float* variance,
-                    const float* moments, const float* history, float min_frames,
-                    float max_frames, float* out, float* var_out, int64_t B, int64_t C, int64_t H, int64_t W,
+                    const float* moments, const float* history, int64_t moments_bs, int64_t history_bs,
+                    float min_frames, float max_frames, const uint8_t* exclude, float* out, float* var_out, int64_t B, int64_t C, int64_t H, int64_t W,
                     int passes, int r, int rv, const float* spatial, const float* spatial_v, float inv_sigma_depth,
                     float sigma_normal, float sigma_luminance, float eps, const float* luma, int threads) {
     if (B < 1 || C < 1 || C > kMaxChannels || H < 1 || W < 1 || passes < 1 || passes > 16 || r < 0 || rv < 0 ||
         threads < 1 || squarings(sigma_normal) < -1 || (variance != nullptr && moments != nullptr) ||
         ((moments == nullptr) != (history == nullptr)) || !(max_frames >= 1.0f))
         return 1;
-    const Params p{x,     depth,   normal,  variance, moments,   history,   min_frames,      max_frames,
-                   out,   var_out, B,       C,        H,         W,         passes,          r,
+    const Params p{x,     depth,   normal,  variance, moments,   history,   moments_bs, history_bs, min_frames,
+                   max_frames, exclude, out,   var_out, B,       C,        H,         W,         passes,          r,
                    rv,    spatial, spatial_v, inv_sigma_depth, sigma_normal, sigma_luminance, eps, luma};
     advise_huge_pages(out, static_cast<size_t>(B * C * H * W) * sizeof(float));  // a fresh tensor
     return guarded([&] { run(p, threads); });

@@ -30,9 +30,11 @@ _P, _I, _F, _C = ctypes.c_void_p, ctypes.c_int64, ctypes.c_float, ctypes.c_int
 @functools.cache
 def _entry():
     fn = load_kernel(NATIVE_KERNEL).ssgi_atrous_f32
-    # x, depth, normal, variance, moments, history, min/max frames, out, var_out, B, C, H, W, passes, r, rv,
-    # spatial, spatial_v, 1 / sigma_depth, sigma_normal, sigma_luminance, eps, luma, threads
-    fn.argtypes = [_P] * 6 + [_F, _F, _P, _P, _I, _I, _I, _I, _C, _C, _C, _P, _P, _F, _F, _F, _F, _P, _C]
+    # x, depth, normal, variance, moments, history, their batch strides, min/max frames, exclude, out,
+    # var_out, B, C, H, W, passes, r, rv, spatial, spatial_v, 1 / sigma_depth, sigma_normal, sigma_luminance,
+    # eps, luma, threads
+    fn.argtypes = [_P] * 6 + [_I, _I, _F, _F, _P, _P, _P, _I, _I, _I, _I, _C, _C, _C, _P, _P, _F, _F, _F, _F]
+    fn.argtypes += [_P, _C]
     fn.restype = ctypes.c_int
     return fn
 
@@ -54,12 +56,14 @@ def atrous_native(
     sigma_luminance: float | None,
     variance_kernel_size: int,
     return_variance: bool,
+    exclude: Tensor | None,
 ) -> tuple[Tensor, Tensor]:
     """The filter of :func:`torch_ssgi.atrous_filter` (inputs checked and supported) in C++.
 
     Shapes: radiance ``(B, C, H, W)``, depth ``(B, 1, H, W)``, normal ``(B, 3, H, W)``, variance
     ``(B, 1, H, W)`` or None, moments ``(B, 2, H, W)`` with history ``(B, 1, H, W)`` (and ``max_frames``)
-    or None, all on the CPU (variance and moments not both). Returns ``(out, var)``: ``out``
+    or None, exclude ``(B, 1, H, W)`` bool or None, all on the CPU (variance and moments not both); the
+    moments and history may be views of a larger batch (each image's planes contiguous: no copy). Returns ``(out, var)``: ``out``
     ``(B, C, H, W)`` in radiance's dtype; ``var`` the propagated variance ``(B, 1, H, W)`` float32 when
     ``return_variance`` and the luminance term is on, else an empty tensor.
     """
@@ -71,8 +75,9 @@ def atrous_native(
     x, d, n = (t.to(f32).contiguous() for t in (radiance, depth, normal))
     lum = sigma_luminance is not None
     v = variance.to(f32).contiguous() if variance is not None and lum else None
-    m = moments.to(f32).contiguous() if moments is not None and lum else None
-    h = history.to(f32).contiguous() if m is not None else None
+    m, m_bs = _images_contiguous(moments.to(f32)) if moments is not None and lum else (None, 0)
+    h, h_bs = _images_contiguous(history.to(f32)) if m is not None else (None, 0)
+    ex = exclude.contiguous().view(torch.uint8) if exclude is not None else None
     B, C, H, W = x.shape
     out = torch.empty(x.shape, dtype=f32)
     want_var = return_variance and sigma_luminance is not None
@@ -87,8 +92,11 @@ def atrous_native(
         v.data_ptr() if v is not None else None,
         m.data_ptr() if m is not None else None,
         h.data_ptr() if h is not None else None,
+        m_bs,
+        h_bs,
         float(MIN_TEMPORAL_FRAMES),
         max_frames,
+        ex.data_ptr() if ex is not None else None,
         out.data_ptr(),
         var_out.data_ptr() if want_var else None,
         B,
@@ -116,10 +124,18 @@ def atrous_native(
     return out.to(radiance.dtype), var_out
 
 
+def _images_contiguous(t: Tensor) -> tuple[Tensor, int]:
+    """``(t, its batch stride)`` where each image of ``t`` ``(B, K, H, W)`` is contiguous (a channel slice
+    of a larger buffer, as the temporal history's moments are), else a contiguous copy and its stride."""
+    if not t[0].is_contiguous():
+        t = t.contiguous()
+    return t, t.stride(0)
+
+
 @atrous_native.register_fake
 def _(radiance, depth, normal, variance, moments, history, max_frames, *params):
     B, _, H, W = radiance.shape
-    sigma_luminance, _, return_variance = params[-3:]
+    sigma_luminance, _, return_variance, _ = params[-4:]
     var_shape = (B, 1, H, W) if return_variance and sigma_luminance is not None else (0,)
     return radiance.new_empty(radiance.shape), radiance.new_empty(var_shape, dtype=torch.float32)
 
