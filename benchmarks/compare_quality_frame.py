@@ -11,12 +11,15 @@ the frames, the quality filter alone: the working tree's ``atrous_filter`` on th
 signal with the temporal moments (``moments=``, ``history_length=``), with a given variance, with its own
 estimate only, and the revision's variance glue (``spatial_variance_where`` and the rest of its
 ``_accumulate_first``, where it has them) with its filter; once with the pipeline's history lengths and once
-with 1-19 frames per pixel (a sixth of the pixels too short, in every row). Prints the medians, the
+with 1-19 frames per pixel (a sixth of the pixels too short, in every row), and the revision's filter on
+the same call (moments, history and emitter mask). ``--lamp`` puts a light (a bright block) in the frame, so
+the emitters' segment is kept out of the filter (``exclude=``); ``--batch`` runs B copies of the frame (the
+temporal moments are then channel views of a B-image history). Prints the medians, the
 per-round ratios' median and the largest output difference; writes no results file (a developer's
 comparison, not a target).
 
 Run: ``.venv/bin/python benchmarks/compare_quality_frame.py --base main`` (``--height/--width`` for the
-frame, ``--rounds`` for more rounds).
+frame, ``--rounds`` for more rounds, ``--lamp``, ``--batch 2``).
 """
 
 from __future__ import annotations
@@ -62,9 +65,20 @@ def _median_ms(values: list[float]) -> float:
 
 
 @app.command()
-def main(base: str = "main", height: int = 1080, width: int = 1920, rounds: int = 9, warmup: int = 5):
+def main(
+    base: str = "main",
+    height: int = 1080,
+    width: int = 1920,
+    rounds: int = 9,
+    warmup: int = 5,
+    lamp: bool = False,
+    batch: int = 1,
+):
     torch.set_num_threads(1)
     x, d, n, motion = gbuffer(height, width)
+    if lamp:  # a light fitting: a block far brighter than the surfaces around it
+        x[..., height // 10 : height // 10 + height // 16, width // 3 : width // 3 + width // 8] = 500.0
+    x, d, n, motion = (t.expand(batch, -1, -1, -1).contiguous() for t in (x, d, n, motion))
     with tempfile.TemporaryDirectory() as tmp:
         old = import_revision(base, Path(tmp))
         denoisers = {
@@ -88,7 +102,11 @@ def main(base: str = "main", height: int = 1080, width: int = 1920, rounds: int 
                     if r >= warmup:  # the first frames fill the history (and build the kernels)
                         times[name].append(time.process_time() - t0)
         ratio = statistics.median(a / b for a, b in zip(times["working tree"], times[base], strict=True))
-        print(f"SSGIDenoiser(preset='quality') + motion, {width}x{height}, 1 thread, CPU ms, {rounds} rounds")
+        found = "an emitter segment" if seen.get("exclude") is not None else "no emitter segment"
+        print(
+            f"SSGIDenoiser(preset='quality') + motion, {batch}x{width}x{height} ({found}), 1 thread, CPU ms, "
+            f"{rounds} rounds"
+        )
         for name, t in times.items():
             print(f"  {name}: median {_median_ms(t):.1f} ms")
         print(f"  working tree / {base}, median of per-round ratios: {ratio:.3f}")
@@ -123,6 +141,9 @@ def _filter_alone(old, base, q, seen, d, n, history, rounds, label):
         "moments + history_length": lambda: atrous_filter(
             signal, d, n, moments=m, history_length=history, max_frames=frames, **kw
         ),
+        f"{base}: moments + history_length": lambda: old.atrous_filter(
+            signal, d, n, moments=m, history_length=history, max_frames=frames, **kw
+        ),
         "variance given": lambda: atrous_filter(signal, d, n, given, **kw),
         "own estimate only": lambda: atrous_filter(signal, d, n, **kw),
     }
@@ -151,6 +172,9 @@ def _filter_alone(old, base, q, seen, d, n, history, rounds, label):
     print(f"atrous_filter alone (native), {label} ({short:.2%} too short), 1 thread, CPU ms:")
     for name, t in times.items():
         print(f"  {name}: median {_median_ms(t):.1f} ms")
+    mine, theirs = times["moments + history_length"], times[f"{base}: moments + history_length"]
+    ratio = statistics.median(a / b for a, b in zip(mine, theirs, strict=True))
+    print(f"  moments + history_length, working tree / {base}, median of per-round ratios: {ratio:.3f}")
 
 
 if __name__ == "__main__":
