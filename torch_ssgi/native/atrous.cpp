@@ -81,7 +81,9 @@ struct Params {
 // temporal moments whose history may be too short (checked per row).
 inline bool spatial_estimate(const Params& p) { return p.sigma_luminance > 0.0f && p.variance == nullptr; }
 // The history row v of image b (p.history non-null).
-inline const float* history_row(const Params& p, int64_t b, int64_t v) { return p.history + b * p.history_bs + v * p.W; }
+inline const float* history_row(const Params& p, int64_t b, int64_t v) {
+    return p.history + b * p.history_bs + v * p.W;
+}
 // Any pixel of row v of image b takes the spatial estimate (else the moments blur skips the row).
 bool row_estimates(const Params& p, int64_t b, int64_t v, int64_t W) {
     if (p.history == nullptr) return true;
@@ -621,16 +623,18 @@ extern "C" {
 // planes contiguous, so views of a larger batch need no copy); exclude: a 0/1 byte plane or null.
 int ssgi_atrous_f32(const float* x, const float* depth, const float* normal, const float* variance,
                     const float* moments, const float* history, int64_t moments_bs, int64_t history_bs,
-                    float min_frames, float max_frames, const uint8_t* exclude, float* out, float* var_out, int64_t B, int64_t C, int64_t H, int64_t W,
+                    float min_frames, float max_frames, const uint8_t* exclude, float* out, float* var_out,
+                    int64_t B, int64_t C, int64_t H, int64_t W,
                     int passes, int r, int rv, const float* spatial, const float* spatial_v, float inv_sigma_depth,
                     float sigma_normal, float sigma_luminance, float eps, const float* luma, int threads) {
     if (B < 1 || C < 1 || C > kMaxChannels || H < 1 || W < 1 || passes < 1 || passes > 16 || r < 0 || rv < 0 ||
         threads < 1 || squarings(sigma_normal) < -1 || (variance != nullptr && moments != nullptr) ||
         ((moments == nullptr) != (history == nullptr)) || !(max_frames >= 1.0f))
         return 1;
-    const Params p{x,     depth,   normal,  variance, moments,   history,   moments_bs, history_bs, min_frames,
-                   max_frames, exclude, out,   var_out, B,       C,        H,         W,         passes,          r,
-                   rv,    spatial, spatial_v, inv_sigma_depth, sigma_normal, sigma_luminance, eps, luma};
+    const Params p{x,         depth,      normal,     variance,  moments,         history,      moments_bs,
+                   history_bs, min_frames, max_frames, exclude,   out,             var_out,      B,
+                   C,          H,          W,          passes,    r,               rv,           spatial,
+                   spatial_v,  inv_sigma_depth,        sigma_normal, sigma_luminance, eps,       luma};
     advise_huge_pages(out, static_cast<size_t>(B * C * H * W) * sizeof(float));  // a fresh tensor
     return guarded([&] { run(p, threads); });
 }

@@ -63,9 +63,9 @@ def atrous_native(
     Shapes: radiance ``(B, C, H, W)``, depth ``(B, 1, H, W)``, normal ``(B, 3, H, W)``, variance
     ``(B, 1, H, W)`` or None, moments ``(B, 2, H, W)`` with history ``(B, 1, H, W)`` (and ``max_frames``)
     or None, exclude ``(B, 1, H, W)`` bool or None, all on the CPU (variance and moments not both); the
-    moments and history may be views of a larger batch (each image's planes contiguous: no copy). Returns ``(out, var)``: ``out``
-    ``(B, C, H, W)`` in radiance's dtype; ``var`` the propagated variance ``(B, 1, H, W)`` float32 when
-    ``return_variance`` and the luminance term is on, else an empty tensor.
+    moments and history may be views of a larger batch (each image's planes contiguous: no copy).
+    Returns ``(out, var)``: ``out`` ``(B, C, H, W)`` in radiance's dtype; ``var`` the propagated variance
+    ``(B, 1, H, W)`` float32 when ``return_variance`` and the luminance term is on, else an empty tensor.
     """
     from ..atrous import LUMINANCE_EPS
     from ..bilateral import gaussian_weights
