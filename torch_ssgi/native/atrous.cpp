@@ -84,13 +84,20 @@ inline bool spatial_estimate(const Params& p) { return p.sigma_luminance > 0.0f 
 inline const float* history_row(const Params& p, int64_t b, int64_t v) {
     return p.history + b * p.history_bs + v * p.W;
 }
-// Any pixel of row v of image b takes the spatial estimate (else the moments blur skips the row).
-bool row_estimates(const Params& p, int64_t b, int64_t v, int64_t W) {
-    if (p.history == nullptr) return true;
+// Columns [lo, hi) of pixels.
+struct Span {
+    int64_t lo = 0, hi = 0;
+};
+// The columns from the first to the last pixel of row v of image b that takes the spatial estimate (empty:
+// none, and the moments blur skips the row).
+Span row_estimates(const Params& p, int64_t b, int64_t v, int64_t W) {
+    if (p.history == nullptr) return {0, W};
     const float* h = history_row(p, b, v);
-    for (int64_t i = 0; i < W; ++i)
-        if (!(h[i] >= p.min_frames)) return true;
-    return false;
+    int64_t lo = 0, hi = W;
+    while (lo < W && h[lo] >= p.min_frames) ++lo;
+    if (lo == W) return {};
+    while (h[hi - 1] >= p.min_frames) --hi;
+    return {lo, hi};
 }
 
 // The luminance the edge-stopping term reads (torch_ssgi.variance.luminance): Rec.709 weights for C = 3,
@@ -215,11 +222,14 @@ void inverse_scale_row(float* __restrict inv, const float* __restrict up, const 
     }
 }
 
-// Output pointers of one stage row: CC channels and the variance (null: not wanted), columns [0, W).
+// Output pointers of one stage row: CC channels and the variance (null: not wanted), columns [0, W); the
+// blocks run over columns [x0, x1) (x0 a multiple of kLanes): the whole row [0, Wv) but in the moments blur,
+// which needs only the columns around the pixels that take its estimate.
 template <int CC>
 struct RowOut {
     float* x[CC];
     float* var;
+    int64_t x0, x1;
 };
 
 // Row u of a filter stage: its pair rows g(u) always, its output when `output` (u in the image and in the
@@ -267,7 +277,7 @@ void stage_row(const Params& p, Stage& st, Ring& guides, int64_t u, const RowOut
     if (kLum && output)
         inverse_scale_row(st.inv.data(), st.in->row(clamp_index(u - 1, H)) + st.fv * Wp, I + st.fv * Wp,
                           st.in->row(clamp_index(u + 1, H)) + st.fv * Wp, Wv, p.sigma_luminance, p.eps);
-    for (int64_t xb = 0; xb < Wv; xb += kLanes) {
+    for (int64_t xb = o.x0; xb < o.x1; xb += kLanes) {
         const int64_t xs = std::min<int64_t>(xb, Wv - kLanes);  // the last block overlaps its neighbour
         const vf pd = load(P + kD * Wp + xs), pn0 = load(P + kN0 * Wp + xs), pn1 = load(P + kN1 * Wp + xs),
                  pn2 = load(P + kN2 * Wp + xs);
@@ -332,6 +342,7 @@ void stage_row_any(const Params& p, Stage& st, Ring& guides, int64_t u, bool out
     RowOut<CC> oc;
     for (int ch = 0; ch < CC; ++ch) oc.x[ch] = o.x[ch];
     oc.var = o.var;
+    oc.x0 = o.x0, oc.x1 = o.x1;
     if (output)
         stage_row<CC, kLum, kVar, kSq, true>(p, st, guides, u, oc);
     else
@@ -367,7 +378,9 @@ struct Workspace {
     std::vector<Stage> stages;  // [the moments blur], the passes
     std::vector<RowFn> fns;     // each stage's row function
     std::vector<float> probe, m1, m2;
-    std::vector<uint8_t> estimates;  // per image row: the moments blur runs there (row_estimates)
+    std::vector<Span> estimates;  // per image row: where the moments blur runs there (row_estimates)
+    // Per slot of the moments blur's g ring: the row whose pair rows it holds, on the block columns [lo, hi).
+    std::vector<std::pair<int64_t, Span>> g_cols;
 };
 
 // ---- the input stage: guides, sanitised radiance, its luminance and moments, the given variance ----------
@@ -511,7 +524,10 @@ void build_workspace(const Params& p, Workspace& ws) {
         }
     }
     ws.probe.resize(Wp);
-    if (moments) ws.estimates.resize(p.H);
+    if (moments) {
+        ws.estimates.resize(p.H);
+        ws.g_cols.resize(ws.stages[0].g.rows);
+    }
     ws.m1.resize(Wv);
     ws.m2.resize(Wv);
 }
@@ -531,9 +547,12 @@ void run_band(const Params& p, Workspace& ws, int64_t b, int64_t y0, int64_t y1)
     const int64_t in_F = ws.stages[0].F + ws.stages[0].reach;
     const int64_t in_start = std::max<int64_t>(0, y0 - back), in_end = std::min<int64_t>(H, y1 + in_F);
     std::vector<RowFn>& fns = ws.fns;
-    if (moments)
+    const int64_t Wv = std::max<int64_t>(W, kLanes);
+    if (moments) {
         for (int64_t v = ws.stages[0].start; v < ws.stages[0].end; ++v)
             ws.estimates[v] = row_estimates(p, b, v, W);
+        for (auto& slot : ws.g_cols) slot = {std::numeric_limits<int64_t>::min(), Span{}};
+    }
     int64_t t0 = in_start - in_F;
     for (size_t j = 0; j < S; ++j) t0 = std::min(t0, ws.stages[j].start - ws.stages[j].F);
     for (int64_t t = t0; t < y1; ++t) {
@@ -544,7 +563,7 @@ void run_band(const Params& p, Workspace& ws, int64_t b, int64_t y0, int64_t y1)
             if (moments) {
                 const Stage& m = ws.stages[0];
                 const int64_t lo = std::max(u_in - m.reach, m.start), hi = std::min(u_in + m.reach + 1, m.end);
-                for (int64_t v = lo; v < hi && !read; ++v) read = ws.estimates[v] != 0;
+                for (int64_t v = lo; v < hi && !read; ++v) read = ws.estimates[v].lo < ws.estimates[v].hi;
             }
             input_row(p, ws, b, u_in, read);
         }
@@ -553,15 +572,34 @@ void run_band(const Params& p, Workspace& ws, int64_t b, int64_t y0, int64_t y1)
             const int64_t v = t + st.F;
             if (v < st.start || v >= st.end) continue;
             RowOut<kMaxChannels> o{};
+            o.x0 = 0, o.x1 = Wv;
             const bool is_moments = moments && j == 0, last = j + 1 == S;
             if (v == st.start) st.done = v - st.s * st.r - 1;
-            // A row without a pixel that takes the spatial estimate keeps its given variance: the moments blur
-            // skips it (and writes its pair rows only if a later row reads them, below).
-            if (is_moments && ws.estimates[v] == 0) continue;
-            // The g rows that the taps -o of this row read back, where no earlier call wrote them (the first
-            // rows of the band, or after skipped rows).
-            for (int64_t u = std::max(st.done + 1, v - st.s * st.r); u < v; ++u)
-                fns[j](p, st, ws.guides, u, false, o);
+            if (is_moments) {
+                // A row without a pixel that takes the spatial estimate keeps its given variance: the moments
+                // blur skips it. The others run on the blocks from r columns before their first such pixel to
+                // r after their last (the outputs between them read pair rows of those columns only).
+                const Span e = ws.estimates[v];
+                if (e.lo >= e.hi) continue;
+                o.x0 = std::max<int64_t>(e.lo - st.r, 0) / kLanes * kLanes;
+                o.x1 = std::min<int64_t>(e.hi + st.r, Wv);
+                // The g rows that the taps -o of this row read back, where no earlier call wrote them on
+                // these columns (the first rows of the band, after skipped rows, or narrower ones).
+                for (int64_t u = v - st.s * st.r; u < v; ++u) {
+                    auto& [row, cols] = ws.g_cols[ring_slot(u, st.g.rows)];
+                    if (row == u && cols.lo <= o.x0 && cols.hi >= o.x1) continue;
+                    RowOut<kMaxChannels> g = o;
+                    if (row == u) g.x0 = std::min(g.x0, cols.lo), g.x1 = std::max(g.x1, cols.hi);
+                    fns[j](p, st, ws.guides, u, false, g);
+                    row = u, cols = {g.x0, g.x1};
+                }
+                ws.g_cols[ring_slot(v, st.g.rows)] = {v, Span{o.x0, o.x1}};
+            } else {
+                // The g rows that the taps -o of this row read back, where no earlier call wrote them (the
+                // first rows of the band).
+                for (int64_t u = std::max(st.done + 1, v - st.s * st.r); u < v; ++u)
+                    fns[j](p, st, ws.guides, u, false, o);
+            }
             float* next = nullptr;
             if (is_moments) {
                 o.x[0] = ws.m1.data(), o.x[1] = ws.m2.data();
