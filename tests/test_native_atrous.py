@@ -374,3 +374,26 @@ def test_moments_and_history_views_of_a_larger_batch_need_no_copy():
     mt, ht = m.transpose(2, 3).contiguous().transpose(2, 3), h.transpose(2, 3).contiguous().transpose(2, 3)
     got_t = atrous_filter(x, d, n, moments=mt, history_length=ht, **kw)
     assert torch.equal(got_t[0], want[0]) and torch.equal(got_t[1], want[1])
+
+
+@pytest.mark.parametrize("kernel", [(3, 3), (5, 5), (3, 7)])
+def test_moments_blur_on_part_of_a_row_matches_the_torch_path(kernel):
+    # Few short histories per row, at and around block seams and the borders: the kernel's moments blur
+    # runs only on the blocks around them, and reads back pair rows written on other columns.
+    x, d, n = make_gbuffer(2, 3, 19, 70, seed=kernel[1])
+    m, h = _moments_and_history(x, slice(None))
+    spots = [(1, 0), (2, 17), (3, 15), (3, 16), (4, 40), (6, 69), (7, 31), (7, 33), (8, 2), (11, 50), (12, 20)]
+    for y, col in spots:
+        h[0, 0, y, col] = 1.0
+        h[1, 0, 18 - y, 69 - col] = math.nan
+    kw = {"passes": 3, "kernel_size": kernel[0], "variance_kernel_size": kernel[1]}
+    kw.update(moments=m, history_length=h, max_frames=9.0)
+    a, b = _both(x, d, n, **kw)
+    _close(a, b)
+    threads = torch.get_num_threads()
+    try:
+        torch.set_num_threads(3)
+        c = atrous_filter(x, d, n, strategy="native", return_variance=True, **kw)
+    finally:
+        torch.set_num_threads(threads)
+    assert torch.equal(c[0], a[0]) and torch.equal(c[1], a[1])
