@@ -93,10 +93,18 @@ struct Span {
 Span row_estimates(const Params& p, int64_t b, int64_t v, int64_t W) {
     if (p.history == nullptr) return {0, W};
     const float* h = history_row(p, b, v);
+    const float mf = p.min_frames;
     int64_t lo = 0, hi = W;
-    while (lo < W && h[lo] >= p.min_frames) ++lo;
+    // Whole blocks first (a loop without an early exit vectorises: most rows hold no such pixel).
+    constexpr int64_t kBlock = 64;
+    for (; lo + kBlock <= W; lo += kBlock) {
+        int any = 0;
+        for (int64_t i = 0; i < kBlock; ++i) any |= !(h[lo + i] >= mf);
+        if (any) break;
+    }
+    while (lo < W && h[lo] >= mf) ++lo;
     if (lo == W) return {};
-    while (h[hi - 1] >= p.min_frames) --hi;
+    while (h[hi - 1] >= mf) --hi;
     return {lo, hi};
 }
 
@@ -277,7 +285,8 @@ void stage_row(const Params& p, Stage& st, Ring& guides, int64_t u, const RowOut
     if (kLum && output)
         inverse_scale_row(st.inv.data(), st.in->row(clamp_index(u - 1, H)) + st.fv * Wp, I + st.fv * Wp,
                           st.in->row(clamp_index(u + 1, H)) + st.fv * Wp, Wv, p.sigma_luminance, p.eps);
-    for (int64_t xb = o.x0; xb < o.x1; xb += kLanes) {
+    const int64_t x0 = o.x0, x1 = o.x1;  // locals: the stores below may not alias them
+    for (int64_t xb = x0; xb < x1; xb += kLanes) {
         const int64_t xs = std::min<int64_t>(xb, Wv - kLanes);  // the last block overlaps its neighbour
         const vf pd = load(P + kD * Wp + xs), pn0 = load(P + kN0 * Wp + xs), pn1 = load(P + kN1 * Wp + xs),
                  pn2 = load(P + kN2 * Wp + xs);
@@ -581,17 +590,30 @@ void run_band(const Params& p, Workspace& ws, int64_t b, int64_t y0, int64_t y1)
                 // r after their last (the outputs between them read pair rows of those columns only).
                 const Span e = ws.estimates[v];
                 if (e.lo >= e.hi) continue;
+                // Whole blocks (rows whose ranges differ by a few columns share them).
                 o.x0 = std::max<int64_t>(e.lo - st.r, 0) / kLanes * kLanes;
-                o.x1 = std::min<int64_t>(e.hi + st.r, Wv);
+                o.x1 = std::min<int64_t>((e.hi + st.r + kLanes - 1) / kLanes * kLanes, Wv);
                 // The g rows that the taps -o of this row read back, where no earlier call wrote them on
-                // these columns (the first rows of the band, after skipped rows, or narrower ones).
+                // these columns (the first rows of the band, after skipped rows, or narrower ones): only the
+                // missing blocks (g alone has no dependence between blocks).
                 for (int64_t u = v - st.s * st.r; u < v; ++u) {
                     auto& [row, cols] = ws.g_cols[ring_slot(u, st.g.rows)];
-                    if (row == u && cols.lo <= o.x0 && cols.hi >= o.x1) continue;
                     RowOut<kMaxChannels> g = o;
-                    if (row == u) g.x0 = std::min(g.x0, cols.lo), g.x1 = std::max(g.x1, cols.hi);
-                    fns[j](p, st, ws.guides, u, false, g);
-                    row = u, cols = {g.x0, g.x1};
+                    if (row != u || o.x1 < cols.lo || o.x0 > cols.hi) {  // none, or not adjoining: anew
+                        fns[j](p, st, ws.guides, u, false, g);
+                        row = u, cols = {o.x0, o.x1};
+                        continue;
+                    }
+                    if (o.x0 < cols.lo) {
+                        g.x0 = o.x0, g.x1 = cols.lo;
+                        fns[j](p, st, ws.guides, u, false, g);
+                        cols.lo = o.x0;
+                    }
+                    if (o.x1 > cols.hi) {
+                        g.x0 = cols.hi, g.x1 = o.x1;
+                        fns[j](p, st, ws.guides, u, false, g);
+                        cols.hi = o.x1;
+                    }
                 }
                 ws.g_cols[ring_slot(v, st.g.rows)] = {v, Span{o.x0, o.x1}};
             } else {
