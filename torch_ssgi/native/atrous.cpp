@@ -3,7 +3,8 @@
 // variance (the spatial estimate, i.e. the seed blur of the luminance moments (l, l^2) over a vks x vks
 // window; or a given variance, sanitised; or, per pixel, the temporal moments' max(m2 - m1^2, 0) divided by
 // min(max(history, 1), max_frames) where the history holds min_frames, the spatial estimate elsewhere: the
-// moments blur then runs only on the rows that hold such a pixel), then every a-trous pass (step 2^i, the seed weight times the luminance term
+// moments blur then runs only on the rows that hold such a pixel, on the blocks from r columns before the
+// first to r after the last, each pair row's blocks written once), then every a-trous pass (step 2^i, the seed weight times the luminance term
 // exp(-|l(q) - l(p)| / (sigma_l sqrt(g3(var)(p)) + eps)), the variance propagated as
 // sum w^2 var / (sum w)^2).
 //
@@ -20,6 +21,15 @@
 // u + s dy at column shift -s dx): -|d(u + so) - d(u)|, spatial * normal term, and |l(u + so) - l(u)| (the
 // luminance scale differs between the two taps, so each tap runs one exp). Without the luminance term (the
 // moments blur, sigma_luminance None) the whole weight is symmetric: one exp per pair.
+//
+// Pixels kept out (an exclusion byte plane) are read in the row preparation as pixels without geometry
+// (depth 0, gate 0: what a non-finite depth gives), so the caller copies no depth; the temporal moments and
+// history are read with their batch stride (views of a B-image history, no copy).
+// Measured on the quality frame (benchmarks/compare_quality_frame.py --lamp, 1080p, 1 thread, process_time,
+// per-round ratios against the previous build, loaded VM): the exclusion plane and the batch strides 0.96-0.98
+// of the filter alone with a segment (B = 1), 0.86 of a B = 2 frame (0.92 of its filter); the moments blur on
+// the blocks around the short histories 0.95 of the frame, 0.97 of the filter with the pipeline's histories
+// (0.02% short, in ~1 row of 4), 1.01-1.04 (noise, or the span bookkeeping) with 16% short in every row.
 //
 // Measured (single thread, time.process_time, 1920x1080 float32 C = 3 with the quality preset's settings,
 // each build against main's interleaved round-robin in one process, 30 rounds, median of the per-round
