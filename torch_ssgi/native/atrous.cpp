@@ -26,10 +26,12 @@
 // (depth 0, gate 0: what a non-finite depth gives), so the caller copies no depth; the temporal moments and
 // history are read with their batch stride (views of a B-image history, no copy).
 // Measured on the quality frame (benchmarks/compare_quality_frame.py --lamp, 1080p, 1 thread, process_time,
-// per-round ratios against the previous build, loaded VM): the exclusion plane and the batch strides 0.96-0.98
-// of the filter alone with a segment (B = 1), 0.86 of a B = 2 frame (0.92 of its filter); the moments blur on
-// the blocks around the short histories 0.95 of the frame, 0.97 of the filter with the pipeline's histories
-// (0.02% short, in ~1 row of 4), 1.01-1.04 (noise, or the span bookkeeping) with 16% short in every row.
+// median of per-round ratios against the build before, loaded VM, same bits): the exclusion plane and the
+// batch strides 0.96-0.98 of the filter alone with a segment (B = 1), 0.86-0.93 of a B = 2 frame; the moments
+// blur on the blocks around the short histories 0.95-0.97 of the filter with the pipeline's histories (0.02%
+// short, in ~1 row of 4), 0.98-1.04 with 16% short in every row (its pair rows first rewritten whole when a
+// row's range grew: 1.02-1.04; only the missing blocks: 0.98-1.01). Both: 0.958 of main's frame, 0.945 of
+// its filter alone (21 rounds).
 //
 // Measured (single thread, time.process_time, 1920x1080 float32 C = 3 with the quality preset's settings,
 // each build against main's interleaved round-robin in one process, 30 rounds, median of the per-round
