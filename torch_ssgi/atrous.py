@@ -28,8 +28,8 @@ Pass 0's variance, per pixel (with temporal moments: SVGF's rule):
 
 Non-finite or negative values count as 0. The spatial estimate is :func:`torch_ssgi.variance.spatial_variance`
 of the input with ``variance_kernel_size``, computed inside the filter on its own prepared guides (so the
-pixels kept out by ``exclude`` give it no weight either); with moments the native kernel runs it only on
-the rows that hold a pixel whose history is too short. Choosing inside the filter saves the caller the
+pixels kept out by ``exclude`` give it no weight either); with moments the native kernel runs it only
+around the pixels whose history is too short (per row, from the first such block to the last). Choosing inside the filter saves the caller the
 frame-sized temporaries of the variance, the division and the selection.
 
 The luminance term depends on ``var(p)``, so ``w`` is not symmetric in ``(p, q)``; its parts that are
@@ -371,8 +371,6 @@ def atrous_filter(
         check_mask("exclude", exclude, radiance)
     tensors = (variance, moments, history_length)
     path = atrous_path(strategy, radiance, depth, normal, tensors, passes, sigma_normal)
-    if path == NATIVE and exclude is not None:  # the kernel's own rule: excluded = no geometry
-        depth = depth.masked_fill(exclude, float("nan"))
     out, var = (core_native if path == NATIVE else _core)(
         radiance,
         depth,
@@ -389,7 +387,7 @@ def atrous_filter(
         None if sigma_luminance is None else float(sigma_luminance),
         variance_kernel_size,
         return_variance,
-        *(() if path == NATIVE else (exclude,)),
+        exclude,
     )
     return (out, var) if return_variance else out
 

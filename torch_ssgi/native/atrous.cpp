@@ -3,7 +3,8 @@
 // variance (the spatial estimate, i.e. the seed blur of the luminance moments (l, l^2) over a vks x vks
 // window; or a given variance, sanitised; or, per pixel, the temporal moments' max(m2 - m1^2, 0) divided by
 // min(max(history, 1), max_frames) where the history holds min_frames, the spatial estimate elsewhere: the
-// moments blur then runs only on the rows that hold such a pixel), then every a-trous pass (step 2^i, the seed weight times the luminance term
+// moments blur then runs only on the rows that hold such a pixel, on the blocks from r columns before the
+// first to r after the last, each pair row's blocks written once), then every a-trous pass (step 2^i, the seed weight times the luminance term
 // exp(-|l(q) - l(p)| / (sigma_l sqrt(g3(var)(p)) + eps)), the variance propagated as
 // sum w^2 var / (sum w)^2).
 //
@@ -20,6 +21,17 @@
 // u + s dy at column shift -s dx): -|d(u + so) - d(u)|, spatial * normal term, and |l(u + so) - l(u)| (the
 // luminance scale differs between the two taps, so each tap runs one exp). Without the luminance term (the
 // moments blur, sigma_luminance None) the whole weight is symmetric: one exp per pair.
+//
+// Pixels kept out (an exclusion byte plane) are read in the row preparation as pixels without geometry
+// (depth 0, gate 0: what a non-finite depth gives), so the caller copies no depth; the temporal moments and
+// history are read with their batch stride (views of a B-image history, no copy).
+// Measured on the quality frame (benchmarks/compare_quality_frame.py --lamp, 1080p, 1 thread, process_time,
+// median of per-round ratios against the build before, loaded VM, same bits): the exclusion plane and the
+// batch strides 0.96-0.98 of the filter alone with a segment (B = 1), 0.86-0.93 of a B = 2 frame; the moments
+// blur on the blocks around the short histories 0.95-0.97 of the filter with the pipeline's histories (0.02%
+// short, in ~1 row of 4), 0.98-1.04 with 16% short in every row (its pair rows first rewritten whole when a
+// row's range grew: 1.02-1.04; only the missing blocks: 0.98-1.01). Both: 0.958 of main's frame, 0.945 of
+// its filter alone (21 rounds).
 //
 // Measured (single thread, time.process_time, 1920x1080 float32 C = 3 with the quality preset's settings,
 // each build against main's interleaved round-robin in one process, 30 rounds, median of the per-round
@@ -44,7 +56,8 @@
 //
 // float32 only (float16/bfloat16 are accumulated in float32 by the caller); C = 1..4; sigma_normal 0 or a
 // power of two up to 1024. Built by build.py with the host compiler; the C entry point at the end takes
-// contiguous NCHW arrays.
+// contiguous NCHW arrays (moments and history: each image's planes contiguous, any batch stride), and the
+// exclusion mask as a byte plane.
 
 #include <limits>
 #include <utility>
@@ -64,7 +77,9 @@ struct Params {
     // (B, 1, H, W) they hold, trusted from min_frames on (else the spatial estimate), divided by
     // min(max(history, 1), max_frames); or null.
     const float *moments, *history;
+    int64_t moments_bs, history_bs;  // their batch strides (each image's planes contiguous)
     float min_frames, max_frames;
+    const uint8_t* exclude;  // (B, 1, H, W) 0/1, or null: 1 marks a pixel kept out (as one without geometry)
     float *out, *var_out;                         // (B, C, H, W); (B, 1, H, W) or null
     int64_t B, C, H, W;
     int passes, r, rv;                   // pass window radius (taps), moments window radius
@@ -77,13 +92,32 @@ struct Params {
 // Whether the filter estimates the variance itself (the moments blur stage runs): no variance given, or
 // temporal moments whose history may be too short (checked per row).
 inline bool spatial_estimate(const Params& p) { return p.sigma_luminance > 0.0f && p.variance == nullptr; }
-// Any pixel of the row at `off` takes the spatial estimate (else the moments blur skips the row).
-bool row_estimates(const Params& p, int64_t off, int64_t W) {
-    if (p.history == nullptr) return true;
-    const float* h = p.history + off;
-    for (int64_t i = 0; i < W; ++i)
-        if (!(h[i] >= p.min_frames)) return true;
-    return false;
+// The history row v of image b (p.history non-null).
+inline const float* history_row(const Params& p, int64_t b, int64_t v) {
+    return p.history + b * p.history_bs + v * p.W;
+}
+// Columns [lo, hi) of pixels.
+struct Span {
+    int64_t lo = 0, hi = 0;
+};
+// The columns from the first to the last pixel of row v of image b that takes the spatial estimate (empty:
+// none, and the moments blur skips the row).
+Span row_estimates(const Params& p, int64_t b, int64_t v, int64_t W) {
+    if (p.history == nullptr) return {0, W};
+    const float* h = history_row(p, b, v);
+    const float mf = p.min_frames;
+    int64_t lo = 0, hi = W;
+    // Whole blocks first (a loop without an early exit vectorises: most rows hold no such pixel).
+    constexpr int64_t kBlock = 64;
+    for (; lo + kBlock <= W; lo += kBlock) {
+        int any = 0;
+        for (int64_t i = 0; i < kBlock; ++i) any |= !(h[lo + i] >= mf);
+        if (any) break;
+    }
+    while (lo < W && h[lo] >= mf) ++lo;
+    if (lo == W) return {};
+    while (h[hi - 1] >= mf) --hi;
+    return {lo, hi};
 }
 
 // The luminance the edge-stopping term reads (torch_ssgi.variance.luminance): Rec.709 weights for C = 3,
@@ -208,11 +242,14 @@ void inverse_scale_row(float* __restrict inv, const float* __restrict up, const 
     }
 }
 
-// Output pointers of one stage row: CC channels and the variance (null: not wanted), columns [0, W).
+// Output pointers of one stage row: CC channels and the variance (null: not wanted), columns [0, W); the
+// blocks run over columns [x0, x1) (x0 a multiple of kLanes): the whole row [0, Wv) but in the moments blur,
+// which needs only the columns around the pixels that take its estimate.
 template <int CC>
 struct RowOut {
     float* x[CC];
     float* var;
+    int64_t x0, x1;
 };
 
 // Row u of a filter stage: its pair rows g(u) always, its output when `output` (u in the image and in the
@@ -260,7 +297,8 @@ void stage_row(const Params& p, Stage& st, Ring& guides, int64_t u, const RowOut
     if (kLum && output)
         inverse_scale_row(st.inv.data(), st.in->row(clamp_index(u - 1, H)) + st.fv * Wp, I + st.fv * Wp,
                           st.in->row(clamp_index(u + 1, H)) + st.fv * Wp, Wv, p.sigma_luminance, p.eps);
-    for (int64_t xb = 0; xb < Wv; xb += kLanes) {
+    const int64_t x0 = o.x0, x1 = o.x1;  // locals: the stores below may not alias them
+    for (int64_t xb = x0; xb < x1; xb += kLanes) {
         const int64_t xs = std::min<int64_t>(xb, Wv - kLanes);  // the last block overlaps its neighbour
         const vf pd = load(P + kD * Wp + xs), pn0 = load(P + kN0 * Wp + xs), pn1 = load(P + kN1 * Wp + xs),
                  pn2 = load(P + kN2 * Wp + xs);
@@ -325,6 +363,7 @@ void stage_row_any(const Params& p, Stage& st, Ring& guides, int64_t u, bool out
     RowOut<CC> oc;
     for (int ch = 0; ch < CC; ++ch) oc.x[ch] = o.x[ch];
     oc.var = o.var;
+    oc.x0 = o.x0, oc.x1 = o.x1;
     if (output)
         stage_row<CC, kLum, kVar, kSq, true>(p, st, guides, u, oc);
     else
@@ -360,7 +399,9 @@ struct Workspace {
     std::vector<Stage> stages;  // [the moments blur], the passes
     std::vector<RowFn> fns;     // each stage's row function
     std::vector<float> probe, m1, m2;
-    std::vector<uint8_t> estimates;  // per image row: the moments blur runs there (row_estimates)
+    std::vector<Span> estimates;  // per image row: where the moments blur runs there (row_estimates)
+    // Per slot of the moments blur's g ring: the row whose pair rows it holds, on the block columns [lo, hi).
+    std::vector<std::pair<int64_t, Span>> g_cols;
 };
 
 // ---- the input stage: guides, sanitised radiance, its luminance and moments, the given variance ----------
@@ -378,6 +419,15 @@ void input_row(const Params& p, Workspace& ws, int64_t b, int64_t u, bool moment
     const float* nor = p.normal + b * 3 * HW + u * W;
     prepare_guides(G + kD * Wp, G + kN0 * Wp, G + kN1 * Wp, G + kN2 * Wp, G + kGeom * Wp, p.depth + b * HW + u * W,
                    nor, nor + HW, nor + 2 * HW, p.inv_sigma_depth, W);
+    if (p.exclude != nullptr) {  // excluded: what a non-finite depth gives (depth 0, no geometry)
+        const uint8_t* __restrict ex = p.exclude + b * HW + u * W;
+        float* __restrict d = G + kD * Wp;
+        float* __restrict geom = G + kGeom * Wp;
+        for (int64_t i = 0; i < W; ++i) {
+            d[i] = ex[i] != 0 ? 0.0f : d[i];
+            geom[i] = ex[i] != 0 ? 0.0f : geom[i];
+        }
+    }
     nonfinite_probe(probe, rad, C, HW, W);
     for (int64_t ch = 0; ch < C; ++ch) {
         const float* __restrict src = rad + ch * HW;
@@ -401,7 +451,7 @@ void input_row(const Params& p, Workspace& ws, int64_t b, int64_t u, bool moment
     }
     float* __restrict var = I + f_var(C) * Wp;
     if (p.history != nullptr) {  // max(m2 - m1^2, 0) / min(max(history, 1), max_frames); non-finite: 0
-        const float *m1 = p.moments + 2 * b * HW + u * W, *m2 = m1 + HW, *h = p.history + b * HW + u * W;
+        const float *m1 = p.moments + b * p.moments_bs + u * W, *m2 = m1 + HW, *h = history_row(p, b, u);
         const float lo = 1.0f, hi = p.max_frames;
         for (int64_t i = 0; i < W; ++i) {
             const float v = (m2[i] - m1[i] * m1[i]) / std::min(std::max(h[i], lo), hi);
@@ -495,7 +545,10 @@ void build_workspace(const Params& p, Workspace& ws) {
         }
     }
     ws.probe.resize(Wp);
-    if (moments) ws.estimates.resize(p.H);
+    if (moments) {
+        ws.estimates.resize(p.H);
+        ws.g_cols.resize(ws.stages[0].g.rows);
+    }
     ws.m1.resize(Wv);
     ws.m2.resize(Wv);
 }
@@ -515,9 +568,12 @@ void run_band(const Params& p, Workspace& ws, int64_t b, int64_t y0, int64_t y1)
     const int64_t in_F = ws.stages[0].F + ws.stages[0].reach;
     const int64_t in_start = std::max<int64_t>(0, y0 - back), in_end = std::min<int64_t>(H, y1 + in_F);
     std::vector<RowFn>& fns = ws.fns;
-    if (moments)
+    const int64_t Wv = std::max<int64_t>(W, kLanes);
+    if (moments) {
         for (int64_t v = ws.stages[0].start; v < ws.stages[0].end; ++v)
-            ws.estimates[v] = row_estimates(p, b * HW + v * W, W);
+            ws.estimates[v] = row_estimates(p, b, v, W);
+        for (auto& slot : ws.g_cols) slot = {std::numeric_limits<int64_t>::min(), Span{}};
+    }
     int64_t t0 = in_start - in_F;
     for (size_t j = 0; j < S; ++j) t0 = std::min(t0, ws.stages[j].start - ws.stages[j].F);
     for (int64_t t = t0; t < y1; ++t) {
@@ -528,7 +584,7 @@ void run_band(const Params& p, Workspace& ws, int64_t b, int64_t y0, int64_t y1)
             if (moments) {
                 const Stage& m = ws.stages[0];
                 const int64_t lo = std::max(u_in - m.reach, m.start), hi = std::min(u_in + m.reach + 1, m.end);
-                for (int64_t v = lo; v < hi && !read; ++v) read = ws.estimates[v] != 0;
+                for (int64_t v = lo; v < hi && !read; ++v) read = ws.estimates[v].lo < ws.estimates[v].hi;
             }
             input_row(p, ws, b, u_in, read);
         }
@@ -537,15 +593,47 @@ void run_band(const Params& p, Workspace& ws, int64_t b, int64_t y0, int64_t y1)
             const int64_t v = t + st.F;
             if (v < st.start || v >= st.end) continue;
             RowOut<kMaxChannels> o{};
+            o.x0 = 0, o.x1 = Wv;
             const bool is_moments = moments && j == 0, last = j + 1 == S;
             if (v == st.start) st.done = v - st.s * st.r - 1;
-            // A row without a pixel that takes the spatial estimate keeps its given variance: the moments blur
-            // skips it (and writes its pair rows only if a later row reads them, below).
-            if (is_moments && ws.estimates[v] == 0) continue;
-            // The g rows that the taps -o of this row read back, where no earlier call wrote them (the first
-            // rows of the band, or after skipped rows).
-            for (int64_t u = std::max(st.done + 1, v - st.s * st.r); u < v; ++u)
-                fns[j](p, st, ws.guides, u, false, o);
+            if (is_moments) {
+                // A row without a pixel that takes the spatial estimate keeps its given variance: the moments
+                // blur skips it. The others run on the blocks from r columns before their first such pixel to
+                // r after their last (the outputs between them read pair rows of those columns only).
+                const Span e = ws.estimates[v];
+                if (e.lo >= e.hi) continue;
+                // Whole blocks (rows whose ranges differ by a few columns share them).
+                o.x0 = std::max<int64_t>(e.lo - st.r, 0) / kLanes * kLanes;
+                o.x1 = std::min<int64_t>((e.hi + st.r + kLanes - 1) / kLanes * kLanes, Wv);
+                // The g rows that the taps -o of this row read back, where no earlier call wrote them on
+                // these columns (the first rows of the band, after skipped rows, or narrower ones): only the
+                // missing blocks (g alone has no dependence between blocks).
+                for (int64_t u = v - st.s * st.r; u < v; ++u) {
+                    auto& [row, cols] = ws.g_cols[ring_slot(u, st.g.rows)];
+                    RowOut<kMaxChannels> g = o;
+                    if (row != u || o.x1 < cols.lo || o.x0 > cols.hi) {  // none, or not adjoining: anew
+                        fns[j](p, st, ws.guides, u, false, g);
+                        row = u, cols = {o.x0, o.x1};
+                        continue;
+                    }
+                    if (o.x0 < cols.lo) {
+                        g.x0 = o.x0, g.x1 = cols.lo;
+                        fns[j](p, st, ws.guides, u, false, g);
+                        cols.lo = o.x0;
+                    }
+                    if (o.x1 > cols.hi) {
+                        g.x0 = cols.hi, g.x1 = o.x1;
+                        fns[j](p, st, ws.guides, u, false, g);
+                        cols.hi = o.x1;
+                    }
+                }
+                ws.g_cols[ring_slot(v, st.g.rows)] = {v, Span{o.x0, o.x1}};
+            } else {
+                // The g rows that the taps -o of this row read back, where no earlier call wrote them (the
+                // first rows of the band).
+                for (int64_t u = std::max(st.done + 1, v - st.s * st.r); u < v; ++u)
+                    fns[j](p, st, ws.guides, u, false, o);
+            }
             float* next = nullptr;
             if (is_moments) {
                 o.x[0] = ws.m1.data(), o.x[1] = ws.m2.data();
@@ -562,7 +650,6 @@ void run_band(const Params& p, Workspace& ws, int64_t b, int64_t y0, int64_t y1)
             if (is_moments) {  // var = max(m2 - m1^2, 0), non-finite: 0, into the input row's variance
                 float* var = ws.input.row(v) + f_var(C) * ws.input.Wp;
                 const float *m1 = ws.m1.data(), *m2 = ws.m2.data();
-                const int64_t off = b * HW + v * W;
                 if (p.history == nullptr) {
                     for (int64_t i = 0; i < W; ++i) {
                         const float d = m2[i] - m1[i] * m1[i];
@@ -570,7 +657,7 @@ void run_band(const Params& p, Workspace& ws, int64_t b, int64_t y0, int64_t y1)
                     }
                 } else {  // the pixels that take the estimate; the others keep the given variance
                     // A select, not a branch: short histories lie at random under a jittered camera.
-                    const float* __restrict h = p.history + off;
+                    const float* __restrict h = history_row(p, b, v);
                     const float lo = p.min_frames;
                     for (int64_t i = 0; i < W; ++i) {
                         const float d = m2[i] - m1[i] * m1[i];
@@ -604,19 +691,22 @@ void run(const Params& p, int threads) {
 extern "C" {
 
 // Returns 0 on success, 1 for invalid sizes or options, 2 when memory or threads could not be had.
-// At most one of variance and moments; history with moments.
+// At most one of variance and moments; history with moments (their batch strides in floats: each image's
+// planes contiguous, so views of a larger batch need no copy); exclude: a 0/1 byte plane or null.
 int ssgi_atrous_f32(const float* x, const float* depth, const float* normal, const float* variance,
-                    const float* moments, const float* history, float min_frames,
-                    float max_frames, float* out, float* var_out, int64_t B, int64_t C, int64_t H, int64_t W,
+                    const float* moments, const float* history, int64_t moments_bs, int64_t history_bs,
+                    float min_frames, float max_frames, const uint8_t* exclude, float* out, float* var_out,
+                    int64_t B, int64_t C, int64_t H, int64_t W,
                     int passes, int r, int rv, const float* spatial, const float* spatial_v, float inv_sigma_depth,
                     float sigma_normal, float sigma_luminance, float eps, const float* luma, int threads) {
     if (B < 1 || C < 1 || C > kMaxChannels || H < 1 || W < 1 || passes < 1 || passes > 16 || r < 0 || rv < 0 ||
         threads < 1 || squarings(sigma_normal) < -1 || (variance != nullptr && moments != nullptr) ||
         ((moments == nullptr) != (history == nullptr)) || !(max_frames >= 1.0f))
         return 1;
-    const Params p{x,     depth,   normal,  variance, moments,   history,   min_frames,      max_frames,
-                   out,   var_out, B,       C,        H,         W,         passes,          r,
-                   rv,    spatial, spatial_v, inv_sigma_depth, sigma_normal, sigma_luminance, eps, luma};
+    const Params p{x,         depth,      normal,     variance,  moments,         history,      moments_bs,
+                   history_bs, min_frames, max_frames, exclude,   out,             var_out,      B,
+                   C,          H,          W,          passes,    r,               rv,           spatial,
+                   spatial_v,  inv_sigma_depth,        sigma_normal, sigma_luminance, eps,       luma};
     advise_huge_pages(out, static_cast<size_t>(B * C * H * W) * sizeof(float));  // a fresh tensor
     return guarded([&] { run(p, threads); });
 }
