@@ -382,7 +382,8 @@ def test_moments_blur_on_part_of_a_row_matches_the_torch_path(kernel):
     # runs only on the blocks around them, and reads back pair rows written on other columns.
     x, d, n = make_gbuffer(2, 3, 19, 70, seed=kernel[1])
     m, h = _moments_and_history(x, slice(None))
-    spots = [(1, 0), (2, 17), (3, 15), (3, 16), (4, 40), (6, 69), (7, 31), (7, 33), (8, 2), (11, 50), (12, 20)]
+    spots = [(1, 0), (2, 17), (3, 15), (3, 16), (4, 40), (6, 69), (7, 31), (7, 33), (8, 2), (11, 50)]
+    spots.append((12, 20))
     for y, col in spots:
         h[0, 0, y, col] = 1.0
         h[1, 0, 18 - y, 69 - col] = math.nan

@@ -29,8 +29,9 @@ Pass 0's variance, per pixel (with temporal moments: SVGF's rule):
 Non-finite or negative values count as 0. The spatial estimate is :func:`torch_ssgi.variance.spatial_variance`
 of the input with ``variance_kernel_size``, computed inside the filter on its own prepared guides (so the
 pixels kept out by ``exclude`` give it no weight either); with moments the native kernel runs it only
-around the pixels whose history is too short (per row, from the first such block to the last). Choosing inside the filter saves the caller the
-frame-sized temporaries of the variance, the division and the selection.
+around the pixels whose history is too short (per row, from the first such block to the last). Choosing
+inside the filter saves the caller the frame-sized temporaries of the variance, the division and the
+selection.
 
 The luminance term depends on ``var(p)``, so ``w`` is not symmetric in ``(p, q)``; its parts that are
 (depth, normal, spatial weight, ``|l(q) - l(p)|``) are computed once per pair of offsets ``+o``, ``-o``
