@@ -14,14 +14,7 @@ Every stage is timed round-robin with its peer ``kornia.filters.joint_bilateral_
 yardstick: this shared VM's speed drifts 2-7x between runs, so the targets are ratios to it), an in-place
 ``lerp_`` of two frames and a ``copy_`` of 96 MiB (the memory bandwidth of this run, for the floors).
 Memory floor: the bytes a stage must read and write once (inputs, outputs, histories) at that bandwidth.
-Scaling: the log-log slope of time against pixels from 256x256 to 3840x2160 (1 = linear), measured twice:
-in this process, and (glibc only) in a child process with glibc's mmap threshold raised
-(``GLIBC_TUNABLES=glibc.malloc.mmap_threshold=...``). glibc serves every allocation above its threshold
-(at most 32 MiB by default: a 3840x2160 RGB float32 frame is 95 MiB) with a fresh ``mmap`` that is
-page-faulted and zeroed on first write and unmapped when freed, so at 4K each fresh output tensor costs its
-size in page faults on every call, in every torch op alike; below it, freed buffers are reused. The second
-table is the kernels' own scaling, what an allocator that reuses large blocks (a raised threshold, jemalloc
-or tcmalloc) gives. Compile: each
+Scaling: the log-log slope of time against pixels from 256x256 to 3840x2160 (1 = linear). Compile: each
 public function and module in a fresh process with an empty inductor cache, first call of
 ``torch.compile(m)`` at 1920x1080 (default arguments) and its largest relative difference from eager.
 
@@ -217,45 +210,6 @@ def run_compiles(H: int, W: int, timeout: int) -> list[dict]:
 # ---- report ----------------------------------------------------------------------------------------------
 
 
-def measure_scaling(quick: bool, repeats: int, full: dict[str, float] | None) -> dict[str, list]:
-    """``{stage: [(pixels, ms), ...]}`` over SIZES (the 1080p point from ``full`` where given)."""
-    scaling: dict[str, list] = {name: [] for name in TARGETS_MS}
-    for H_, W_ in SIZES[1:4] if quick else SIZES:
-        at_1080 = (H_, W_) == (1080, 1920) and full is not None
-        res = full if at_1080 else measure(H_, W_, max(2, repeats - 2))
-        for name in TARGETS_MS:
-            scaling[name].append((H_ * W_, res[name]))
-        print((H_, W_), {k: round(v, 1) for k, v in res.items()}, flush=True)
-    return scaling
-
-
-#: glibc's tunable that keeps large freed blocks for reuse instead of unmapping them (1 GiB threshold).
-RAISED_MMAP_THRESHOLD = "glibc.malloc.mmap_threshold=1073741824"
-
-
-def scaling_with_raised_mmap_threshold(repeats: int) -> dict[str, list] | None:
-    """The scaling points from a child process with glibc's mmap threshold raised; None off glibc."""
-    if not sys.platform.startswith("linux") or not os.confstr("CS_GNU_LIBC_VERSION"):
-        return None
-    env = {**os.environ, "GLIBC_TUNABLES": RAISED_MMAP_THRESHOLD}
-    cmd = [sys.executable, __file__, "--scaling-only"]
-    res = subprocess.run(cmd, env=env, capture_output=True, text=True, check=False)
-    if res.returncode != 0:
-        print(f"scaling with the raised mmap threshold failed:\n{res.stderr[-2000:]}", flush=True)
-        return None
-    return json.loads(res.stdout.strip().splitlines()[-1])
-
-
-def scaling_table(scaling: dict[str, list]) -> list[str]:
-    sizes = sorted({p for pts in scaling.values() for p, _ in pts})
-    lines = ["| stage | " + " | ".join(f"{p / 1e6:.2f} MP" for p in sizes) + " |"]
-    lines.append("|---|" + "---:|" * len(sizes))
-    for name, pts in scaling.items():
-        by = dict(pts)
-        lines.append(f"| {name} | " + " | ".join(f"{by[p]:.1f}" if p in by else "" for p in sizes) + " |")
-    return lines
-
-
 def slope(points: list[tuple[float, float]]) -> float:
     """Least-squares slope of log(ms) against log(pixels)."""
     xs, ys = [math.log(p) for p, _ in points], [math.log(t) for _, t in points]
@@ -263,13 +217,7 @@ def slope(points: list[tuple[float, float]]) -> float:
     return sum((a - mx) * (b - my) for a, b in zip(xs, ys, strict=True)) / sum((a - mx) ** 2 for a in xs)
 
 
-def report(
-    full: dict[str, float],
-    scaling: dict[str, list],
-    compiles: list[dict],
-    args: str,
-    raised: dict[str, list] | None = None,
-) -> str:
+def report(full: dict[str, float], scaling: dict[str, list], compiles: list[dict], args: str) -> str:
     k = full["kornia jbf 5x5"]
     bw = 2 * 96 * 2**20 / (full["copy_ 96 MiB"] / 1e3)  # bytes per second, read + write
     px = 1920 * 1080
@@ -286,9 +234,8 @@ def report(
         "",
         "## Targets at 1920x1080 (float32, 2 threads, medians)",
         "",
-        "| stage | ms | x kornia | target (scaled) | met | memory floor | ms / floor | scaling exponent |"
-        + (" exponent, mmap threshold raised |" if raised else ""),
-        "|---|---:|---:|---:|:-:|---:|---:|---:|" + ("---:|" if raised else ""),
+        "| stage | ms | x kornia | target (scaled) | met | memory floor | ms / floor | scaling exponent |",
+        "|---|---:|---:|---:|:-:|---:|---:|---:|",
     ]
     for name, target in TARGETS_MS.items():
         ms = full[name]
@@ -298,7 +245,6 @@ def report(
         lines.append(
             f"| {name} | {ms:.1f} | {k / ms:.1f} | {scaled:.1f} | {'yes' if ms <= scaled else 'no'} | "
             f"{floor:.1f} ms ({FLOOR_BYTES[name]} B/px) | {ms / floor:.1f} | {exp:.2f} |"
-            + (f" {slope(raised[name]):.2f} |" if raised else "")
         )
     lines += [
         "",
@@ -308,19 +254,13 @@ def report(
         "traffic. When this shared VM is loaded, kornia (large unfold temporaries) slows down more than the",
         "streaming kernels, which inflates `x kornia`: read it with `ms / floor` and the `lerp_` peer.",
     ]
-    lines += ["", "## Scaling (ms, medians)", "", *scaling_table(scaling)]
-    if raised:
-        lines += [
-            "",
-            f"### The same in a process with `GLIBC_TUNABLES={RAISED_MMAP_THRESHOLD}`",
-            "",
-            "glibc serves allocations above its mmap threshold (at most 32 MiB by default; a 3840x2160 RGB",
-            "float32 frame is 95 MiB) with fresh mappings, page-faulted and zeroed on first write, on every",
-            "call; with the threshold raised, freed frames are reused as they are at the smaller sizes. The",
-            "difference is the allocator's, paid by every torch op that returns a fresh 4K tensor.",
-            "",
-            *scaling_table(raised),
-        ]
+    lines += ["", "## Scaling (ms, medians)", ""]
+    sizes = sorted({p for pts in scaling.values() for p, _ in pts})
+    lines.append("| stage | " + " | ".join(f"{p / 1e6:.2f} MP" for p in sizes) + " |")
+    lines.append("|---|" + "---:|" * len(sizes))
+    for name, pts in scaling.items():
+        by = dict(pts)
+        lines.append(f"| {name} | " + " | ".join(f"{by[p]:.1f}" if p in by else "" for p in sizes) + " |")
     if compiles:
         lines += [
             "",
@@ -346,25 +286,25 @@ def main(
     height: int = 1080,
     width: int = 1920,
     compile_timeout: int = typer.Option(300, help="Seconds a compile case may take."),
-    scaling_only: bool = typer.Option(False, help="Internal: print the scaling points as JSON."),
 ) -> None:
     torch.set_num_threads(2)
     if compile_case_name:
         print(json.dumps(compile_case(compile_case_name, height, width)))
         return
     repeats = 3 if quick else 5
-    if scaling_only:
-        print(json.dumps(measure_scaling(quick, repeats, None)))
-        return
     full = measure(1080, 1920, repeats)
     print(full, flush=True)
-    scaling = measure_scaling(quick, repeats, full)
-    raised = None if quick else scaling_with_raised_mmap_threshold(repeats)
+    scaling: dict[str, list] = {name: [] for name in TARGETS_MS}
+    for H_, W_ in SIZES[1:4] if quick else SIZES:
+        res = full if (H_, W_) == (1080, 1920) else measure(H_, W_, max(2, repeats - 2))
+        for name in TARGETS_MS:
+            scaling[name].append((H_ * W_, res[name]))
+        print((H_, W_), {k: round(v, 1) for k, v in res.items()}, flush=True)
     compiles = [] if quick else run_compiles(1080, 1920, compile_timeout)
     RESULTS.mkdir(exist_ok=True)
     out = RESULTS / "pipeline_cpu.md"
     tmp = out.with_suffix(".md.tmp")
-    tmp.write_text(report(full, scaling, compiles, "--quick" if quick else "", raised))
+    tmp.write_text(report(full, scaling, compiles, "--quick" if quick else ""))
     tmp.replace(out)
     print(out.read_text())
 
