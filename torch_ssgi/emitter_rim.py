@@ -40,7 +40,7 @@ from torch import Tensor, nn
 
 from ._checks import check_odd_size
 from .atrous import atrous_filter
-from .bilateral import check_blur_inputs, check_blur_params
+from .bilateral import _needs_grad, check_blur_inputs, check_blur_params
 from .emitters import (
     EMITTER_RATIO,
     EMITTER_TOLERANCE,
@@ -335,7 +335,7 @@ def _core(
     )
     y0, y1, x0, x1 = box
     th, tw = min(TILE, H), min(TILE, W)
-    grad = torch.is_grad_enabled() and any(t.requires_grad for t in (radiance, depth, normal))
+    grad = _needs_grad(radiance, depth, normal)
     if not grad:
         tb, ty, tx = _tiles(segment, th, tw, tight)
         if tb.numel() * (th + 2 * r) * (tw + 2 * r) < (y1 - y0) * (x1 - x0):
