@@ -72,7 +72,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
-from ._checks import check_choice, check_odd_size, check_positive
+from ._checks import check_choice, check_non_negative, check_odd_size, check_positive
 from .atrous_strategy import ATROUS_STRATEGIES, NATIVE, atrous_path, core_native
 from .atrous_taps import symmetric_taps_, taps_out_of_place
 from .atrous_variance import check_variance_inputs, given_variance
@@ -93,7 +93,15 @@ from .emitters import check_mask
 from .strategy import AUTO
 from .variance import MIN_TEMPORAL_FRAMES, luminance, luminance_moments, moments_variance
 
-__all__ = ["ATROUS_STRATEGIES", "ATrousFilter", "LUMINANCE_EPS", "atrous_filter", "prefilter_variance"]
+__all__ = [
+    "ATROUS_STRATEGIES",
+    "ATrousFilter",
+    "LUMINANCE_EPS",
+    "atrous_filter",
+    "depth_scales",
+    "luminance_guide",
+    "prefilter_variance",
+]
 
 #: Pixels per row tile of a pass: twice the seed blur's tiles. A pass runs ~20 small ops per tap, and at
 #: 2 threads their per-op overhead outweighs the cache misses of larger tiles (measured 3.6x-4.0x vs
@@ -119,13 +127,88 @@ def prefilter_variance(var: Tensor) -> Tensor:
     return (rows[:, :, :H] + rows[:, :, 2:]).add_(rows[:, :, 1 : H + 1], alpha=2.0).mul_(1.0 / 16.0)
 
 
-def _check_params(passes, kernel_size, sigma_spatial, sigma_depth, sigma_normal, sigma_luminance, vks):
+def _check_params(
+    passes,
+    kernel_size,
+    sigma_spatial,
+    sigma_depth,
+    sigma_normal,
+    sigma_luminance,
+    vks,
+    depth_step_power=0.0,
+    prefilter_luminance=False,
+) -> tuple[float, bool]:
+    """Raises ``ValueError`` naming the bad argument; returns ``(depth_step_power, prefilter_luminance)``
+    as a float and a bool."""
     if isinstance(passes, bool) or not isinstance(passes, int) or passes < 1:
         raise ValueError(f"passes: expected an int >= 1, got {passes!r}")
     check_blur_params(kernel_size, sigma_spatial, sigma_depth, sigma_normal)
     if sigma_luminance is not None:
         check_positive("sigma_luminance", sigma_luminance)
     check_odd_size("variance_kernel_size", vks)
+    power = check_non_negative("depth_step_power", depth_step_power)
+    if not isinstance(prefilter_luminance, bool):
+        raise ValueError(f"prefilter_luminance: expected a bool, got {prefilter_luminance!r}")
+    if prefilter_luminance and sigma_luminance is None:
+        raise ValueError("prefilter_luminance: True needs the luminance term, got sigma_luminance=None")
+    return power, prefilter_luminance
+
+
+def depth_scales(passes: int, depth_step_power: float) -> list[float]:
+    """Per pass ``i``, the factor ``2^(-i p)`` of its depth differences: the tolerance
+    ``sigma_depth * step^p``. Exactly 1 for pass 0 and for ``p = 0`` (the float32 paths round it).
+
+    Example:
+        >>> depth_scales(4, 2.0)
+        [1.0, 0.25, 0.0625, 0.015625]
+    """
+    return [2.0 ** (-i * depth_step_power) for i in range(passes)]
+
+
+def _guide_of(x0: Tensor, gate: Tensor) -> Tensor:
+    """The luminance guide of sanitised radiance ``x0`` ``(B, C, H, W)`` with its sample gate ``gate``
+    ``(B, 1, H, W)`` (0/1 floats): see :func:`luminance_guide`."""
+    lum = luminance(x0)
+    den = prefilter_variance(gate)
+    blurred = prefilter_variance(lum * gate) / den.clamp_min(torch.finfo(den.dtype).tiny)
+    return torch.where(den > 0, blurred, lum)
+
+
+def luminance_guide(radiance: Tensor, depth: Tensor, normal: Tensor, exclude: Tensor | None = None) -> Tensor:
+    """The luminance that pass 0 of :func:`atrous_filter` compares with ``prefilter_luminance=True``.
+
+    ``lg(p) = sum_o k(o) g(p + o) l(p + o) / sum_o k(o) g(p + o)`` over the 3x3 offsets ``o`` with
+    ``k = [1, 2, 1]^2 / 16`` (coordinates clamped to the image), ``l`` the luminance
+    (:func:`torch_ssgi.variance.luminance`) of the sanitised radiance (a pixel with a non-finite channel
+    counts as 0) and ``g`` the filter's sample gate: finite radiance, depth and normal, not ``exclude``d.
+    Where the gate is 0 on the whole window, ``lg(p) = l(p)``. One noisy sample, the centre's above all,
+    then no longer decides the luminance term of the first pass, whose taps are the closest.
+
+    Args:
+        radiance: ``(B, C, H, W)``, float16/bfloat16/float32/float64.
+        depth: ``(B, 1, H, W)``, same dtype and device.
+        normal: ``(B, 3, H, W)``, same dtype and device.
+        exclude: optional bool ``(B, 1, H, W)``, same device: pixels that give no weight.
+
+    Returns:
+        ``(B, 1, H, W)`` float32 (float64 for float64 radiance).
+
+    Example:
+        >>> import torch
+        >>> x = torch.ones(1, 3, 4, 5); x[0, :, 1, 1] = 17.0          # one bright sample
+        >>> d = torch.ones(1, 1, 4, 5); n = torch.zeros(1, 3, 4, 5); n[:, 2] = 1
+        >>> round(luminance_guide(x, d, n)[0, 0, 1, 1].item(), 6)     # (17 * 4 + 12) / 16
+        5.0
+    """
+    check_blur_inputs(radiance, depth, normal)
+    if exclude is not None:
+        check_mask("exclude", exclude, radiance)
+    acc = accumulation_dtype(radiance.dtype)
+    _, _, geom = _prepare_guides(depth.to(acc), normal.to(acc), 1.0)
+    if exclude is not None:
+        geom = geom & ~exclude
+    xa, x0 = _prepare_radiance(radiance.to(acc), geom)
+    return _guide_of(x0, xa[:, -1:])
 
 
 def _pass(
@@ -140,6 +223,8 @@ def _pass(
     propagate=True,
     pairs=None,
     finite=False,
+    depth_scale=1.0,
+    guide=None,
 ):
     """One a-trous pass in the accumulation dtype. Returns ``(out, var_out)`` (``var_out`` None if unused,
     or when ``propagate`` is False: the last pass's variance is only needed with ``return_variance``).
@@ -154,7 +239,9 @@ def _pass(
     run on the same grid (see :func:`torch_ssgi.atrous_taps.symmetric_taps_`). ``finite``: ``x`` is known
     to be finite
     everywhere (the output of an earlier pass, checked), so its tiles skip the non-finite sanitising and
-    the gate is ``geom`` itself.
+    the gate is ``geom`` itself. ``depth_scale``: the factor of the pass's depth differences
+    (:func:`depth_scales`). ``guide``: the luminance the luminance term compares, padded like the guides
+    (:func:`luminance_guide` of the frame), or None for the luminance of ``x``.
     """
     depth, normal, geom_full, P, self_n = guides
     B, C, H, W = x.shape
@@ -185,14 +272,19 @@ def _pass(
         d, n, geom = (t[:, :, P + y0 - R : P + y1 + R, P - R : P + W + R] for t in (depth, normal, geom_full))
         xa, x0 = _prepare_radiance(_padded_rows(x, y0, y1, R, acc), geom, finite=finite)
         centre = (slice(None), slice(None), slice(R, R + h), slice(R, R + W))
-        lum = luminance(x0) if use_lum else None
+        if guide is not None:
+            lum = guide[:, :, P + y0 - R : P + y1 + R, P - R : P + W + R]
+        else:
+            lum = luminance(x0) if use_lum else None
         inv = inv_scale[:, :, y0:y1] if use_lum else None
         va = _padded_rows(var, y0, y1, R, acc) * xa[:, C : C + 1] if var is not None else None
         tile_pairs = None
         if pairs is not None:
             tile_pairs = pairs.setdefault(y0, {}) if not use_lum else pairs.pop(y0, None)
         sn = self_n[:, :, y0:y1] if self_n is not None else None
-        total, vacc = taps(xa, d, n, lum, inv, va, spatial, k, step, sigma_normal, h, W, sn, tile_pairs)
+        total, vacc = taps(
+            xa, d, n, lum, inv, va, spatial, k, step, sigma_normal, h, W, sn, tile_pairs, depth_scale
+        )
         # bilateral._finish, with its selection shared by the variance.
         ok, den = _selection(total[:, C:], geom_full[:, :, P + y0 : P + y1, P : P + W])
         if inplace:  # lerp(out=) straight into the frame, no copy
@@ -223,6 +315,8 @@ def _core(
     variance_kernel_size,
     return_variance=True,
     exclude=None,
+    depth_step_power=0.0,
+    prefilter_luminance=False,
 ):
     acc = accumulation_dtype(radiance.dtype)
     spatial = gaussian_weights(kernel_size, sigma_spatial)
@@ -260,6 +354,12 @@ def _core(
         )
         own_var = moments_variance(blurred).to(acc)
         var = own_var if var is None else torch.where(estimate, own_var, var)
+    guide = None
+    if prefilter_luminance and sigma_luminance is not None:
+        xa, x0 = _prepare_radiance(radiance.to(acc), geom)
+        guide = F.pad(_guide_of(x0, xa[:, -1:]), (P, P, P, P), mode="replicate")
+        del xa, x0
+    scales = depth_scales(passes, depth_step_power)
     x = radiance
     finite = False
     for i in range(passes):
@@ -276,6 +376,8 @@ def _core(
             propagate,
             pairs if i == 0 else None,
             finite,
+            scales[i],
+            guide if i == 0 else None,
         )
         # A pass's output is finite unless a weighted sum overflowed (|x| > ~1e37): one sum says which
         # (any inf or NaN makes it non-finite), and the next pass skips the sanitising. Not on other
@@ -302,6 +404,8 @@ def atrous_filter(
     sigma_normal: float = 16.0,
     sigma_luminance: float | None = 4.0,
     variance_kernel_size: int = 3,
+    depth_step_power: float = 0.0,
+    prefilter_luminance: bool = False,
     return_variance: bool = False,
     exclude: Tensor | None = None,
     strategy: str = AUTO,
@@ -332,6 +436,12 @@ def atrous_filter(
         sigma_normal: normal exponent, >= 0.
         sigma_luminance: luminance scale in standard deviations, > 0; None switches the term off.
         variance_kernel_size: odd window of the default spatial variance estimate.
+        depth_step_power: ``p >= 0``: pass ``i`` divides its depth differences by ``sigma_depth * step^p``
+            (the tolerance grows with the tap distance, as SVGF's depth term does); 0 (default): every pass
+            uses ``sigma_depth``. The spatial variance estimate keeps ``sigma_depth``.
+        prefilter_luminance: pass 0's luminance term compares :func:`luminance_guide` (the gated 3x3
+            ``[1, 2, 1]^2`` blur of the luminance) instead of the luminance itself, at the centre and every
+            tap; later passes compare their input's luminance. Needs ``sigma_luminance``.
         return_variance: also return the variance of the output (propagated through the passes).
         exclude: optional bool mask ``(B, 1, H, W)``, same device: True marks pixels kept out of the
             filter (e.g. directly visible emitters, :func:`torch_ssgi.emitters.find_emitters`). They are
@@ -364,14 +474,22 @@ def atrous_filter(
         torch.Size([1, 3, 32, 48])
     """
     check_blur_inputs(radiance, depth, normal)
-    _check_params(
-        passes, kernel_size, sigma_spatial, sigma_depth, sigma_normal, sigma_luminance, variance_kernel_size
+    power, prefilter = _check_params(
+        passes,
+        kernel_size,
+        sigma_spatial,
+        sigma_depth,
+        sigma_normal,
+        sigma_luminance,
+        variance_kernel_size,
+        depth_step_power,
+        prefilter_luminance,
     )
     check_variance_inputs(radiance, variance, moments, history_length, max_frames)
     if exclude is not None:
         check_mask("exclude", exclude, radiance)
     tensors = (variance, moments, history_length)
-    path = atrous_path(strategy, radiance, depth, normal, tensors, passes, sigma_normal)
+    path = atrous_path(strategy, radiance, depth, normal, tensors, passes, sigma_normal, (power, prefilter))
     out, var = (core_native if path == NATIVE else _core)(
         radiance,
         depth,
@@ -389,6 +507,8 @@ def atrous_filter(
         variance_kernel_size,
         return_variance,
         exclude,
+        power,
+        prefilter,
     )
     return (out, var) if return_variance else out
 
@@ -402,6 +522,8 @@ class ATrousFilter(nn.Module):
         sigma_spatial, sigma_depth, sigma_normal: the seed's weight (defaults 2.0, 0.1, 16.0).
         sigma_luminance: luminance scale in standard deviations (default 4.0; None: off).
         variance_kernel_size: window of the default spatial variance estimate (default 3).
+        depth_step_power: the depth tolerance's growth with the step (default 0: none).
+        prefilter_luminance: pass 0 compares the luminance guide (default False).
         strategy: ``"auto"`` (default), ``"fused"`` or ``"native"`` (see :func:`atrous_filter`).
 
     Attributes:
@@ -433,11 +555,13 @@ class ATrousFilter(nn.Module):
         sigma_luminance: float | None = 4.0,
         variance_kernel_size: int = 3,
         *,
+        depth_step_power: float = 0.0,
+        prefilter_luminance: bool = False,
         strategy: str = AUTO,
     ) -> None:
         super().__init__()
         check_choice("strategy", strategy, ATROUS_STRATEGIES)
-        _check_params(
+        self.depth_step_power, self.prefilter_luminance = _check_params(
             passes,
             kernel_size,
             sigma_spatial,
@@ -445,6 +569,8 @@ class ATrousFilter(nn.Module):
             sigma_normal,
             sigma_luminance,
             variance_kernel_size,
+            depth_step_power,
+            prefilter_luminance,
         )
         self.passes = passes
         self.kernel_size = kernel_size
@@ -477,6 +603,7 @@ class ATrousFilter(nn.Module):
             (variance, moments, history_length),
             self.passes,
             self.sigma_normal,
+            (self.depth_step_power, self.prefilter_luminance),
         )
         return atrous_filter(
             radiance,
@@ -494,6 +621,8 @@ class ATrousFilter(nn.Module):
             sigma_normal=self.sigma_normal,
             sigma_luminance=self.sigma_luminance,
             variance_kernel_size=self.variance_kernel_size,
+            depth_step_power=self.depth_step_power,
+            prefilter_luminance=self.prefilter_luminance,
             strategy=self.last_path,
         )
 
@@ -502,5 +631,6 @@ class ATrousFilter(nn.Module):
             f"passes={self.passes}, kernel_size={self.kernel_size}, sigma_spatial={self.sigma_spatial}, "
             f"sigma_depth={self.sigma_depth}, sigma_normal={self.sigma_normal}, "
             f"sigma_luminance={self.sigma_luminance}, variance_kernel_size={self.variance_kernel_size}, "
+            f"depth_step_power={self.depth_step_power}, prefilter_luminance={self.prefilter_luminance}, "
             f"strategy={self.strategy!r}"
         )

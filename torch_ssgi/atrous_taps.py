@@ -12,11 +12,14 @@ from .bilateral import _dot3, _normal_term, _normal_term_
 __all__ = ["symmetric_taps_", "taps_out_of_place"]
 
 
-def taps_out_of_place(xa, d, n, lum, inv, va, spatial, k, step, sigma_normal, h, W, self_n=None, pairs=None):
+def taps_out_of_place(
+    xa, d, n, lum, inv, va, spatial, k, step, sigma_normal, h, W, self_n=None, pairs=None, depth_scale=1.0
+):
     """Sum over the taps of ``w * xa(q)`` (and of ``w^2 * va(q)`` when ``va`` is given), one tap at a time,
     out of place (the autograd path). Inputs padded by ``R = r * step``; ``lum``/``inv`` None: no
-    luminance term. Returns ``(total, vacc)``. ``self_n`` and ``pairs`` (see :func:`symmetric_taps_`)
-    are ignored: this path recomputes every weight from the guides, so gradients reach them."""
+    luminance term; ``depth_scale``: the factor of the depth differences. Returns ``(total, vacc)``.
+    ``self_n`` and ``pairs`` (see :func:`symmetric_taps_`) are ignored: this path recomputes every weight
+    from the guides, so gradients reach them."""
     R = (k // 2) * step
     centre = (slice(None), slice(None), slice(R, R + h), slice(R, R + W))
     dc, nc = d[centre], n[centre]
@@ -27,6 +30,8 @@ def taps_out_of_place(xa, d, n, lum, inv, va, spatial, k, step, sigma_normal, h,
         for dx in range(k):
             xs = slice(dx * step, dx * step + W)
             logw = -(d[:, :, ys, xs] - dc).abs()
+            if depth_scale != 1.0:
+                logw = logw * depth_scale
             if lum is not None:
                 logw = logw - (lum[:, :, ys, xs] - lc).abs() * inv
             w = torch.exp(logw) * spatial[dy * k + dx]
@@ -38,7 +43,9 @@ def taps_out_of_place(xa, d, n, lum, inv, va, spatial, k, step, sigma_normal, h,
     return total, vacc
 
 
-def symmetric_taps_(xa, d, n, lum, inv, va, spatial, k, step, sigma_normal, h, W, self_n, pairs):
+def symmetric_taps_(
+    xa, d, n, lum, inv, va, spatial, k, step, sigma_normal, h, W, self_n, pairs, depth_scale=1.0
+):
     """:func:`taps_out_of_place` without autograd, in place, sharing the symmetric part of each pair's weight.
 
     For the offsets ``+o`` and ``-o`` the depth difference, the normal term, the spatial weight and
@@ -50,6 +57,7 @@ def symmetric_taps_(xa, d, n, lum, inv, va, spatial, k, step, sigma_normal, h, W
     normal term of ``n(p)`` with itself, the same in every pass), or None for 1. ``pairs``: a dict that
     carries the seed's pair weights ``exp(-|dd|) * normal * spatial`` of this tile from a pass without
     the luminance term (which fills it) to a pass with it on the same grid (which reuses them), or None.
+    ``depth_scale``: the factor of the depth differences (1 where pairs are shared: pass 0).
     """
     r = k // 2
     R = r * step
@@ -74,6 +82,8 @@ def symmetric_taps_(xa, d, n, lum, inv, va, spatial, k, step, sigma_normal, h, W
             seed_w = pairs.get((oy, ox)) if pairs is not None and lum is not None else None
             if seed_w is None:
                 neg_dd = torch.sub(d[b], d[a]).abs_().neg_()
+                if depth_scale != 1.0:
+                    neg_dd.mul_(depth_scale)
                 s = spatial[(oy + r) * k + (ox + r)]  # same for +o and -o
                 if sigma_normal > 0:
                     g = _normal_term_(_dot3(n[a], n[b]), sigma_normal).mul_(s)
