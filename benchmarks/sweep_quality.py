@@ -14,12 +14,15 @@ tonemap: no exposure; linear HDR), the table gives:
   hard-cases > 34, emitter > 30, each above the seed blur's): FAIL marks a setting that breaks it.
 
 Overrides: any ``PRESETS["quality"]`` key; ``sigma_depth``, ``sigma_normal``, ``blend_factor`` (constructor
-arguments: the filter takes them from the blur's); prototypes, measured before anyone writes them into the
-filter and its twins:
+arguments: the filter takes the normal sigma from the blur's, its depth sigmas scaled by the preset's
+``sigma_depth_scale`` / ``rim_sigma_depth_scale``); prototypes, measured before anyone writes them into the
+filter and its twins (the rows up to "depth / step ..." below were measured when the preset had neither
+option and the filter took ``sigma_depth`` unscaled: their ``sigma_depth`` 0.03 is ``sigma_depth_scale``
+0.3 now):
 
 * ``_proto``: a dict of :func:`proto_atrous.proto_atrous` options (the a-trous filter replaced by that
   torch re-implementation: ``depth_step_power``, ``depth_mode``, ``guide_passes``, ``guide_mode``,
-  ``sl_schedule``);
+  ``sl_schedule``; the filter's own ``depth_step_power`` and ``prefilter_luminance`` where not given);
 * ``_residual_variance``: ``c``, the spatial variance estimate replaced by :func:`residual_variance`
   (where the filter gets no variance: the stills and a first frame; a moving pipeline's short-history
   pixels keep the filter's own estimate);
@@ -90,6 +93,20 @@ SETTINGS: dict[str, dict] = {
     "firefly k 3": {"_firefly_k": 3.0},
     "firefly k 6": {"_firefly_k": 6.0},
     "preset torch": {"_proto": {}},
+    "before: no options, sigma_depth 0.1, rim 3x3": {
+        "sigma_depth_scale": 1.0,
+        "depth_step_power": 0.0,
+        "prefilter_luminance": False,
+        "rim_kernel_size": 3,
+        "rim_sigma_depth_scale": 1.0,
+    },
+    "rim 3x3": {"rim_kernel_size": 3},
+    "rim sigma_depth x 0.3 (the filter's)": {"rim_sigma_depth_scale": 0.3},
+    "rim sigma_depth x 0.15": {"rim_sigma_depth_scale": 0.15},
+    "rim sigma_depth x 0.2": {"rim_sigma_depth_scale": 0.2},
+    "rim 7x7": {"rim_kernel_size": 7},
+    "no luminance prefilter": {"prefilter_luminance": False},
+    "depth_step_power 0": {"depth_step_power": 0.0},
     "sl x 1, 1.5, 2, 2.5": {"_proto": {"sl_schedule": (1, 1.5, 2, 2.5, 3)}},
     "residual variance": {"_residual_variance": RESIDUAL_WHITE},
     "guide pass 0": {"_proto": {"guide_passes": (0,)}},
@@ -230,6 +247,13 @@ def residual_variance(x, depth, normal, exclude, c, kernel_size, sigma_spatial, 
 def _use_proto(den, options):
     """``den``'s a-trous filter replaced by :func:`proto_atrous.proto_atrous` with ``options``."""
     f = den.atrous
+
+    # The filter's own options unless the setting gives the prototype's.
+    options = {
+        "depth_step_power": f.depth_step_power,
+        "guide_passes": (0,) if f.prefilter_luminance else (),
+        **options,
+    }
 
     def forward(x, depth, normal, variance=None, *, exclude=None, **temporal):
         return proto_atrous(

@@ -20,6 +20,19 @@ from torch_ssgi.scenes.metrics import display, exposure_for
 from torch_ssgi.variance import luminance_moments, moments_variance, spatial_variance
 
 
+def _filter_kw(cfg, sigma_depth=0.1):
+    """The quality preset's a-trous settings (its depth sigma scaled from the constructor's)."""
+    return dict(
+        passes=cfg["passes"],
+        kernel_size=cfg["kernel_size"],
+        sigma_luminance=cfg["sigma_luminance"],
+        variance_kernel_size=cfg["variance_kernel_size"],
+        sigma_depth=sigma_depth * cfg["sigma_depth_scale"],
+        depth_step_power=cfg["depth_step_power"],
+        prefilter_luminance=cfg["prefilter_luminance"],
+    )
+
+
 def test_seed_preset_is_the_default_and_exact():
     frames = [make_gbuffer(1, 3, 12, 16, seed=s) for s in range(3)]
     a, b = SSGIDenoiser(), SSGIDenoiser(preset="seed")
@@ -37,12 +50,12 @@ def test_quality_preset_without_the_new_stages_is_atrous_then_temporal():
     den = SSGIDenoiser(preset="quality", emitters=False, accumulate_first=False)
     assert den.passes == ("blur", "temporal")
     manual, moments = TemporalAccumulation(0.1), TemporalAccumulation(0.1)
-    kw = dict(passes=cfg["passes"], kernel_size=cfg["kernel_size"], sigma_luminance=cfg["sigma_luminance"])
+    kw = _filter_kw(cfg)
     for i, (x, d, n) in enumerate(frames):
         m = moments(luminance_moments(x))
         # Before 4 frames: the filter's own spatial estimate (variance=None).
         var = moments_variance(m) if i + 1 >= 4 else None
-        want = manual(atrous_filter(x, d, n, var, variance_kernel_size=cfg["variance_kernel_size"], **kw))
+        want = manual(atrous_filter(x, d, n, var, **kw))
         torch.testing.assert_close(den(x, d, n), want, rtol=0, atol=0)
     den.reset()
     assert den.moments.history is None and den.temporal.history is None
@@ -66,12 +79,7 @@ def test_quality_preset_accumulates_the_samples_then_filters(moving):
     # second unclipped accumulator of the moments gives.
     assert den.temporal.moving["moments"] and den.moments is None
     manual, moments = TemporalAccumulation(0.1, clamp=False), TemporalAccumulation(0.1, clamp=False)
-    kw = dict(
-        passes=cfg["passes"],
-        kernel_size=cfg["kernel_size"],
-        sigma_luminance=cfg["sigma_luminance"],
-        variance_kernel_size=cfg["variance_kernel_size"],
-    )
+    kw = _filter_kw(cfg)
     for i, (x, d, n) in enumerate(frames):
         motion = torch.full((1, 2, 12, 16), 0.25 * i) if moving else torch.zeros(1, 2, 12, 16)
         found = find_emitters(x, d, n)
@@ -92,12 +100,24 @@ def test_quality_preset_accumulates_the_samples_then_filters(moving):
                 length >= 4,
                 moments_variance(m) / length.clamp(1, 19),
                 spatial_variance(
-                    acc, d.masked_fill(exclude, math.inf), n, kernel_size=cfg["variance_kernel_size"]
+                    acc,
+                    d.masked_fill(exclude, math.inf),
+                    n,
+                    kernel_size=cfg["variance_kernel_size"],
+                    sigma_depth=kw["sigma_depth"],
                 ),
             )
         want = atrous_filter(acc, d, n, var, exclude=exclude, **kw)
         # ... then the light and its rim filtered among themselves only.
-        want = filter_among(want, d, n, exclude, sigma_spatial=cfg["sigma_spatial"])
+        want = filter_among(
+            want,
+            d,
+            n,
+            exclude,
+            kernel_size=cfg["rim_kernel_size"],
+            sigma_spatial=cfg["sigma_spatial"],
+            sigma_depth=0.1 * cfg["rim_sigma_depth_scale"],
+        )
         got = den(x, d, n, motion if moving else None)
         # The filter computes the variance itself: equal to the one above to float32 rounding.
         torch.testing.assert_close(got, want, rtol=1e-5, atol=1e-6)

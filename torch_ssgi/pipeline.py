@@ -29,15 +29,21 @@ Presets (``preset=``, :data:`PRESETS`): ``"seed"`` (the default) is exactly the 
    clip box: ``accumulate_clamp`` False, since clipping the history to the neighbourhood of 2-4 raw samples
    undid most of the accumulation on real renders), so the spatial filter never feeds back into the history;
 3. the variance-guided a-trous filter of :mod:`torch_ssgi.atrous` on the accumulated signal (4 passes of
-   3x3 taps, steps 1, 2, 4, 8, ``sigma_luminance`` 6); its variance: the temporal moments of the samples'
-   luminance (accumulated in the same pass, never clipped) divided by the frames the mean holds, where the
-   history holds ``MIN_TEMPORAL_FRAMES`` frames, else the filter's spatial estimate of what it filters.
+   3x3 taps, steps 1, 2, 4, 8, ``sigma_luminance`` 6); its depth tolerance ``sigma_depth_scale`` (0.3) times
+   the constructor's ``sigma_depth``, growing as ``step^2`` (``depth_step_power`` 2: the wide passes read
+   across a slanted surface, the first stays tight at edges), and pass 0 compares the luminance guide
+   (``prefilter_luminance``: one noisy sample no longer decides the closest taps); its variance: the
+   temporal moments of the samples' luminance (accumulated in the same pass, never clipped) divided by the
+   frames the mean holds, where the history holds ``MIN_TEMPORAL_FRAMES`` frames, else the filter's
+   spatial estimate of what it filters. The emitters' segment is filtered among itself with 5x5 taps and
+   the depth tolerance ``rim_sigma_depth_scale`` (0.175) times ``sigma_depth``: a light and the surface it
+   sits in average along their shared edge, less across it.
 
 ``accumulate_first=False`` and ``emitters=False`` give the earlier quality pipeline (filter, then the
 seed-mode or moving accumulation of the filtered frame). The firefly clamp (:mod:`torch_ssgi.firefly`) is
 available (``firefly=True``) but off in the preset: it cost 0.6 dB on the emitter render and up to 1.2 dB on
 the simulator's scenes. The blur settings (``kernel_size`` ...) configure ``blur``; the quality filter
-takes the depth and normal sigmas from them too.
+takes the normal sigma from them, and its depth sigmas as the scales above of the blur's.
 
 Per-pass cost: with ``time_passes=True`` every call records ``timings`` (milliseconds of the last call per
 enabled pass; CUDA is synchronised around each pass so the numbers are real, which costs a little).
@@ -78,6 +84,11 @@ PRESETS: dict[str, dict] = {
         "sigma_spatial": 2.0,
         "sigma_luminance": 6.0,
         "variance_kernel_size": 3,
+        "sigma_depth_scale": 0.3,
+        "depth_step_power": 2.0,
+        "prefilter_luminance": True,
+        "rim_kernel_size": 5,
+        "rim_sigma_depth_scale": 0.175,
         "temporal_variance": True,
         "firefly": False,
         "emitters": True,
@@ -180,10 +191,12 @@ class SSGIDenoiser(nn.Module):
                 cfg["passes"],
                 cfg["kernel_size"],
                 cfg["sigma_spatial"],
-                sigma_depth,
+                sigma_depth * cfg["sigma_depth_scale"],
                 sigma_normal,
                 cfg["sigma_luminance"],
                 cfg["variance_kernel_size"],
+                depth_step_power=cfg["depth_step_power"],
+                prefilter_luminance=cfg["prefilter_luminance"],
             )
             self.temporal_variance = cfg["temporal_variance"]
             self.moments = TemporalAccumulation(blend_factor, strategy=temporal_strategy(strategy))
@@ -203,10 +216,16 @@ class SSGIDenoiser(nn.Module):
                     f"emitter_rim: needs the quality preset's a-trous filter and emitters, got "
                     f"preset={preset!r}, emitters={use_emitters}"
                 )
-            self.emitter_rim = FilterAmong(rim, 3, cfg["sigma_spatial"], sigma_depth, sigma_normal)
+            self.emitter_rim = FilterAmong(
+                rim,
+                cfg["rim_kernel_size"],
+                cfg["sigma_spatial"],
+                sigma_depth * cfg["rim_sigma_depth_scale"],
+                sigma_normal,
+            )
         first = cfg.get("accumulate_first", False)
-        self.accumulate_first = first if accumulate_first is None else _check_flag(
-            "accumulate_first", accumulate_first
+        self.accumulate_first = (
+            first if accumulate_first is None else _check_flag("accumulate_first", accumulate_first)
         )
         if self.accumulate_first and self.atrous is None:
             raise ValueError(
