@@ -3,11 +3,15 @@
 // torch_ssgi/wgpu/_bindings.py (ATROUS_BINDINGS, ATROUS_PARAMS), checked by tests/test_wgpu_bindings.py.
 //
 // For pixel p and every tap q = p + step * o, o in [-r, r]^2 (coordinates clamped to the image):
-//   w(p, q) = exp(-|o|^2 / (2 sigma_spatial^2) - |d(q) - d(p)| / sigma_depth
+//   w(p, q) = exp(-|o|^2 / (2 sigma_spatial^2) - |d(q) - d(p)| / sigma_depth * depth_scale
 //                 - |l(q) - l(p)| / (sigma_luminance * sqrt(g3(var)(p)) + LUMINANCE_EPS))
 //             * max(dot(n(p), n(q)), 0)^sigma_normal
 //   out(p)  = sum w x(q) / sum w;   var_out(p) = sum w^2 var(q) / (sum w)^2
 // g3 is the 3x3 [1, 2, 1]^2 / 16 blur of the variance. use_luminance == 0 drops the luminance term.
+// depth_scale: 2^(-i depth_step_power) for pass i, float32 from the host (torch_ssgi.atrous.depth_scales);
+// 1 leaves today's bits (x * 1 is exact, fused or not). use_guide != 0 (pass 0 with prefilter_luminance):
+// l is read from guide_tex, the luminance guide that luminance_guide.wgsl wrote, at the centre and at
+// every tap; otherwise guide_tex is bound but never read.
 // Hard cases as torch_ssgi/bilateral.py (and this pass's torch twin): a sample with non-finite radiance or no
 // geometry gives no weight; a pixel without geometry, or whose weight sum is below the smallest normal
 // float32, keeps its own value (0 where non-finite) and its own variance. Outputs are float32 (rgba32float,
@@ -23,13 +27,12 @@ struct AtrousParams {
     sigma_luminance: f32,    // offset 28
     channels: u32,           // offset 32: C (1..4): luminance is Rec.709 for 3, else the channel mean
     use_luminance: u32,      // offset 36
-    _pad0: u32,              // offset 40
-    _pad1: u32,              // offset 44: 48 bytes
+    depth_scale: f32,        // offset 40: the factor of this pass's depth differences
+    use_guide: u32,          // offset 44: 48 bytes
 }
 
 const LUMINANCE_EPS: f32 = 1e-6;
 const ATROUS_NORMAL_EPS_SQ: f32 = 1e-12;
-const LUMA: vec3<f32> = vec3<f32>(0.2126, 0.7152, 0.0722);
 
 @group(0) @binding(0) var input_tex: texture_2d<f32>;
 @group(0) @binding(1) var depth_tex: texture_2d<f32>;
@@ -38,21 +41,15 @@ const LUMA: vec3<f32> = vec3<f32>(0.2126, 0.7152, 0.0722);
 @group(0) @binding(4) var output_tex: texture_storage_2d<rgba32float, write>;
 @group(0) @binding(5) var variance_out: texture_storage_2d<r32float, write>;
 @group(0) @binding(6) var<uniform> params: AtrousParams;
+@group(0) @binding(7) var guide_tex: texture_2d<f32>;
 
 struct Tap {
     radiance: vec4<f32>, // 0 where not finite
     depth: f32,          // depth / sigma_depth, 0 where not finite
     normal: vec3<f32>,   // normalised, 0 where not finite
-    lum: f32,
+    lum: f32,            // the luminance the luminance term compares (the guide's with use_guide)
     geometry: bool,
     gate: f32,
-}
-
-fn lum_of(x: vec4<f32>) -> f32 {
-    if (params.channels == 3u) {
-        return dot(x.xyz, LUMA);
-    }
-    return dot(x, vec4<f32>(1.0)) / f32(params.channels);
 }
 
 fn load_tap(p: vec2<i32>) -> Tap {
@@ -67,7 +64,11 @@ fn load_tap(p: vec2<i32>) -> Tap {
     t.radiance = select(vec4<f32>(0.0), x, x_ok);
     t.depth = select(0.0, d_raw, d_ok) * params.inv_sigma_depth;
     t.normal = n * inverseSqrt(max(dot(n, n), ATROUS_NORMAL_EPS_SQ));
-    t.lum = lum_of(t.radiance);
+    if (params.use_guide != 0u) {
+        t.lum = textureLoad(guide_tex, p, 0).x;
+    } else {
+        t.lum = luminance_of(t.radiance, params.channels);
+    }
     t.geometry = d_ok && n_ok;
     t.gate = select(0.0, 1.0, t.geometry && x_ok);
     return t;
@@ -114,7 +115,8 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
             for (var ox = -r; ox <= r; ox = ox + 1) {
                 let q = clamp_coord(p + vec2<i32>(ox, oy) * s, size);
                 let t = load_tap(q);
-                let logw = -f32(ox * ox + oy * oy) * inv_two_s2 - abs(t.depth - centre.depth)
+                let logw = -f32(ox * ox + oy * oy) * inv_two_s2
+                    - abs(t.depth - centre.depth) * params.depth_scale
                     - abs(t.lum - centre.lum) * inv_scale;
                 let w = exp(logw) * normal_weight(dot(centre.normal, t.normal)) * t.gate;
                 num = num + t.radiance * w;

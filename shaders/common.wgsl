@@ -68,3 +68,15 @@ fn to_f16_store(v: vec4<f32>) -> vec4<f32> {
 fn clamp_coord(p: vec2<i32>, size: vec2<u32>) -> vec2<i32> {
     return clamp(p, vec2<i32>(0), vec2<i32>(size) - vec2<i32>(1));
 }
+
+// Rec.709 luminance weights (torch_ssgi.variance.LUMA_WEIGHTS).
+const LUMA: vec3<f32> = vec3<f32>(0.2126, 0.7152, 0.0722);
+
+// The luminance of torch_ssgi.variance.luminance: Rec.709 for 3 channels, else the mean of the first
+// `channels` (1..4; the texture's unused channels are 0, as torch_ssgi/wgpu/_transfer.py packs them).
+fn luminance_of(x: vec4<f32>, channels: u32) -> f32 {
+    if (channels == 3u) {
+        return dot(x.xyz, LUMA);
+    }
+    return dot(x, vec4<f32>(1.0)) / f32(channels);
+}

@@ -17,6 +17,7 @@ PASSES = {
     "temporal_reproject": (_bindings.REPROJECT_BINDINGS, _bindings.REPROJECT_PARAMS),
     "atrous_blur": (_bindings.ATROUS_BINDINGS, _bindings.ATROUS_PARAMS),
     "firefly_clamp": (_bindings.FIREFLY_BINDINGS, _bindings.FIREFLY_PARAMS),
+    "luminance_guide": (_bindings.GUIDE_BINDINGS, _bindings.GUIDE_PARAMS),
 }
 
 

@@ -21,6 +21,8 @@ __all__ = [
     "FIREFLY_BINDINGS",
     "FIREFLY_PARAMS",
     "GROUP",
+    "GUIDE_BINDINGS",
+    "GUIDE_PARAMS",
     "REPROJECT_BINDINGS",
     "REPROJECT_PARAMS",
     "TEMPORAL_BINDINGS",
@@ -187,7 +189,8 @@ REPROJECT_PARAMS = ParamsLayout(
     ),
 )
 
-#: One a-trous pass (shaders/atrous_blur.wgsl): float32 in and out, so passes chain at full precision.
+#: One a-trous pass (shaders/atrous_blur.wgsl): float32 in and out, so passes chain at full precision;
+#: ``guide_tex`` is the luminance guide (read by pass 0 with ``use_guide``; bound and unread otherwise).
 ATROUS_BINDINGS: tuple[Binding, ...] = (
     Binding(0, "input_tex", "texture_2d<f32>"),
     Binding(1, "depth_tex", "texture_2d<f32>"),
@@ -196,6 +199,7 @@ ATROUS_BINDINGS: tuple[Binding, ...] = (
     Binding(4, "output_tex", "texture_storage_2d<rgba32float, write>"),
     Binding(5, "variance_out", "texture_storage_2d<r32float, write>"),
     Binding(6, "params", "AtrousParams", "uniform"),
+    Binding(7, "guide_tex", "texture_2d<f32>"),
 )
 
 ATROUS_PARAMS = ParamsLayout(
@@ -210,8 +214,26 @@ ATROUS_PARAMS = ParamsLayout(
         ("sigma_luminance", "f32"),
         ("channels", "u32"),
         ("use_luminance", "u32"),
+        ("depth_scale", "f32"),
+        ("use_guide", "u32"),
+    ),
+)
+
+#: The luminance guide of the a-trous filter's pass 0 (shaders/luminance_guide.wgsl): float32 out.
+GUIDE_BINDINGS: tuple[Binding, ...] = (
+    Binding(0, "input_tex", "texture_2d<f32>"),
+    Binding(1, "depth_tex", "texture_2d<f32>"),
+    Binding(2, "normal_tex", "texture_2d<f32>"),
+    Binding(3, "guide_out", "texture_storage_2d<r32float, write>"),
+    Binding(4, "params", "GuideParams", "uniform"),
+)
+
+GUIDE_PARAMS = ParamsLayout(
+    "GuideParams",
+    (
+        ("size", "vec2<u32>"),
+        ("channels", "u32"),
         ("_pad0", "u32"),
-        ("_pad1", "u32"),
     ),
 )
 

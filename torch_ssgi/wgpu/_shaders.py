@@ -26,6 +26,7 @@ PASSES = {
     "temporal_reproject": "temporal_reproject.wgsl",
     "atrous_blur": "atrous_blur.wgsl",
     "firefly_clamp": "firefly_clamp.wgsl",
+    "luminance_guide": "luminance_guide.wgsl",
 }
 ENTRY_POINT = "main"
 
