@@ -19,8 +19,8 @@ import torch
 import wgpu
 from torch import Tensor
 
-from .._checks import check_non_negative
 from ..atrous import _check_params as _check_atrous_params
+from ..atrous import depth_scales
 from ..atrous_variance import check_variance_inputs, given_variance
 from ..bilateral import accumulation_dtype, check_blur_inputs
 from ..emitters import check_mask
@@ -50,21 +50,6 @@ _OUT = wgpu.TextureUsage.STORAGE_BINDING | wgpu.TextureUsage.TEXTURE_BINDING | w
 def _check_channels(radiance: Tensor) -> None:
     if radiance.shape[1] > 4:
         raise ValueError(f"radiance: expected C <= 4 channels on wgpu, got shape {tuple(radiance.shape)}")
-
-
-def _check_options(depth_step_power, prefilter_luminance, sigma_luminance) -> tuple[float, bool]:
-    """The two formula options' rules, until :func:`torch_ssgi.atrous._check_params` takes them."""
-    power = check_non_negative("depth_step_power", depth_step_power)
-    if not isinstance(prefilter_luminance, bool):
-        raise ValueError(f"prefilter_luminance: expected a bool, got {prefilter_luminance!r}")
-    if prefilter_luminance and sigma_luminance is None:
-        raise ValueError("prefilter_luminance: True needs the luminance term, got sigma_luminance=None")
-    return power, prefilter_luminance
-
-
-def _depth_scales(passes: int, depth_step_power: float) -> list[np.float32]:
-    """``2^(-i p)`` per pass, rounded to float32 (until :func:`torch_ssgi.atrous.depth_scales` lands)."""
-    return [np.float32(2.0 ** (-i * depth_step_power)) for i in range(passes)]
 
 
 def _upload_radiance(queue, textures, radiance: Tensor) -> None:
@@ -194,7 +179,7 @@ class TensorATrousFilter:
             depth = torch.where(exclude, math.inf, depth)
         _check_channels(radiance)
         check_texture_size(self.device, "radiance", radiance)
-        _check_atrous_params(
+        power, prefilter = _check_atrous_params(
             passes,
             kernel_size,
             sigma_spatial,
@@ -202,9 +187,10 @@ class TensorATrousFilter:
             sigma_normal,
             sigma_luminance,
             variance_kernel_size,
+            depth_step_power,
+            prefilter_luminance,
         )
-        power, prefilter = _check_options(depth_step_power, prefilter_luminance, sigma_luminance)
-        scales = _depth_scales(passes, power)
+        scales = depth_scales(passes, power)  # rounded to float32 by the uniform's packing
         B, C, H, W = radiance.shape
         acc = accumulation_dtype(radiance.dtype)
         if sigma_luminance is not None:
@@ -262,7 +248,7 @@ class TensorATrousFilter:
                         sigma_luminance=float(sigma_luminance or 1.0),
                         channels=C,
                         use_luminance=int(sigma_luminance is not None),
-                        depth_scale=scales[i],
+                        depth_scale=np.float32(scales[i]),
                         use_guide=int(prefilter and i == 0),
                     )
                 )
