@@ -139,7 +139,8 @@ def test_quality_settings_with_exclude_and_moments(atrous, wgpu_assert_fp16_clos
     m = torch.cat([lum, lum.square() + 0.2 * torch.rand(2, 1, 29, 23, generator=g)], dim=1)
     h = torch.randint(0, 12, (2, 1, 29, 23), generator=g).float()
     h[:, :, 0, 3] = math.nan
-    for extra in ({}, dict(exclude=exclude), dict(exclude=exclude, moments=m, history_length=h, max_frames=9.0)):
+    temporal = dict(exclude=exclude, moments=m, history_length=h, max_frames=9.0)
+    for extra in ({}, dict(exclude=exclude), temporal):
         out = atrous(x, d, n, **QUALITY, **extra)
         _close(wgpu_assert_fp16_close, out, _ref(x, d, n, **QUALITY, **extra))
     assert torch.equal(out[:, :, 14:17, 3:7], x[:, :, 14:17, 3:7])

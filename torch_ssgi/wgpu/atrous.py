@@ -5,9 +5,10 @@ Runs ``shaders/atrous_blur.wgsl`` (one pass; the twin of :func:`torch_ssgi.atrou
 compares with ``prefilter_luminance=True``) and ``shaders/firefly_clamp.wgsl`` (the twin of
 :func:`torch_ssgi.firefly.firefly_clamp`). All write float32 textures (``rgba32float`` / ``r32float``),
 so passes chain at full precision; results equal the torch ops within float32 rounding and ``exp``/``pow``
-accuracy (tests: the torch result rounded to float16 within 1 float16 ulp, and 1e-4 relative). The default variance (when none is given) is the torch estimate
-:func:`torch_ssgi.variance.spatial_variance`, uploaded: computing ``E[l^2] - E[l]^2`` through the float16
-output of the bilateral pass would cancel catastrophically.
+accuracy (tests: the torch result rounded to float16 within 1 float16 ulp, and 1e-4 relative). The default
+variance (when none is given) is the torch estimate :func:`torch_ssgi.variance.spatial_variance`, uploaded:
+computing ``E[l^2] - E[l]^2`` through the float16 output of the bilateral pass would cancel
+catastrophically.
 """
 
 from __future__ import annotations
@@ -126,6 +127,9 @@ class TensorATrousFilter:
         >>> x, d = torch.rand(1, 3, 16, 20), torch.ones(1, 1, 16, 20)
         >>> n = torch.zeros(1, 3, 16, 20); n[:, 2] = 1
         >>> TensorATrousFilter()(x, d, n, passes=2).shape
+        torch.Size([1, 3, 16, 20])
+        >>> quality = dict(passes=4, kernel_size=3, sigma_luminance=6.0, sigma_depth=0.03)
+        >>> TensorATrousFilter()(x, d, n, **quality, depth_step_power=2.0, prefilter_luminance=True).shape
         torch.Size([1, 3, 16, 20])
     """
 
