@@ -11,6 +11,11 @@ Writes ``benchmarks/results/wgpu_<adapter>.md`` (``wgpu_lavapipe.md`` on Mesa's 
 * full call: tensor in, tensor out (``TensorBilateralBlur`` / ``TensorTemporalAccumulation``).
 * torch: ``torch_ssgi.bilateral_blur(strategy="fused")`` and ``torch_ssgi.TemporalAccumulation`` on
   the CPU, in the same run.
+* a-trous: ``TensorATrousFilter`` full calls with the quality preset's settings (4 passes of 3x3,
+  ``sigma_luminance=6``, ``sigma_depth=0.03``, a given variance), without and with its two options
+  (``depth_step_power=2``, ``prefilter_luminance=True``: one more dispatch, the luminance guide), timed
+  round-robin in one loop so that their ratio is paired; then torch ``atrous_filter(strategy="fused")``
+  with the options.
 
 Every number is the median of ``--runs`` (>= 5) runs after one warm-up run.
 """
@@ -190,6 +195,38 @@ def bench_temporal(device, timer: PassTimer, W: int, H: int, runs: int) -> dict:
     }
 
 
+ATROUS_QUALITY = dict(passes=4, kernel_size=3, sigma_luminance=6.0, sigma_depth=0.03)
+ATROUS_OPTIONS = dict(depth_step_power=2.0, prefilter_luminance=True)
+
+
+def bench_atrous(device, W: int, H: int, runs: int) -> dict:
+    """Full calls of the a-trous twin without / with the options and the torch path, round-robin."""
+    from torch_ssgi.wgpu.atrous import TensorATrousFilter
+
+    x, d, n = gbuffer(W, H)
+    var = 0.05 * torch.rand(1, 1, H, W, generator=torch.Generator().manual_seed(1))
+    runner = TensorATrousFilter(device)
+    calls = {
+        "plain": lambda: runner(x, d, n, var, **ATROUS_QUALITY),
+        "options": lambda: runner(x, d, n, var, **ATROUS_QUALITY, **ATROUS_OPTIONS),
+    }
+    times: dict[str, list[float]] = {k: [] for k in calls}
+    for fn in calls.values():
+        fn()  # warm-up
+    for _ in range(runs):
+        for k, fn in calls.items():
+            t0 = time.perf_counter()
+            fn()
+            times[k].append((time.perf_counter() - t0) * 1e3)
+    ratio = statistics.median(b / a for a, b in zip(times["plain"], times["options"], strict=True))
+    # torch after them, timed like the other passes' torch columns (its threads and lavapipe's share the CPU).
+    torch_ms = median_ms(
+        lambda: torch_ssgi.atrous_filter(x, d, n, var, strategy="fused", **ATROUS_QUALITY, **ATROUS_OPTIONS),
+        runs,
+    )
+    return {**{k: Timing(v) for k, v in times.items()}, "ratio": ratio, "torch": torch_ms}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=7, help="timed runs per number (>= 5), after one warm-up")
@@ -207,6 +244,11 @@ def main() -> None:
             r["share"] = (float(r["upload"]) + float(r["readback"])) / float(r["full"])
             rows.append((name, W, H, r))
             print(f"{name:15s} {W}x{H}: " + ", ".join(f"{k} {v:.4g}" for k, v in r.items()), flush=True)
+    atrous_rows = []
+    for W, H in SIZES:
+        r = bench_atrous(device, W, H, args.runs)
+        atrous_rows.append((W, H, r))
+        print(f"atrous_blur     {W}x{H}: " + ", ".join(f"{k} {v:.4g}" for k, v in r.items()), flush=True)
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
 
     blur_hd = next(r for n, W, H, r in rows if n == "bilateral_blur" and (W, H) == (1920, 1080))
@@ -251,7 +293,20 @@ def main() -> None:
         "Upload is packing into the mapped staging buffer + the queue's copy to the textures (waited for); "
         "readback is `copy_texture_to_buffer` + map + row-padding strip + tensor. The full call also "
         "creates the encoder and bind groups, so it is a little more than the sum of the parts.",
+        "",
+        "A-trous filter, full calls (tensor in, tensor out) with the quality settings (4 passes of 3x3, "
+        "`sigma_luminance=6`, `sigma_depth=0.03`, a given variance): without and with "
+        "`depth_step_power=2, prefilter_luminance=True` (the luminance guide: one more dispatch), "
+        "round-robin in one loop; the ratio is the median of the per-round ratios. Torch (CPU) runs "
+        "after them.",
+        "",
+        "| size | wgpu ms | wgpu + options ms | options / plain | torch fused + options ms |",
+        "|---|---|---|---|---|",
     ]
+    for W, H, r in atrous_rows:
+        lines.append(
+            f"| {W}x{H} | {r['plain']:.1f} | {r['options']:.1f} | {r['ratio']:.3f} | {r['torch']:.1f} |"
+        )
     tag = (
         "lavapipe"
         if "llvmpipe" in info.get("device", "")
