@@ -57,6 +57,13 @@ def test_params_struct_matches_host_packing(name):
     assert params.dtype.itemsize % 16 == 0  # uniform buffers bind in 16-byte rows
 
 
+def test_every_shader_is_checked():
+    # A new .wgsl file is a pass of _shaders.PASSES, and this file checks its table.
+    files = {f.name for f in _shaders.shader_dir().glob("*.wgsl")} - {_shaders.COMMON}
+    assert files == set(_shaders.PASSES.values())
+    assert set(PASSES) == set(_shaders.PASSES)
+
+
 def test_common_declares_no_binding():
     assert _declarations(_shaders.load_source("bilateral_blur")) == _declarations(
         _pass_source("bilateral_blur")
