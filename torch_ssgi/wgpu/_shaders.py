@@ -48,7 +48,7 @@ def _read(filename: str) -> str:
 
 
 def load_source(name: str) -> str:
-    """The composed WGSL of pass ``name`` (``"bilateral_blur"`` or ``"temporal_accum"``): common + pass."""
+    """The composed WGSL of pass ``name`` (a key of :data:`PASSES`): common + pass."""
     if name not in PASSES:
         raise ValueError(f"name: expected one of {tuple(PASSES)}, got {name!r}")
     return f"{_read(COMMON)}\n// ---- {PASSES[name]} ----\n{_read(PASSES[name])}"
