@@ -17,6 +17,7 @@ PASSES = {
     "temporal_reproject": (_bindings.REPROJECT_BINDINGS, _bindings.REPROJECT_PARAMS),
     "atrous_blur": (_bindings.ATROUS_BINDINGS, _bindings.ATROUS_PARAMS),
     "firefly_clamp": (_bindings.FIREFLY_BINDINGS, _bindings.FIREFLY_PARAMS),
+    "luminance_guide": (_bindings.GUIDE_BINDINGS, _bindings.GUIDE_PARAMS),
 }
 
 
@@ -54,6 +55,13 @@ def test_params_struct_matches_host_packing(name):
     _, params = PASSES[name]
     assert _struct_fields(_pass_source(name), params.struct) == list(params.fields)
     assert params.dtype.itemsize % 16 == 0  # uniform buffers bind in 16-byte rows
+
+
+def test_every_shader_is_checked():
+    # A new .wgsl file is a pass of _shaders.PASSES, and this file checks its table.
+    files = {f.name for f in _shaders.shader_dir().glob("*.wgsl")} - {_shaders.COMMON}
+    assert files == set(_shaders.PASSES.values())
+    assert set(PASSES) == set(_shaders.PASSES)
 
 
 def test_common_declares_no_binding():
