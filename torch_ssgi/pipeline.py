@@ -389,10 +389,15 @@ class SSGIDenoiser(nn.Module):
         if self.firefly is not None:
             x = self.firefly(x, depth, normal)
 
-        def restore(out: Tensor) -> Tensor:
+        def restore(out: Tensor, owned: bool = False) -> Tensor:
+            # owned: out is a fresh filter output (never a history buffer), written in place when no
+            # graph is recorded (one frame-sized allocation less).
+            inplace = owned and not (torch.is_grad_enabled() and out.requires_grad)
             if factor is not None:
-                out = out * factor
-            return out + emission if emission is not None else out
+                out = out.mul_(factor) if inplace else out * factor
+            if emission is None:
+                return out
+            return out.add_(emission) if inplace else out + emission
 
         return x, exclude, box, restore
 
@@ -411,7 +416,7 @@ class SSGIDenoiser(nn.Module):
             variance = self._variance(x, depth, normal, motion)
             out = self.atrous(x, depth, normal, exclude=exclude, **variance)
             out = self._among(out, depth, normal, exclude, box)
-        return restore(out)
+        return restore(out, owned=out is not x)
 
     @torch.compiler.disable  # as _spatial: the SVGF order's stages stay eager under compile
     def _accumulate_first(self, radiance, depth, normal, motion, albedo, emission) -> Tensor:
@@ -441,7 +446,7 @@ class SSGIDenoiser(nn.Module):
         if not self.enable_blur:
             return restore(x)
         out = self._timed("blur", self.atrous, x, depth, normal, exclude=exclude, **variance)
-        return restore(self._among(out, depth, normal, exclude, box))
+        return restore(self._among(out, depth, normal, exclude, box), owned=True)
 
     def _among(self, out: Tensor, depth: Tensor, normal: Tensor, segment, box) -> Tensor:
         """The emitters' segment filtered among itself (``emitter_rim``; the a-trous filter kept it out);
