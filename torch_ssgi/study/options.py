@@ -41,7 +41,7 @@ class StudyOptions:
         (5, 3, None),
         (5, 2, 4.0),
         (5, 3, 4.0),
-        (3, 4, 6.0),  # the quality preset's filter (pipeline.PRESETS["quality"])
+        (3, 4, 6.0),  # the quality preset's passes, kernel, sigma_luminance (the whole preset: denoiser rows)
     )
     peer_kernels: tuple[int, ...] = (3, 5, 7, 9)
     wgpu: bool = True
