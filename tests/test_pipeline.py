@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import math
+
+import pytest
 import torch
 from conftest import make_gbuffer, needs_native
 
@@ -140,3 +143,15 @@ def test_a_frame_without_lights_excludes_nothing():
             assert torch.equal(f(x, d, n, None), f(x, d, n, None, exclude=none)), strategy
     seed = SSGIDenoiser(enable_temporal=False, emitters=True)
     assert torch.equal(seed(x, d, n), bilateral_blur(x, d, n))
+
+
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float16, torch.bfloat16, torch.float64])
+def test_albedo_factor_is_the_albedo_above_eps_else_one(dtype):
+    from torch_ssgi.pipeline import ALBEDO_EPS, albedo_factor
+
+    special = [0.5, 0.0, -0.0, math.nan, 2.0, ALBEDO_EPS, -1.0, math.inf, -math.inf, 1.5e-3, 9e-4]
+    a = torch.cat([torch.tensor(special), torch.rand(500) * 4e-3]).to(dtype).view(1, 1, 1, -1)
+    want = torch.where(a > ALBEDO_EPS, a, 1.0)
+    assert torch.equal(albedo_factor(a), want)
+    g = a.clone().requires_grad_()
+    assert torch.equal(albedo_factor(g), want)  # the autograd form: the same values
