@@ -15,9 +15,13 @@ the scaling exponent (log-log slope of time against pixels).
 Run: ``.venv/bin/python benchmarks/bench_atrous.py`` (``--repeats``; ``--quick``: 1920x1080 only, fewer
 repeats, no file; ``--baseline OTHER.cpp``: instead, this checkout's kernel against another version of
 ``atrous.cpp`` built with the same flags, e.g. ``git show main:torch_ssgi/native/atrous.cpp > /tmp/a.cpp``,
-single thread, ``time.process_time``, interleaved per round, median of the per-round ratios, no file; the
-other version must have this checkout's C signature: ``benchmarks/compare_quality_frame.py`` compares whole
-revisions).
+single thread, ``time.process_time``, interleaved per round (the order flipped every round), median of the
+per-round ratios, no file: the quality preset's call with temporal moments whose history is long but for
+0.05% of the pixels (as the pipeline's) or a sixth of them (``--short 0.17``), both options off in both
+kernels (with their bits compared), then this checkout's with ``depth_step_power`` 2, with
+``prefilter_luminance`` and with both, against its own options-off call; the other version must have this
+checkout's C signature or the one before the two options: ``benchmarks/compare_quality_frame.py`` compares
+whole revisions).
 Writes ``benchmarks/results/atrous_cpu.md``. Targets (issue 14, 1920x1080 float32, 2 threads): the quality
 preset's spatial filter <= 45 ms, i.e. >= 4.8x kornia at the ~215 ms the issue assumes for it; time linear
 in pixels (exponent 0.9-1.1).
@@ -52,17 +56,22 @@ KORNIA = "kornia joint_bilateral_blur 5x5"
 
 def _quality_kwargs() -> dict:
     q = PRESETS["quality"]
-    return {
+    kw = {
         k: q[k] for k in ("passes", "kernel_size", "sigma_spatial", "sigma_luminance", "variance_kernel_size")
     }
+    kw.update({k: q[k] for k in ("sigma_depth", "depth_step_power", "prefilter_luminance") if k in q})
+    return kw
 
 
-def _temporal_moments(x):
+def _temporal_moments(x, short: float | None = None):
     """Moments ``(1, 2, H, W)`` like a temporal accumulator's and a history length of 1-19 frames per pixel
-    (random: the pixels below ``MIN_TEMPORAL_FRAMES`` sit in every row, as under a jittered camera)."""
+    (random: the pixels below ``MIN_TEMPORAL_FRAMES`` sit in every row, as under a jittered camera); with
+    ``short``, 19 frames but for that fraction of the pixels, at random, which hold 1."""
     g = torch.Generator().manual_seed(0)
     lum = x.mean(1, keepdim=True)
     moments = torch.cat([lum, lum.square() + 0.05 * torch.rand(lum.shape, generator=g)], dim=1)
+    if short is not None:
+        return moments, torch.where(torch.rand(lum.shape, generator=g) < short, 1.0, 19.0)
     return moments, torch.randint(1, 20, lum.shape, generator=g).float()
 
 
@@ -75,7 +84,9 @@ def _verdict(ok: bool) -> str:
 
 
 def _baseline_entry(source: Path, folder: Path):
-    """``ssgi_atrous_f32`` of ``source`` built as build.py builds the kernel (this checkout's common.h)."""
+    """``ssgi_atrous_f32`` of ``source`` built as build.py builds the kernel (this checkout's common.h), with
+    this checkout's arguments; a kernel from before the two options (no ``depth_scales`` argument) takes
+    them off only."""
     from torch_ssgi.native import atrous_op, build
 
     compiler = build.find_compiler()
@@ -86,41 +97,85 @@ def _baseline_entry(source: Path, folder: Path):
     subprocess.run([compiler, *flags, str(source), "-o", str(target)], check=True)
     fn = ctypes.CDLL(str(target)).ssgi_atrous_f32
     ours = atrous_op._entry()
-    fn.argtypes, fn.restype = ours.argtypes, ours.restype
-    return fn
+    fn.restype = ours.restype
+    if "depth_scales" in source.read_text():
+        fn.argtypes = ours.argtypes
+        return fn
+    fn.argtypes = [*ours.argtypes[:-3], ours.argtypes[-1]]  # (..., luma, threads)
+
+    def before_the_options(*args):
+        *rest, scales, prefilter, threads = args
+        if scales is not None or prefilter:
+            raise ValueError("--baseline: this kernel has no depth_step_power / prefilter_luminance")
+        return fn(*rest, threads)
+
+    return before_the_options
 
 
-def _against_baseline(source: Path, repeats: int) -> None:
-    """This checkout's kernel against ``source``'s: single thread, process time, same inputs, interleaved."""
+def _against_baseline(source: Path, repeats: int, short: float) -> None:
+    """This checkout's kernel against ``source``'s (options off), and with the options on against off:
+    single thread, process time, same inputs, interleaved."""
     from torch_ssgi.native import atrous_op
+    from torch_ssgi.native.atrous_op import atrous_native
 
     if not source.is_file():
         raise typer.BadParameter(f"{source} is not a file", param_hint="--baseline")
     kw = _quality_kwargs()
+    sd = kw.pop("sigma_depth", 0.1)
+    kw.pop("depth_step_power", None), kw.pop("prefilter_luminance", None)
     x, d, n = gbuffer(1080, 1920)
+    moments, history = _temporal_moments(x, short)
     torch.set_num_threads(1)
     original = atrous_op._entry
+    ours, theirs = original(), None
+
+    def call(p: float, prefilter: bool):
+        args = (x, d, n, None, moments, history, 19.0, kw["passes"], kw["kernel_size"], kw["sigma_spatial"])
+        args += (sd, 16.0, kw["sigma_luminance"], kw["variance_kernel_size"], False, None, p, prefilter)
+        return atrous_native(*args)[0]
+
+    cases = {  # name: (kernel, depth_step_power, prefilter_luminance)
+        "baseline": ("baseline", 0.0, False),
+        "this checkout": ("ours", 0.0, False),
+        "depth_step_power 2": ("ours", 2.0, False),
+        "prefilter_luminance": ("ours", 0.0, True),
+        "both": ("ours", 2.0, True),
+    }
     with tempfile.TemporaryDirectory() as folder:
-        entries = {"baseline": _baseline_entry(source, Path(folder)), "this checkout": original()}
-        times: dict[str, list[float]] = {k: [] for k in entries}
+        theirs = _baseline_entry(source, Path(folder))
+        entries = {"baseline": theirs, "ours": ours}
+        times: dict[str, list[float]] = {k: [] for k in cases}
         outs = {}
         try:
             with torch.no_grad():
                 for r in range(repeats + 1):
-                    for name, fn in entries.items():
-                        atrous_op._entry = lambda fn=fn: fn
+                    order = list(cases.items()) if r % 2 else list(cases.items())[::-1]
+                    for name, (kernel, p, prefilter) in order:
+                        atrous_op._entry = lambda fn=entries[kernel]: fn
                         t0 = time.process_time()
-                        outs[name] = atrous_filter(x, d, n, strategy="native", **kw)
+                        outs[name] = call(p, prefilter)
                         if r:  # round 0 warms up
                             times[name].append(time.process_time() - t0)
         finally:
             atrous_op._entry = original
-    ratio = statistics.median(a / b for a, b in zip(times["this checkout"], times["baseline"]))
+    short_share = float((history < 4).float().mean())
+    print(
+        f"native a-trous, 1920x1080 fp32 C = 3, {kw}, sigma_depth {sd}, temporal moments "
+        f"({short_share:.2%} short histories), 1 thread, process time, {repeats} rounds:"
+    )
     for name, t in times.items():
-        print(f"{name}: median {1000 * statistics.median(t):.1f} ms process time (1 thread)")
+        print(f"  {name}: median {1000 * statistics.median(t):.1f} ms")
+
+    def ratio(a: str, b: str) -> float:
+        return statistics.median(u / v for u, v in zip(times[a], times[b], strict=True))
+
+    print(f"  this checkout / baseline (options off), median of per-round ratios: "
+          f"{ratio('this checkout', 'baseline'):.3f}")
+    same = torch.equal(outs["this checkout"], outs["baseline"])
     diff = float((outs["this checkout"] - outs["baseline"]).abs().max())
-    print(f"this checkout / baseline, median of {repeats} per-round ratios: {ratio:.3f}")
-    print(f"max |this checkout - baseline|: {diff:.1e}")
+    print(f"  options off: bitwise equal to the baseline: {same} (max |difference| {diff:.1e})")
+    for name in ("depth_step_power 2", "prefilter_luminance", "both"):
+        print(f"  {name} / options off, median of per-round ratios: {ratio(name, 'this checkout'):.3f}")
 
 
 @app.command()
@@ -128,9 +183,10 @@ def main(
     repeats: int = 7,
     quick: bool = typer.Option(False, help="1920x1080 only, 3 rounds, no file"),
     baseline: Path | None = typer.Option(None, help="another atrous.cpp to time this checkout's against"),
+    short: float = typer.Option(0.0005, help="with --baseline: the share of short histories"),
 ) -> None:
     if baseline is not None:
-        _against_baseline(baseline, repeats)
+        _against_baseline(baseline, repeats, short)
         return
     kw = _quality_kwargs()
     x, d, n = gbuffer(1080, 1920)

@@ -398,3 +398,228 @@ def test_moments_blur_on_part_of_a_row_matches_the_torch_path(kernel):
     finally:
         torch.set_num_threads(threads)
     assert torch.equal(c[0], a[0]) and torch.equal(c[1], a[1])
+
+
+# --- the formula options: depth_step_power (a multiply per pass) and prefilter_luminance (pass 0's guide) ---
+
+#: Each option alone and both.
+OPTIONS = [
+    {"depth_step_power": 2.0},
+    {"prefilter_luminance": True},
+    {"depth_step_power": 2.0, "prefilter_luminance": True},
+]
+OPTION_IDS = ["depth_step_power", "prefilter_luminance", "both"]
+
+
+def _options_close(x, d, n, options, var=None, **kw):
+    """Native == fused with ``options``, and, where they act (depth_step_power from pass 1 on, the guide;
+    both with taps to weigh), the options change the result (so the comparison tells)."""
+    a, b = _both(x, d, n, var, **options, **kw)
+    _close(a, b)
+    acts = options.get("depth_step_power", 0.0) > 0 and kw.get("passes", 2) > 1
+    acts = (acts or options.get("prefilter_luminance", False)) and kw.get("kernel_size", 5) > 1
+    off = atrous_filter(x, d, n, var, strategy="native", **kw)
+    assert acts != torch.allclose(a[0], off, rtol=1e-4, atol=1e-4)
+    return a
+
+
+@pytest.mark.parametrize("options", OPTIONS, ids=OPTION_IDS)
+@pytest.mark.parametrize(
+    "chain",
+    [
+        {"passes": 4, "kernel_size": 3},  # the quality preset
+        {"passes": 1, "kernel_size": 3},
+        {"passes": 2, "kernel_size": 5, "variance_kernel_size": 5},
+        {"passes": 3, "kernel_size": 1, "variance_kernel_size": 3},
+        {"passes": 5, "kernel_size": 3, "variance_kernel_size": 7},
+        {"passes": 3, "kernel_size": 3, "sigma_normal": 1.0},  # the normal term's run-time exponent
+    ],
+)
+@pytest.mark.parametrize("variance", ["own", "given", "moments"])
+def test_options_every_stage_chain_match_the_torch_path(options, chain, variance):
+    x, d, n = make_gbuffer(2, 3, 23, 37, seed=chain["passes"])
+    kw = {"sigma_depth": 0.03, "sigma_luminance": 6.0, **chain}
+    if variance == "moments":
+        m, h = _moments_and_history(x, slice(3, 12))
+        kw.update(moments=m, history_length=h, max_frames=9.0)
+    _options_close(x, d, n, options, _var(x) if variance == "given" else None, **kw)
+
+
+@pytest.mark.parametrize("channels", [1, 2, 4])
+def test_options_every_channel_count(channels):
+    x, d, n = make_gbuffer(2, channels, 17, 21, seed=channels)
+    kw = {"passes": 4, "kernel_size": 3, "sigma_depth": 0.03}
+    _options_close(x, d, n, OPTIONS[2], **kw)
+
+
+def test_depth_step_power_without_the_luminance_term_and_tiny_scales():
+    x, d, n = make_gbuffer(2, 3, 19, 29, seed=2)
+    kw = {"passes": 4, "kernel_size": 3, "sigma_depth": 0.03}
+    _options_close(x, d, n, {"depth_step_power": 1.5}, sigma_luminance=None, **kw)
+    # Scales that underflow to 0 in float32 after pass 0 (2^-300): no depth term there.
+    _options_close(x, d, n, {"depth_step_power": 300.0}, **kw)
+
+
+@pytest.mark.parametrize("options", OPTIONS, ids=OPTION_IDS)
+@pytest.mark.parametrize("width", [15, 16, 17, 33])
+def test_options_hard_pixels_excluded_ones_and_block_seams(options, width):
+    x, d, n = make_gbuffer(2, 3, 13, width, seed=width)
+    m, h = _moments_and_history(x, slice(4, 7))
+    for col in {0, 7, 8, 15, 16, 31, 32, width - 1} & set(range(width)):
+        x[0, 1, 3, col] = math.nan
+        d[1, 0, 5, col] = math.inf
+        n[0, :, 8, col] = 0.0
+        n[1, 0, 2, col] = math.nan
+        x[1, :, 10, col] = math.inf
+    x[0, :, 9:12, 0:3] = math.nan  # (10, 1): no gated sample in its whole 3x3 window
+    exclude = torch.zeros(2, 1, 13, width, dtype=torch.bool)
+    exclude[:, :, 2:4, 1:5] = True
+    exclude[1, :, 11:, width - 3 :] = True
+    kw = {"passes": 4, "kernel_size": 3, "sigma_depth": 0.03}
+    for ex in (None, exclude):
+        for extra in ({}, {"moments": m, "history_length": h, "max_frames": 19.0}):
+            a, b = _both(x, d, n, exclude=ex, **options, **extra, **kw)
+            assert torch.isfinite(a[0]).all() and torch.isfinite(a[1]).all()
+            _close(a, b)
+
+
+def test_options_without_geometry_and_with_huge_values():
+    x, d, n = make_gbuffer(1, 3, 9, 20, seed=1)
+    kw = {"passes": 3, "kernel_size": 3, **OPTIONS[2]}
+    nothing = atrous_filter(x, torch.full_like(d, math.inf), n, strategy="native", **kw)
+    assert torch.equal(nothing, x)  # no pixel has geometry: each keeps its value
+    big = x.clone()
+    big[0, :, 4, 6:8] = 1e37  # the passes' and the guide's sums near float32's max
+    big[0, 1, 2, 12] = -1e37
+    _close(*_both(big, d, n, **kw))
+    # Near float32's max the sums of the guide's unweighted products would overflow (|l| > FLT_MAX / 16);
+    # the kernel weighs first, so its guide (a mean) stays finite and no NaN spreads.
+    big[0, :, 4, 6:8] = 3e38
+    big[0, 1, 2, 12] = -3e38
+    out, var = atrous_filter(big, d, n, strategy="native", return_variance=True, **kw)
+    assert torch.isfinite(out).all() and torch.isfinite(var).all()
+    x, d, n = tiny_weight_sum_gbuffer()
+    a, b = _both(x, d, n, passes=2, kernel_size=3, sigma_depth=0.02, **OPTIONS[2])
+    assert torch.isfinite(a[0]).all() and torch.isfinite(a[1]).all() and (a[1] >= 0).all()
+    _close(a, b)
+
+
+@pytest.mark.parametrize("size", [(1, 1), (1, 17), (2, 1), (3, 2), (9, 15), (9, 16), (5, 33), (40, 47)])
+def test_options_odd_sizes_and_rows_narrower_than_a_block(size):
+    x, d, n = make_gbuffer(2, 3, *size, seed=sum(size))
+    m, h = _moments_and_history(x, slice(0, size[0], 2))
+    kw = {"passes": 4, "kernel_size": 3, "sigma_depth": 0.03, **OPTIONS[2]}
+    _close(*_both(x, d, n, **kw))
+    _close(*_both(x, d, n, moments=m, history_length=h, max_frames=9.0, **kw))
+
+
+@pytest.mark.parametrize("variance", ["own", "given", "moments", "none"])
+@pytest.mark.parametrize("options", OPTIONS, ids=OPTION_IDS)
+def test_options_result_does_not_depend_on_the_thread_count(options, variance):
+    # Bands start mid-image: each band prepares its first input rows (one more for pass 0's guide) again.
+    x, d, n = make_gbuffer(2, 3, 37, 19, seed=5)
+    kw = {"passes": 4, "kernel_size": 3, "sigma_depth": 0.03, "return_variance": True, "strategy": "native"}
+    if variance == "given":
+        kw["variance"] = _var(x)
+    elif variance == "moments":
+        m, h = _moments_and_history(x, slice(5, 30))
+        kw.update(moments=m, history_length=h, max_frames=9.0)
+    elif variance == "none":  # no luminance term: prefilter_luminance is an error, depth_step_power alone
+        options = {"depth_step_power": options.get("depth_step_power", 1.0)}
+        kw["sigma_luminance"] = None
+    threads = torch.get_num_threads()
+    try:
+        outs = []
+        for t in (1, 2, 3, 8):
+            torch.set_num_threads(t)
+            outs.append(atrous_filter(x, d, n, **options, **kw))
+    finally:
+        torch.set_num_threads(threads)
+    for out, var in outs[1:]:
+        assert torch.equal(out, outs[0][0])
+        assert (var is None and outs[0][1] is None) or torch.equal(var, outs[0][1])
+
+
+def test_options_batch_with_moments_views_equals_one_image_at_a_time():
+    x, d, n = make_gbuffer(3, 3, 17, 21, seed=3)
+    m, h = _moments_and_history(x, slice(5, 11))
+    slot = torch.cat([x, m, h], dim=1)  # as the temporal history holds them: channel views, no copy
+    mv, hv = slot[:, 3:5], slot[:, 5:6]
+    assert not mv.is_contiguous() and not hv.is_contiguous()
+    kw = {"passes": 4, "kernel_size": 3, "sigma_depth": 0.03, "max_frames": 9.0, "return_variance": True}
+    kw.update(OPTIONS[2])
+    got = atrous_filter(x, d, n, moments=mv, history_length=hv, strategy="native", **kw)
+    want = atrous_filter(x, d, n, moments=m, history_length=h, strategy="fused", **kw)
+    _close(got, want)
+    for b in range(3):
+        x1, d1, n1, m1, h1 = (t[b : b + 1] for t in (x, d, n, m, h))
+        one = atrous_filter(x1, d1, n1, moments=m1, history_length=h1, strategy="native", **kw)
+        assert torch.equal(one[0], got[0][b : b + 1]) and torch.equal(one[1], got[1][b : b + 1])
+
+
+def test_options_off_are_the_kernel_without_them():
+    # depth_step_power 0 multiplies nothing (no scales reach the kernel) and a pass-0-only factor of 1 is
+    # skipped too: the same bits as the default call; one pass with depth_step_power > 0 is pass 0 alone.
+    x, d, n = make_gbuffer(2, 3, 15, 26, seed=7)
+    kw = {"passes": 3, "kernel_size": 3, "return_variance": True, "strategy": "native"}
+    off = atrous_filter(x, d, n, **kw)
+    zero = atrous_filter(x, d, n, depth_step_power=0.0, prefilter_luminance=False, **kw)
+    assert torch.equal(off[0], zero[0]) and torch.equal(off[1], zero[1])
+    kw["passes"] = 1
+    one = atrous_filter(x, d, n, depth_step_power=3.0, **kw)
+    assert torch.equal(one[0], atrous_filter(x, d, n, **kw)[0])
+
+
+@pytest.mark.parametrize(
+    ("change", "match"),
+    [
+        ({"depth_step_power": -1.0}, r"depth_step_power: expected a finite float >= 0, got -1.0"),
+        ({"depth_step_power": math.nan}, r"depth_step_power: expected a finite float >= 0, got nan"),
+        ({"depth_step_power": math.inf}, r"depth_step_power: expected a finite float >= 0, got inf"),
+        ({"prefilter_luminance": True, "sigma_luminance": None}, r"prefilter_luminance: needs the luminance"),
+    ],
+)
+def test_bad_options_reaching_the_op_raise(change, match):
+    # atrous_filter validates first; the op checks again, since the kernel must never see them.
+    x, d, n = make_gbuffer(1, 3, 5, 6)
+    args = {"depth_step_power": 0.0, "prefilter_luminance": False, "sigma_luminance": 4.0, **change}
+    with pytest.raises(ValueError, match=match):
+        atrous_native(
+            x, d, n, None, None, None, 9.0, 2, 3, 2.0, 0.1, 16.0, args["sigma_luminance"], 3, True, None,
+            args["depth_step_power"], args["prefilter_luminance"],
+        )
+
+
+def test_auto_takes_native_with_the_options():
+    x, d, n = make_gbuffer(2, 3, 11, 19, seed=13)
+    kw = {"passes": 4, "kernel_size": 3, "sigma_depth": 0.03, **OPTIONS[2]}
+    f = ATrousFilter(**kw)
+    out = f(x, d, n)
+    assert f.last_path == "native"
+    assert torch.equal(out, atrous_filter(x, d, n, strategy="native", **kw))
+
+
+def test_options_gradients_equal_the_torch_path():
+    x, d, n = (t.requires_grad_() for t in make_gbuffer(1, 3, 10, 12, seed=5))
+    var = _var(x).requires_grad_()
+    g = torch.Generator().manual_seed(2)
+    w_out, w_var = torch.rand(x.shape, generator=g), torch.rand(var.shape, generator=g)
+    grads = {}
+    for strategy in ("native", "fused"):
+        out, v = atrous_filter(
+            x, d, n, var, passes=2, kernel_size=3, return_variance=True, strategy=strategy, **OPTIONS[2]
+        )
+        grads[strategy] = torch.autograd.grad((out * w_out).sum() + (v * w_var).sum(), (x, d, n, var))
+    for a, b in zip(grads["native"], grads["fused"], strict=True):
+        torch.testing.assert_close(a, b, rtol=0, atol=0)  # the same torch graph differentiated
+
+
+@pytest.mark.filterwarnings("ignore:`torch.jit.script_method` is deprecated:DeprecationWarning")  # opcheck's
+def test_custom_op_with_the_options_passes_opcheck():
+    x, d, n = make_gbuffer(1, 2, 6, 7, seed=9)
+    x.requires_grad_()
+    m = torch.stack([x.detach().mean(1), x.detach().square().mean(1)], dim=1)
+    h = torch.arange(42.0).view(1, 1, 6, 7) % 7
+    for moments, history in ((None, None), (m, h)):
+        args = (x, d, n, None, moments, history, 9.0, 3, 3, 2.0, 0.03, 16.0, 4.0, 3, True, None, 2.0, True)
+        torch.library.opcheck(atrous_native, args)

@@ -25,19 +25,9 @@ NATIVE_KERNEL, AUTO_TORCH_PATH = "atrous.cpp", "fused"
 NATIVE_MAX_CHANNELS, NATIVE_MAX_PASSES = 4, 12
 
 
-def native_unsupported(
-    radiance: Tensor,
-    passes: int,
-    sigma_normal: float,
-    depth_step_power: float = 0.0,
-    prefilter_luminance=False,
-) -> str | None:
-    """Why the C++ kernel cannot run this call (a sentence naming the argument), or None when it can."""
-    if depth_step_power != 0.0 or prefilter_luminance:
-        return (
-            "depth_step_power, prefilter_luminance: strategy='native' runs the defaults (0.0, False), got "
-            f"{depth_step_power}, {prefilter_luminance}"
-        )
+def native_unsupported(radiance: Tensor, passes: int, sigma_normal: float) -> str | None:
+    """Why the C++ kernel cannot run this call (a sentence naming the argument), or None when it can. It
+    runs every ``depth_step_power`` and ``prefilter_luminance``."""
     if radiance.device.type != "cpu":
         return f"radiance: strategy='native' runs on CPU tensors, got device {radiance.device}"
     if radiance.dtype == torch.float64:
@@ -56,8 +46,8 @@ def native_unsupported(
 
 
 def core_native(radiance, depth, normal, variance, *params):
-    """``torch_ssgi.atrous._core`` through the C++ kernel (one custom op: one opaque call when compiled)."""
-    params = params[:-2]  # depth_step_power, prefilter_luminance: the defaults (native_unsupported)
+    """``torch_ssgi.atrous._core`` through the C++ kernel (one custom op: one opaque call when compiled),
+    with ``_core``'s arguments (``depth_step_power`` and ``prefilter_luminance`` last)."""
     out, var = native_op("atrous_native")(radiance, depth, normal, variance, *params)
     return out, (var if var.numel() else None)
 
@@ -69,10 +59,10 @@ def atrous_path(
     torch path where the kernel does not support the call). ``variance``: the call's variance inputs, a
     tensor, None or a tuple of them (``(variance, moments, history_length)``). Raises ``ValueError`` for
     ``"native"`` with what the kernel does not support. ``options``: the call's ``(depth_step_power,
-    prefilter_luminance)``."""
+    prefilter_luminance)``, which never change the path (the kernel runs every value of both)."""
     check_choice("strategy", strategy, ATROUS_STRATEGIES)
     if strategy == AUTO or strategy == NATIVE:
-        why = native_unsupported(radiance, passes, float(sigma_normal), *options)
+        why = native_unsupported(radiance, passes, float(sigma_normal))
         if why is not None:
             if strategy == NATIVE:
                 raise ValueError(f"{why}; use strategy='fused' or 'auto'")

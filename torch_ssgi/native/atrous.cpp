@@ -8,6 +8,14 @@
 // exp(-|l(q) - l(p)| / (sigma_l sqrt(g3(var)(p)) + eps)), the variance propagated as
 // sum w^2 var / (sum w)^2).
 //
+// The formula options (torch_ssgi/atrous.py): depth_step_power p, pass i's depth differences times
+// 2^(-i p) (a float per pass from the caller; the passes whose factor is 1, pass 0 and every pass for p = 0,
+// run the instantiation without the multiply: the same instructions and bits as before the option; the
+// moments blur keeps 1); prefilter_luminance, pass 0 compares the luminance guide (the gated 3x3 mean of the
+// luminance, guide_row) instead of the luminance, at the centre and every tap: one more field of the input
+// rows, written for row u once input row u + 1 is in, so the input rows run one row further ahead (and each
+// band starts one row further back) where the moments blur does not read that far already.
+//
 // Rows stream through a chain of rings, so no stage writes a frame it does not need: each thread owns a band
 // of output rows and advances every stage one row per tick, stage j computing row t + F_j (F_j: the rows that
 // the later stages read ahead of it). A pass of step s reads the rows of its input within +-s r (the
@@ -87,6 +95,10 @@ struct Params {
     float inv_sigma_depth, sigma_normal;
     float sigma_luminance, eps;  // sigma_luminance <= 0: no luminance term (and no variance)
     const float* luma;           // the 3 luminance weights for C = 3
+    // Per pass, the factor of its depth differences (2^(-i depth_step_power)), or null: 1 for every pass.
+    const float* depth_scales;
+    // Pass 0's luminance term compares the luminance guide (guide_row) instead of the luminance.
+    bool prefilter;
 };
 
 // Whether the filter estimates the variance itself (the moments blur stage runs): no variance given, or
@@ -151,15 +163,17 @@ struct Ring {
 // Fields of a guides row, and of the rows a pass reads (the input ring, then each pass's output ring): the C
 // sanitised channels (non-finite pixels: 0), the 0/1 sample gate (finite radiance and geometry), the
 // luminance of the sanitised channels, the variance going into the pass. Input rows also hold the moments
-// blur's inputs: (l, l^2) of the radiance, sanitised, and their gate.
+// blur's inputs: (l, l^2) of the radiance, sanitised, and their gate; with prefilter_luminance, last, the
+// luminance guide that pass 0 compares.
 enum Guide : int64_t { kD = 0, kN0, kN1, kN2, kGeom, kGuideFields };
 inline int64_t f_gate(int64_t C) { return C; }
 inline int64_t f_lum(int64_t C) { return C + 1; }
 inline int64_t f_var(int64_t C) { return C + 2; }
 inline int64_t f_m(int64_t C) { return C + 3; }  // l, then l^2
 inline int64_t f_mgate(int64_t C) { return C + 5; }
+inline int64_t f_guide(int64_t C) { return C + 6; }
 inline int64_t pass_fields(int64_t C) { return C + 3; }
-inline int64_t input_fields(int64_t C) { return C + 6; }
+inline int64_t input_fields(int64_t C, bool guide) { return C + 6 + (guide ? 1 : 0); }
 
 // One forward offset's rows for the current row, at image column 0 plus its column shift: the guides and
 // input rows at +s o, the input row at -s o, its g row here (written) and s dy rows back (read at -s dx).
@@ -183,6 +197,7 @@ struct Stage {
     int64_t done = 0;               // the last row whose pair rows (g) are written
     Ring* in = nullptr;             // its input rows, with the fields:
     int64_t fx = 0, fg = 0, fl = -1, fv = -1;  // first channel, gate, luminance, variance (-1: none)
+    float depth_scale = 1.0f;                  // the factor of its depth differences (pass i: 2^(-i p))
     std::vector<std::pair<int, int>> offsets;  // forward offsets (dy > 0, or dy = 0 and dx > 0), in taps
     std::vector<float> spatial_fwd;            // their spatial weights
     int64_t gf = 1;  // pair fields per offset in g: 3 (a, h, dl) with the luminance term, else 1 (w)
@@ -191,8 +206,9 @@ struct Stage {
     std::vector<TapPtrs> taps;  // per forward offset, for the current row
 };
 
-// Pair parts of (P, Q), depth already divided by sigma_depth, for a float or a vf: a = -|d_Q - d_P|,
-// h = spatial * max(n_P . n_Q, 0)^(2^sq), dl = |l_Q - l_P|.
+// Pair parts of (P, Q), depth already divided by sigma_depth, for a float or a vf: a = -|d_Q - d_P| (times
+// the pass's depth scale ds where kScaled: a pass of depth_step_power > 0 after the first; else no multiply,
+// as before the option), h = spatial * max(n_P . n_Q, 0)^(2^sq), dl = |l_Q - l_P|.
 // -|v| and |v| as one bitwise operation on the sign (common.h abs_of is a compare and a select; the two differ
 // only in the sign of a zero, which no exp below tells apart).
 template <typename V>
@@ -204,10 +220,11 @@ inline V abs_bits(V v) {
     return from_bits(bits_of(v) & std::numeric_limits<int32_t>::max());
 }
 
-template <typename V>
-inline void pair_parts(V pd, V pn0, V pn1, V pn2, V pl, V qd, V qn0, V qn1, V qn2, V ql, float s, int sq, V& a,
-                       V& h, V& dl) {
+template <bool kScaled, typename V>
+inline void pair_parts(V pd, V pn0, V pn1, V pn2, V pl, V qd, V qn0, V qn1, V qn2, V ql, float s, float ds, int sq,
+                       V& a, V& h, V& dl) {
     a = neg_abs(qd - pd);
+    if (kScaled) a = a * ds;
     h = sq >= 0 ? s * normal_power(pn0, pn1, pn2, qn0, qn1, qn2, sq) : V{} + s;
     dl = abs_bits(ql - pl);
 }
@@ -255,12 +272,14 @@ struct RowOut {
 // Row u of a filter stage: its pair rows g(u) always, its output when `output` (u in the image and in the
 // band's rows of the stage; the g rows of u < start only feed the taps -o of later rows).
 // kSq: the normal term's squarings as a constant (the default sigma_normal = 16: 4), or kAnySq (at run time).
+// kScaled: the depth differences take the stage's depth scale (not 1).
 constexpr int kAnySq = -3;
 
-template <int CC, bool kLum, bool kVar, int kSq, bool output>
+template <int CC, bool kLum, bool kVar, int kSq, bool kScaled, bool output>
 void stage_row(const Params& p, Stage& st, Ring& guides, int64_t u, const RowOut<CC>& o) {
     const int64_t H = p.H, W = p.W, Wv = std::max<int64_t>(W, kLanes), Wp = guides.Wp, s = st.s;
     const int sq = kSq == kAnySq ? squarings(p.sigma_normal) : kSq;
+    const float ds = st.depth_scale;
     const size_t J = st.offsets.size();
     const float* P = guides.row(clamp_index(u, H));
     const float* I = st.in->row(clamp_index(u, H));
@@ -283,9 +302,9 @@ void stage_row(const Params& p, Stage& st, Ring& guides, int64_t u, const RowOut
         const int64_t c0 = dx > 0 ? -sdx : Wv, c1 = dx > 0 ? 0 : Wv - sdx;
         for (int64_t c = c0; c < c1; ++c) {
             float a, h, dl;
-            pair_parts(P[kD * Wp + c], P[kN0 * Wp + c], P[kN1 * Wp + c], P[kN2 * Wp + c], kLum ? pl[c] : 0.0f,
-                       t.q[kD * Wp + c], t.q[kN0 * Wp + c], t.q[kN1 * Wp + c], t.q[kN2 * Wp + c],
-                       kLum ? t.qi[fl + c] : 0.0f, t.s, sq, a, h, dl);
+            pair_parts<kScaled>(P[kD * Wp + c], P[kN0 * Wp + c], P[kN1 * Wp + c], P[kN2 * Wp + c],
+                                kLum ? pl[c] : 0.0f, t.q[kD * Wp + c], t.q[kN0 * Wp + c], t.q[kN1 * Wp + c],
+                                t.q[kN2 * Wp + c], kLum ? t.qi[fl + c] : 0.0f, t.s, ds, sq, a, h, dl);
             if (kLum) {
                 gh[c] = a, gh[Wp + c] = h, gh[2 * Wp + c] = dl;
             } else {
@@ -320,8 +339,8 @@ void stage_row(const Params& p, Stage& st, Ring& guides, int64_t u, const RowOut
             const float *q = t.q + xs, *qi = t.qi + xs, *rr = t.r + xs, *gb = t.gb + xs;
             float* gh = t.gh + xs;
             vf a, h, dl, w;
-            pair_parts(pd, pn0, pn1, pn2, plv, load(q + kD * Wp), load(q + kN0 * Wp), load(q + kN1 * Wp),
-                       load(q + kN2 * Wp), kLum ? load(qi + fl) : vf{}, t.s, sq, a, h, dl);
+            pair_parts<kScaled>(pd, pn0, pn1, pn2, plv, load(q + kD * Wp), load(q + kN0 * Wp), load(q + kN1 * Wp),
+                                load(q + kN2 * Wp), kLum ? load(qi + fl) : vf{}, t.s, ds, sq, a, h, dl);
             if (kLum) {
                 store(gh, a), store(gh + Wp, h), store(gh + 2 * Wp, dl);
             } else {
@@ -358,43 +377,50 @@ void stage_row(const Params& p, Stage& st, Ring& guides, int64_t u, const RowOut
 
 using RowFn = void (*)(const Params&, Stage&, Ring&, int64_t, bool, const RowOut<kMaxChannels>&);
 
-template <int CC, bool kLum, bool kVar, int kSq>
+template <int CC, bool kLum, bool kVar, int kSq, bool kScaled>
 void stage_row_any(const Params& p, Stage& st, Ring& guides, int64_t u, bool output, const RowOut<kMaxChannels>& o) {
     RowOut<CC> oc;
     for (int ch = 0; ch < CC; ++ch) oc.x[ch] = o.x[ch];
     oc.var = o.var;
     oc.x0 = o.x0, oc.x1 = o.x1;
     if (output)
-        stage_row<CC, kLum, kVar, kSq, true>(p, st, guides, u, oc);
+        stage_row<CC, kLum, kVar, kSq, kScaled, true>(p, st, guides, u, oc);
     else
-        stage_row<CC, kLum, kVar, kSq, false>(p, st, guides, u, oc);
+        stage_row<CC, kLum, kVar, kSq, kScaled, false>(p, st, guides, u, oc);
 }
 
 // The row function of a stage of C channels, with or without the luminance term and the variance.
-template <int CC, int kSq>
+template <int CC, int kSq, bool kScaled>
 RowFn pick_row(bool lum, bool var) {
-    if (!lum) return stage_row_any<CC, false, false, kSq>;
-    return var ? stage_row_any<CC, true, true, kSq> : stage_row_any<CC, true, false, kSq>;
+    if (!lum) return stage_row_any<CC, false, false, kSq, kScaled>;
+    return var ? stage_row_any<CC, true, true, kSq, kScaled> : stage_row_any<CC, true, false, kSq, kScaled>;
 }
 
-template <int kSq>
+template <int kSq, bool kScaled>
 RowFn pick_row(int64_t C, bool lum, bool var) {
     switch (C) {
-        case 1: return pick_row<1, kSq>(lum, var);
-        case 2: return pick_row<2, kSq>(lum, var);
-        case 3: return pick_row<3, kSq>(lum, var);
-        default: return pick_row<4, kSq>(lum, var);
+        case 1: return pick_row<1, kSq, kScaled>(lum, var);
+        case 2: return pick_row<2, kSq, kScaled>(lum, var);
+        case 3: return pick_row<3, kSq, kScaled>(lum, var);
+        default: return pick_row<4, kSq, kScaled>(lum, var);
     }
 }
 
 // The default sigma_normal = 16 with its squarings unrolled at compile time (a tenth of a pass's
-// instructions were the run-time count's compares and branches); any other exponent at run time.
-RowFn pick_row(int64_t C, bool lum, bool var, float sigma_normal) {
-    return squarings(sigma_normal) == 4 ? pick_row<4>(C, lum, var) : pick_row<kAnySq>(C, lum, var);
+// instructions were the run-time count's compares and branches); any other exponent at run time. A stage
+// whose depth scale is 1 (the moments blur, pass 0, depth_step_power 0) runs without the multiply: the
+// same instructions as before the option.
+RowFn pick_row(const Stage& st, float sigma_normal) {
+    const bool scaled = st.depth_scale != 1.0f;
+    if (squarings(sigma_normal) == 4)
+        return scaled ? pick_row<4, true>(st.cc, st.lum, st.var) : pick_row<4, false>(st.cc, st.lum, st.var);
+    return scaled ? pick_row<kAnySq, true>(st.cc, st.lum, st.var) : pick_row<kAnySq, false>(st.cc, st.lum, st.var);
 }
 
 struct Workspace {
     Ring guides, input;
+    int64_t in_F = 0;      // input rows read ahead of the last stage's row
+    bool guide = false;    // the input rows hold pass 0's luminance guide (prefilter_luminance)
     std::vector<Ring> outs;     // the output rings of the passes but the last (outs[j]: stage j's)
     std::vector<Stage> stages;  // [the moments blur], the passes
     std::vector<RowFn> fns;     // each stage's row function
@@ -462,7 +488,41 @@ void input_row(const Params& p, Workspace& ws, int64_t b, int64_t u, bool moment
         for (int64_t i = 0; i < W; ++i) var[i] = is_finite(v[i]) && v[i] > 0.0f ? v[i] : 0.0f;
     }
     replicate_row(G, kGuideFields, Wp, pad, W);
-    replicate_row(I, input_fields(C), Wp, pad, W);
+    replicate_row(I, input_fields(C, false), Wp, pad, W);  // the guide, last, follows in guide_row
+}
+
+// The luminance guide of input row u, which pass 0 compares with prefilter_luminance: the luminance's mean
+// over the 3x3 [1, 2, 1]^2 window weighted by the sample gate, sum k gate l / sum k gate (coordinates
+// clamped: rows u - 1 and u + 1 clamped, the padded columns), l itself where no pixel of the window has a
+// gate. Summed along rows first, then columns, as prefilter_variance sums, the weights 1/16 applied to the
+// luminance first: the partial sums of a mean never exceed max |l| (the sum of the unweighted ones
+// overflows for |l| > FLT_MAX / 16), and a power of two scales exactly, so the bits are those of the sums
+// scaled after (prefilter_variance) wherever those do not overflow. One division (the gate's sum, an integer
+// up to 16, times 1/16: exact). Needs input rows u - 1 .. u + 1 (clamped) prepared.
+void guide_row(const Params& p, Workspace& ws, int64_t u) {
+    const int64_t C = p.C, W = p.W, H = p.H, Wp = ws.input.Wp;
+    const int64_t fg = f_gate(C) * Wp, fl = f_lum(C) * Wp;
+    const float* __restrict up = ws.input.row(clamp_index(u - 1, H));
+    const float* __restrict mid = ws.input.row(u);
+    const float* __restrict down = ws.input.row(clamp_index(u + 1, H));
+    float* __restrict out = ws.input.row(u) + f_guide(C) * Wp;
+    // Each row's [1, 2, 1] sums of gate * l / 16 and of the gate at column i.
+    constexpr float k = 1.0f / 16.0f;
+    auto sums = [fg, fl](const float* __restrict r, int64_t i, float& num, float& den) {
+        const float* g = r + fg;
+        const float* l = r + fl;
+        num = (k * (g[i - 1] * l[i - 1]) + k * (g[i + 1] * l[i + 1])) + (2.0f * k) * (g[i] * l[i]);
+        den = (g[i - 1] + g[i + 1]) + 2.0f * g[i];
+    };
+    for (int64_t i = 0; i < W; ++i) {
+        float na, da, nb, db, nc, dc;
+        sums(up, i, na, da);
+        sums(mid, i, nb, db);
+        sums(down, i, nc, dc);
+        const float num = (na + nc) + 2.0f * nb, den = (da + dc) + 2.0f * db;
+        out[i] = den > 0.0f ? num / (den * k) : mid[fl + i];
+    }
+    replicate_edges(out - ws.input.pad, ws.input.pad, ws.input.pad + W, Wp);
 }
 
 // A pass's output row in its ring becomes the next pass's input: sanitised (an overflowed weighted sum is
@@ -509,6 +569,8 @@ void build_workspace(const Params& p, Workspace& ws) {
         st.var = lum && (i + 1 < p.passes || p.var_out != nullptr);
         st.reach = std::max<int64_t>(st.s * p.r, 1);
         st.fx = 0, st.fg = f_gate(C), st.fl = lum ? f_lum(C) : -1, st.fv = lum ? f_var(C) : -1;
+        if (lum && i == 0 && p.prefilter) st.fl = f_guide(C);  // the luminance guide of its input
+        if (p.depth_scales != nullptr) st.depth_scale = p.depth_scales[i];
         st.offsets = forward_offsets(p.r);
         for (auto [dy, dx] : st.offsets) st.spatial_fwd.push_back(p.spatial[(dy + p.r) * (2 * p.r + 1) + dx + p.r]);
         ws.stages.push_back(std::move(st));
@@ -520,15 +582,21 @@ void build_workspace(const Params& p, Workspace& ws) {
         ws.stages[j].F = j + 1 < S ? ws.stages[j + 1].F + ws.stages[j + 1].reach : 0;
         max_reach = std::max(max_reach, ws.stages[j].reach);
     }
-    const int64_t F_in = ws.stages[0].F + ws.stages[0].reach;
+    const size_t first_pass = moments ? 1 : 0;
+    // The input rows are read by the first stage (within +-reach of row t + F_0) and, after the moments blur,
+    // by pass 0 (within +-reach of row t + F_1): from the lower of t + F_j - reach_j up to t + F_in. Pass 0's
+    // luminance guide of row u needs input row u + 1: one row more ahead, where the moments blur does not
+    // read that far already (guide_row runs on row t + F_in - 1).
+    ws.guide = lum && p.prefilter;
+    const Stage& p0 = ws.stages[first_pass];
+    int64_t F_in = ws.stages[0].F + ws.stages[0].reach;
+    if (ws.guide) F_in = std::max(F_in, p0.F + p0.reach + 1);
+    ws.in_F = F_in;
     const int64_t pad = max_reach, Wp = Wv + 2 * pad;
     ws.guides.init(F_in + max_reach + 1, kGuideFields, Wp, pad);
-    // The input rows are read by the first stage (within +-reach of row t + F_0) and, after the moments blur,
-    // by pass 0 (within +-reach of row t + F_1): from the lower of t + F_j - reach_j up to t + F_in.
-    int64_t lowest = ws.stages[0].F - ws.stages[0].reach;
-    if (moments) lowest = std::min(lowest, ws.stages[1].F - ws.stages[1].reach);
-    ws.input.init(F_in - lowest + 1, input_fields(C), Wp, pad);
-    const size_t first_pass = moments ? 1 : 0;
+    int64_t lowest = std::min(ws.stages[0].F - ws.stages[0].reach, p0.F - p0.reach);
+    if (ws.guide) lowest = std::min(lowest, F_in - 2);
+    ws.input.init(F_in - lowest + 1, input_fields(C, ws.guide), Wp, pad);
     ws.outs.resize(S);
     for (size_t j = 0; j < S; ++j) {
         Stage& st = ws.stages[j];
@@ -565,8 +633,14 @@ void run_band(const Params& p, Workspace& ws, int64_t b, int64_t y0, int64_t y1)
         st.end = std::min<int64_t>(H, y1 + st.F);
         back += st.reach;
     }
-    const int64_t in_F = ws.stages[0].F + ws.stages[0].reach;
-    const int64_t in_start = std::max<int64_t>(0, y0 - back), in_end = std::min<int64_t>(H, y1 + in_F);
+    const int64_t in_F = ws.in_F;
+    // The first input row: the first stage's reach behind its first row; with the guide, one row behind the
+    // first row pass 0 reads (its guide reads the row before).
+    int64_t in_start = y0 - back;
+    const Stage& p0 = ws.stages[moments ? 1 : 0];
+    if (ws.guide) in_start = std::min(in_start, p0.start - p0.reach - 1);
+    in_start = std::max<int64_t>(0, in_start);
+    const int64_t in_end = std::min<int64_t>(H, y1 + in_F);
     std::vector<RowFn>& fns = ws.fns;
     const int64_t Wv = std::max<int64_t>(W, kLanes);
     if (moments) {
@@ -587,6 +661,11 @@ void run_band(const Params& p, Workspace& ws, int64_t b, int64_t y0, int64_t y1)
                 for (int64_t v = lo; v < hi && !read; ++v) read = ws.estimates[v].lo < ws.estimates[v].hi;
             }
             input_row(p, ws, b, u_in, read);
+            if (ws.guide) {  // the guide of the row before, whose rows on both sides are now in (or clamped)
+                const int64_t g = u_in - 1;
+                if (g >= 0 && (g == 0 || g - 1 >= in_start)) guide_row(p, ws, g);
+                if (u_in == H - 1) guide_row(p, ws, u_in);
+            }
         }
         for (size_t j = 0; j < S; ++j) {
             Stage& st = ws.stages[j];
@@ -678,7 +757,7 @@ void run(const Params& p, int threads) {
     std::vector<Workspace> spaces(bands);
     for (auto& ws : spaces) {
         build_workspace(p, ws);
-        for (const Stage& st : ws.stages) ws.fns.push_back(pick_row(st.cc, st.lum, st.var, p.sigma_normal));
+        for (const Stage& st : ws.stages) ws.fns.push_back(pick_row(st, p.sigma_normal));
     }
     run_bands(bands, [&](int64_t t) {
         const int64_t y0 = band_start(t, bands, p.H), y1 = band_start(t + 1, bands, p.H);
@@ -698,15 +777,20 @@ int ssgi_atrous_f32(const float* x, const float* depth, const float* normal, con
                     float min_frames, float max_frames, const uint8_t* exclude, float* out, float* var_out,
                     int64_t B, int64_t C, int64_t H, int64_t W,
                     int passes, int r, int rv, const float* spatial, const float* spatial_v, float inv_sigma_depth,
-                    float sigma_normal, float sigma_luminance, float eps, const float* luma, int threads) {
+                    float sigma_normal, float sigma_luminance, float eps, const float* luma,
+                    const float* depth_scales, int prefilter_luminance, int threads) {
     if (B < 1 || C < 1 || C > kMaxChannels || H < 1 || W < 1 || passes < 1 || passes > 16 || r < 0 || rv < 0 ||
         threads < 1 || squarings(sigma_normal) < -1 || (variance != nullptr && moments != nullptr) ||
-        ((moments == nullptr) != (history == nullptr)) || !(max_frames >= 1.0f))
+        ((moments == nullptr) != (history == nullptr)) || !(max_frames >= 1.0f) ||
+        (prefilter_luminance != 0 && !(sigma_luminance > 0.0f)))
         return 1;
+    for (int i = 0; depth_scales != nullptr && i < passes; ++i)
+        if (!(depth_scales[i] >= 0.0f && depth_scales[i] <= 1.0f)) return 1;
     const Params p{x,         depth,      normal,     variance,  moments,         history,      moments_bs,
                    history_bs, min_frames, max_frames, exclude,   out,             var_out,      B,
                    C,          H,          W,          passes,    r,               rv,           spatial,
-                   spatial_v,  inv_sigma_depth,        sigma_normal, sigma_luminance, eps,       luma};
+                   spatial_v,  inv_sigma_depth,        sigma_normal, sigma_luminance, eps,       luma,
+                   depth_scales, prefilter_luminance != 0};
     advise_huge_pages(out, static_cast<size_t>(B * C * H * W) * sizeof(float));  // a fresh tensor
     return guarded([&] { run(p, threads); });
 }

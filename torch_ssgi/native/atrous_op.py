@@ -2,19 +2,21 @@
 
 One call runs the whole filter of :func:`torch_ssgi.atrous_filter` on CPU tensors: pass 0's variance (the
 given one, sanitised; or the temporal moments' where their history is long enough and the spatial estimate
-elsewhere, chosen per pixel in the row preparation; or the spatial estimate), every pass, the variance
-propagation; float16/bfloat16 are
-accumulated in float32 as in the torch path, with ``torch.get_num_threads()`` threads (the kernel releases
-the GIL). What it supports: :func:`torch_ssgi.atrous_strategy.native_unsupported` (float64 and the other
-cases run on the torch path). Backward recomputes the filter through the torch path and differentiates
-that: the same function within float32 rounding. A custom operator with a fake (meta) implementation, so
-it runs inside ``torch.compile`` graphs as one opaque call.
+elsewhere, chosen per pixel in the row preparation; or the spatial estimate), every pass with its depth
+scale (``depth_step_power``) and pass 0's luminance guide (``prefilter_luminance``), the variance
+propagation; float16/bfloat16 are accumulated in float32 as in the torch path, with
+``torch.get_num_threads()`` threads (the kernel releases the GIL). What it supports:
+:func:`torch_ssgi.atrous_strategy.native_unsupported` (float64 and the other cases run on the torch path).
+Backward recomputes the filter through the torch path and differentiates that: the same function within
+float32 rounding. A custom operator with a fake (meta) implementation, so it runs inside ``torch.compile``
+graphs as one opaque call.
 """
 
 from __future__ import annotations
 
 import ctypes
 import functools
+import math
 
 import torch
 from torch import Tensor
@@ -32,9 +34,9 @@ def _entry():
     fn = load_kernel(NATIVE_KERNEL).ssgi_atrous_f32
     # x, depth, normal, variance, moments, history, their batch strides, min/max frames, exclude, out,
     # var_out, B, C, H, W, passes, r, rv, spatial, spatial_v, 1 / sigma_depth, sigma_normal, sigma_luminance,
-    # eps, luma, threads
+    # eps, luma, the passes' depth scales, prefilter_luminance, threads
     fn.argtypes = [_P] * 6 + [_I, _I, _F, _F, _P, _P, _P, _I, _I, _I, _I, _C, _C, _C, _P, _P, _F, _F, _F, _F]
-    fn.argtypes += [_P, _C]
+    fn.argtypes += [_P, _P, _C, _C]
     fn.restype = ctypes.c_int
     return fn
 
@@ -57,6 +59,8 @@ def atrous_native(
     variance_kernel_size: int,
     return_variance: bool,
     exclude: Tensor | None,
+    depth_step_power: float = 0.0,
+    prefilter_luminance: bool = False,
 ) -> tuple[Tensor, Tensor]:
     """The filter of :func:`torch_ssgi.atrous_filter` (inputs checked and supported) in C++.
 
@@ -64,6 +68,10 @@ def atrous_native(
     ``(B, 1, H, W)`` or None, moments ``(B, 2, H, W)`` with history ``(B, 1, H, W)`` (and ``max_frames``)
     or None, exclude ``(B, 1, H, W)`` bool or None, all on the CPU (variance and moments not both); the
     moments and history may be views of a larger batch (each image's planes contiguous: no copy).
+    ``depth_step_power`` (finite, >= 0): pass ``i`` multiplies its depth differences by ``2^(-i p)`` (a
+    float32 per pass; 0: none does). ``prefilter_luminance`` (needs ``sigma_luminance``): pass 0 compares the
+    luminance guide (:func:`torch_ssgi.atrous.luminance_guide`) instead of the luminance. Both are checked
+    here too (``ValueError`` naming the argument), since the kernel must never see them out of range.
     Returns ``(out, var)``: ``out`` ``(B, C, H, W)`` in radiance's dtype; ``var`` the propagated variance
     ``(B, 1, H, W)`` float32 when ``return_variance`` and the luminance term is on, else an empty tensor.
     """
@@ -71,6 +79,9 @@ def atrous_native(
     from ..bilateral import gaussian_weights
     from ..variance import LUMA_WEIGHTS, MIN_TEMPORAL_FRAMES
 
+    scales = _depth_scales(depth_step_power, passes)
+    if prefilter_luminance and sigma_luminance is None:
+        raise ValueError("prefilter_luminance: needs the luminance term, got sigma_luminance=None")
     f32 = torch.float32
     x, d, n = (t.to(f32).contiguous() for t in (radiance, depth, normal))
     lum = sigma_luminance is not None
@@ -113,6 +124,8 @@ def atrous_native(
         sigma_luminance if sigma_luminance is not None else 0.0,
         LUMINANCE_EPS,
         luma.data_ptr(),
+        scales.data_ptr() if scales is not None else None,
+        int(bool(prefilter_luminance)),
         torch.get_num_threads(),
     )
     if rc != 0:
@@ -124,6 +137,20 @@ def atrous_native(
     return out.to(radiance.dtype), var_out
 
 
+def _depth_scales(depth_step_power: float, passes: int) -> Tensor | None:
+    """The passes' factors of their depth differences (:func:`torch_ssgi.atrous.depth_scales`) as float32
+    ``(passes,)``, or None for ``depth_step_power == 0`` (every factor 1: the kernel skips the
+    multiply). Raises ``ValueError`` for a negative or non-finite ``depth_step_power``."""
+    p = float(depth_step_power)
+    if not (math.isfinite(p) and p >= 0.0):
+        raise ValueError(f"depth_step_power: expected a finite float >= 0, got {depth_step_power!r}")
+    if p == 0.0:
+        return None
+    from ..atrous import depth_scales
+
+    return torch.tensor(depth_scales(passes, p), dtype=torch.float32)
+
+
 def _images_contiguous(t: Tensor) -> tuple[Tensor, int]:
     """``(t, its batch stride)`` where each image of ``t`` ``(B, K, H, W)`` is contiguous (a channel slice
     of a larger buffer, as the temporal history's moments are), else a contiguous copy and its stride."""
@@ -133,9 +160,9 @@ def _images_contiguous(t: Tensor) -> tuple[Tensor, int]:
 
 
 @atrous_native.register_fake
-def _(radiance, depth, normal, variance, moments, history, max_frames, *params):
+def _(radiance, depth, normal, variance, moments, history, max_frames, passes, kernel_size, sigma_spatial,
+      sigma_depth, sigma_normal, sigma_luminance, variance_kernel_size, return_variance, *rest):
     B, _, H, W = radiance.shape
-    sigma_luminance, _, return_variance, _ = params[-4:]
     var_shape = (B, 1, H, W) if return_variance and sigma_luminance is not None else (0,)
     return radiance.new_empty(radiance.shape), radiance.new_empty(var_shape, dtype=torch.float32)
 
