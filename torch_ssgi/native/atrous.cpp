@@ -197,13 +197,15 @@ struct Stage {
     int64_t done = 0;               // the last row whose pair rows (g) are written
     Ring* in = nullptr;             // its input rows, with the fields:
     int64_t fx = 0, fg = 0, fl = -1, fv = -1;  // first channel, gate, luminance, variance (-1: none)
-    float depth_scale = 1.0f;                  // the factor of its depth differences (pass i: 2^(-i p))
     std::vector<std::pair<int, int>> offsets;  // forward offsets (dy > 0, or dy = 0 and dx > 0), in taps
     std::vector<float> spatial_fwd;            // their spatial weights
     int64_t gf = 1;  // pair fields per offset in g: 3 (a, h, dl) with the luminance term, else 1 (w)
     Ring g;          // per forward offset, the last s r + 1 rows of its pair fields
     std::vector<float> inv;      // the luminance scale of the current row
     std::vector<TapPtrs> taps;  // per forward offset, for the current row
+    // The factor of its depth differences (pass i: 2^(-i p)); last, so that the fields the row functions
+    // read keep their offsets (the pass loop of depth_step_power 0 is the same code as before the option).
+    float depth_scale = 1.0f;
 };
 
 // Pair parts of (P, Q), depth already divided by sigma_depth, for a float or a vf: a = -|d_Q - d_P| (times
