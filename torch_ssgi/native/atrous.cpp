@@ -40,6 +40,10 @@
 // short, in ~1 row of 4), 0.98-1.04 with 16% short in every row (its pair rows first rewritten whole when a
 // row's range grew: 1.02-1.04; only the missing blocks: 0.98-1.01). Both: 0.958 of main's frame, 0.945 of
 // its filter alone (21 rounds).
+// The formula options (benchmarks/bench_atrous.py --baseline, the pre-option kernel, the quality call with
+// temporal moments, 41-61 rounds): off, 1.003 of the kernel before them (same bits); depth_step_power 2,
+// 0.986-0.995 of off (a multiply per pair: within the noise); prefilter_luminance,
+// 1.017-1.020; both, 1.006-1.010 (the VM's noise is ~2%).
 //
 // Measured (single thread, time.process_time, 1920x1080 float32 C = 3 with the quality preset's settings,
 // each build against main's interleaved round-robin in one process, 30 rounds, median of the per-round
@@ -499,7 +503,7 @@ void input_row(const Params& p, Workspace& ws, int64_t b, int64_t u, bool moment
 // gate. Summed along rows first, then columns, as prefilter_variance sums, the weights 1/16 applied to the
 // luminance first: the partial sums of a mean never exceed max |l| (the sum of the unweighted ones
 // overflows for |l| > FLT_MAX / 16), and a power of two scales exactly, so the bits are those of the sums
-// scaled after (prefilter_variance) wherever those do not overflow. One division (the gate's sum, an integer
+// scaled after (prefilter_variance) wherever those neither overflow nor underflow. One division (the gate's sum, an integer
 // up to 16, times 1/16: exact). Needs input rows u - 1 .. u + 1 (clamped) prepared.
 void guide_row(const Params& p, Workspace& ws, int64_t u) {
     const int64_t C = p.C, W = p.W, H = p.H, Wp = ws.input.Wp;
