@@ -2,8 +2,9 @@
 kornia's joint bilateral blur, same inputs, same rounds.
 
 The filter is ``atrous_filter`` with the quality preset's settings (``PRESETS["quality"]``: 4 passes of 3x3,
-steps 1, 2, 4, 8, ``sigma_luminance`` 4, the 3x3 spatial variance estimate computed by the filter), on a
-1920x1080 float32 G-buffer, ``torch.get_num_threads()`` threads (2 on the project's machine). Cases, timed
+steps 1, 2, 4, 8, ``sigma_luminance`` 6, ``sigma_depth`` its ``sigma_depth_scale`` of the denoiser's, with
+its ``depth_step_power`` and ``prefilter_luminance``, the 3x3 spatial variance estimate computed by the
+filter), on a 1920x1080 float32 G-buffer, ``torch.get_num_threads()`` threads (2 on the project's machine). Cases, timed
 round-robin (each round runs every case as a block of one untimed and 3 timed calls): ``native`` (one C++
 call), ``native`` with temporal moments (``moments=``, ``history_length=``: the quality pipeline's call,
 histories of 1-19 frames so that a sixth of the pixels, in every row, take the spatial estimate), ``fused``
@@ -30,6 +31,7 @@ in pixels (exponent 0.9-1.1).
 from __future__ import annotations
 
 import ctypes
+import inspect
 import math
 import statistics
 import subprocess
@@ -43,7 +45,7 @@ import typer
 from _common import RESULTS, machine_header
 from bench_blur import gbuffer
 
-from torch_ssgi import bilateral_blur
+from torch_ssgi import SSGIDenoiser, bilateral_blur
 from torch_ssgi.atrous import atrous_filter
 from torch_ssgi.benchtools import interleaved_rounds, paired_ratio
 from torch_ssgi.pipeline import PRESETS
@@ -59,7 +61,10 @@ def _quality_kwargs() -> dict:
     kw = {
         k: q[k] for k in ("passes", "kernel_size", "sigma_spatial", "sigma_luminance", "variance_kernel_size")
     }
-    kw.update({k: q[k] for k in ("sigma_depth", "depth_step_power", "prefilter_luminance") if k in q})
+    kw.update({k: q[k] for k in ("depth_step_power", "prefilter_luminance") if k in q})
+    if "sigma_depth_scale" in q:  # of the denoiser's sigma_depth (its default)
+        sigma_depth = inspect.signature(SSGIDenoiser).parameters["sigma_depth"].default
+        kw["sigma_depth"] = sigma_depth * q["sigma_depth_scale"]
     return kw
 
 
