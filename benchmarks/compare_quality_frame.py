@@ -25,6 +25,7 @@ frame, ``--rounds`` for more rounds, ``--lamp``, ``--batch 2``).
 from __future__ import annotations
 
 import importlib
+import inspect
 import io
 import statistics
 import subprocess
@@ -136,13 +137,19 @@ def _filter_alone(old, base, q, seen, d, n, history, rounds, label):
         "variance_kernel_size": f.variance_kernel_size,
         "exclude": exclude,
     }
+    # The filter's formula options where this build has them (the base's filter: where it takes them too).
+    options = {k: getattr(f, k) for k in ("depth_step_power", "prefilter_luminance") if hasattr(f, k)}
+    old_kw = dict(kw)
+    if "depth_step_power" in inspect.signature(old.atrous_filter).parameters:
+        old_kw.update(options)
+    kw.update(options)
     given = moments_variance(m) / history.clamp(1.0, frames)
     cases = {
         "moments + history_length": lambda: atrous_filter(
             signal, d, n, moments=m, history_length=history, max_frames=frames, **kw
         ),
         f"{base}: moments + history_length": lambda: old.atrous_filter(
-            signal, d, n, moments=m, history_length=history, max_frames=frames, **kw
+            signal, d, n, moments=m, history_length=history, max_frames=frames, **old_kw
         ),
         "variance given": lambda: atrous_filter(signal, d, n, given, **kw),
         "own estimate only": lambda: atrous_filter(signal, d, n, **kw),
@@ -156,7 +163,7 @@ def _filter_alone(old, base, q, seen, d, n, history, rounds, label):
             frames_held = history.clamp(1.0, frames)
             temporal = old.variance.moments_variance(m) / frames_held
             var = where(temporal, ~trusted, signal, d, n, kernel_size=f.variance_kernel_size, **blur)
-            return old.atrous_filter(signal, d, n, var, **kw)
+            return old.atrous_filter(signal, d, n, var, **old_kw)
 
         cases[f"{base}: variance glue + filter"] = glue
     times: dict[str, list[float]] = {k: [] for k in cases}

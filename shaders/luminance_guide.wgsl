@@ -7,8 +7,8 @@
 // l: the luminance of the sanitised radiance (a pixel with a non-finite channel counts as 0 in every
 // channel); gate: the a-trous pass's sample gate, finite radiance and finite depth and normal. Excluded
 // pixels arrive with depth inf (see TensorATrousFilter), so they give no weight here either. The sums run
-// separably in the torch op's order (rows (a + c) + 2 b, then columns, then / 16), so the two agree to
-// the rounding of the luminance itself. Output: r32float, read by atrous_blur.wgsl's pass 0 (guide_tex).
+// separably in the torch op's order (the values / 16 first, exact, so 9 values below the float maximum never
+// overflow; then rows (a + c) + 2 b, then columns), so the two agree to the rounding of the luminance itself. Output: r32float, read by atrous_blur.wgsl's pass 0 (guide_tex).
 
 struct GuideParams {
     size: vec2<u32>,   // offset  0
@@ -22,14 +22,14 @@ struct GuideParams {
 @group(0) @binding(3) var guide_out: texture_storage_2d<r32float, write>;
 @group(0) @binding(4) var<uniform> params: GuideParams;
 
-// (gate * l, gate) of the pixel at p (p inside the image).
+// (gate * l, gate) / 16 of the pixel at p (p inside the image).
 fn gated_luminance(p: vec2<i32>) -> vec2<f32> {
     let x = textureLoad(input_tex, p, 0);
     let x_ok = all_finite4(x);
     let d_ok = is_finite(textureLoad(depth_tex, p, 0).x);
     let geometry = d_ok && all_finite3(textureLoad(normal_tex, p, 0).xyz);
     let l = luminance_of(select(vec4<f32>(0.0), x, x_ok), params.channels);
-    return select(vec2<f32>(0.0), vec2<f32>(l, 1.0), x_ok && geometry);
+    return select(vec2<f32>(0.0), vec2<f32>(l, 1.0) * (1.0 / 16.0), x_ok && geometry);
 }
 
 // The [1, 2, 1] sum of row p.y + dy around p.x: (left + right) + 2 centre.
@@ -48,7 +48,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
         return;
     }
     let p = vec2<i32>(gid.xy);
-    let sums = ((row_sum(p, -1) + row_sum(p, 1)) + 2.0 * row_sum(p, 0)) * (1.0 / 16.0);
+    let sums = (row_sum(p, -1) + row_sum(p, 1)) + 2.0 * row_sum(p, 0);
     var guide: f32;
     if (sums.y > 0.0) {
         guide = sums.x / sums.y;

@@ -7,13 +7,13 @@ import math
 
 import pytest
 import torch
-from conftest import make_gbuffer
+from conftest import NATIVE, make_gbuffer
 from reference import reference_atrous_pass, reference_luminance_guide
 
 from torch_ssgi.atrous import ATrousFilter, atrous_filter, depth_scales, luminance_guide
 
 #: The paths every option test runs (the native kernel where a compiler exists).
-STRATEGIES = ["fused"]
+STRATEGIES = ["fused", NATIVE]
 
 
 def _var(x, seed=0):
@@ -249,3 +249,12 @@ def test_options_grad_path_equals_no_grad_path():
         fast = atrous_filter(x, d, n, **kw)
     slow = atrous_filter(x.requires_grad_(), d, n, **kw)
     torch.testing.assert_close(slow.detach(), fast, rtol=1e-6, atol=1e-7)
+
+
+@pytest.mark.parametrize("strategy", STRATEGIES)
+def test_luminance_guide_of_values_near_the_float_maximum_stays_finite(strategy):
+    x, d, n = make_gbuffer(1, 3, 9, 12)
+    x[:, :, 2:7, 3:9] = 3e38  # each below float32's maximum, their weighted sum of 9 is not
+    assert torch.isfinite(luminance_guide(x, d, n)).all()
+    out = atrous_filter(x, d, n, passes=2, kernel_size=3, prefilter_luminance=True, strategy=strategy)
+    assert torch.isfinite(out).all()

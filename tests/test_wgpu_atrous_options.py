@@ -217,6 +217,14 @@ def test_guide_hard_cases_and_exclude(guide, channels):
     _guide_close(guide(x, d, n, m), luminance_guide(x, d, n, m))
 
 
+def test_guide_of_values_near_the_float_maximum_stays_finite(guide):
+    x, d, n = make_gbuffer(1, 3, 9, 12, seed=2)
+    x[:, :, 2:7, 3:9] = 3e38  # each below float32's maximum, their weighted sum of 9 is not
+    out = guide(x, d, n)
+    assert torch.isfinite(out).all()
+    _guide_close(out, luminance_guide(x, d, n))
+
+
 def test_guide_without_any_gated_sample_is_the_luminance(guide):
     x, d, n = make_gbuffer(1, 3, 7, 9, seed=4)
     d[:] = math.inf  # no geometry anywhere

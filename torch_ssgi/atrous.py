@@ -119,12 +119,18 @@ def prefilter_variance(var: Tensor) -> Tensor:
         >>> prefilter_variance(torch.ones(1, 1, 3, 4)).unique().tolist()
         [1.0]
     """
-    H, W = var.shape[2], var.shape[3]
-    p = F.pad(var, (1, 1, 1, 1), mode="replicate")
-    # Separable, [1, 2, 1] along rows then columns, / 16 at the end: 5 passes instead of the 17 of nine
-    # weighted taps (the WGSL twin sums the nine taps; the two agree to float32 rounding).
+    # / 16 at the end: 5 passes instead of the 17 of nine weighted taps (the WGSL twin sums the nine taps;
+    # the two agree to float32 rounding).
+    return _sum121(var).mul_(1.0 / 16.0)
+
+
+def _sum121(v: Tensor) -> Tensor:
+    """The 3x3 ``[1, 2, 1]^2`` sum of ``v`` ``(B, 1, H, W)`` (clamped coordinates): separable, along rows
+    then columns."""
+    H, W = v.shape[2], v.shape[3]
+    p = F.pad(v, (1, 1, 1, 1), mode="replicate")
     rows = (p[..., :W] + p[..., 2:]).add_(p[..., 1 : W + 1], alpha=2.0)
-    return (rows[:, :, :H] + rows[:, :, 2:]).add_(rows[:, :, 1 : H + 1], alpha=2.0).mul_(1.0 / 16.0)
+    return (rows[:, :, :H] + rows[:, :, 2:]).add_(rows[:, :, 1 : H + 1], alpha=2.0)
 
 
 def _check_params(
@@ -169,8 +175,11 @@ def _guide_of(x0: Tensor, gate: Tensor) -> Tensor:
     """The luminance guide of sanitised radiance ``x0`` ``(B, C, H, W)`` with its sample gate ``gate``
     ``(B, 1, H, W)`` (0/1 floats): see :func:`luminance_guide`."""
     lum = luminance(x0)
-    den = prefilter_variance(gate)
-    blurred = prefilter_variance(lum * gate) / den.clamp_min(torch.finfo(den.dtype).tiny)
+    # The weights / 16 before the sums (exact: a power of two), so the sum of 9 values that are each
+    # below the float maximum never overflows, as the native kernel sums them.
+    k = gate * (1.0 / 16.0)
+    den = _sum121(k)
+    blurred = _sum121(lum * k) / den.clamp_min(torch.finfo(den.dtype).tiny)
     return torch.where(den > 0, blurred, lum)
 
 
@@ -489,7 +498,7 @@ def atrous_filter(
     if exclude is not None:
         check_mask("exclude", exclude, radiance)
     tensors = (variance, moments, history_length)
-    path = atrous_path(strategy, radiance, depth, normal, tensors, passes, sigma_normal, (power, prefilter))
+    path = atrous_path(strategy, radiance, depth, normal, tensors, passes, sigma_normal)
     out, var = (core_native if path == NATIVE else _core)(
         radiance,
         depth,
@@ -603,7 +612,6 @@ class ATrousFilter(nn.Module):
             (variance, moments, history_length),
             self.passes,
             self.sigma_normal,
-            (self.depth_step_power, self.prefilter_luminance),
         )
         return atrous_filter(
             radiance,

@@ -52,14 +52,12 @@ def core_native(radiance, depth, normal, variance, *params):
     return out, (var if var.numel() else None)
 
 
-def atrous_path(
-    strategy, radiance, depth, normal, variance, passes, sigma_normal, options=(0.0, False)
-) -> str:
+def atrous_path(strategy, radiance, depth, normal, variance, passes, sigma_normal) -> str:
     """The path one call runs: ``strategy``, with ``"auto"`` resolved (:mod:`torch_ssgi.strategy`; the
     torch path where the kernel does not support the call). ``variance``: the call's variance inputs, a
     tensor, None or a tuple of them (``(variance, moments, history_length)``). Raises ``ValueError`` for
-    ``"native"`` with what the kernel does not support. ``options``: the call's ``(depth_step_power,
-    prefilter_luminance)``, which never change the path (the kernel runs every value of both)."""
+    ``"native"`` with what the kernel does not support (``depth_step_power`` and ``prefilter_luminance``
+    never change the path: the kernel runs every value of both)."""
     check_choice("strategy", strategy, ATROUS_STRATEGIES)
     if strategy == AUTO or strategy == NATIVE:
         why = native_unsupported(radiance, passes, float(sigma_normal))

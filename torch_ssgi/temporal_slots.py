@@ -18,7 +18,6 @@ def history_dtype(dtype: torch.dtype) -> torch.dtype:
     return torch.float64 if dtype == torch.float64 else torch.float32
 
 
-
 def slot_channels(channels: int, mode: str, moments: bool) -> int:
     """Channels of the history buffer for ``channels`` input channels: the radiance, the luminance
     moments (2, with ``moments``), and in the moving mode the history length, depth and unit normal."""
@@ -31,7 +30,6 @@ def with_moments(current: Tensor, moments: bool) -> Tensor:
     after its channels when ``moments``: the signal the fused mode accumulates, ``(B, C [+ 2], H, W)``."""
     cur = current.to(history_dtype(current.dtype))
     return torch.cat([cur, moments_of(cur)], dim=1) if moments else cur
-
 
 
 def write_buffer(
@@ -50,4 +48,3 @@ def write_buffer(
     ):
         return candidate
     return torch.empty(shape, device=device, dtype=dtype).contiguous(memory_format=memory_format)
-

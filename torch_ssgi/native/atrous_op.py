@@ -160,8 +160,24 @@ def _images_contiguous(t: Tensor) -> tuple[Tensor, int]:
 
 
 @atrous_native.register_fake
-def _(radiance, depth, normal, variance, moments, history, max_frames, passes, kernel_size, sigma_spatial,
-      sigma_depth, sigma_normal, sigma_luminance, variance_kernel_size, return_variance, *rest):
+def _(
+    radiance,
+    depth,
+    normal,
+    variance,
+    moments,
+    history,
+    max_frames,
+    passes,
+    kernel_size,
+    sigma_spatial,
+    sigma_depth,
+    sigma_normal,
+    sigma_luminance,
+    variance_kernel_size,
+    return_variance,
+    *rest,
+):
     B, _, H, W = radiance.shape
     var_shape = (B, 1, H, W) if return_variance and sigma_luminance is not None else (0,)
     return radiance.new_empty(radiance.shape), radiance.new_empty(var_shape, dtype=torch.float32)
