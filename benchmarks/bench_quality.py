@@ -3,9 +3,11 @@
 For every built-in scene with noise and spp in {2, 16} (``dataclasses.replace`` on the scene's noise effect):
 
 * **spatial**: frame 0, the seed blur (``SSGIDenoiser(enable_temporal=False)``) vs the quality preset's
-  spatial filter (``SSGIDenoiser(preset="quality", enable_temporal=False)``: spatial variance + a-trous).
+  spatial filter (``SSGIDenoiser(preset="quality", enable_temporal=False)``: spatial variance + a-trous),
+  given the frame's albedo as the preset is meant to be used (the seed has no albedo input); the notes
+  list the scenes where the quality filter without it falls below the seed blur;
 * **pipeline**: the whole sequence through ``SSGIDenoiser()`` vs ``SSGIDenoiser(preset="quality")`` (motion
-  passed on moving scenes), mean PSNR / SSIM over the frames.
+  passed on moving scenes; the quality preset given the albedo), mean PSNR / SSIM over the frames.
 
 PSNR in two spaces: **display** (kornia.metrics PSNR / SSIM on the display transform of
 ``torch_ssgi.scenes.metrics``: exposure, Reinhard, gamma) and **linear** HDR radiance, what the denoiser
@@ -55,12 +57,13 @@ def _metrics(out, f, e):
     )
 
 
-def _sequence(frames, denoiser):
+def _sequence(frames, denoiser, albedo=False):
     e = exposure_for(frames[0].clean, frames[0].geometry)
     values = []
     with torch.no_grad():
         for f in frames:
-            values.append(_metrics(denoiser(f.noisy, f.depth, f.normal, f.motion), f, e))
+            kw = {"albedo": f.albedo} if albedo else {}
+            values.append(_metrics(denoiser(f.noisy, f.depth, f.normal, f.motion, **kw), f, e))
     return tuple(sum(v) / len(v) for v in zip(*values, strict=True))
 
 
@@ -91,14 +94,12 @@ def run_quality(n_frames: int):
             with torch.no_grad():
                 noisy = _metrics(f0.noisy, f0, e)
                 seed = _metrics(SSGIDenoiser(enable_temporal=False)(f0.noisy, f0.depth, f0.normal), f0, e)
-                qual = _metrics(
-                    SSGIDenoiser(preset="quality", enable_temporal=False)(f0.noisy, f0.depth, f0.normal),
-                    f0,
-                    e,
-                )
+                spatial = SSGIDenoiser(preset="quality", enable_temporal=False)
+                qual = _metrics(spatial(f0.noisy, f0.depth, f0.normal, albedo=f0.albedo), f0, e)
+                plain = _metrics(spatial(f0.noisy, f0.depth, f0.normal), f0, e)
             seq_seed = _sequence(frames, SSGIDenoiser())
-            seq_qual = _sequence(frames, SSGIDenoiser(preset="quality"))
-            rows.append((name, spp, len(frames), noisy, seed, qual, seq_seed, seq_qual))
+            seq_qual = _sequence(frames, SSGIDenoiser(preset="quality"), albedo=True)
+            rows.append((name, spp, len(frames), noisy, seed, qual, seq_seed, seq_qual, plain))
             print(
                 name,
                 spp,
@@ -145,9 +146,10 @@ def main(frames: int = 8, repeats: int = 7, height: int = 540, width: int = 960)
         "**display** space (exposure, Reinhard, gamma: `torch_ssgi.scenes.metrics.display`), then PSNR (dB)",
         "in **linear** HDR radiance, the denoiser's output (`linear_psnr`: peak = the ground truth's largest",
         "value).",
-        "*spatial*: frame 0, seed blur vs the quality preset's spatial filter (no temporal).",
+        "*spatial*: frame 0, seed blur vs the quality preset's spatial filter (no temporal), given the",
+        "frame's albedo.",
         f"*pipeline*: mean over the first {frames} frames of `SSGIDenoiser()` vs "
-        '`SSGIDenoiser(preset="quality")`.',
+        '`SSGIDenoiser(preset="quality")` given the albedo.',
         "",
         "| scene | spp | noisy | seed blur | quality filter | gain display / linear | seed pipeline | "
         "quality pipeline | gain display / linear |",
@@ -160,7 +162,7 @@ def main(frames: int = 8, repeats: int = 7, height: int = 540, width: int = 960)
     def gain(q, s):
         return f"{q[0] - s[0]:+.2f} / {q[2] - s[2]:+.2f} dB"
 
-    for name, spp, _nf, noisy, seed, qual, sseed, squal in rows:
+    for name, spp, _nf, noisy, seed, qual, sseed, squal, _plain in rows:
         lines.append(
             f"| {name} | {spp} | {cell(noisy)} | {cell(seed)} | {cell(qual)} | {gain(qual, seed)} | "
             f"{cell(sseed)} | {cell(squal)} | {gain(squal, sseed)} |"
@@ -168,7 +170,7 @@ def main(frames: int = 8, repeats: int = 7, height: int = 540, width: int = 960)
     emitter_rows = [r for r in rows if r[0] == EMITTER_SCENE and r[1] == EMITTER_SPP]
     if len(emitter_rows) != 1:
         raise RuntimeError(f"no {EMITTER_SCENE!r} row at {EMITTER_SPP} spp: is the scene still built in?")
-    _, _, _, _, eseed, equal, _, _ = emitter_rows[0]
+    _, _, _, _, eseed, equal, _, _, _ = emitter_rows[0]
     lines += [
         "",
         f"Time of the spatial stage at {width}x{height} (float32, no_grad, {repeats} round-robin rounds of "
@@ -194,8 +196,8 @@ def main(frames: int = 8, repeats: int = 7, height: int = 540, width: int = 960)
         )
     lines.append("2. never worse than the seed blur by more than 0.2 dB on any built-in scene at any spp:")
     for space in SPACES:
-        spatial = min(_psnr(q, space) - _psnr(s, space) for *_, s, q, _, _ in rows)
-        pipeline = min(_psnr(q, space) - _psnr(s, space) for *_, s, q in rows)
+        spatial = min(_psnr(q, space) - _psnr(s, space) for *_, s, q, _, _, _ in rows)
+        pipeline = min(_psnr(q, space) - _psnr(s, space) for *_, s, q, _ in rows)
         lines.append(
             f"   - {space}: worst spatial {spatial:+.2f} dB -> **{_verdict(spatial >= -0.2)}**; "
             "worst pipeline "
@@ -207,6 +209,13 @@ def main(frames: int = 8, repeats: int = 7, height: int = 540, width: int = 960)
         "",
     ]
     beaten = [f"{r[0]} {r[1]} spp" for r in rows if r[3][2] > r[5][2]]
+    below = [f"{r[0]} {r[1]} spp ({r[8][0] - r[4][0]:+.2f} dB)" for r in rows if r[8][0] < r[4][0] - 0.2]
+    lines += [
+        "Without the albedo, the quality filter is below the seed blur by more than 0.2 dB (display) on: "
+        + (", ".join(below) or "none")
+        + ".",
+        "",
+    ]
     lines += [
         "Notes: the linear PSNR's peak is the ground truth's brightest value, so on `hard-cases` (HDR",
         "emitter at 2e5) the linear numbers say little. The noisy input beats the quality filter in linear "
