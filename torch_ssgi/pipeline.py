@@ -142,6 +142,9 @@ class SSGIDenoiser(nn.Module):
 
     Args:
         kernel_size, sigma_spatial, sigma_depth, sigma_normal, strategy: see :class:`BilateralBlur`.
+            With ``preset="quality"`` the a-trous filter and the emitter segment take ``sigma_depth``
+            times the preset's ``sigma_depth_scale`` / ``rim_sigma_depth_scale`` (0.3 / 0.175: set
+            ``sigma_depth`` for the scene's depth unit, and both follow).
             The temporal stages take the same strategy where they have it (``"auto"``, the default,
             ``"compiled"``, ``"native"``), else their torch path (:func:`temporal_strategy`).
         blend_factor: see :class:`TemporalAccumulation`.
