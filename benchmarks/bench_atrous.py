@@ -4,12 +4,12 @@ kornia's joint bilateral blur, same inputs, same rounds.
 The filter is ``atrous_filter`` with the quality preset's settings (``PRESETS["quality"]``: 4 passes of 3x3,
 steps 1, 2, 4, 8, ``sigma_luminance`` 6, ``sigma_depth`` its ``sigma_depth_scale`` of the denoiser's, with
 its ``depth_step_power`` and ``prefilter_luminance``, the 3x3 spatial variance estimate computed by the
-filter), on a 1920x1080 float32 G-buffer, ``torch.get_num_threads()`` threads (2 on the project's machine). Cases, timed
-round-robin (each round runs every case as a block of one untimed and 3 timed calls): ``native`` (one C++
-call), ``native`` with temporal moments (``moments=``, ``history_length=``: the quality pipeline's call,
-histories of 1-19 frames so that a sixth of the pixels, in every row, take the spatial estimate), ``fused``
-(the torch path), the native seed blur 5x5 and ``kornia.filters.joint_bilateral_blur`` 5x5 (the issue's
-yardstick). Ratios are paired per round (median over rounds of the two block medians' ratio),
+filter), on a 1920x1080 float32 G-buffer, ``torch.get_num_threads()`` threads (2 on the project's machine).
+Cases, timed round-robin (each round runs every case as a block of one untimed and 3 timed calls):
+``native`` (one C++ call), ``native`` with temporal moments (``moments=``, ``history_length=``: the quality
+pipeline's call, histories of 1-19 frames so that a sixth of the pixels, in every row, take the spatial
+estimate), ``fused`` (the torch path), the native seed blur 5x5 and ``kornia.filters.joint_bilateral_blur``
+5x5 (the issue's yardstick). Ratios are paired per round (median over rounds of the two block medians' ratio),
 since this shared VM's speed drifts between phases. Then the native kernel alone at 512x512 to 3840x2160 for
 the scaling exponent (log-log slope of time against pixels).
 
@@ -38,6 +38,7 @@ import subprocess
 import tempfile
 import time
 from pathlib import Path
+from typing import Annotated
 
 import kornia
 import torch
@@ -174,8 +175,10 @@ def _against_baseline(source: Path, repeats: int, short: float) -> None:
     def ratio(a: str, b: str) -> float:
         return statistics.median(u / v for u, v in zip(times[a], times[b], strict=True))
 
-    print(f"  this checkout / baseline (options off), median of per-round ratios: "
-          f"{ratio('this checkout', 'baseline'):.3f}")
+    print(
+        f"  this checkout / baseline (options off), median of per-round ratios: "
+        f"{ratio('this checkout', 'baseline'):.3f}"
+    )
     same = torch.equal(outs["this checkout"], outs["baseline"])
     diff = float((outs["this checkout"] - outs["baseline"]).abs().max())
     print(f"  options off: bitwise equal to the baseline: {same} (max |difference| {diff:.1e})")
@@ -187,7 +190,9 @@ def _against_baseline(source: Path, repeats: int, short: float) -> None:
 def main(
     repeats: int = 7,
     quick: bool = typer.Option(False, help="1920x1080 only, 3 rounds, no file"),
-    baseline: Path | None = typer.Option(None, help="another atrous.cpp to time this checkout's against"),
+    baseline: Annotated[
+        Path | None, typer.Option(help="another atrous.cpp to time this checkout's against")
+    ] = None,
     short: float = typer.Option(0.0005, help="with --baseline: the share of short histories"),
 ) -> None:
     if baseline is not None:

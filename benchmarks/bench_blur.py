@@ -19,6 +19,7 @@ import subprocess
 import tempfile
 import time
 from pathlib import Path
+from typing import Annotated
 
 import kornia
 import torch
@@ -138,9 +139,9 @@ def _against_baseline(source: Path, repeats: int) -> None:
 def main(
     quick: bool = typer.Option(False, help="512x512 only, fewer repeats"),
     repeats: int = 7,
-    baseline: Path | None = typer.Option(
-        None, help="another bilateral_blur.cpp to time this checkout's against"
-    ),
+    baseline: Annotated[
+        Path | None, typer.Option(help="another bilateral_blur.cpp to time this checkout's against")
+    ] = None,
 ) -> None:
     if baseline is not None:
         _against_baseline(baseline, repeats)
@@ -157,12 +158,16 @@ def main(
         with torch.no_grad():
             bilateral_blur(x, d, n, strategy="compiled")
         compile_s = time.perf_counter() - t0
+
+        def blur(strategy, x=x, d=d, n=n):
+            return lambda: bilateral_blur(x, d, n, strategy=strategy)
+
         cases = {
-            "fused (eager)": lambda: bilateral_blur(x, d, n, strategy="fused"),
-            "compiled": lambda: bilateral_blur(x, d, n, strategy="compiled"),
-            "native (C++ kernel)": lambda: bilateral_blur(x, d, n, strategy="native"),
-            "unfold (tiled)": lambda: bilateral_blur(x, d, n, strategy="unfold"),
-            "kornia joint_bilateral_blur": lambda: kornia.filters.joint_bilateral_blur(
+            "fused (eager)": blur("fused"),
+            "compiled": blur("compiled"),
+            "native (C++ kernel)": blur("native"),
+            "unfold (tiled)": blur("unfold"),
+            "kornia joint_bilateral_blur": lambda x=x, guide=guide: kornia.filters.joint_bilateral_blur(
                 x, guide, 5, 0.1, (2.0, 2.0), border_type="replicate"
             ),
         }

@@ -269,7 +269,7 @@ def write_results(still, moving, t_small, t_1080, sim, f, ref_spp, mref_spp, rep
         f"reference {mref_spp} spp. Size {W}x{H}.",
         "Each cell: PSNR (dB) in **display** space (exposure, Reinhard, gamma) / in **tonemap** space "
         "(Reinhard, gamma, no exposure: the issue's first table) / in **linear** HDR / SSIM (display).",
-        "*quality*: `SSGIDenoiser(preset=\"quality\", enable_temporal=False)` with the albedo; OIDN: "
+        '*quality*: `SSGIDenoiser(preset="quality", enable_temporal=False)` with the albedo; OIDN: '
         "`torch_ssgi.peers.oidn_denoise` (HDR, `clean_aux=True` with albedo + normal).",
         "",
         "| method | " + " | ".join(still) + " |",
@@ -299,15 +299,19 @@ def write_results(still, moving, t_small, t_1080, sim, f, ref_spp, mref_spp, rep
     for k in t_small:
         lines.append(f"| {k} | {t_small[k]:.1f} | {t_1080[k]:.0f} |")
     lines += ["", "## Simulator vs renders (display PSNR, dB; simulator frame 0 at the same spp)", ""]
-    lines += ["| scene | simulator noisy / seed / quality | render noisy / seed / quality / OIDN high a+n |",
-              "|---|---|---|"]
+    lines += [
+        "| scene | simulator noisy / seed / quality | render noisy / seed / quality / OIDN high a+n |",
+        "|---|---|---|",
+    ]
     real = {**{s: still[s] for s in still}}
     for s in sim:
         sm = sim[s]
         if s in real:
             r = real[s]
-            rr = f"{r['noisy']['disp']:.2f} / {r['seed blur']['disp']:.2f} / {r['quality']['disp']:.2f} / " \
-                 f"{r['OIDN high, albedo + normal']['disp']:.2f}"
+            rr = (
+                f"{r['noisy']['disp']:.2f} / {r['seed blur']['disp']:.2f} / {r['quality']['disp']:.2f} / "
+                f"{r['OIDN high, albedo + normal']['disp']:.2f}"
+            )
         else:
             r = moving[0]
             rr = f"{r['noisy']['disp']:.2f} / - / {r['quality spatial only']['disp']:.2f} / - (frame 0)"

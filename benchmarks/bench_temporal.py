@@ -149,7 +149,10 @@ def main(
     console.print(summary)
     k = min(8, n) - 1
     checks = [
-        ("full mode never below blur alone on any frame", all(f >= b for f, b in zip(full_psnr, blur_psnr))),
+        (
+            "full mode never below blur alone on any frame",
+            all(f >= b for f, b in zip(full_psnr, blur_psnr, strict=True)),
+        ),
         (
             f"gain over blur alone at frame {k + 1} >= 2 dB ({full_psnr[k] - blur_psnr[k]:+.2f} dB)",
             full_psnr[k] - blur_psnr[k] >= 2.0,
@@ -170,7 +173,9 @@ def main(
     out.write_text(
         "# Temporal modes on the moving-camera scene\n\n"
         + machine_header()
-        + f"\n\nCommand: `.venv/bin/python benchmarks/bench_temporal.py{' --quick' if quick else ''}`. Blur: seed "
+        + "\n\nCommand: `.venv/bin/python benchmarks/bench_temporal.py"
+        + (" --quick" if quick else "")
+        + "`. Blur: seed "
         "defaults. Quality on the tone-mapped display image (the demo's), against the scene's clean signal. "
         "Times: the temporal pass alone, modes taken round-robin, each as a block of one untimed and 3 timed "
         "calls (medians over all rounds). The compiled row runs the same computation as the full mode (its "
