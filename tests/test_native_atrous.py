@@ -585,8 +585,24 @@ def test_bad_options_reaching_the_op_raise(change, match):
     args = {"depth_step_power": 0.0, "prefilter_luminance": False, "sigma_luminance": 4.0, **change}
     with pytest.raises(ValueError, match=match):
         atrous_native(
-            x, d, n, None, None, None, 9.0, 2, 3, 2.0, 0.1, 16.0, args["sigma_luminance"], 3, True, None,
-            args["depth_step_power"], args["prefilter_luminance"],
+            x,
+            d,
+            n,
+            None,
+            None,
+            None,
+            9.0,
+            2,
+            3,
+            2.0,
+            0.1,
+            16.0,
+            args["sigma_luminance"],
+            3,
+            True,
+            None,
+            args["depth_step_power"],
+            args["prefilter_luminance"],
         )
 
 
@@ -623,3 +639,22 @@ def test_custom_op_with_the_options_passes_opcheck():
     for moments, history in ((None, None), (m, h)):
         args = (x, d, n, None, moments, history, 9.0, 3, 3, 2.0, 0.03, 16.0, 4.0, 3, True, None, 2.0, True)
         torch.library.opcheck(atrous_native, args)
+
+
+@pytest.mark.parametrize("history", [False, True])
+def test_kept_out_hdr_pixels_have_the_torch_paths_zero_variance(history):
+    # A pixel kept out keeps its own moments (l, l^2): its variance is exactly 0 on the torch path. A fused
+    # multiply-add in the kernel left the rounding residual of l^2 there (l = 200: ~1e-3), which the
+    # luminance term's 3x3 prefilter spread to the light's neighbours (0.7% apart from the torch path).
+    x, d, n = make_gbuffer(1, 3, 12, 20)
+    x[:, :, 2:4, 3:6] = 200.0
+    exclude = torch.zeros(1, 1, 12, 20, dtype=torch.bool)
+    exclude[:, :, 2:4, 3:6] = True
+    kw = dict(passes=4, kernel_size=3, sigma_luminance=6.0, exclude=exclude, return_variance=True)
+    if history:  # the temporal form, every pixel too short a history: the spatial estimate everywhere
+        lum = x.mean(1, keepdim=True)
+        kw.update(moments=torch.cat([lum, lum.square()], 1), history_length=torch.ones(1, 1, 12, 20))
+    want, want_var = atrous_filter(x, d, n, strategy="fused", **kw)
+    got, got_var = atrous_filter(x, d, n, strategy="native", **kw)
+    torch.testing.assert_close(got, want, rtol=1e-5, atol=1e-5)
+    assert torch.equal(got_var[exclude], want_var[exclude])

@@ -136,6 +136,24 @@ Span row_estimates(const Params& p, int64_t b, int64_t v, int64_t W) {
     return {lo, hi};
 }
 
+// d = m2 - m1^2 over [0, n) with m1^2 rounded before the subtraction, as torch's moments_variance computes
+// it. A fused multiply-add (what -O3 -march=native makes of it) leaves the rounding residual of l^2 where a
+// pixel kept its own moments (l, l^2) (no geometry, excluded): a variance the torch path's exact 0 does not
+// have, which the luminance term's 3x3 prefilter then spreads to the neighbours (an HDR light's rim moved by
+// 0.7% between the paths).
+#if defined(__clang__)
+#define SSGI_NO_CONTRACT
+#else
+#define SSGI_NO_CONTRACT __attribute__((optimize("fp-contract=off")))
+#endif
+SSGI_NO_CONTRACT void spread_row(float* __restrict d, const float* __restrict m1, const float* __restrict m2,
+                                 int64_t n) {
+#if defined(__clang__)
+#pragma clang fp contract(off)
+#endif
+    for (int64_t i = 0; i < n; ++i) d[i] = m2[i] - m1[i] * m1[i];
+}
+
 // The luminance the edge-stopping term reads (torch_ssgi.variance.luminance): Rec.709 weights for C = 3,
 // else the channel mean. The one place that defines the transform.
 void luminance_row(float* __restrict l, const float* __restrict x, int64_t C, int64_t stride, int64_t n,
@@ -430,7 +448,7 @@ struct Workspace {
     std::vector<Ring> outs;     // the output rings of the passes but the last (outs[j]: stage j's)
     std::vector<Stage> stages;  // [the moments blur], the passes
     std::vector<RowFn> fns;     // each stage's row function
-    std::vector<float> probe, m1, m2;
+    std::vector<float> probe, m1, m2, spread;  // spread: m2 - m1^2 of a row (spread_row)
     std::vector<Span> estimates;  // per image row: where the moments blur runs there (row_estimates)
     // Per slot of the moments blur's g ring: the row whose pair rows it holds, on the block columns [lo, hi).
     std::vector<std::pair<int64_t, Span>> g_cols;
@@ -485,8 +503,10 @@ void input_row(const Params& p, Workspace& ws, int64_t b, int64_t u, bool moment
     if (p.history != nullptr) {  // max(m2 - m1^2, 0) / min(max(history, 1), max_frames); non-finite: 0
         const float *m1 = p.moments + b * p.moments_bs + u * W, *m2 = m1 + HW, *h = history_row(p, b, u);
         const float lo = 1.0f, hi = p.max_frames;
+        float* __restrict d = ws.spread.data();
+        spread_row(d, m1, m2, W);
         for (int64_t i = 0; i < W; ++i) {
-            const float v = (m2[i] - m1[i] * m1[i]) / std::min(std::max(h[i], lo), hi);
+            const float v = d[i] / std::min(std::max(h[i], lo), hi);
             var[i] = is_finite(v) && v > 0.0f ? v : 0.0f;
         }
     } else if (p.variance != nullptr) {  // non-finite or negative counts as 0
@@ -625,6 +645,7 @@ void build_workspace(const Params& p, Workspace& ws) {
     }
     ws.m1.resize(Wv);
     ws.m2.resize(Wv);
+    ws.spread.resize(Wv);
 }
 
 void run_band(const Params& p, Workspace& ws, int64_t b, int64_t y0, int64_t y1) {
@@ -734,19 +755,16 @@ void run_band(const Params& p, Workspace& ws, int64_t b, int64_t y0, int64_t y1)
             st.done = v;
             if (is_moments) {  // var = max(m2 - m1^2, 0), non-finite: 0, into the input row's variance
                 float* var = ws.input.row(v) + f_var(C) * ws.input.Wp;
-                const float *m1 = ws.m1.data(), *m2 = ws.m2.data();
+                const float* __restrict d = ws.spread.data();
+                spread_row(ws.spread.data(), ws.m1.data(), ws.m2.data(), W);
                 if (p.history == nullptr) {
-                    for (int64_t i = 0; i < W; ++i) {
-                        const float d = m2[i] - m1[i] * m1[i];
-                        var[i] = is_finite(d) && d > 0.0f ? d : 0.0f;
-                    }
+                    for (int64_t i = 0; i < W; ++i) var[i] = is_finite(d[i]) && d[i] > 0.0f ? d[i] : 0.0f;
                 } else {  // the pixels that take the estimate; the others keep the given variance
                     // A select, not a branch: short histories lie at random under a jittered camera.
                     const float* __restrict h = history_row(p, b, v);
                     const float lo = p.min_frames;
                     for (int64_t i = 0; i < W; ++i) {
-                        const float d = m2[i] - m1[i] * m1[i];
-                        const float own = is_finite(d) && d > 0.0f ? d : 0.0f;
+                        const float own = is_finite(d[i]) && d[i] > 0.0f ? d[i] : 0.0f;
                         var[i] = h[i] >= lo ? var[i] : own;
                     }
                 }
