@@ -51,6 +51,41 @@ def test_native_strategy_denoises_like_the_default():
     assert all(torch.isfinite(t.grad).all() and t.grad.abs().sum() > 0 for t in (x, d, n))
 
 
+@pytest.mark.parametrize(
+    ("strategy", "atrous", "emitters"),
+    [
+        ("auto", "auto", "auto"),
+        ("fused", "fused", "torch"),
+        ("compiled", "fused", "torch"),
+        ("unfold", "fused", "torch"),
+    ],
+)
+def test_the_strategy_reaches_the_quality_spatial_stages(strategy, atrous, emitters):
+    den = SSGIDenoiser(preset="quality", strategy=strategy)
+    assert den.atrous.strategy == atrous and den.emitter_rim.strategy == atrous
+    assert den.emitters.strategy == emitters
+
+
+def test_a_torch_strategy_runs_the_quality_filter_on_its_torch_path():
+    x, d, n = make_gbuffer(1, 3, 12, 20)
+    x[:, :, 2:4, 3:6] = 200.0  # a light: the emitter stages run too
+    fused = SSGIDenoiser(preset="quality", strategy="fused", enable_temporal=False, time_passes=True)
+    auto = SSGIDenoiser(preset="quality", enable_temporal=False)
+    with torch.no_grad():
+        got, want = fused(x, d, n), auto(x, d, n)
+    assert fused.atrous.last_path == "fused" and fused.paths["blur"] == "fused"
+    torch.testing.assert_close(got, want, rtol=1e-5, atol=1e-5)
+
+
+@needs_native
+def test_the_native_strategy_runs_the_quality_filter_natively():
+    x, d, n = make_gbuffer(1, 3, 12, 20)
+    den = SSGIDenoiser(preset="quality", strategy="native", enable_temporal=False)
+    with torch.no_grad():
+        den(x, d, n)
+    assert den.atrous.last_path == "native" and den.emitters.strategy == "native"
+
+
 def test_compiled_strategy_compiles_the_moving_temporal_mode_too():
     eager, compiled = SSGIDenoiser(), SSGIDenoiser(strategy="compiled", preset="quality")
     assert not eager.temporal.moving["compiled"]

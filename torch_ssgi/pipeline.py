@@ -65,6 +65,7 @@ from .bilateral import BilateralBlur, Strategy
 from .emitter_rim import EMITTER_RIM, FilterAmong, find_segment
 from .emitters import FindEmitters
 from .firefly import FireflyClamp
+from .strategy import AUTO, NATIVE
 from .temporal import TEMPORAL_STRATEGIES, TemporalAccumulation
 from .variance import MIN_TEMPORAL_FRAMES, luminance_moments, moments_variance
 
@@ -108,6 +109,20 @@ def temporal_strategy(strategy: str) -> str:
     return strategy if strategy in TEMPORAL_STRATEGIES else "eager"
 
 
+def spatial_strategies(strategy: str) -> tuple[str, str]:
+    """The quality preset's a-trous filter's (and emitter segment's) and emitter search's strategies for the
+    denoiser's ``strategy``: ``"auto"`` and ``"native"`` as they are, any other (a torch path of the blur:
+    ``"fused"``, ``"unfold"``, ``"compiled"``) their torch paths ``"fused"`` and ``"torch"``.
+
+    Example:
+        >>> spatial_strategies("auto"), spatial_strategies("compiled")
+        (('auto', 'auto'), ('fused', 'torch'))
+    """
+    if strategy in (AUTO, NATIVE):
+        return strategy, strategy
+    return "fused", "torch"
+
+
 def _check_flag(name: str, value: object) -> bool:
     if not isinstance(value, bool):
         raise TypeError(f"{name}: expected a bool, got {value!r} ({type(value).__name__})")
@@ -146,7 +161,9 @@ class SSGIDenoiser(nn.Module):
             times the preset's ``sigma_depth_scale`` / ``rim_sigma_depth_scale`` (0.3 / 0.175: set
             ``sigma_depth`` for the scene's depth unit, and both follow).
             The temporal stages take the same strategy where they have it (``"auto"``, the default,
-            ``"compiled"``, ``"native"``), else their torch path (:func:`temporal_strategy`).
+            ``"compiled"``, ``"native"``), else their torch path (:func:`temporal_strategy`); the quality
+            preset's a-trous filter and emitter stages ``"auto"`` or ``"native"`` as given, else their
+            torch paths (:func:`spatial_strategies`).
         blend_factor: see :class:`TemporalAccumulation`.
         enable_blur: run the bilateral blur (default True).
         enable_temporal: run the temporal accumulation (default True).
@@ -224,6 +241,7 @@ class SSGIDenoiser(nn.Module):
                 cfg["variance_kernel_size"],
                 depth_step_power=cfg["depth_step_power"],
                 prefilter_luminance=cfg["prefilter_luminance"],
+                strategy=spatial_strategies(strategy)[0],
             )
             self.temporal_variance = cfg["temporal_variance"]
             self.moments = TemporalAccumulation(blend_factor, strategy=temporal_strategy(strategy))
@@ -231,7 +249,7 @@ class SSGIDenoiser(nn.Module):
         if use_firefly:
             self.firefly = FireflyClamp()
         use_emitters = cfg.get("emitters", False) if emitters is None else _check_flag("emitters", emitters)
-        self.emitters = FindEmitters() if use_emitters else None
+        self.emitters = FindEmitters(strategy=spatial_strategies(strategy)[1]) if use_emitters else None
         # The preset's rim goes with its emitters; an explicit one needs them.
         rim = (cfg.get("emitter_rim") if use_emitters else None) if emitter_rim is None else emitter_rim
         if rim is True:
@@ -249,6 +267,7 @@ class SSGIDenoiser(nn.Module):
                 cfg["sigma_spatial"],
                 sigma_depth * cfg["rim_sigma_depth_scale"],
                 sigma_normal,
+                strategy=spatial_strategies(strategy)[0],
             )
         first = cfg.get("accumulate_first", False)
         self.accumulate_first = (
