@@ -1,6 +1,7 @@
 """This project's filters against Open Image Denoise on real path-traced frames (Mitsuba 3 renders).
 
-For every still scene (frame 0 of ``emitter``, ``cornell``, ``hard-cases`` at 2 spp) rendered by
+For every still scene (frame 0 of ``emitter``, ``cornell``, ``hard-cases``, ``textured``, ``glossy`` at 2 spp;
+the last two were not used to tune the quality preset, ``benchmarks/sweep_quality.py``) rendered by
 :func:`torch_ssgi.render.render_scene` (its on-disk cache: only what is missing is rendered):
 
 * the noisy input, the seed blur (``SSGIDenoiser(enable_temporal=False)``), the quality preset's spatial
@@ -51,7 +52,7 @@ from torch_ssgi.scenes.metrics import display, exposure_for, linear_psnr
 from torch_ssgi.variance import luminance
 
 app = typer.Typer(add_completion=False)
-STILLS = ("emitter", "cornell", "hard-cases")
+STILLS = ("emitter", "cornell", "hard-cases", "textured", "glossy")
 STILL_SPP = 2
 MOVING = "moving-camera"
 MOVING_SPP = 4
