@@ -20,8 +20,9 @@ against the whole quality pipeline fed the motion (its samples accumulated befor
 pipeline in the old order (filter, then accumulation) and the seed pipeline.
 
 Time: at the render size and at 1920x1080 (the emitter frame scaled up, nearest), seed blur, quality
-filter (before and now), OIDN fast and high with albedo + normal, round-robin rounds in the same run,
-medians. The simulator's PSNR for the same scenes is listed beside the renders' (where its noise differs).
+filter (before and now, on the default path and on the torch path: ``strategy="fused"``), OIDN fast and
+high with albedo + normal, round-robin rounds in the same run, medians. The simulator's PSNR for the same
+scenes is listed beside the renders' (where its noise differs).
 
 Run: ``.venv/bin/python benchmarks/bench_real.py`` (``--reference-spp``, ``--moving-reference-spp``,
 ``--repeats``). Writes ``benchmarks/results/real_renders.md`` and ``benchmarks/results/real_<scene>.png``.
@@ -122,9 +123,14 @@ def _timing_fns(f):
     quality = SSGIDenoiser(preset="quality", enable_temporal=False)
     before = SSGIDenoiser(preset="quality", enable_temporal=False, emitters=False)
     raw = SSGIDenoiser(preset="quality", enable_temporal=False, emitter_rim=False)
+    # The issue's measure: the torch path (strategy="fused" runs every stage on it), before and now.
+    torch_now = SSGIDenoiser(preset="quality", enable_temporal=False, strategy="fused")
+    torch_before = SSGIDenoiser(preset="quality", enable_temporal=False, emitters=False, strategy="fused")
     return {
         "seed blur": lambda: seed(f.noisy, f.depth, f.normal),
         "quality filter (before)": lambda: before(f.noisy, f.depth, f.normal),
+        "quality filter (before), torch path": lambda: torch_before(f.noisy, f.depth, f.normal),
+        "quality filter, torch path": lambda: torch_now(f.noisy, f.depth, f.normal, albedo=f.albedo),
         "quality filter, emitters kept raw": lambda: raw(f.noisy, f.depth, f.normal, albedo=f.albedo),
         "quality filter": lambda: quality(f.noisy, f.depth, f.normal, albedo=f.albedo),
         "find_emitters": lambda: find_emitters(f.noisy, f.depth, f.normal),
@@ -336,6 +342,10 @@ def write_results(still, moving, t_small, t_1080, sim, f, ref_spp, mref_spp, rep
         still[s]["OIDN high, albedo + normal"]["disp"] - still[s]["quality"]["disp"] for s in still
     )
     m_gain = [r["quality + motion"]["disp"] - r["quality spatial only"]["disp"] for r in moving]
+    torch_now, torch_before = (
+        t_1080["quality filter, torch path"],
+        t_1080["quality filter (before), torch path"],
+    )
     lines += [
         "",
         "## Targets",
@@ -356,8 +366,10 @@ def write_results(still, moving, t_small, t_1080, sim, f, ref_spp, mref_spp, rep
         f"{m_gain[-1]:+.2f} dB -> {_verdict(m_gain[-1] >= 1.5)}; never below it: worst {min(m_gain):+.2f} dB "
         f"-> {_verdict(min(m_gain) >= 0)}.",
         f"5. quality filter time at 1920x1080 no worse than before: {t_1080['quality filter']:.0f} ms vs "
-        f"{t_1080['quality filter (before)']:.0f} ms (same run; bench_quality.py times it paired) -> "
+        f"{t_1080['quality filter (before)']:.0f} ms (the default path, same run) -> "
         f"{_verdict(t_1080['quality filter'] <= 1.05 * t_1080['quality filter (before)'])} (5% tolerance); "
+        f"the torch path: {torch_now:.0f} ms vs {torch_before:.0f} ms -> "
+        f"{_verdict(torch_now <= 1.05 * torch_before)}; "
         f"find_emitters <= 10 ms: {t_1080['find_emitters']:.1f} ms -> "
         f"{_verdict(t_1080['find_emitters'] <= 10)}.",
         "",
