@@ -18,6 +18,8 @@ def finite_pixels(t: Tensor) -> Tensor:
     ``v * 0`` is 0 for finite ``v`` and NaN for NaN or +-inf, so one channel sum and one comparison replace
     ``isfinite(t).all(1)``, which costs two comparisons and an abs per channel (a third of the eager blur).
     """
+    if t.shape[1] == 1:  # the sum of one channel is that channel
+        return t * 0.0 == 0
     return (t * 0.0).sum(dim=1, keepdim=True) == 0
 
 
@@ -30,3 +32,15 @@ def finite_weight(t: Tensor) -> Tensor:
     mask, which would turn the NaN ``grad * t`` of a NaN pixel into a NaN gradient).
     """
     return torch.nan_to_num((t.detach() * 0.0).sum(dim=1, keepdim=True), nan=1.0).neg_().add_(1.0)
+
+
+def known_finite(t: Tensor) -> bool:
+    """True where ``t`` is known to be finite everywhere at the cost of one sum: a CPU tensor with data
+    (not under ``torch.compile``, not a fake or functional tensor of a traced graph) and no graph
+    recorded through it, whose sum is finite (a NaN or infinity anywhere makes it non-finite; a sum that
+    overflows only answers False). False means unknown: the caller sanitises, with the same values."""
+    if t.device.type != "cpu" or type(t) is not torch.Tensor or torch.compiler.is_compiling():
+        return False
+    if torch.is_grad_enabled() and t.requires_grad:
+        return False
+    return bool(torch.isfinite(t.sum()))

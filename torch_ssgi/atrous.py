@@ -73,7 +73,8 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from ._checks import check_choice, check_non_negative, check_odd_size, check_positive
-from .atrous_prefilter import _guide_of, depth_scales, luminance_guide, prefilter_variance
+from ._finite import finite_weight, known_finite
+from .atrous_prefilter import _guide_of, _sum121, depth_scales, luminance_guide, prefilter_variance
 from .atrous_strategy import ATROUS_STRATEGIES, NATIVE, atrous_path, core_native
 from .atrous_taps import symmetric_taps_, taps_out_of_place
 from .atrous_variance import check_variance_inputs, given_variance
@@ -153,6 +154,8 @@ def _pass(
     finite=False,
     depth_scale=1.0,
     guide=None,
+    pad_in=0,
+    pad_out=0,
 ):
     """One a-trous pass in the accumulation dtype. Returns ``(out, var_out)`` (``var_out`` None if unused,
     or when ``propagate`` is False: the last pass's variance is only needed with ``return_variance``).
@@ -170,9 +173,14 @@ def _pass(
     the gate is ``geom`` itself. ``depth_scale``: the factor of the pass's depth differences
     (:func:`depth_scales`). ``guide``: the luminance the luminance term compares, padded like the guides
     (:func:`luminance_guide` of the frame), or None for the luminance of ``x``.
+
+    ``pad_in``: ``x`` and ``var`` are stored replicate-padded by that many pixels per side (>= the pass's
+    reach, see :func:`_padded_frame`), so their tiles are views; 0: plain frames. ``pad_out``: the
+    outputs are returned padded so (only without a graph; the next pass's reach), else plain.
     """
     depth, normal, geom_full, P, self_n = guides
-    B, C, H, W = x.shape
+    B, C = x.shape[:2]
+    H, W = x.shape[2] - 2 * pad_in, x.shape[3] - 2 * pad_in
     acc = accumulation_dtype(x.dtype)
     k, r = kernel_size, kernel_size // 2
     R = r * step
@@ -185,27 +193,35 @@ def _pass(
         and any(t.requires_grad for t in (x, depth, normal, geom_full, var_in) if t is not None)
     )
     if use_lum:
-        g = prefilter_variance(var_in)  # >= 0: var is sanitised in _core, the blur's weights are > 0
         if inplace:
-            inv_scale = g.sqrt_().mul_(sigma_luminance).add_(LUMINANCE_EPS).reciprocal_()
+            # sqrt(sum / 16) * sigma = sqrt(sum) * (sigma / 4), both exact scalings by powers of two; a
+            # padded variance is summed in place of a padded copy.
+            g = _sum121(var_in, pad_in)  # >= 0: var is sanitised in _core, the blur's weights are > 0
+            inv_scale = g.sqrt_().mul_(0.25 * sigma_luminance).add_(LUMINANCE_EPS).reciprocal_()
         else:  # sqrt's derivative is infinite at 0: select 0 there
+            g = prefilter_variance(_interior(var_in, pad_in))
             std = torch.where(g > 0, g.clamp_min(torch.finfo(g.dtype).tiny).sqrt(), 0.0)
             inv_scale = torch.reciprocal(sigma_luminance * std + LUMINANCE_EPS)
     taps = symmetric_taps_ if inplace else taps_out_of_place
-    out = x.new_empty((B, C, H, W), dtype=acc)
-    var_out = var.new_empty((B, 1, H, W)) if var is not None else None
+    pad_out = pad_out if inplace else 0
+    Hp, Wp = H + 2 * pad_out, W + 2 * pad_out
+    out_p = x.new_empty((B, C, Hp, Wp), dtype=acc)
+    out = _interior(out_p, pad_out)
+    var_out_p = var.new_empty((B, 1, Hp, Wp), dtype=acc) if var is not None else None
+    var_out = _interior(var_out_p, pad_out) if var is not None else None
     for y0 in range(0, H, rows_per_tile):
         y1 = min(H, y0 + rows_per_tile)
         h = y1 - y0
         d, n, geom = (t[:, :, P + y0 - R : P + y1 + R, P - R : P + W + R] for t in (depth, normal, geom_full))
-        xa, x0 = _prepare_radiance(_padded_rows(x, y0, y1, R, acc), geom, finite=finite)
+        xt = _rows(x, pad_in, y0, y1, R, acc)
+        xa, x0 = _prepared_tile_(xt, geom, finite) if inplace else _prepare_radiance(xt, geom, finite=finite)
         centre = (slice(None), slice(None), slice(R, R + h), slice(R, R + W))
         if guide is not None:
             lum = guide[:, :, P + y0 - R : P + y1 + R, P - R : P + W + R]
         else:
             lum = luminance(x0) if use_lum else None
         inv = inv_scale[:, :, y0:y1] if use_lum else None
-        va = _padded_rows(var, y0, y1, R, acc) * xa[:, C : C + 1] if var is not None else None
+        va = _rows(var, pad_in, y0, y1, R, acc) * xa[:, C : C + 1] if var is not None else None
         tile_pairs = None
         if pairs is not None:
             tile_pairs = pairs.setdefault(y0, {}) if not use_lum else pairs.pop(y0, None)
@@ -216,14 +232,65 @@ def _pass(
         # bilateral._finish, with its selection shared by the variance.
         ok, den = _selection(total[:, C:], geom_full[:, :, P + y0 : P + y1, P : P + W])
         if inplace:  # lerp(out=) straight into the frame, no copy
-            torch.lerp(x0[centre], total[:, :C] / den, ok, out=out[:, :, y0:y1])
+            torch.lerp(x0[centre], total[:, :C].div_(den), ok, out=out[:, :, y0:y1])
         else:
             out[:, :, y0:y1] = torch.lerp(x0[centre], total[:, :C] / den, ok)
         if var is not None:
             # Two divisions, not one by den^2: den^2 underflows to 0 for den < 1e-19 (a non-finite pixel
             # among distant neighbours), which gave 0/0. vacc / den <= max(var) * den, so both are finite.
-            var_out[:, :, y0:y1] = torch.lerp(var[:, :, y0:y1].to(acc), vacc / den / den, ok)
+            var_rows = _rows(var, pad_in, y0, y1, 0, acc)
+            if inplace:
+                torch.lerp(var_rows, vacc.div_(den).div_(den), ok, out=var_out[:, :, y0:y1])
+            else:
+                var_out[:, :, y0:y1] = torch.lerp(var_rows, vacc / den / den, ok)
+    if pad_out:
+        _replicate_border_(out_p, pad_out)
+        if var_out_p is not None:
+            _replicate_border_(var_out_p, pad_out)
+        return out_p, var_out_p
     return out, var_out
+
+
+def _interior(t: Tensor, pad: int) -> Tensor:
+    """The frame inside a ``pad``-pixel border of ``t`` ``(B, C, H + 2 pad, W + 2 pad)`` (a view)."""
+    return t[:, :, pad : t.shape[2] - pad, pad : t.shape[3] - pad] if pad else t
+
+
+def _rows(t: Tensor, pad: int, y0: int, y1: int, r: int, dtype: torch.dtype) -> Tensor:
+    """:func:`torch_ssgi.bilateral._padded_rows` of the frame that ``t`` stores replicate-padded by ``pad``
+    pixels per side (``pad >= r``: a view, no copy; the ``r`` rows of the ``pad`` border are the ``r``
+    replicate padding); ``pad`` 0: of the plain frame ``t``."""
+    if not pad:
+        return _padded_rows(t, y0, y1, r, dtype)
+    return t[:, :, pad + y0 - r : pad + y1 + r, pad - r : t.shape[3] - pad + r].to(dtype)
+
+
+def _replicate_border_(t: Tensor, pad: int) -> None:
+    """Fills the ``pad``-pixel border of ``t`` from its interior, as ``F.pad(mode="replicate")`` would:
+    the edge rows up and down, then the edge columns (corners included) left and right."""
+    H, W = t.shape[2] - 2 * pad, t.shape[3] - 2 * pad
+    cols = slice(pad, pad + W)
+    t[:, :, :pad, cols] = t[:, :, pad : pad + 1, cols]
+    t[:, :, pad + H :, cols] = t[:, :, pad + H - 1 : pad + H, cols]
+    t[:, :, :, :pad] = t[:, :, :, pad : pad + 1]
+    t[:, :, :, pad + W :] = t[:, :, :, pad + W - 1 : pad + W]
+
+
+def _prepared_tile_(tile: Tensor, geom: Tensor, finite: bool) -> tuple[Tensor, Tensor]:
+    """:func:`torch_ssgi.bilateral._prepare_radiance` of a tile (``geom`` as 0/1 floats) without a graph:
+    the same ``(xa, x0)``, the products written into ``xa`` (no concatenated copy)."""
+    B, C, h, w = tile.shape
+    xa = tile.new_empty((B, C + 1, h, w))
+    if finite:
+        x0, gate = tile, geom
+    else:
+        ok = finite_weight(tile)
+        # as _prepare_radiance: x * ok zeroes the finite channels of a non-finite pixel, nan_to_num the rest
+        x0 = torch.nan_to_num(tile * ok, nan=0.0, posinf=0.0, neginf=0.0)
+        gate = ok.mul_(geom)
+    torch.mul(x0, gate, out=xa[:, :C])
+    xa[:, C:].copy_(gate)
+    return xa, x0
 
 
 def _core(
@@ -266,11 +333,14 @@ def _core(
     pairs = None
     if own and vks == kernel_size:
         pairs = {} if not _needs_grad(radiance, depth, normal) else None
+    # A finite input (the common case, one sum to know) needs no sanitising: the same values, cheaper.
+    finite = known_finite(radiance)
     if own:
         # spatial_variance on the guides prepared above: its moments blur is the seed's bilateral
         # blur, i.e. a pass without the luminance term (a third cheaper than preparing them again).
+        m = luminance_moments(radiance)
         blurred, _ = _pass(
-            luminance_moments(radiance),
+            m,
             guides,
             None,
             1,
@@ -279,19 +349,21 @@ def _core(
             sigma_normal,
             None,
             pairs=pairs,
+            finite=finite and known_finite(m),  # l^2 may overflow
         )
         own_var = moments_variance(blurred).to(acc)
         var = own_var if var is None else torch.where(estimate, own_var, var)
     guide = None
     if prefilter_luminance and sigma_luminance is not None:
-        xa, x0 = _prepare_radiance(radiance.to(acc), geom)
-        guide = F.pad(_guide_of(x0, xa[:, -1:]), (P, P, P, P), mode="replicate")
-        del xa, x0
+        guide = F.pad(_guide_of(radiance.to(acc), geom, finite), (P, P, P, P), mode="replicate")
     scales = depth_scales(passes, depth_step_power)
     x = radiance
-    finite = False
+    pad = 0  # x and var are stored padded by this (the previous pass's pad_out)
     for i in range(passes):
         propagate = return_variance or i + 1 < passes
+        # Each pass's outputs come padded by the next pass's reach (without a graph), so its tiles are
+        # views of them instead of padded copies.
+        pad_out = (kernel_size // 2) << (i + 1) if i + 1 < passes else 0
         x, var = _pass(
             x,
             guides,
@@ -306,13 +378,16 @@ def _core(
             finite,
             scales[i],
             guide if i == 0 else None,
+            pad_in=pad,
+            pad_out=pad_out,
         )
+        pad = pad_out if x.shape[2] != radiance.shape[2] else 0
         # A pass's output is finite unless a weighted sum overflowed (|x| > ~1e37): one sum says which
         # (any inf or NaN makes it non-finite), and the next pass skips the sanitising. Not on other
         # devices, where the check would be a sync and the sanitising is cheap; nor where a graph is recorded
         # (a data-dependent branch that traced backward graphs cannot take; skipping it only saves time).
         finite = i + 1 < passes and x.device.type == "cpu" and not x.requires_grad
-        finite = finite and bool(torch.isfinite(x.sum()))
+        finite = finite and bool(torch.isfinite(_interior(x, pad).sum()))
     return x.to(radiance.dtype), var
 
 

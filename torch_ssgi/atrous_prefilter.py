@@ -5,11 +5,14 @@ variance, the luminance guide of pass 0 (``prefilter_luminance``) and the passes
 
 from __future__ import annotations
 
+import math
+
 import torch
 import torch.nn.functional as F
 from torch import Tensor
 
-from .bilateral import _prepare_guides, _prepare_radiance, accumulation_dtype, check_blur_inputs
+from ._finite import finite_weight
+from .bilateral import _prepare_guides, accumulation_dtype, check_blur_inputs
 from .emitters import check_mask
 from .variance import luminance
 
@@ -29,11 +32,15 @@ def prefilter_variance(var: Tensor) -> Tensor:
     return _sum121(var).mul_(1.0 / 16.0)
 
 
-def _sum121(v: Tensor) -> Tensor:
+def _sum121(v: Tensor, pad: int = 0) -> Tensor:
     """The 3x3 ``[1, 2, 1]^2`` sum of ``v`` ``(B, 1, H, W)`` (clamped coordinates): separable, along rows
-    then columns."""
-    H, W = v.shape[2], v.shape[3]
-    p = F.pad(v, (1, 1, 1, 1), mode="replicate")
+    then columns. ``pad >= 1``: ``v`` stores the frame replicate-padded by ``pad`` pixels per side
+    (``(B, 1, H + 2 pad, W + 2 pad)``), whose inner 1-pixel border is the padding the sum reads."""
+    if pad:
+        p = v[:, :, pad - 1 : v.shape[2] - pad + 1, pad - 1 : v.shape[3] - pad + 1]
+    else:
+        p = F.pad(v, (1, 1, 1, 1), mode="replicate")
+    H, W = p.shape[2] - 2, p.shape[3] - 2
     rows = (p[..., :W] + p[..., 2:]).add_(p[..., 1 : W + 1], alpha=2.0)
     return (rows[:, :, :H] + rows[:, :, 2:]).add_(rows[:, :, 1 : H + 1], alpha=2.0)
 
@@ -49,13 +56,23 @@ def depth_scales(passes: int, depth_step_power: float) -> list[float]:
     return [2.0 ** (-i * depth_step_power) for i in range(passes)]
 
 
-def _guide_of(x0: Tensor, gate: Tensor) -> Tensor:
-    """The luminance guide of sanitised radiance ``x0`` ``(B, C, H, W)`` with its sample gate ``gate``
-    ``(B, 1, H, W)`` (0/1 floats): see :func:`luminance_guide`."""
-    lum = luminance(x0)
+def _guide_of(radiance: Tensor, geom: Tensor, finite: bool = False) -> Tensor:
+    """The luminance guide of ``radiance`` ``(B, C, H, W)`` (accumulation dtype) with the filter's geometry
+    mask ``geom`` ``(B, 1, H, W)`` (bool, exclusions applied): see :func:`luminance_guide`. ``finite``:
+    ``radiance`` is known to be finite (the same values, without the sanitising)."""
+    if finite:
+        lum, gate = luminance(radiance), geom
+    else:
+        ok = finite_weight(radiance)
+        # The luminance of the sanitised radiance (a pixel with a non-finite channel counts as 0) without
+        # sanitising its channels: a finite pixel's luminance is the same sum, a non-finite pixel's is
+        # non-finite and times 0 NaN, which becomes 0. The infinities kept are those of finite channels
+        # whose sum overflows, as the sanitised channels give them.
+        lum = torch.nan_to_num(luminance(radiance).mul_(ok), nan=0.0, posinf=math.inf, neginf=-math.inf)
+        gate = ok * geom
     # The weights / 16 before the sums (exact: a power of two), so the sum of 9 values that are each
     # below the float maximum never overflows, as the native kernel sums them.
-    k = gate * (1.0 / 16.0)
+    k = (gate * (1.0 / 16.0)).to(lum.dtype)  # the sample gate, / 16
     den = _sum121(k)
     blurred = _sum121(lum * k) / den.clamp_min(torch.finfo(den.dtype).tiny)
     return torch.where(den > 0, blurred, lum)
@@ -94,5 +111,4 @@ def luminance_guide(radiance: Tensor, depth: Tensor, normal: Tensor, exclude: Te
     _, _, geom = _prepare_guides(depth.to(acc), normal.to(acc), 1.0)
     if exclude is not None:
         geom = geom & ~exclude
-    xa, x0 = _prepare_radiance(radiance.to(acc), geom)
-    return _guide_of(x0, xa[:, -1:])
+    return _guide_of(radiance.to(acc), geom)

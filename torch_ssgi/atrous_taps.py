@@ -81,9 +81,8 @@ def symmetric_taps_(
             b = (slice(None), slice(None), slice(r0 + sy, r1 + sy), slice(c0 + sx, c1 + sx))
             seed_w = pairs.get((oy, ox)) if pairs is not None and lum is not None else None
             if seed_w is None:
-                neg_dd = torch.sub(d[b], d[a]).abs_().neg_()
-                if depth_scale != 1.0:
-                    neg_dd.mul_(depth_scale)
+                # -|dd| * scale in one kernel: the sign is exact, so the bits are those of two
+                neg_dd = torch.sub(d[b], d[a]).abs_().mul_(-depth_scale)
                 s = spatial[(oy + r) * k + (ox + r)]  # same for +o and -o
                 if sigma_normal > 0:
                     g = _normal_term_(_dot3(n[a], n[b]), sigma_normal).mul_(s)

@@ -155,6 +155,15 @@ def check_blur_params(
     check_non_negative("sigma_normal", sigma_normal)
 
 
+def _all_true(mask: Tensor) -> bool:
+    """Whether every element of the bool ``mask`` is True, where asking is free: False (unknown) on other
+    devices than the CPU (the answer would be a sync) and for tensors without data (``torch.compile``,
+    the fake and functional tensors of traced graphs, which cannot branch on data)."""
+    if mask.device.type != "cpu" or type(mask) is not torch.Tensor or torch.compiler.is_compiling():
+        return False
+    return bool(mask.all())
+
+
 def _prepare_guides(
     depth: Tensor, normal: Tensor, sigma_depth: float, *, select: bool = False
 ) -> tuple[Tensor, Tensor, Tensor]:
@@ -175,7 +184,10 @@ def _prepare_guides(
     # non-finite values is zeroing its non-finite pixels; a normal with one non-finite channel has its
     # finite ones zeroed by the multiply first.
     d = torch.nan_to_num(depth, nan=0.0, posinf=0.0, neginf=0.0) * (1.0 / sigma_depth)
-    n = torch.nan_to_num(normal * n_ok.to(normal.dtype), nan=0.0, posinf=0.0, neginf=0.0)
+    if _all_true(n_ok):  # nothing to sanitise: two 3-channel frame passes less
+        n = normal
+    else:
+        n = torch.nan_to_num(normal * n_ok.to(normal.dtype), nan=0.0, posinf=0.0, neginf=0.0)
     n = n * torch.rsqrt((n * n).sum(dim=1, keepdim=True).clamp_min(NORMAL_EPS * NORMAL_EPS))
     return d, n, d_ok & n_ok
 

@@ -1,0 +1,84 @@
+"""The torch path's frame handling between passes: padded pass outputs read as views, and the sanitising
+skipped for inputs known to be finite. Both must give the bits of the plain forms."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+import torch
+import torch.nn.functional as F
+from conftest import make_gbuffer
+
+import torch_ssgi.atrous as atrous_module
+from torch_ssgi._finite import known_finite
+from torch_ssgi.atrous import _replicate_border_, _rows, atrous_filter
+from torch_ssgi.atrous_prefilter import _sum121
+from torch_ssgi.bilateral import _padded_rows
+
+OPTIONS = [
+    {},
+    {"passes": 4, "kernel_size": 3, "depth_step_power": 2.0, "prefilter_luminance": True},
+    {"passes": 3, "kernel_size": 5, "sigma_luminance": None},
+]
+
+
+@pytest.mark.parametrize("pad", [1, 3, 8])
+def test_replicated_border_is_replicate_padding(pad):
+    t = torch.randn(2, 3, 7, 11)
+    buf = torch.full((2, 3, 7 + 2 * pad, 11 + 2 * pad), math.nan)
+    buf[:, :, pad : pad + 7, pad : pad + 11] = t
+    _replicate_border_(buf, pad)
+    assert torch.equal(buf, F.pad(t, (pad, pad, pad, pad), mode="replicate"))
+
+
+@pytest.mark.parametrize(("y0", "y1", "r"), [(0, 3, 2), (2, 7, 4), (5, 7, 1), (0, 7, 0)])
+def test_rows_of_a_padded_frame_are_the_padded_rows(y0, y1, r):
+    t = torch.randn(1, 2, 7, 9)
+    pad = 4
+    padded = F.pad(t, (pad, pad, pad, pad), mode="replicate")
+    want = _padded_rows(t, y0, y1, r, torch.float32)
+    assert torch.equal(_rows(padded, pad, y0, y1, r, torch.float32), want)
+    assert torch.equal(_rows(t, 0, y0, y1, r, torch.float32), want)
+
+
+def test_sum121_of_a_padded_frame_is_that_of_the_frame():
+    v = torch.rand(2, 1, 6, 10)
+    padded = F.pad(v, (3, 3, 3, 3), mode="replicate")
+    assert torch.equal(_sum121(padded, 3), _sum121(v))
+
+
+def test_known_finite():
+    x = torch.rand(1, 3, 4, 5)
+    assert known_finite(x)
+    for bad in (math.nan, math.inf, -math.inf):
+        y = x.clone()
+        y[0, 1, 2, 3] = bad
+        assert not known_finite(y)
+    assert not known_finite(torch.full((1, 1, 2, 2), 3e38))  # the sum overflows: unknown, not finite
+    assert not known_finite(x.clone().requires_grad_())  # a recorded graph takes no data-dependent branch
+    with torch.no_grad():
+        assert known_finite(x.clone().requires_grad_())
+
+
+@pytest.mark.parametrize("kw", OPTIONS)
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float16])
+def test_finite_shortcut_and_padded_passes_give_the_plain_bits(monkeypatch, kw, dtype):
+    x, d, n = (t.to(dtype) for t in make_gbuffer(2, 3, 21, 34, seed=4))
+    d[0, :, :3, :4] = math.inf  # no geometry there: kept, gives no weight
+    ex = torch.zeros(2, 1, 21, 34, dtype=torch.bool)
+    ex[1, :, 5:8, 9:12] = True
+    with torch.no_grad():
+        fast = atrous_filter(x, d, n, exclude=ex, return_variance=True, strategy="fused", **kw)
+        # The sanitising every pass did before: known_finite never answers, no pass output is padded.
+        monkeypatch.setattr(atrous_module, "known_finite", lambda t: False)
+        monkeypatch.setattr(atrous_module, "_replicate_border_", _fail)
+        real_pass = atrous_module._pass
+        monkeypatch.setattr(atrous_module, "_pass", lambda *a, **k: real_pass(*a, **{**k, "pad_out": 0}))
+        plain = atrous_filter(x, d, n, exclude=ex, return_variance=True, strategy="fused", **kw)
+    assert torch.equal(fast[0], plain[0])
+    assert (fast[1] is None and plain[1] is None) or torch.equal(fast[1], plain[1])
+
+
+def _fail(*args):
+    raise AssertionError("no pass output should be padded")
