@@ -93,7 +93,7 @@ from .bilateral import (
 )
 from .emitters import check_mask
 from .strategy import AUTO
-from .variance import MIN_TEMPORAL_FRAMES, luminance, luminance_moments, moments_variance
+from .variance import MIN_TEMPORAL_FRAMES, luminance, moments_variance
 
 __all__ = [
     "ATROUS_STRATEGIES",
@@ -335,10 +335,13 @@ def _core(
         pairs = {} if not _needs_grad(radiance, depth, normal) else None
     # A finite input (the common case, one sum to know) needs no sanitising: the same values, cheaper.
     finite = known_finite(radiance)
+    prefilter = prefilter_luminance and sigma_luminance is not None
+    # The luminance of the input, for the variance's moments and the guide (computed once).
+    lum = luminance(radiance.to(acc)) if own or prefilter else None
     if own:
         # spatial_variance on the guides prepared above: its moments blur is the seed's bilateral
         # blur, i.e. a pass without the luminance term (a third cheaper than preparing them again).
-        m = luminance_moments(radiance)
+        m = torch.cat([lum, lum * lum], dim=1)  # luminance_moments(radiance)
         blurred, _ = _pass(
             m,
             guides,
@@ -354,8 +357,8 @@ def _core(
         own_var = moments_variance(blurred).to(acc)
         var = own_var if var is None else torch.where(estimate, own_var, var)
     guide = None
-    if prefilter_luminance and sigma_luminance is not None:
-        guide = F.pad(_guide_of(radiance.to(acc), geom, finite), (P, P, P, P), mode="replicate")
+    if prefilter:
+        guide = F.pad(_guide_of(radiance.to(acc), geom, finite, lum), (P, P, P, P), mode="replicate")
     scales = depth_scales(passes, depth_step_power)
     x = radiance
     pad = 0  # x and var are stored padded by this (the previous pass's pad_out)

@@ -56,19 +56,21 @@ def depth_scales(passes: int, depth_step_power: float) -> list[float]:
     return [2.0 ** (-i * depth_step_power) for i in range(passes)]
 
 
-def _guide_of(radiance: Tensor, geom: Tensor, finite: bool = False) -> Tensor:
+def _guide_of(radiance: Tensor, geom: Tensor, finite: bool = False, lum: Tensor | None = None) -> Tensor:
     """The luminance guide of ``radiance`` ``(B, C, H, W)`` (accumulation dtype) with the filter's geometry
     mask ``geom`` ``(B, 1, H, W)`` (bool, exclusions applied): see :func:`luminance_guide`. ``finite``:
-    ``radiance`` is known to be finite (the same values, without the sanitising)."""
+    ``radiance`` is known to be finite (the same values, without the sanitising); ``lum``: its luminance,
+    if the caller has it (read, not written)."""
+    lum = luminance(radiance) if lum is None else lum
     if finite:
-        lum, gate = luminance(radiance), geom
+        gate = geom
     else:
         ok = finite_weight(radiance)
         # The luminance of the sanitised radiance (a pixel with a non-finite channel counts as 0) without
         # sanitising its channels: a finite pixel's luminance is the same sum, a non-finite pixel's is
         # non-finite and times 0 NaN, which becomes 0. The infinities kept are those of finite channels
         # whose sum overflows, as the sanitised channels give them.
-        lum = torch.nan_to_num(luminance(radiance).mul_(ok), nan=0.0, posinf=math.inf, neginf=-math.inf)
+        lum = torch.nan_to_num(lum * ok, nan=0.0, posinf=math.inf, neginf=-math.inf)
         gate = ok * geom
     # The weights / 16 before the sums (exact: a power of two), so the sum of 9 values that are each
     # below the float maximum never overflows, as the native kernel sums them.

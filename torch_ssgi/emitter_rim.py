@@ -210,9 +210,19 @@ def _find_core(
         y0, y1, x0, x1 = box.tolist()
         return EmitterSegment(mask, segment, (y0, y1, x0, x1) if y1 > y0 else None)
     bright, mask = bright_and_emitters(radiance, depth, normal, ratio, min_neighbours, tolerance)
-    ring = _dilate(mask, rim) & ~mask
-    segment = mask | (ring & _dilate(ring & bright, reach))
-    return EmitterSegment(mask, segment, _segment_box(segment))
+    # The segment lies within ``rim`` of the emitters: its set logic runs on their box grown by ``rim``
+    # (a dilation inside it reads nothing outside it, since the result is cut to the ring).
+    grown = _box(mask, rim)
+    if grown is None:
+        return EmitterSegment(mask, mask.clone(), None)
+    y0, y1, x0, x1 = grown
+    crop = (slice(None), slice(None), slice(y0, y1), slice(x0, x1))
+    m = mask[crop]
+    ring = _dilate(m, rim) & ~m
+    segment = torch.zeros_like(mask)
+    segment[crop] = m | (ring & _dilate(ring & bright[crop], reach))
+    sy0, sy1, sx0, sx1 = _box(segment[crop], 0)  # the emitters themselves are in it: never None
+    return EmitterSegment(mask, segment, (y0 + sy0, y0 + sy1, x0 + sx0, x0 + sx1))
 
 
 def _check_reach(reach: object) -> int:
