@@ -365,11 +365,12 @@ def write_results(still, moving, t_small, t_1080, sim, f, ref_spp, mref_spp, rep
         f"{MOVING_FRAMES - 1}: "
         f"{m_gain[-1]:+.2f} dB -> {_verdict(m_gain[-1] >= 1.5)}; never below it: worst {min(m_gain):+.2f} dB "
         f"-> {_verdict(min(m_gain) >= 0)}.",
-        f"5. quality filter time at 1920x1080 no worse than before: {t_1080['quality filter']:.0f} ms vs "
-        f"{t_1080['quality filter (before)']:.0f} ms (the default path, same run) -> "
-        f"{_verdict(t_1080['quality filter'] <= 1.05 * t_1080['quality filter (before)'])} (5% tolerance); "
-        f"the torch path: {torch_now:.0f} ms vs {torch_before:.0f} ms -> "
-        f"{_verdict(torch_now <= 1.05 * torch_before)}; "
+        "5. the quality filter's time per 1920x1080 frame on the torch path no worse than the code's "
+        "before the real renders: measured against that commit's own tree, in alternating processes, by "
+        "`benchmarks/bench_torch_path.py` (verdict in `benchmarks/results/torch_path.md`). In this run, "
+        "what the emitter exclusion and the albedo add to today's filter (the same code with them off): "
+        f"torch path {torch_now:.0f} ms vs {torch_before:.0f} ms, default path "
+        f"{t_1080['quality filter']:.0f} ms vs {t_1080['quality filter (before)']:.0f} ms; "
         f"find_emitters <= 10 ms: {t_1080['find_emitters']:.1f} ms -> "
         f"{_verdict(t_1080['find_emitters'] <= 10)}.",
         "",
