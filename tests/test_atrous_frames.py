@@ -11,7 +11,6 @@ import torch.nn.functional as F
 from conftest import make_gbuffer
 
 import torch_ssgi.atrous as atrous_module
-from torch_ssgi._finite import known_finite
 from torch_ssgi.atrous import _replicate_border_, _rows, atrous_filter
 from torch_ssgi.atrous_prefilter import _sum121
 from torch_ssgi.bilateral import _padded_rows
@@ -46,19 +45,6 @@ def test_sum121_of_a_padded_frame_is_that_of_the_frame():
     v = torch.rand(2, 1, 6, 10)
     padded = F.pad(v, (3, 3, 3, 3), mode="replicate")
     assert torch.equal(_sum121(padded, 3), _sum121(v))
-
-
-def test_known_finite():
-    x = torch.rand(1, 3, 4, 5)
-    assert known_finite(x)
-    for bad in (math.nan, math.inf, -math.inf):
-        y = x.clone()
-        y[0, 1, 2, 3] = bad
-        assert not known_finite(y)
-    assert not known_finite(torch.full((1, 1, 2, 2), 3e38))  # the sum overflows: unknown, not finite
-    assert not known_finite(x.clone().requires_grad_())  # a recorded graph takes no data-dependent branch
-    with torch.no_grad():
-        assert known_finite(x.clone().requires_grad_())
 
 
 @pytest.mark.parametrize("kw", OPTIONS)

@@ -17,10 +17,13 @@ def finite_pixels(t: Tensor) -> Tensor:
 
     ``v * 0`` is 0 for finite ``v`` and NaN for NaN or +-inf, so one channel sum and one comparison replace
     ``isfinite(t).all(1)``, which costs two comparisons and an abs per channel (a third of the eager blur).
+    The sum is accumulated channel by channel (``acc + 0 * v``) into one channel-sized temporary: no
+    frame-sized product.
     """
-    if t.shape[1] == 1:  # the sum of one channel is that channel
-        return t * 0.0 == 0
-    return (t * 0.0).sum(dim=1, keepdim=True) == 0
+    acc = t[:, 0:1] * 0.0
+    for c in range(1, t.shape[1]):
+        acc.add_(t[:, c : c + 1], alpha=0.0)  # 0 * v: NaN for a non-finite v, as the product above
+    return acc == 0
 
 
 def finite_weight(t: Tensor) -> Tensor:

@@ -188,8 +188,17 @@ def _prepare_guides(
         n = normal
     else:
         n = torch.nan_to_num(normal * n_ok.to(normal.dtype), nan=0.0, posinf=0.0, neginf=0.0)
-    n = n * torch.rsqrt((n * n).sum(dim=1, keepdim=True).clamp_min(NORMAL_EPS * NORMAL_EPS))
+    n = n * torch.rsqrt(_sum_of_squares(n).clamp_min(NORMAL_EPS * NORMAL_EPS))
     return d, n, d_ok & n_ok
+
+
+def _sum_of_squares(t: Tensor) -> Tensor:
+    """``(t * t).sum(dim=1, keepdim=True)`` with the same bits (each square rounded, then summed in channel
+    order), through channel-sized temporaries only."""
+    acc = t[:, 0:1] * t[:, 0:1]
+    for c in range(1, t.shape[1]):
+        acc.add_(t[:, c : c + 1] * t[:, c : c + 1])
+    return acc
 
 
 def _prepare_radiance(
