@@ -68,3 +68,17 @@ def test_finite_shortcut_and_padded_passes_give_the_plain_bits(monkeypatch, kw, 
 
 def _fail(*args):
     raise AssertionError("no pass output should be padded")
+
+
+@pytest.mark.parametrize("kw", OPTIONS)
+@pytest.mark.parametrize("grad", [False, True])
+def test_row_tiles_give_the_bits_of_one_tile(monkeypatch, kw, grad):
+    x, d, n = make_gbuffer(2, 3, 19, 23, seed=6)
+    x[0, :, 4, 5] = math.nan  # healed from its neighbours, tile edges or not
+    with torch.set_grad_enabled(grad):
+        one = atrous_filter(x.requires_grad_(grad), d, n, return_variance=True, strategy="fused", **kw)
+        for pixels in (2 * 23, 3 * 2 * 23 + 1, 7 * 2 * 23):  # 1, 3 and 7 rows per tile
+            monkeypatch.setattr(atrous_module, "ATROUS_TILE_PIXELS", pixels)
+            tiled = atrous_filter(x, d, n, return_variance=True, strategy="fused", **kw)
+            assert torch.equal(tiled[0], one[0])
+            assert (tiled[1] is None and one[1] is None) or torch.equal(tiled[1], one[1])

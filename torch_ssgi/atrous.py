@@ -105,10 +105,10 @@ __all__ = [
     "prefilter_variance",
 ]
 
-#: Pixels per row tile of a pass: twice the seed blur's tiles. A pass runs ~20 small ops per tap, and at
-#: 2 threads their per-op overhead outweighs the cache misses of larger tiles (measured 3.6x-4.0x vs
-#: 4.2x the seed blur for 4 passes at 960x540 against 64k-pixel tiles).
-ATROUS_TILE_PIXELS = 1 << 17
+#: Pixels per row tile of a pass: four times the seed blur's tiles. A pass runs ~20 small ops per tap, and
+#: at 2 threads their per-op overhead outweighs the cache misses of larger tiles (at 1920x1080: 256k-pixel
+#: tiles 4% faster than 128k, 2% faster than 512k).
+ATROUS_TILE_PIXELS = 1 << 18
 #: Added to ``sigma_luminance * std`` so that zero variance never divides by zero.
 LUMINANCE_EPS = 1e-6
 
