@@ -82,3 +82,18 @@ def test_row_tiles_give_the_bits_of_one_tile(monkeypatch, kw, grad):
             tiled = atrous_filter(x, d, n, return_variance=True, strategy="fused", **kw)
             assert torch.equal(tiled[0], one[0])
             assert (tiled[1] is None and one[1] is None) or torch.equal(tiled[1], one[1])
+
+
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float16])
+def test_outputs_without_a_graph_can_join_one_later(dtype):
+    # The passes run in inference mode; what they return must be ordinary tensors all the same.
+    x, d, n = (t.to(dtype) for t in make_gbuffer(1, 3, 9, 13))
+    with torch.no_grad():
+        out, var = atrous_filter(x, d, n, return_variance=True, strategy="fused")
+    assert not out.is_inference() and not var.is_inference()
+    assert out.dtype == dtype and var.dtype == torch.float32
+    w = torch.ones(13, requires_grad=True)
+    (out.float() * w).sum().add((var * w).sum()).backward()
+    assert w.grad is not None and torch.isfinite(w.grad).all()
+    with torch.inference_mode():  # the caller's own inference mode: its tensors, as it asked
+        assert atrous_filter(x, d, n, strategy="fused").is_inference()

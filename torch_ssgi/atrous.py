@@ -156,6 +156,7 @@ def _pass(
     guide=None,
     pad_in=0,
     pad_out=0,
+    into=None,
 ):
     """One a-trous pass in the accumulation dtype. Returns ``(out, var_out)`` (``var_out`` None if unused,
     or when ``propagate`` is False: the last pass's variance is only needed with ``return_variance``).
@@ -176,7 +177,8 @@ def _pass(
 
     ``pad_in``: ``x`` and ``var`` are stored replicate-padded by that many pixels per side (>= the pass's
     reach, see :func:`_padded_frame`), so their tiles are views; 0: plain frames. ``pad_out``: the
-    outputs are returned padded so (only without a graph; the next pass's reach), else plain.
+    outputs are returned padded so (only without a graph; the next pass's reach), else plain. ``into``:
+    ``(out, var)`` frames to write the plain outputs into (without a graph; ``var`` may be None).
     """
     depth, normal, geom_full, P, self_n = guides
     B, C = x.shape[:2]
@@ -205,9 +207,12 @@ def _pass(
     taps = symmetric_taps_ if inplace else taps_out_of_place
     pad_out = pad_out if inplace else 0
     Hp, Wp = H + 2 * pad_out, W + 2 * pad_out
-    out_p = x.new_empty((B, C, Hp, Wp), dtype=acc)
+    if into is not None and inplace and not pad_out:
+        out_p, var_out_p = into[0], (into[1] if var is not None else None)
+    else:
+        out_p = x.new_empty((B, C, Hp, Wp), dtype=acc)
+        var_out_p = var.new_empty((B, 1, Hp, Wp), dtype=acc) if var is not None else None
     out = _interior(out_p, pad_out)
-    var_out_p = var.new_empty((B, 1, Hp, Wp), dtype=acc) if var is not None else None
     var_out = _interior(var_out_p, pad_out) if var is not None else None
     for y0 in range(0, H, rows_per_tile):
         y1 = min(H, y0 + rows_per_tile)
@@ -313,6 +318,67 @@ def _core(
     depth_step_power=0.0,
     prefilter_luminance=False,
 ):
+    args = (
+        radiance,
+        depth,
+        normal,
+        variance,
+        moments,
+        history,
+        max_frames,
+        passes,
+        kernel_size,
+        sigma_spatial,
+        sigma_depth,
+        sigma_normal,
+        sigma_luminance,
+        variance_kernel_size,
+        return_variance,
+        exclude,
+        depth_step_power,
+        prefilter_luminance,
+    )
+    tensors = (radiance, depth, normal, variance, moments, history)
+    graph = _needs_grad(*(t for t in tensors if t is not None))
+    if graph or torch.is_inference_mode_enabled() or torch.compiler.is_compiling():
+        x, var = _filter(*args)
+        return x, var
+    # No graph: the passes run in inference mode (no autograd bookkeeping for their ~10^4 ops and views),
+    # the last one writing into frames allocated here, outside it, so that the caller gets ordinary tensors
+    # (an inference tensor could not take part in a graph later).
+    acc = accumulation_dtype(radiance.dtype)
+    B, C, H, W = radiance.shape
+    out = torch.empty((B, C, H, W), dtype=acc, device=radiance.device)
+    keep_var = return_variance and sigma_luminance is not None
+    var_out = torch.empty((B, 1, H, W), dtype=acc, device=radiance.device) if keep_var else None
+    with torch.inference_mode():
+        _filter(*args, into=(out, var_out))
+    return out.to(radiance.dtype), var_out
+
+
+def _filter(
+    radiance,
+    depth,
+    normal,
+    variance,
+    moments,
+    history,
+    max_frames,
+    passes,
+    kernel_size,
+    sigma_spatial,
+    sigma_depth,
+    sigma_normal,
+    sigma_luminance,
+    variance_kernel_size,
+    return_variance=True,
+    exclude=None,
+    depth_step_power=0.0,
+    prefilter_luminance=False,
+    into=None,
+):
+    """:func:`_core`'s passes: ``(out, var)`` in the accumulation dtype. ``into``: ``(out, var)`` frames the
+    last pass writes (``var`` None where no variance is returned) instead of allocating its own."""
     acc = accumulation_dtype(radiance.dtype)
     spatial = gaussian_weights(kernel_size, sigma_spatial)
     d, n, geom = _prepare_guides(depth.to(acc), normal.to(acc), sigma_depth)
@@ -383,6 +449,7 @@ def _core(
             guide if i == 0 else None,
             pad_in=pad,
             pad_out=pad_out,
+            into=into if i + 1 == passes else None,
         )
         pad = pad_out if x.shape[2] != radiance.shape[2] else 0
         # A pass's output is finite unless a weighted sum overflowed (|x| > ~1e37): one sum says which
@@ -391,7 +458,7 @@ def _core(
         # (a data-dependent branch that traced backward graphs cannot take; skipping it only saves time).
         finite = i + 1 < passes and x.device.type == "cpu" and not x.requires_grad
         finite = finite and bool(torch.isfinite(_interior(x, pad).sum()))
-    return x.to(radiance.dtype), var
+    return x, var
 
 
 def atrous_filter(
