@@ -13,7 +13,10 @@ this script checks ``--ref`` out into a temporary git worktree and times both tr
   under ``torch.no_grad()``, 2 threads; each tree's preset as that tree defines it;
 * rounds: one fresh process per tree and round, alternating (``ref``, ``now``, ``ref``, ...), each a warm-up
   call and ``--calls`` timed calls; a round's figure is their median, the result the median over rounds and
-  the per-round ratio ``now / ref`` (pairs run back to back, so the VM's drift cancels).
+  the per-round ratio ``now / ref`` (pairs run back to back, so the VM's drift cancels);
+* a third process per round runs ``now`` with glibc's allocator told to keep freed memory
+  (:data:`MALLOC_KEEP`): the torch path allocates frame-sized temporaries, and by default glibc hands
+  them back to the system and page-faults them in again on the next allocation.
 
 Run: ``.venv/bin/python benchmarks/bench_torch_path.py`` (``--ref``, ``--rounds``, ``--calls``). Needs the
 repository's git history (a full clone). Writes ``benchmarks/results/torch_path.md``.
@@ -40,6 +43,8 @@ ROOT = Path(__file__).resolve().parent.parent
 #: The last commit before the real renders (Mitsuba, emitters, the options): the issue's "today".
 REF = "4880736"
 SIZE = (1080, 1920)
+#: glibc settings that keep freed memory in the process (no mmap for large blocks, no trimming).
+MALLOC_KEEP = {"MALLOC_MMAP_THRESHOLD_": str(1 << 30), "MALLOC_TRIM_THRESHOLD_": str(1 << 32)}
 
 # Run in a fresh interpreter with PYTHONPATH at one tree: times that tree's quality filter on the saved
 # frame and prints {"ms": [...]}.
@@ -77,8 +82,8 @@ def _frame(path: Path) -> None:
     torch.save({k: up(getattr(f, k)) for k in ("noisy", "depth", "normal", "albedo")}, path)
 
 
-def _run(tree: Path, frame: Path, calls: int) -> float:
-    env = {**os.environ, "PYTHONPATH": str(tree)}
+def _run(tree: Path, frame: Path, calls: int, env_extra: dict[str, str] | None = None) -> float:
+    env = {**os.environ, "PYTHONPATH": str(tree), **(env_extra or {})}
     out = subprocess.run(
         [sys.executable, "-c", WORKER, str(frame), str(calls)],
         env=env,
@@ -109,12 +114,13 @@ def main(
         try:
             frame = Path(tmp) / "frame.pt"
             _frame(frame)
-            times: dict[str, list[float]] = {"ref": [], "now": []}
+            times: dict[str, list[float]] = {"ref": [], "now": [], "keep": []}
             for r in range(rounds):
                 times["ref"].append(_run(tree, frame, calls))
                 times["now"].append(_run(ROOT, frame, calls))
-                ref_ms, now_ms = times["ref"][-1], times["now"][-1]
-                print(f"round {r + 1}: ref {ref_ms:.0f} ms, now {now_ms:.0f} ms", flush=True)
+                times["keep"].append(_run(ROOT, frame, calls, MALLOC_KEEP))
+                ref_ms, now_ms, keep_ms = (times[k][-1] for k in ("ref", "now", "keep"))
+                print(f"round {r + 1}: ref {ref_ms:.0f}, now {now_ms:.0f}, kept {keep_ms:.0f} ms", flush=True)
         finally:
             _git("worktree", "remove", "--force", str(tree))
     write_results(times, ref_full, head, rounds, calls)
@@ -123,7 +129,9 @@ def main(
 def write_results(times, ref_full, head, rounds, calls):
     ratios = [n / r for n, r in zip(times["now"], times["ref"], strict=True)]
     ratio = statistics.median(ratios)
+    keep_ratio = statistics.median([k / n for k, n in zip(times["keep"], times["now"], strict=True)])
     ref_ms, now_ms = statistics.median(times["ref"]), statistics.median(times["now"])
+    keep_ms = statistics.median(times["keep"])
     met = ratio <= 1.05
     subject = _git("log", "-1", "--format=%s", ref_full).strip()
     lines = [
@@ -143,16 +151,21 @@ def write_results(times, ref_full, head, rounds, calls):
         f"{rounds} rounds, one fresh process per tree and round, alternating; per process the median of "
         f"{calls} calls after a warm-up.",
         "",
-        "| round | ref (ms) | now (ms) | now / ref |",
-        "|---:|---:|---:|---:|",
+        "| round | ref (ms) | now (ms) | now / ref | now, freed memory kept (ms) | kept / now |",
+        "|---:|---:|---:|---:|---:|---:|",
     ]
-    for i, (r, n) in enumerate(zip(times["ref"], times["now"], strict=True)):
-        lines.append(f"| {i + 1} | {r:.0f} | {n:.0f} | {n / r:.3f} |")
+    for i, (r, n, k) in enumerate(zip(times["ref"], times["now"], times["keep"], strict=True)):
+        lines.append(f"| {i + 1} | {r:.0f} | {n:.0f} | {n / r:.3f} | {k:.0f} | {k / n:.3f} |")
     lines += [
-        f"| **median** | **{ref_ms:.0f}** | **{now_ms:.0f}** | **{ratio:.3f}** |",
+        f"| **median** | **{ref_ms:.0f}** | **{now_ms:.0f}** | **{ratio:.3f}** | **{keep_ms:.0f}** | "
+        f"**{keep_ratio:.3f}** |",
         "",
         f"Target: the torch path's time no worse than the reference's (5% tolerance for the VM's noise): "
         f"median ratio {ratio:.3f} -> {'met' if met else 'NOT met'}.",
+        "",
+        "`now, freed memory kept`: the same process with "
+        + ", ".join(f"`{k}={v}`" for k, v in MALLOC_KEEP.items())
+        + " (glibc keeps freed frames instead of returning them to the system and faulting them in again).",
         "",
     ]
     RESULTS.mkdir(exist_ok=True)

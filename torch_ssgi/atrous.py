@@ -48,7 +48,8 @@ noise-free image passes through unchanged.
 
 Strategies (``strategy=``, :data:`torch_ssgi.atrous_strategy.ATROUS_STRATEGIES`; they agree within float32
 rounding, cross-checked in tests on every hard case): ``"fused"``, the torch path below (row tiles, shifted
-accumulation, differentiable);
+accumulation, differentiable; where no graph is recorded it runs in place and in inference mode, and still
+returns ordinary tensors);
 ``"native"``, the C++ kernel ``native/atrous.cpp`` (CPU; float16/bfloat16/float32 with float32 accumulation,
 ``C <= 4``, ``sigma_normal`` 0 or a power of two up to 1024, up to 12 passes; other calls raise a
 ``ValueError`` naming the argument): the variance estimate and every pass in one call, rows streaming
