@@ -48,6 +48,7 @@ def test_known_finite():
         y[0, 1, 2, 3] = bad
         assert not known_finite(y)
     assert not known_finite(torch.full((1, 1, 2, 2), 3e38))  # the sum overflows: unknown, not finite
+    assert known_finite(torch.full((1, 3, 64, 64), 60000.0, dtype=torch.float16))  # summed in float32
     assert not known_finite(x.clone().requires_grad_())  # a recorded graph takes no data-dependent branch
     with torch.no_grad():
         assert known_finite(x.clone().requires_grad_())

@@ -46,4 +46,5 @@ def known_finite(t: Tensor) -> bool:
         return False
     if torch.is_grad_enabled() and t.requires_grad:
         return False
-    return bool(torch.isfinite(t.sum()))
+    # float16/bfloat16 sum in float32: a large finite frame then does not overflow to "unknown"
+    return bool(torch.isfinite(t.sum(dtype=torch.float64 if t.dtype == torch.float64 else torch.float32)))
