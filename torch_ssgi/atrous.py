@@ -67,6 +67,8 @@ the spatial estimate when no variance is given).
 
 from __future__ import annotations
 
+import functools
+import inspect
 import math
 
 import torch
@@ -299,65 +301,41 @@ def _prepared_tile_(tile: Tensor, geom: Tensor, finite: bool) -> tuple[Tensor, T
     return xa, x0
 
 
+def _inference_mode_without_graph(filter_passes):
+    """:func:`_core` from the passes function: where no graph is recorded, the passes run in inference mode
+    (no autograd bookkeeping for their ~10^4 ops and views), the last one writing into frames allocated
+    outside it (``into=``), so that the caller gets ordinary tensors (an inference tensor could not take
+    part in a graph later). Elsewhere (a graph, the caller's own inference mode, ``torch.compile``) the
+    passes run as they are. Either way the output is returned in the radiance's dtype."""
+    signature = inspect.signature(filter_passes)
+    tensor_names = ("radiance", "depth", "normal", "variance", "moments", "history")
+
+    @functools.wraps(filter_passes)
+    def core(*args, **kwargs):
+        if torch.compiler.is_compiling() or torch.is_inference_mode_enabled():
+            x, var = filter_passes(*args, **kwargs)
+            return x.to(args[0].dtype), var
+        given = signature.bind(*args, **kwargs)
+        given.apply_defaults()
+        a = given.arguments
+        radiance = a["radiance"]
+        if _needs_grad(*(a[k] for k in tensor_names if a[k] is not None)):
+            x, var = filter_passes(*args, **kwargs)
+            return x, var
+        acc = accumulation_dtype(radiance.dtype)
+        B, C, H, W = radiance.shape
+        out = torch.empty((B, C, H, W), dtype=acc, device=radiance.device)
+        keep_var = a["return_variance"] and a["sigma_luminance"] is not None
+        var_out = torch.empty((B, 1, H, W), dtype=acc, device=radiance.device) if keep_var else None
+        with torch.inference_mode():
+            filter_passes(*args, **kwargs, into=(out, var_out))
+        return out.to(radiance.dtype), var_out
+
+    return core
+
+
+@_inference_mode_without_graph
 def _core(
-    radiance,
-    depth,
-    normal,
-    variance,
-    moments,
-    history,
-    max_frames,
-    passes,
-    kernel_size,
-    sigma_spatial,
-    sigma_depth,
-    sigma_normal,
-    sigma_luminance,
-    variance_kernel_size,
-    return_variance=True,
-    exclude=None,
-    depth_step_power=0.0,
-    prefilter_luminance=False,
-):
-    args = (
-        radiance,
-        depth,
-        normal,
-        variance,
-        moments,
-        history,
-        max_frames,
-        passes,
-        kernel_size,
-        sigma_spatial,
-        sigma_depth,
-        sigma_normal,
-        sigma_luminance,
-        variance_kernel_size,
-        return_variance,
-        exclude,
-        depth_step_power,
-        prefilter_luminance,
-    )
-    tensors = (radiance, depth, normal, variance, moments, history)
-    graph = _needs_grad(*(t for t in tensors if t is not None))
-    if graph or torch.is_inference_mode_enabled() or torch.compiler.is_compiling():
-        x, var = _filter(*args)
-        return x, var
-    # No graph: the passes run in inference mode (no autograd bookkeeping for their ~10^4 ops and views),
-    # the last one writing into frames allocated here, outside it, so that the caller gets ordinary tensors
-    # (an inference tensor could not take part in a graph later).
-    acc = accumulation_dtype(radiance.dtype)
-    B, C, H, W = radiance.shape
-    out = torch.empty((B, C, H, W), dtype=acc, device=radiance.device)
-    keep_var = return_variance and sigma_luminance is not None
-    var_out = torch.empty((B, 1, H, W), dtype=acc, device=radiance.device) if keep_var else None
-    with torch.inference_mode():
-        _filter(*args, into=(out, var_out))
-    return out.to(radiance.dtype), var_out
-
-
-def _filter(
     radiance,
     depth,
     normal,
@@ -378,8 +356,9 @@ def _filter(
     prefilter_luminance=False,
     into=None,
 ):
-    """:func:`_core`'s passes: ``(out, var)`` in the accumulation dtype. ``into``: ``(out, var)`` frames the
-    last pass writes (``var`` None where no variance is returned) instead of allocating its own."""
+    """The filter's passes: ``(out, var)``, ``out`` in the accumulation dtype (the decorator returns it in
+    the radiance's). ``into``: ``(out, var)`` frames the last pass writes (``var`` None where no variance
+    is returned) instead of allocating its own."""
     acc = accumulation_dtype(radiance.dtype)
     spatial = gaussian_weights(kernel_size, sigma_spatial)
     d, n, geom = _prepare_guides(depth.to(acc), normal.to(acc), sigma_depth)
