@@ -12,7 +12,7 @@ import pytest
 import torch
 from conftest import needs_native
 
-from torch_ssgi import BilateralBlur, SSGIDenoiser, TemporalAccumulation
+from torch_ssgi import BilateralBlur, SSGIDenoiser, TemporalAccumulation, spatial_variance
 
 
 def _scene(H, W, seed=0):
@@ -68,3 +68,13 @@ def test_compiled_moving_temporal_equals_eager(strategy):
     for frame in range(3):
         xf = x.roll(frame, dims=2)
         _close(compiled(xf, motion=motion, depth=d, normal=n), eager(xf, motion=motion, depth=d, normal=n))
+
+
+@pytest.mark.slow
+def test_compiled_spatial_variance_equals_eager():
+    # E[l^2] - E[l]^2 cancels: traced by inductor (one multiply-add), it moved by up to 5e-5 relative.
+    torch._dynamo.reset()
+    x, d, n, _ = _scene(256, 264, seed=3)
+    x = x * 2 + 0.5  # means well above the spread: the cancellation that showed the difference
+    compiled = torch.compile(spatial_variance)
+    _close(compiled(x, d, n), spatial_variance(x, d, n))

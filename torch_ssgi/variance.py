@@ -102,9 +102,6 @@ def moments_variance(moments: Tensor) -> Tensor:
     return torch.nan_to_num(var, nan=0.0, posinf=0.0, neginf=0.0)
 
 
-# Under torch.compile this runs as it does eagerly: inductor reordered E[l^2] - E[l]^2 (which cancels) by up
-# to 5e-5 relative, and the blur inside is an opaque call anyway.
-@torch.compiler.disable
 def spatial_variance(
     radiance: Tensor,
     depth: Tensor,
@@ -138,6 +135,23 @@ def spatial_variance(
     """
     check_blur_inputs(radiance, depth, normal)
     check_blur_params(kernel_size, sigma_spatial, sigma_depth, sigma_normal)
+    return _spatial_variance(radiance, depth, normal, kernel_size, sigma_spatial, sigma_depth, sigma_normal)
+
+
+# Under torch.compile this runs as it does eagerly, with the same bits: inductor fuses m2 - m1 * m1 into one
+# multiply-add, which moves E[l^2] - E[l]^2 (it cancels) by up to 5e-5 relative; the blur inside is an
+# opaque call anyway. The boundary sits on this inner function: torch.compile(spatial_variance) compiles a
+# top-level function through a disable decorator of its own.
+@torch.compiler.disable
+def _spatial_variance(
+    radiance: Tensor,
+    depth: Tensor,
+    normal: Tensor,
+    kernel_size: int,
+    sigma_spatial: float,
+    sigma_depth: float,
+    sigma_normal: float,
+) -> Tensor:
     acc = accumulation_dtype(radiance.dtype)
     moments = bilateral_blur(
         luminance_moments(radiance),
