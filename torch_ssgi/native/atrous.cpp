@@ -28,7 +28,9 @@
 // (u, u + s o) of a forward offset o, is computed once and read twice (tap +o of row u, tap -o of row
 // u + s dy at column shift -s dx): -|d(u + so) - d(u)|, spatial * normal term, and |l(u + so) - l(u)| (the
 // luminance scale differs between the two taps, so each tap runs one exp). Without the luminance term (the
-// moments blur, sigma_luminance None) the whole weight is symmetric: one exp per pair.
+// moments blur, sigma_luminance None) the whole weight is symmetric: one exp per pair. The exps are in base 2
+// (common.h exp2_nonpositive): the depths are prepared in units of sigma_depth / log2(e) and the luminance
+// scale carries log2(e), so every exponent is already log2(e) times the formula's, at no cost per tap.
 //
 // Pixels kept out (an exclusion byte plane) are read in the row preparation as pixels without geometry
 // (depth 0, gate 0: what a non-finite depth gives), so the caller copies no depth; the temporal moments and
@@ -65,6 +67,11 @@
 // offset, ~14 operations each, are 40% of them), ~70 register spills and ~100 pointer loads: the pass loop
 // is arithmetic- and load-port bound; the passes are ~70% of a call, the row preparation (input_row,
 // sanitise_row) ~15%, the moments blur ~8%, inverse_scale_row ~5% (perf).
+// Then (bench_atrous.py --baseline, the build before, 15 rounds): the weights' exp in base 2, 0.912 (nine
+// operations per exp instead of fourteen: vreduceps for the fraction, vscalefps applying 2^floor(y) itself,
+// no multiply by log2(e) and no two-part ln 2; the outputs move within float32 rounding, 1.7e-6 at most on the
+// bench's frame). Tried: vrndscaleps for floor(y) (two uops on port 0): 0.983; a degree-5 polynomial (2.3
+// ulp, 2^0 no longer exact): 0.898, not worth its precision.
 //
 // float32 only (float16/bfloat16 are accumulated in float32 by the caller); C = 1..4; sigma_normal 0 or a
 // power of two up to 1024. Built by build.py with the host compiler; the C entry point at the end takes
@@ -96,7 +103,7 @@ struct Params {
     int64_t B, C, H, W;
     int passes, r, rv;                   // pass window radius (taps), moments window radius
     const float *spatial, *spatial_v;    // (2r + 1)^2 and (2rv + 1)^2 spatial weights, row-major
-    float inv_sigma_depth, sigma_normal;
+    float depth_unit, sigma_normal;  // depth_unit: log2(e) / sigma_depth (the weights' exponents in base 2)
     float sigma_luminance, eps;  // sigma_luminance <= 0: no luminance term (and no variance)
     const float* luma;           // the 3 luminance weights for C = 3
     // Per pass, the factor of its depth differences (2^(-i depth_step_power)), or null: 1 for every pass.
@@ -230,7 +237,7 @@ struct Stage {
     float depth_scale = 1.0f;
 };
 
-// Pair parts of (P, Q), depth already divided by sigma_depth, for a float or a vf: a = -|d_Q - d_P| (times
+// Pair parts of (P, Q), depth already in units of sigma_depth / log2(e), for a float or a vf: a = -|d_Q - d_P| (times
 // the pass's depth scale ds where kScaled: a pass of depth_step_power > 0 after the first; else no multiply,
 // as before the option), h = spatial * max(n_P . n_Q, 0)^(2^sq), dl = |l_Q - l_P|.
 // -|v| and |v| as one bitwise operation on the sign (common.h abs_of is a compare and a select; the two differ
@@ -253,25 +260,9 @@ inline void pair_parts(V pd, V pn0, V pn1, V pn2, V pl, V qd, V qn0, V qn1, V qn
     dl = abs_bits(ql - pl);
 }
 
-// common.h exp_approx for the weights' exponents, which are never positive (a - dl / scale, a <= 0, dl >= 0,
-// scale > 0) or NaN: the same bits without the upper clamp on AVX-512.
-template <typename V>
-inline V exp_nonpositive(V x) {
-    return exp_approx(x);
-}
-#if defined(__AVX512F__)
-template <>
-inline vf exp_nonpositive(vf x) {
-    x = (vf)_mm512_max_ps(_mm512_set1_ps(kExpLo), (__m512)x);
-    vf n;
-    const vf p = exp_poly(x, n);
-    return (vf)_mm512_scalef_ps((__m512)p, (__m512)n);
-}
-#endif
-
-// The luminance term's 1 / (sigma_l sqrt(g3(var)) + eps) over columns [0, n): g3 is the 3x3 [1, 2, 1]^2 / 16
-// blur of the variance rows above, at and below (clamped; padded columns), summed along rows first as
-// prefilter_variance does.
+// The luminance term's log2(e) / (sigma_l sqrt(g3(var)) + eps) over columns [0, n) (the weights' exponents
+// are in base 2, common.h exp2_nonpositive): g3 is the 3x3 [1, 2, 1]^2 / 16 blur of the variance rows above,
+// at and below (clamped; padded columns), summed along rows first as prefilter_variance does.
 void inverse_scale_row(float* __restrict inv, const float* __restrict up, const float* __restrict mid,
                        const float* __restrict down, int64_t n, float sl, float eps) {
     for (int64_t i = 0; i < n; ++i) {
@@ -279,7 +270,7 @@ void inverse_scale_row(float* __restrict inv, const float* __restrict up, const 
         const float b = (mid[i - 1] + mid[i + 1]) + 2.0f * mid[i];
         const float c = (down[i - 1] + down[i + 1]) + 2.0f * down[i];
         const float g3 = ((a + c) + 2.0f * b) * (1.0f / 16.0f);
-        inv[i] = 1.0f / (std::sqrt(g3) * sl + eps);
+        inv[i] = kLog2e / (std::sqrt(g3) * sl + eps);
     }
 }
 
@@ -332,7 +323,7 @@ void stage_row(const Params& p, Stage& st, Ring& guides, int64_t u, const RowOut
             if (kLum) {
                 gh[c] = a, gh[Wp + c] = h, gh[2 * Wp + c] = dl;
             } else {
-                gh[c] = exp_nonpositive(a) * h;
+                gh[c] = exp2_nonpositive(a) * h;
             }
         }
     }
@@ -368,18 +359,18 @@ void stage_row(const Params& p, Stage& st, Ring& guides, int64_t u, const RowOut
             if (kLum) {
                 store(gh, a), store(gh + Wp, h), store(gh + 2 * Wp, dl);
             } else {
-                w = exp_nonpositive(a) * h;
+                w = exp2_nonpositive(a) * h;
                 store(gh, w);
             }
             if (!output) continue;
             // tap +o
-            if (kLum) w = exp_nonpositive(a - dl * inv) * h;
+            if (kLum) w = exp2_nonpositive(a - dl * inv) * h;
             vf wg = w * load(qi + fg);
             den += wg;
             for (int ch = 0; ch < CC; ++ch) num[ch] += wg * load(qi + fx + ch * Wp);
             if (kVar) vacc += (wg * w) * load(qi + fv);
             // tap -o: g_o(u - s dy) at column x - s dx (for dy = 0 stored by this block or the ones before)
-            w = kLum ? exp_nonpositive(load(gb) - load(gb + 2 * Wp) * inv) * load(gb + Wp) : load(gb);
+            w = kLum ? exp2_nonpositive(load(gb) - load(gb + 2 * Wp) * inv) * load(gb + Wp) : load(gb);
             wg = w * load(rr + fg);
             den += wg;
             for (int ch = 0; ch < CC; ++ch) num[ch] += wg * load(rr + fx + ch * Wp);
@@ -468,7 +459,7 @@ void input_row(const Params& p, Workspace& ws, int64_t b, int64_t u, bool moment
     const float* rad = p.x + b * C * HW + u * W;
     const float* nor = p.normal + b * 3 * HW + u * W;
     prepare_guides(G + kD * Wp, G + kN0 * Wp, G + kN1 * Wp, G + kN2 * Wp, G + kGeom * Wp, p.depth + b * HW + u * W,
-                   nor, nor + HW, nor + 2 * HW, p.inv_sigma_depth, W);
+                   nor, nor + HW, nor + 2 * HW, p.depth_unit, W);
     if (p.exclude != nullptr) {  // excluded: what a non-finite depth gives (depth 0, no geometry)
         const uint8_t* __restrict ex = p.exclude + b * HW + u * W;
         float* __restrict d = G + kD * Wp;
@@ -813,7 +804,7 @@ int ssgi_atrous_f32(const float* x, const float* depth, const float* normal, con
     const Params p{x,         depth,      normal,     variance,  moments,         history,      moments_bs,
                    history_bs, min_frames, max_frames, exclude,   out,             var_out,      B,
                    C,          H,          W,          passes,    r,               rv,           spatial,
-                   spatial_v,  inv_sigma_depth,        sigma_normal, sigma_luminance, eps,       luma,
+                   spatial_v,  inv_sigma_depth * kLog2e, sigma_normal, sigma_luminance, eps,       luma,
                    depth_scales, prefilter_luminance != 0};
     advise_huge_pages(out, static_cast<size_t>(B * C * H * W) * sizeof(float));  // a fresh tensor
     return guarded([&] { run(p, threads); });

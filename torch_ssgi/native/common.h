@@ -387,6 +387,51 @@ inline vf gather(const float* base, vi idx) {
 }
 #endif
 
+// ---- exp2 (after floor_of) ------------------------------------------------------------------------------
+
+// 2^y for y <= 0 or NaN, for a float or a vf: the a-trous weights' exp in base 2, their exponents carrying the
+// factor log2(e) already (the depth and luminance scales are multiplied by it once per pixel), so the range
+// reduction is one exact step: n = floor(y), f = y - n in [0, 1), 2^f a degree-6 polynomial (fitted minimax
+// on [0, 1]: within 0.94 ulp of 2^f, relative error 6.2e-8, 2^0 and 2^1 exact), times 2^n in two halves as
+// exp_approx (results down to the denormals fall off as exp2f's). y < -150 gives 0, as 2^y rounds to; NaN
+// stays NaN. On AVX-512, nine operations against exp_approx's fourteen: vreduceps gives f, and vscalefps
+// multiplies by 2^floor(y) itself.
+constexpr float kExp2Lo = -150.0f;
+constexpr float kQ0 = 2.17022418e-4f, kQ1 = 1.24396919e-3f, kQ2 = 9.67884064e-3f, kQ3 = 5.54833412e-2f;
+constexpr float kQ4 = 2.40229830e-1f, kQ5 = 6.93147004e-1f;
+
+template <typename V>
+inline V exp2_poly(V f) {
+    V p = V{} + kQ0;
+    p = p * f + kQ1;
+    p = p * f + kQ2;
+    p = p * f + kQ3;
+    p = p * f + kQ4;
+    p = p * f + kQ5;
+    return p * f + 1.0f;
+}
+
+template <typename V>
+inline V exp2_nonpositive(V y) {
+    const V lo = V{} + kExp2Lo;
+    y = y < lo ? lo : y;  // NaN compares false: kept
+    const V n = floor_of(y);
+    const V p = exp2_poly(y - n);
+    const auto ni = to_int(n);
+    const auto n1 = ni >> 1;
+    const auto n2 = ni - n1;
+    return p * from_bits((n1 + 127) << 23) * from_bits((n2 + 127) << 23);
+}
+
+#if defined(__AVX512F__) && defined(__AVX512DQ__)
+// The same on an AVX-512 register, with the same bits.
+inline vf exp2_nonpositive(vf y) {
+    y = (vf)_mm512_max_ps(_mm512_set1_ps(kExp2Lo), (__m512)y);  // the operand order keeps NaN
+    const vf f = (vf)_mm512_reduce_ps((__m512)y, _MM_FROUND_TO_NEG_INF | _MM_FROUND_NO_EXC);  // y - floor(y)
+    return (vf)_mm512_scalef_ps((__m512)exp2_poly(f), (__m512)y);  // times 2^floor(y)
+}
+#endif
+
 // base[idx] per lane: one vector load where run >= 0 (consecutive_from(idx)), else a gather.
 template <typename V, typename T, typename I>
 inline V gather_or_load(const T* base, I idx, int32_t run) {
