@@ -72,6 +72,10 @@
 // no multiply by log2(e) and no two-part ln 2; the outputs move within float32 rounding, 1.7e-6 at most on the
 // bench's frame). Tried: vrndscaleps for floor(y) (two uops on port 0): 0.983; a degree-5 polynomial (2.3
 // ulp, 2^0 no longer exact): 0.898, not worth its precision.
+// Then: finite rows (common.h all_finite, an integer OR-reduction) copied in input_row and left as they are
+// in sanitise_row, without the probe's sweeps and selects: 0.969 (15 rounds, the same bits). Tried: the
+// accumulators as named registers instead of an array (GCC keeps a 3-vector array in memory, three stores
+// per offset): 0.995, the same bits, not kept.
 //
 // float32 only (float16/bfloat16 are accumulated in float32 by the caller); C = 1..4; sigma_normal 0 or a
 // power of two up to 1024. Built by build.py with the host compiler; the C entry point at the end takes
@@ -469,19 +473,30 @@ void input_row(const Params& p, Workspace& ws, int64_t b, int64_t u, bool moment
             geom[i] = ex[i] != 0 ? 0.0f : geom[i];
         }
     }
-    nonfinite_probe(probe, rad, C, HW, W);
-    for (int64_t ch = 0; ch < C; ++ch) {
-        const float* __restrict src = rad + ch * HW;
-        float* __restrict x0 = I + ch * Wp;
-        for (int64_t i = 0; i < W; ++i) x0[i] = probe[i] == 0.0f ? src[i] : 0.0f;
-    }
     const float* geom = G + kGeom * Wp;
     float* gate = I + f_gate(C) * Wp;
-    for (int64_t i = 0; i < W; ++i) gate[i] = probe[i] == 0.0f && geom[i] > 0.0f ? 1.0f : 0.0f;
+    // A finite row (nearly all: all_finite) is copied as it is; else each pixel with a non-finite channel is
+    // zeroed. The same values either way.
+    const bool finite = all_finite(rad, C, HW, W);
+    if (finite) {
+        for (int64_t ch = 0; ch < C; ++ch) std::memcpy(I + ch * Wp, rad + ch * HW, W * sizeof(float));
+        for (int64_t i = 0; i < W; ++i) gate[i] = geom[i] > 0.0f ? 1.0f : 0.0f;
+    } else {
+        nonfinite_probe(probe, rad, C, HW, W);
+        for (int64_t ch = 0; ch < C; ++ch) {
+            const float* __restrict src = rad + ch * HW;
+            float* __restrict x0 = I + ch * Wp;
+            for (int64_t i = 0; i < W; ++i) x0[i] = probe[i] == 0.0f ? src[i] : 0.0f;
+        }
+        for (int64_t i = 0; i < W; ++i) gate[i] = probe[i] == 0.0f && geom[i] > 0.0f ? 1.0f : 0.0f;
+    }
     luminance_row(I + f_lum(C) * Wp, I, C, Wp, W, p.luma);
     if (moments) {  // (l, l^2) of the radiance as given, sanitised as a 2-channel signal of its own
         float *l = I + f_m(C) * Wp, *l2 = l + Wp, *mg = I + f_mgate(C) * Wp;
-        luminance_row(l, rad, C, HW, W, p.luma);
+        if (finite)  // the luminance of the radiance as given is that of its copy
+            std::memcpy(l, I + f_lum(C) * Wp, W * sizeof(float));
+        else
+            luminance_row(l, rad, C, HW, W, p.luma);
         for (int64_t i = 0; i < W; ++i) {
             const float v = l[i], v2 = v * v;
             const bool ok = is_finite(v) && is_finite(v2);
@@ -546,14 +561,18 @@ void guide_row(const Params& p, Workspace& ws, int64_t u) {
 // non-finite), gated, its luminance.
 void sanitise_row(const Params& p, Workspace& ws, float* row, const float* geom) {
     const int64_t C = p.C, W = p.W, Wp = ws.guides.Wp;
-    float* probe = ws.probe.data();
-    nonfinite_probe(probe, row, C, Wp, W);
-    for (int64_t ch = 0; ch < C; ++ch) {
-        float* __restrict x = row + ch * Wp;
-        for (int64_t i = 0; i < W; ++i) x[i] = probe[i] == 0.0f ? x[i] : 0.0f;
-    }
     float* gate = row + f_gate(C) * Wp;
-    for (int64_t i = 0; i < W; ++i) gate[i] = probe[i] == 0.0f && geom[i] > 0.0f ? 1.0f : 0.0f;
+    if (all_finite(row, C, Wp, W)) {  // nearly every row: nothing to zero
+        for (int64_t i = 0; i < W; ++i) gate[i] = geom[i] > 0.0f ? 1.0f : 0.0f;
+    } else {
+        float* probe = ws.probe.data();
+        nonfinite_probe(probe, row, C, Wp, W);
+        for (int64_t ch = 0; ch < C; ++ch) {
+            float* __restrict x = row + ch * Wp;
+            for (int64_t i = 0; i < W; ++i) x[i] = probe[i] == 0.0f ? x[i] : 0.0f;
+        }
+        for (int64_t i = 0; i < W; ++i) gate[i] = probe[i] == 0.0f && geom[i] > 0.0f ? 1.0f : 0.0f;
+    }
     luminance_row(row + f_lum(C) * Wp, row, C, Wp, W, p.luma);
     replicate_row(row, pass_fields(C), Wp, ws.guides.pad, W);
 }

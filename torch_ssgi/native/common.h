@@ -193,6 +193,23 @@ void prepare_guides(T* __restrict d, T* __restrict n0, T* __restrict n1, T* __re
     }
 }
 
+// Whether every one of the C channels (stride `stride`) of pixels [0, n) is finite: no exponent field all
+// ones. An integer OR-reduction (it vectorises, where a float sum would not without reassociation); no
+// stores, so a finite row (nearly every row) skips nonfinite_probe's sweeps and the selects after it.
+inline bool all_finite(const float* __restrict x, int64_t C, int64_t stride, int64_t n) {
+    constexpr uint32_t kExponent = 0x7f800000u;
+    uint32_t bad = 0;
+    for (int64_t ch = 0; ch < C; ++ch) {
+        const float* __restrict row = x + ch * stride;
+        for (int64_t i = 0; i < n; ++i) {
+            uint32_t b;
+            std::memcpy(&b, row + i, sizeof b);
+            bad |= (b & kExponent) == kExponent;
+        }
+    }
+    return bad == 0;
+}
+
 // probe[i] = 0 where every one of the C channels (stride `stride`) of pixel i is finite, NaN otherwise:
 // x * 0 is 0 for finite x and NaN otherwise, so the sum over channels is 0 exactly where all are finite.
 template <typename T>
