@@ -76,6 +76,8 @@
 // in sanitise_row, without the probe's sweeps and selects: 0.969 (15 rounds, the same bits). Tried: the
 // accumulators as named registers instead of an array (GCC keeps a 3-vector array in memory, three stores
 // per offset): 0.995, the same bits, not kept.
+// Then: the luminance scale computed per block inside the pass loop instead of a row loop of its own:
+// 0.935 of the exp2 build with the finite rows (0.969 without it; the same bits).
 //
 // float32 only (float16/bfloat16 are accumulated in float32 by the caller); C = 1..4; sigma_normal 0 or a
 // power of two up to 1024. Built by build.py with the host compiler; the C entry point at the end takes
@@ -234,7 +236,6 @@ struct Stage {
     std::vector<float> spatial_fwd;            // their spatial weights
     int64_t gf = 1;  // pair fields per offset in g: 3 (a, h, dl) with the luminance term, else 1 (w)
     Ring g;          // per forward offset, the last s r + 1 rows of its pair fields
-    std::vector<float> inv;      // the luminance scale of the current row
     std::vector<TapPtrs> taps;  // per forward offset, for the current row
     // The factor of its depth differences (pass i: 2^(-i p)); last, so that the fields the row functions
     // read keep their offsets (the pass loop of depth_step_power 0 is the same code as before the option).
@@ -264,18 +265,19 @@ inline void pair_parts(V pd, V pn0, V pn1, V pn2, V pl, V qd, V qn0, V qn1, V qn
     dl = abs_bits(ql - pl);
 }
 
-// The luminance term's log2(e) / (sigma_l sqrt(g3(var)) + eps) over columns [0, n) (the weights' exponents
-// are in base 2, common.h exp2_nonpositive): g3 is the 3x3 [1, 2, 1]^2 / 16 blur of the variance rows above,
-// at and below (clamped; padded columns), summed along rows first as prefilter_variance does.
-void inverse_scale_row(float* __restrict inv, const float* __restrict up, const float* __restrict mid,
-                       const float* __restrict down, int64_t n, float sl, float eps) {
-    for (int64_t i = 0; i < n; ++i) {
-        const float a = (up[i - 1] + up[i + 1]) + 2.0f * up[i];
-        const float b = (mid[i - 1] + mid[i + 1]) + 2.0f * mid[i];
-        const float c = (down[i - 1] + down[i + 1]) + 2.0f * down[i];
-        const float g3 = ((a + c) + 2.0f * b) * (1.0f / 16.0f);
-        inv[i] = kLog2e / (std::sqrt(g3) * sl + eps);
-    }
+// The luminance term's log2(e) / (sigma_l sqrt(g3(var)) + eps) at column i, for a float or a vf (the weights'
+// exponents are in base 2, common.h exp2_nonpositive): g3 is the 3x3 [1, 2, 1]^2 / 16 blur of the variance
+// rows above, at and below (clamped; padded columns), summed along rows first as prefilter_variance does.
+// Computed per block inside the pass loop, where its square root and division overlap the taps' arithmetic
+// (a row loop of its own waited on them).
+template <typename V>
+inline V inverse_scale(const float* up, const float* mid, const float* down, int64_t i, float sl, float eps) {
+    using L = Lanes<V>;
+    const V a = (L::load(up + i - 1) + L::load(up + i + 1)) + 2.0f * L::load(up + i);
+    const V b = (L::load(mid + i - 1) + L::load(mid + i + 1)) + 2.0f * L::load(mid + i);
+    const V c = (L::load(down + i - 1) + L::load(down + i + 1)) + 2.0f * L::load(down + i);
+    const V g3 = ((a + c) + 2.0f * b) * (1.0f / 16.0f);
+    return kLog2e / (sqrt_of(g3) * sl + eps);
 }
 
 // Output pointers of one stage row: CC channels and the variance (null: not wanted), columns [0, W); the
@@ -332,9 +334,10 @@ void stage_row(const Params& p, Stage& st, Ring& guides, int64_t u, const RowOut
         }
     }
     const float tiny = std::numeric_limits<float>::min();
-    if (kLum && output)
-        inverse_scale_row(st.inv.data(), st.in->row(clamp_index(u - 1, H)) + st.fv * Wp, I + st.fv * Wp,
-                          st.in->row(clamp_index(u + 1, H)) + st.fv * Wp, Wv, p.sigma_luminance, p.eps);
+    // The variance rows of the luminance scale (inverse_scale): above, at and below.
+    const float* vu = kLum && output ? st.in->row(clamp_index(u - 1, H)) + st.fv * Wp : nullptr;
+    const float* vm = kLum && output ? I + st.fv * Wp : nullptr;
+    const float* vd = kLum && output ? st.in->row(clamp_index(u + 1, H)) + st.fv * Wp : nullptr;
     const int64_t x0 = o.x0, x1 = o.x1;  // locals: the stores below may not alias them
     for (int64_t xb = x0; xb < x1; xb += kLanes) {
         const int64_t xs = std::min<int64_t>(xb, Wv - kLanes);  // the last block overlaps its neighbour
@@ -344,7 +347,7 @@ void stage_row(const Params& p, Stage& st, Ring& guides, int64_t u, const RowOut
         vf inv{}, den{}, vacc{}, num[CC];
         for (int ch = 0; ch < CC; ++ch) num[ch] = vf{};
         if (output) {
-            if (kLum) inv = load(st.inv.data() + xs);
+            if (kLum) inv = inverse_scale<vf>(vu, vm, vd, xs, p.sigma_luminance, p.eps);
             // The centre tap: depth and luminance differences are exactly 0, so its weight is the normal term
             // of n(p) with itself.
             const vf self = sq >= 0 ? normal_power(pn0, pn1, pn2, pn0, pn1, pn2, sq) : splat(1.0f);
@@ -640,7 +643,6 @@ void build_workspace(const Params& p, Workspace& ws) {
         st.gf = st.lum ? 3 : 1;
         st.g.init(st.s * st.r + 1, J * st.gf, Wp, pad);
         st.taps.resize(J);
-        if (st.lum) st.inv.resize(Wv);
         if (j <= first_pass) {
             st.in = &ws.input;
         } else {  // the previous pass's output ring
