@@ -10,8 +10,11 @@ Stages (1920x1080 float32, ``torch.set_num_threads(2)``, default arguments, stea
 * quality spatial filter: the quality preset's ``ATrousFilter`` (4 passes of 3x3, its own variance estimate);
 * ``SSGIDenoiser(preset="quality")`` and ``SSGIDenoiser()`` with motion, one frame.
 
-Every stage is timed round-robin with its peer ``kornia.filters.joint_bilateral_blur`` 5x5 (the issue's
-yardstick: this shared VM's speed drifts 2-7x between runs, so the targets are ratios to it), an in-place
+Every stage is timed round-robin with its peer ``kornia.filters.joint_bilateral_blur`` 5x5 guided by depth
+and normals (``cat(depth, normal)``, replicate borders: the guides the filters use, and the call of
+``bench_blur.py`` and ``bench_atrous.py``, whose results files gave the ~180-250 ms the issue's milliseconds
+assume; this shared VM's speed drifts 2-7x between runs, so the targets are ratios to it), the same kornia
+call guided by depth alone (for information: ~2.5x cheaper, 4 guide channels fewer per tap), an in-place
 ``lerp_`` of two frames and a ``copy_`` of 96 MiB (the memory bandwidth of this run, for the floors).
 Memory floor: the bytes a stage must read and write once (inputs, outputs, histories) at that bandwidth.
 Scaling: the log-log slope of time against pixels from 256x256 to 3840x2160 (1 = linear). Compile: each
@@ -107,10 +110,16 @@ def stages(H: int, W: int) -> dict:
     moving_t = TemporalAccumulation(clamp=PRESETS["quality"]["accumulate_clamp"], moments=True)
     quality, seed = SSGIDenoiser(preset="quality"), SSGIDenoiser()
     a, b = x.clone(), x.flip(3).contiguous()
+    guide = torch.cat([d, n], dim=1)  # kornia's guide: the filters' depth and normals
     src, dst = torch.empty(24 * 2**20), torch.empty(24 * 2**20)
 
     fns = {
-        "kornia jbf 5x5": lambda: kornia.filters.joint_bilateral_blur(x, d, (5, 5), 0.1, (2.0, 2.0)),
+        "kornia jbf 5x5": lambda: kornia.filters.joint_bilateral_blur(
+            x, guide, (5, 5), 0.1, (2.0, 2.0), border_type="replicate"
+        ),
+        "kornia jbf 5x5, depth guide": lambda: kornia.filters.joint_bilateral_blur(
+            x, d, (5, 5), 0.1, (2.0, 2.0)
+        ),
         "lerp_ (peer)": lambda: a.lerp_(b, 0.1),
         "copy_ 96 MiB": lambda: dst.copy_(src),
         "seed blur": lambda: bilateral_blur(x, d, n),
@@ -226,8 +235,10 @@ def report(full: dict[str, float], scaling: dict[str, list], compiles: list[dict
         "",
         machine_header({"command": f"benchmarks/bench_pipeline.py {args}".strip()}),
         "",
-        f"Peers in the same rounds: kornia `joint_bilateral_blur` 5x5 **{k:.1f} ms**, in-place `lerp_` of two"
-        " "
+        "Peers in the same rounds: kornia `joint_bilateral_blur` 5x5 guided by depth and normals (the "
+        "guides the filters use; the call of bench_blur.py and bench_atrous.py) "
+        f"**{k:.1f} ms** (guided by depth alone, for information: "
+        f"{full['kornia jbf 5x5, depth guide']:.1f} ms), in-place `lerp_` of two "
         f"frames {full['lerp_ (peer)']:.2f} ms, `copy_` of 96 MiB {full['copy_ 96 MiB']:.2f} ms "
         f"(memory bandwidth {bw / 1e9:.1f} GB/s read + write). Targets are the issue's milliseconds scaled "
         f"by this run's kornia time / {KORNIA_REF_MS:.0f} ms.",
