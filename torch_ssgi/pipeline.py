@@ -56,10 +56,10 @@ import time
 from typing import TYPE_CHECKING
 
 import torch
-import torch.nn.functional as F
 from torch import Tensor, nn
 
 from ._checks import check_choice, check_image, check_same_layout
+from .albedo import ALBEDO_EPS, albedo_factor, demodulate, remodulate
 from .atrous import ATrousFilter
 from .bilateral import BilateralBlur, Strategy
 from .emitter_rim import EMITTER_RIM, FilterAmong, find_segment
@@ -72,7 +72,7 @@ from .variance import MIN_TEMPORAL_FRAMES, luminance_moments, moments_variance
 if TYPE_CHECKING:
     from .scenes import Scene
 
-__all__ = ["SSGIDenoiser", "PASS_NAMES", "PRESETS", "ALBEDO_EPS"]
+__all__ = ["SSGIDenoiser", "PASS_NAMES", "PRESETS", "ALBEDO_EPS", "albedo_factor"]
 
 #: Names of the passes, in the order they run (with ``preset="quality"``, "blur" is the a-trous filter).
 PASS_NAMES: tuple[str, ...] = ("blur", "temporal")
@@ -99,8 +99,6 @@ PRESETS: dict[str, dict] = {
         "accumulate_clamp": False,
     },
 }
-#: Albedo at or below this is not divided out (emitters, sky, black surfaces).
-ALBEDO_EPS = 1e-3
 
 
 def temporal_strategy(strategy: str) -> str:
@@ -127,29 +125,6 @@ def _check_flag(name: str, value: object) -> bool:
     if not isinstance(value, bool):
         raise TypeError(f"{name}: expected a bool, got {value!r} ({type(value).__name__})")
     return value
-
-
-def albedo_factor(albedo: Tensor) -> Tensor:
-    """What the quality pipeline divides the radiance by: ``albedo`` where it is above ``ALBEDO_EPS``, 1
-    elsewhere (NaN included), so ``x / 1`` and ``out * 1`` are ``x`` and ``out`` exactly.
-
-    Args:
-        albedo: ``(B, C, H, W)``.
-
-    Returns:
-        ``(B, C, H, W)``, a new tensor, dtype of ``albedo``.
-
-    Example:
-        >>> albedo_factor(torch.tensor([0.5, 0.0, float("nan"), 2.0])).tolist()
-        [0.5, 1.0, 1.0, 2.0]
-    """
-    # The reduced float types round the threshold unlike the comparison does: the select for them.
-    reduced = albedo.dtype not in (torch.float32, torch.float64)
-    if reduced or (torch.is_grad_enabled() and albedo.requires_grad):
-        return torch.where(albedo > ALBEDO_EPS, albedo, 1.0)
-    # The same values in one vectorised pass and an in-place fix of NaN (threshold keeps it), where the
-    # comparison and the select took 8x longer (17 ms at 1920x1080 on one core).
-    return F.threshold(albedo, ALBEDO_EPS, 1.0).nan_to_num_(nan=1.0, posinf=math.inf, neginf=-math.inf)
 
 
 class SSGIDenoiser(nn.Module):
@@ -427,10 +402,9 @@ class SSGIDenoiser(nn.Module):
                 )
             if found.box is not None:
                 exclude, box = found.segment, found.box
-        factor = None
+        demod = spatial_strategies(self.blur.strategy)[1]  # "auto", "native" or "torch"
         if albedo is not None:
-            factor = albedo_factor(albedo)
-            x = x / factor
+            x = demodulate(x, albedo, demod)
         if self.firefly is not None:
             x = self.firefly(x, depth, normal)
 
@@ -438,8 +412,8 @@ class SSGIDenoiser(nn.Module):
             # owned: out is a fresh filter output (never a history buffer), written in place when no
             # graph is recorded (one frame-sized allocation less).
             inplace = owned and not (torch.is_grad_enabled() and out.requires_grad)
-            if factor is not None:
-                out = out.mul_(factor) if inplace else out * factor
+            if albedo is not None:
+                out = remodulate(out, albedo, demod, inplace=inplace)
             if emission is None:
                 return out
             return out.add_(emission) if inplace else out + emission

@@ -7,6 +7,7 @@ torch path); this module only gathers them, so that the torch ops reach native c
 
 from __future__ import annotations
 
+from .albedo_op import albedo_divide_native, albedo_restore_native_
 from .atrous_op import atrous_native
 from .bilateral_op import bilateral_blur_native
 from .emitters_op import emitter_segment_native, emitters_native
@@ -20,6 +21,8 @@ from .temporal_op import (
 )
 
 __all__ = [
+    "albedo_divide_native",
+    "albedo_restore_native_",
     "atrous_native",
     "bilateral_blur_native",
     "emitter_segment_native",
