@@ -7,11 +7,14 @@ import math
 
 import pytest
 import torch
-from conftest import make_gbuffer
+from conftest import NATIVE, make_gbuffer
 
 from torch_ssgi.firefly import FireflyClamp, firefly_clamp
 from torch_ssgi.scenes import builtin_scene, simulate
 from torch_ssgi.variance import luminance
+
+#: The paths every behaviour test runs (the C++ kernel where a compiler exists).
+STRATEGIES = ["torch", NATIVE]
 
 
 def _flat(H=9, W=9, value=1.0):
@@ -52,17 +55,19 @@ def _reference(x, d, n, k_sigma=3.0, kernel_size=5):
     return out
 
 
-def test_single_firefly_is_removed_and_nothing_else_changes():
+@pytest.mark.parametrize("strategy", STRATEGIES)
+def test_single_firefly_is_removed_and_nothing_else_changes(strategy):
     x, d, n = _flat()
     x[:, :, 4, 4] = 100.0
-    out = firefly_clamp(x, d, n)
+    out = firefly_clamp(x, d, n, strategy=strategy)
     assert torch.equal(out, torch.ones_like(x))
 
 
-def test_colour_is_kept():
+@pytest.mark.parametrize("strategy", STRATEGIES)
+def test_colour_is_kept(strategy):
     x, d, n = _flat()
     x[:, :, 4, 4] = torch.tensor([50.0, 20.0, 10.0]).view(1, 3)
-    out = firefly_clamp(x, d, n)[0, :, 4, 4]
+    out = firefly_clamp(x, d, n, strategy=strategy)[0, :, 4, 4]
     assert out[0] / out[2] == pytest.approx(5.0)
 
 
@@ -78,7 +83,8 @@ def test_matches_float64_reference(k_sigma):
     torch.testing.assert_close(out, ref, rtol=1e-10, atol=1e-12, equal_nan=True)
 
 
-def test_noise_free_scenes_are_barely_touched():
+@pytest.mark.parametrize("strategy", STRATEGIES)
+def test_noise_free_scenes_are_barely_touched(strategy):
     # The bound: on every built-in scene's noise-free frame, < 0.5% of pixels change, and the display-space
     # PSNR of the clamped frame against the clean one stays above 45 dB.
     import kornia
@@ -89,21 +95,22 @@ def test_noise_free_scenes_are_barely_touched():
         scene = builtin_scene(name)
         scene = dataclasses.replace(scene, frames=1, width=128, height=96)
         f = simulate(scene)[0]
-        out = firefly_clamp(f.clean, f.depth, f.normal)
+        out = firefly_clamp(f.clean, f.depth, f.normal, strategy=strategy)
         changed = (out != f.clean).any(1).float().mean().item()
         e = exposure_for(f.clean, f.geometry)
         psnr = float(kornia.metrics.psnr(display(out, e), display(f.clean, e), 1.0))
         assert changed < 0.005 and psnr > 45.0, (name, changed, psnr)
 
 
-def test_hard_cases_pass_through():
+@pytest.mark.parametrize("strategy", STRATEGIES)
+def test_hard_cases_pass_through(strategy):
     x, d, n = _flat(8, 8)
     x[:, 0, 2, 2] = math.nan
     x[:, :, 5, 5] = math.inf
     d[:, :, 0, :] = math.inf
     x[:, :, 0, 3] = 1e4  # a bright sky pixel: no geometry, never clamped
     for dtype in (torch.float32, torch.float16, torch.bfloat16):
-        out = firefly_clamp(x.to(dtype), d.to(dtype), n.to(dtype))
+        out = firefly_clamp(x.to(dtype), d.to(dtype), n.to(dtype), strategy=strategy)
         assert out.dtype == dtype
         assert torch.isnan(out[:, 0, 2, 2]).all() and torch.isinf(out[:, :, 5, 5]).all()
         assert out[0, 0, 0, 3].item() == 1e4 or dtype != torch.float32
@@ -121,16 +128,35 @@ def test_bad_input():
         firefly_clamp(x, n, n)
 
 
-def test_module_non_contiguous_gradcheck():
+@pytest.mark.parametrize("strategy", STRATEGIES)
+def test_module_non_contiguous_gradcheck(strategy):
     x, d, n = make_gbuffer(2, 3, 9, 11)
     x = x**4 * 3
     xt = x.transpose(2, 3).contiguous().transpose(2, 3)
-    torch.testing.assert_close(firefly_clamp(xt, d, n), firefly_clamp(x, d, n), rtol=0, atol=0)
+    f = firefly_clamp(x, d, n, strategy=strategy)
+    torch.testing.assert_close(firefly_clamp(xt, d, n, strategy=strategy), f, rtol=0, atol=0)
+    module = FireflyClamp(2.0, 3, strategy=strategy)
     torch.testing.assert_close(
-        FireflyClamp(2.0, 3)(x, d, n), firefly_clamp(x, d, n, k_sigma=2.0, kernel_size=3)
+        module(x, d, n), firefly_clamp(x, d, n, k_sigma=2.0, kernel_size=3, strategy=strategy), rtol=0, atol=0
     )
+    assert module.last_path == strategy and f"strategy={strategy!r}" in repr(module)
     xs, ds, ns = (t.double() for t in make_gbuffer(1, 3, 5, 6, seed=1))
     xs = (xs**4 * 3).requires_grad_()
     assert torch.autograd.gradcheck(
         lambda a: firefly_clamp(a, ds, ns, k_sigma=1.0), (xs,), eps=1e-6, atol=1e-5
     )
+
+
+@pytest.mark.parametrize("strategy", STRATEGIES)
+@pytest.mark.parametrize("valid", [2, 3])
+def test_too_few_neighbours_leave_the_pixel_alone(strategy, valid):
+    # A firefly whose 3x3 window keeps `valid` of its 8 neighbours (the others have no geometry): clamped
+    # from MIN_NEIGHBOURS = 3 on.
+    x, d, n = _flat()
+    x[:, :, 4, 4] = 100.0
+    x[:, :, 3, 3] = 2.0  # the neighbours differ, so sd > 0
+    ring = [(3, 3), (3, 4), (3, 5), (4, 3), (4, 5), (5, 3), (5, 4), (5, 5)]
+    for yy, xx in ring[valid:]:
+        d[:, :, yy, xx] = math.inf
+    out = firefly_clamp(x, d, n, kernel_size=3, strategy=strategy)
+    assert (out[0, 0, 4, 4].item() < 100.0) == (valid >= 3)

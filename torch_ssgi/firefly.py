@@ -24,6 +24,10 @@ Policy (the WGSL twin ``shaders/firefly_clamp.wgsl`` implements the same rules):
 * **Precision**: float16/bfloat16 are computed in float32 and returned in their dtype. Gradients are
   finite everywhere (``sqrt`` is guarded at 0).
 
+Two paths (``strategy=``, :data:`FIREFLY_STRATEGIES`) give the same bits: the torch ops below, and the C++
+kernel ``native/firefly.cpp`` (CPU; float16, bfloat16 or float32; windows up to 15), which ``"auto"`` runs
+on the CPU when no gradient is needed (:mod:`torch_ssgi.strategy`).
+
 ``k_sigma`` (default 3.0): lower clamps more noise but also more signal. With 5x5 windows on 2-spp
 multiplicative noise (std = 0.71 x mean), ``k_sigma = 3`` lowers ~1% of pixels, the tail that the seed
 blur smears into blotches.
@@ -35,16 +39,24 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
-from ._checks import check_odd_size, check_positive
+from ._checks import check_choice, check_odd_size, check_positive
 from .bilateral import accumulation_dtype, check_blur_inputs
+from .strategy import AUTO, NATIVE, native_op, resolve
 from .variance import luminance
 
-__all__ = ["FireflyClamp", "MIN_NEIGHBOURS", "firefly_clamp"]
+__all__ = ["FIREFLY_STRATEGIES", "FireflyClamp", "MIN_NEIGHBOURS", "firefly_clamp", "firefly_torch"]
 
 #: A pixel with fewer valid neighbours than this is never clamped (its statistics mean nothing).
 MIN_NEIGHBOURS = 3
 #: Variance floor under the square root (finite gradients on flat neighbourhoods).
 _VAR_TINY = 1e-30
+#: ``strategy=`` choices: ``"auto"`` (the default: the C++ kernel on the CPU without a gradient, else the
+#: torch path), ``"torch"``, ``"native"`` (the C++ kernel; ``ValueError`` where it does not apply).
+FIREFLY_STRATEGIES: tuple[str, ...] = (AUTO, "torch", NATIVE)
+#: The C++ source behind ``strategy="native"``.
+NATIVE_KERNEL = "firefly.cpp"
+#: The largest window the C++ kernel takes.
+NATIVE_MAX_KERNEL_SIZE = 15
 
 
 def _check_params(k_sigma: float, kernel_size: int) -> tuple[float, int]:
@@ -57,8 +69,38 @@ def _check_params(k_sigma: float, kernel_size: int) -> tuple[float, int]:
     return k_sigma, kernel_size
 
 
+def native_unsupported(radiance: Tensor, kernel_size: int) -> str | None:
+    """Why the C++ kernel cannot run this call (a sentence naming the argument), or None when it can."""
+    if radiance.device.type != "cpu":
+        return f"radiance: strategy='native' runs on CPU tensors, got device {radiance.device}"
+    if radiance.dtype == torch.float64:
+        return "radiance: strategy='native' computes in float32, got float64 (the torch path keeps float64)"
+    if kernel_size > NATIVE_MAX_KERNEL_SIZE:
+        return (
+            f"kernel_size: strategy='native' takes windows up to {NATIVE_MAX_KERNEL_SIZE}, got {kernel_size}"
+        )
+    return None
+
+
+def firefly_path(strategy: str, radiance: Tensor, kernel_size: int) -> str:
+    """The path one call runs: ``strategy`` with ``"auto"`` resolved; ``ValueError`` for ``"native"`` with
+    what the kernel does not support."""
+    check_choice("strategy", strategy, FIREFLY_STRATEGIES)
+    if strategy == "torch":
+        return strategy
+    why = native_unsupported(radiance, kernel_size)
+    if why is not None:
+        if strategy == NATIVE:
+            raise ValueError(f"{why}; use strategy='torch' or 'auto'")
+        return "torch"
+    return resolve(strategy, "torch", NATIVE_KERNEL, radiance)
+
+
 @torch.compiler.disable  # under torch.compile as eagerly: the traced full-frame graph compiled for ~40 s
-def _core(radiance: Tensor, depth: Tensor, normal: Tensor, k_sigma: float, kernel_size: int) -> Tensor:
+def firefly_torch(
+    radiance: Tensor, depth: Tensor, normal: Tensor, k_sigma: float, kernel_size: int
+) -> Tensor:
+    """The torch path of :func:`firefly_clamp`, inputs checked (what the C++ op differentiates through)."""
     acc = accumulation_dtype(radiance.dtype)
     x = radiance.to(acc)
     x_ok = torch.isfinite(x).all(dim=1, keepdim=True)
@@ -90,7 +132,13 @@ def _core(radiance: Tensor, depth: Tensor, normal: Tensor, k_sigma: float, kerne
 
 
 def firefly_clamp(
-    radiance: Tensor, depth: Tensor, normal: Tensor, *, k_sigma: float = 3.0, kernel_size: int = 5
+    radiance: Tensor,
+    depth: Tensor,
+    normal: Tensor,
+    *,
+    k_sigma: float = 3.0,
+    kernel_size: int = 5,
+    strategy: str = AUTO,
 ) -> Tensor:
     """Lowers pixels whose luminance exceeds their neighbours' mean + ``k_sigma`` std (module docstring).
 
@@ -100,6 +148,8 @@ def firefly_clamp(
         normal: ``(B, 3, H, W)``, same dtype and device (only its finiteness is used).
         k_sigma: bound in standard deviations above the neighbours' mean, > 0.
         kernel_size: odd window size >= 3 (the neighbours are the other ``k * k - 1`` pixels).
+        strategy: ``"auto"`` (default), ``"torch"`` or ``"native"`` (:data:`FIREFLY_STRATEGIES`); every
+            path gives the same bits.
 
     Returns:
         ``(B, C, H, W)`` in the dtype of ``radiance``; unchanged wherever nothing stands out.
@@ -114,7 +164,9 @@ def firefly_clamp(
     """
     check_blur_inputs(radiance, depth, normal)
     k_sigma, kernel_size = _check_params(k_sigma, kernel_size)
-    return _core(radiance, depth, normal, k_sigma, kernel_size)
+    if firefly_path(strategy, radiance, kernel_size) == NATIVE:
+        return native_op("firefly_native")(radiance, depth, normal, k_sigma, kernel_size)
+    return firefly_torch(radiance, depth, normal, k_sigma, kernel_size)
 
 
 class FireflyClamp(nn.Module):
@@ -123,6 +175,8 @@ class FireflyClamp(nn.Module):
     Args:
         k_sigma: bound in standard deviations above the neighbours' mean (default 3.0).
         kernel_size: odd window size >= 3 (default 5).
+        strategy: as :func:`firefly_clamp` (default ``"auto"``); the path the last call took is
+            ``last_path``.
 
     Shape:
         - radiance ``(B, C, H, W)``, depth ``(B, 1, H, W)``, normal ``(B, 3, H, W)``
@@ -136,12 +190,23 @@ class FireflyClamp(nn.Module):
         torch.Size([1, 3, 8, 10])
     """
 
-    def __init__(self, k_sigma: float = 3.0, kernel_size: int = 5) -> None:
+    def __init__(self, k_sigma: float = 3.0, kernel_size: int = 5, *, strategy: str = AUTO) -> None:
         super().__init__()
         self.k_sigma, self.kernel_size = _check_params(k_sigma, kernel_size)
+        self.strategy = check_choice("strategy", strategy, FIREFLY_STRATEGIES)
+        self.last_path: str | None = None
 
     def forward(self, radiance: Tensor, depth: Tensor, normal: Tensor) -> Tensor:
-        return firefly_clamp(radiance, depth, normal, k_sigma=self.k_sigma, kernel_size=self.kernel_size)
+        check_blur_inputs(radiance, depth, normal)
+        self.last_path = firefly_path(self.strategy, radiance, self.kernel_size)
+        return firefly_clamp(
+            radiance,
+            depth,
+            normal,
+            k_sigma=self.k_sigma,
+            kernel_size=self.kernel_size,
+            strategy=self.last_path,
+        )
 
     def extra_repr(self) -> str:
-        return f"k_sigma={self.k_sigma}, kernel_size={self.kernel_size}"
+        return f"k_sigma={self.k_sigma}, kernel_size={self.kernel_size}, strategy={self.strategy!r}"

@@ -222,7 +222,7 @@ class SSGIDenoiser(nn.Module):
             self.moments = TemporalAccumulation(blend_factor, strategy=temporal_strategy(strategy))
         use_firefly = cfg.get("firefly", False) if firefly is None else _check_flag("firefly", firefly)
         if use_firefly:
-            self.firefly = FireflyClamp()
+            self.firefly = FireflyClamp(strategy=spatial_strategies(strategy)[1])
         use_emitters = cfg.get("emitters", False) if emitters is None else _check_flag("emitters", emitters)
         self.emitters = FindEmitters(strategy=spatial_strategies(strategy)[1]) if use_emitters else None
         # The preset's rim goes with its emitters; an explicit one needs them.

@@ -11,6 +11,7 @@ from .albedo_op import albedo_divide_native, albedo_restore_native_
 from .atrous_op import atrous_native
 from .bilateral_op import bilateral_blur_native
 from .emitters_op import emitter_segment_native, emitters_native
+from .firefly_op import firefly_native
 from .temporal_op import (
     temporal_moving_into,
     temporal_moving_native,
@@ -27,6 +28,7 @@ __all__ = [
     "bilateral_blur_native",
     "emitter_segment_native",
     "emitters_native",
+    "firefly_native",
     "temporal_moving_native",
     "temporal_moving_native_",
     "temporal_moving_into",
