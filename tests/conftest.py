@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+
 import pytest
 import torch
 
@@ -56,6 +58,17 @@ def tiny_weight_sum_gbuffer():
 @pytest.fixture
 def gbuffer():
     return make_gbuffer()
+
+
+@contextlib.contextmanager
+def num_threads(n: int):
+    """torch.set_num_threads(n) inside the block, the previous count restored after it."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(n)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
 
 
 # ---- the native kernel (strategy="native") needs a C++ compiler ----

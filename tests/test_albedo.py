@@ -6,7 +6,7 @@ import math
 
 import pytest
 import torch
-from conftest import needs_native
+from conftest import needs_native, num_threads
 
 from torch_ssgi import SSGIDenoiser
 from torch_ssgi.albedo import ALBEDO_EPS, albedo_factor, demodulate, demodulate_torch, remodulate
@@ -53,14 +53,10 @@ def test_non_contiguous_inputs_and_threads():
     xt, at = x.transpose(2, 3), albedo.transpose(2, 3)  # (2, 3, 11, 9) views
     with torch.no_grad():
         _same(demodulate(xt, at), xt / albedo_factor(at))
-        before = torch.get_num_threads()
-        try:
-            torch.set_num_threads(1)
+        with num_threads(1):
             one = demodulate(x, albedo)
-            torch.set_num_threads(2)
+        with num_threads(2):
             two = demodulate(x, albedo)
-        finally:
-            torch.set_num_threads(before)
         _same(one, two)
         # A non-contiguous output cannot be written in place by the kernel: the torch op writes it.
         out = x.clone().transpose(2, 3)

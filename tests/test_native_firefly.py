@@ -7,7 +7,7 @@ import math
 
 import pytest
 import torch
-from conftest import needs_native
+from conftest import needs_native, num_threads
 
 from torch_ssgi import SSGIDenoiser
 from torch_ssgi.firefly import FireflyClamp, firefly_clamp
@@ -68,14 +68,10 @@ def test_odd_sizes_and_batches(shape):
 
 def test_one_and_two_threads_give_the_same_bits():
     x, d, n = _hard(B=3, H=41, W=33)
-    before = torch.get_num_threads()
-    try:
-        torch.set_num_threads(1)
+    with num_threads(1):
         one = firefly_clamp(x, d, n, strategy="native")
-        torch.set_num_threads(2)
+    with num_threads(2):
         two = firefly_clamp(x, d, n, strategy="native")
-    finally:
-        torch.set_num_threads(before)
     assert torch.equal(one.nan_to_num(7.0), two.nan_to_num(7.0))
 
 

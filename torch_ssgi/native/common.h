@@ -441,12 +441,15 @@ inline V exp2_nonpositive(V y) {
 }
 
 #if defined(__AVX512F__) && defined(__AVX512DQ__)
-// The same on an AVX-512 register, with the same bits.
+// The same on an AVX-512 register (vreduceps, vscalefps: the same values as the template's steps).
 inline vf exp2_nonpositive(vf y) {
     y = (vf)_mm512_max_ps(_mm512_set1_ps(kExp2Lo), (__m512)y);  // the operand order keeps NaN
     const vf f = (vf)_mm512_reduce_ps((__m512)y, _MM_FROUND_TO_NEG_INF | _MM_FROUND_NO_EXC);  // y - floor(y)
     return (vf)_mm512_scalef_ps((__m512)exp2_poly(f), (__m512)y);  // times 2^floor(y)
 }
+// A float through the same instructions (lane 0): a scalar polynomial was contracted otherwise by the
+// compiler and differed from the lanes by an ulp in ~0.06% of arguments.
+inline float exp2_nonpositive(float y) { return exp2_nonpositive(splat(y))[0]; }
 #endif
 
 // base[idx] per lane: one vector load where run >= 0 (consecutive_from(idx)), else a gather.
