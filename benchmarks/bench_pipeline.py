@@ -10,6 +10,9 @@ Stages (1920x1080 float32, ``torch.set_num_threads(2)``, default arguments, stea
 * quality spatial filter: the quality preset's ``ATrousFilter`` (4 passes of 3x3, its own variance estimate);
 * ``SSGIDenoiser(preset="quality")`` and ``SSGIDenoiser()`` with motion, one frame.
 
+Stages without a target, timed in the same rounds: the firefly clamp (``firefly_clamp``, off in the presets)
+and the quality frame with motion and albedo (``albedo=``: the radiance demodulated, the output restored).
+
 Every stage is timed round-robin with its peer ``kornia.filters.joint_bilateral_blur`` 5x5 guided by depth
 and normals (``cat(depth, normal)``, replicate borders: the guides the filters use, and the call of
 ``bench_blur.py`` and ``bench_atrous.py``, whose results files gave the ~180-250 ms the issue's milliseconds
@@ -85,6 +88,8 @@ FLOOR_BYTES["SSGIDenoiser(quality) + motion"] = (
 )
 FLOOR_BYTES["SSGIDenoiser() + motion"] = FLOOR_BYTES["seed blur"] + 4 * (3 + 2 + 1 + 3 + 8 + 3 + 8)
 SIZES = [(256, 256), (360, 640), (720, 1280), (1080, 1920), (2160, 3840)]  # (H, W)
+#: Stages timed with the others, reported without a target.
+EXTRA_STAGES = ("firefly clamp", "SSGIDenoiser(quality) + motion + albedo")
 
 
 def gbuffer(H: int, W: int, seed: int = 0):
@@ -109,6 +114,8 @@ def stages(H: int, W: int) -> dict:
     # The quality preset's temporal stage: the unclipped samples' history with their moments fused.
     moving_t = TemporalAccumulation(clamp=PRESETS["quality"]["accumulate_clamp"], moments=True)
     quality, seed = SSGIDenoiser(preset="quality"), SSGIDenoiser()
+    quality_albedo = SSGIDenoiser(preset="quality")
+    albedo = 0.1 + 0.8 * torch.rand(1, 3, H, W, generator=torch.Generator().manual_seed(7))
     a, b = x.clone(), x.flip(3).contiguous()
     guide = torch.cat([d, n], dim=1)  # kornia's guide: the filters' depth and normals
     src, dst = torch.empty(24 * 2**20), torch.empty(24 * 2**20)
@@ -128,6 +135,8 @@ def stages(H: int, W: int) -> dict:
         "quality spatial filter": lambda: quality.atrous(x, d, n, None),
         "SSGIDenoiser(quality) + motion": lambda: quality(x, d, n, motion),
         "SSGIDenoiser() + motion": lambda: seed(x, d, n, motion),
+        "firefly clamp": lambda: firefly_clamp(x, d, n),
+        "SSGIDenoiser(quality) + motion + albedo": lambda: quality_albedo(x, d, n, motion, albedo=albedo),
     }
     with torch.no_grad():
         for fn in fns.values():
@@ -265,6 +274,9 @@ def report(full: dict[str, float], scaling: dict[str, list], compiles: list[dict
         "traffic. When this shared VM is loaded, kornia (large unfold temporaries) slows down more than the",
         "streaming kernels, which inflates `x kornia`: read it with `ms / floor` and the `lerp_` peer.",
     ]
+    lines += ["", "Without a target (same rounds):", "", "| stage | ms | x kornia |", "|---|---:|---:|"]
+    for name in EXTRA_STAGES:
+        lines.append(f"| {name} | {full[name]:.1f} | {k / full[name]:.1f} |")
     lines += ["", "## Scaling (ms, medians)", ""]
     sizes = sorted({p for pts in scaling.values() for p, _ in pts})
     lines.append("| stage | " + " | ".join(f"{p / 1e6:.2f} MP" for p in sizes) + " |")
@@ -307,7 +319,9 @@ def main(
     print(full, flush=True)
     scaling: dict[str, list] = {name: [] for name in TARGETS_MS}
     for H_, W_ in SIZES[1:4] if quick else SIZES:
-        res = full if (H_, W_) == (1080, 1920) else measure(H_, W_, max(2, repeats - 2))
+        # Below 1080p a stage takes 0.1-25 ms, where this VM's jitter is largest: the full rounds there.
+        small = H_ * W_ < 1080 * 1920
+        res = full if (H_, W_) == (1080, 1920) else measure(H_, W_, repeats if small else max(2, repeats - 2))
         for name in TARGETS_MS:
             scaling[name].append((H_ * W_, res[name]))
         print((H_, W_), {k: round(v, 1) for k, v in res.items()}, flush=True)
