@@ -149,3 +149,18 @@ def test_quality_denoiser_with_albedo_is_the_same_on_both_demodulation_paths(mon
         b = [plain(x.roll(k, 3), d, n, motion, albedo=albedo) for k in range(3)]
     for u, v in zip(a, b, strict=True):
         assert torch.equal(u, v)
+
+
+@needs_native
+def test_the_torch_path_makes_the_factor_once_and_the_kernel_none():
+    from torch_ssgi.albedo import demodulate_with_factor
+
+    x, albedo = _frames(seed=4)
+    with torch.no_grad():
+        sig_n, f_n = demodulate_with_factor(x, albedo, "native")
+        sig_t, f_t = demodulate_with_factor(x, albedo, "torch")
+        assert f_n is None and torch.equal(f_t, albedo_factor(albedo))
+        _same(sig_n, sig_t)
+        out = sig_t.clone()
+        remodulate(out, albedo, "torch", inplace=True, factor=f_t)
+        _same(out, sig_t * albedo_factor(albedo))

@@ -18,7 +18,14 @@ from torch import Tensor
 
 from .strategy import AUTO, NATIVE, native_op, resolve
 
-__all__ = ["ALBEDO_EPS", "albedo_factor", "demodulate", "demodulate_torch", "remodulate"]
+__all__ = [
+    "ALBEDO_EPS",
+    "albedo_factor",
+    "demodulate",
+    "demodulate_torch",
+    "demodulate_with_factor",
+    "remodulate",
+]
 
 #: Albedo at or below this is not divided out (emitters, sky, black surfaces).
 ALBEDO_EPS = 1e-3
@@ -82,12 +89,21 @@ def demodulate(x: Tensor, albedo: Tensor, strategy: str = AUTO) -> Tensor:
         >>> demodulate(x, a)[0, 0, 0, 0].item()
         2.0
     """
+    return demodulate_with_factor(x, albedo, strategy)[0]
+
+
+def demodulate_with_factor(x: Tensor, albedo: Tensor, strategy: str = AUTO) -> tuple[Tensor, Tensor | None]:
+    """:func:`demodulate`, and the factor the torch path made (None on the C++ path, which makes none), for
+    :func:`remodulate` to multiply by again instead of recomputing it."""
     if _native(strategy, x, albedo):
-        return native_op("albedo_divide_native")(x, albedo, ALBEDO_EPS)
-    return demodulate_torch(x, albedo)
+        return native_op("albedo_divide_native")(x, albedo, ALBEDO_EPS), None
+    factor = albedo_factor(albedo)
+    return x / factor, factor
 
 
-def remodulate(out: Tensor, albedo: Tensor, strategy: str = AUTO, inplace: bool = False) -> Tensor:
+def remodulate(
+    out: Tensor, albedo: Tensor, strategy: str = AUTO, inplace: bool = False, factor: Tensor | None = None
+) -> Tensor:
     """A filtered signal multiplied back by the albedo factor.
 
     Args:
@@ -95,6 +111,8 @@ def remodulate(out: Tensor, albedo: Tensor, strategy: str = AUTO, inplace: bool 
         albedo: ``(B, C, H, W)``, same device.
         strategy: as :func:`demodulate`.
         inplace: write into ``out`` (a fresh filter output of the caller's; never when a graph records it).
+        factor: ``albedo_factor(albedo)`` where the caller has it (:func:`demodulate_with_factor`): the
+            torch ops multiply by it.
 
     Returns:
         ``out * albedo_factor(albedo)`` ``(B, C, H, W)``: ``out`` itself when written in place.
@@ -105,8 +123,9 @@ def remodulate(out: Tensor, albedo: Tensor, strategy: str = AUTO, inplace: bool 
         0.5
     """
     inplace = inplace and not (torch.is_grad_enabled() and out.requires_grad)
-    if inplace and out.is_contiguous() and _native(strategy, out, albedo):
+    if factor is None and inplace and out.is_contiguous() and _native(strategy, out, albedo):
         native_op("albedo_restore_native_")(out, albedo, ALBEDO_EPS)
         return out
-    factor = albedo_factor(albedo)
+    if factor is None:
+        factor = albedo_factor(albedo)
     return out.mul_(factor) if inplace else out * factor

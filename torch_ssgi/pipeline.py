@@ -59,7 +59,7 @@ import torch
 from torch import Tensor, nn
 
 from ._checks import check_choice, check_image, check_same_layout
-from .albedo import ALBEDO_EPS, albedo_factor, demodulate, remodulate
+from .albedo import ALBEDO_EPS, albedo_factor, demodulate_with_factor, remodulate
 from .atrous import ATrousFilter
 from .bilateral import BilateralBlur, Strategy
 from .emitter_rim import EMITTER_RIM, FilterAmong, find_segment
@@ -403,8 +403,9 @@ class SSGIDenoiser(nn.Module):
             if found.box is not None:
                 exclude, box = found.segment, found.box
         demod = spatial_strategies(self.blur.strategy)[1]  # "auto", "native" or "torch"
+        factor = None  # the torch path's albedo factor, multiplied by again in restore
         if albedo is not None:
-            x = demodulate(x, albedo, demod)
+            x, factor = demodulate_with_factor(x, albedo, demod)
         if self.firefly is not None:
             x = self.firefly(x, depth, normal)
 
@@ -413,7 +414,7 @@ class SSGIDenoiser(nn.Module):
             # graph is recorded (one frame-sized allocation less).
             inplace = owned and not (torch.is_grad_enabled() and out.requires_grad)
             if albedo is not None:
-                out = remodulate(out, albedo, demod, inplace=inplace)
+                out = remodulate(out, albedo, demod, inplace=inplace, factor=factor)
             if emission is None:
                 return out
             return out.add_(emission) if inplace else out + emission
