@@ -11,13 +11,12 @@ import json
 import logging
 import os
 import sys
-from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
-from conftest import make_gbuffer
+from conftest import make_gbuffer, num_threads
 from typer.testing import CliRunner
 
 from torch_ssgi.batch import (
@@ -84,16 +83,6 @@ def summary_of(out: Path) -> dict:
     return json.loads((out / SUMMARY_FILE).read_text(encoding="utf-8"))
 
 
-@contextmanager
-def torch_threads(n: int):
-    before = torch.get_num_threads()
-    torch.set_num_threads(n)
-    try:
-        yield
-    finally:
-        torch.set_num_threads(before)
-
-
 # ---- the local engine ----
 
 
@@ -111,7 +100,7 @@ def test_local_job_writes_what_denoise_writes_and_a_summary(job, tmp_path):
     assert DenoiseSettings.from_dict(data["settings"]) == settings
     for name in "abc":  # DIR/NAME/ holds what `denoise --out DIR/NAME` writes, plus the marker
         assert sorted(p.name for p in (out / name).iterdir()) == ["denoised.npz", DONE_MARKER, "preview.png"]
-        with torch_threads(1):
+        with num_threads(1):
             denoise_sequence(tmp_path / f"{name}.npz", tmp_path / "direct" / name, settings)
         np.testing.assert_array_equal(denoised(out, name), denoised(tmp_path / "direct", name))
         marker = json.loads((out / name / DONE_MARKER).read_text())
@@ -136,7 +125,7 @@ def test_marker_is_written_only_after_the_last_frame(job):
 
 def test_local_engine_keeps_the_callers_thread_count(job):
     manifest, out = job
-    with torch_threads(2):
+    with num_threads(2):
         run_job(manifest, out, DenoiseSettings(), BatchOptions(threads_per_task=1))
         assert torch.get_num_threads() == 2
 
