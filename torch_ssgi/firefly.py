@@ -162,11 +162,19 @@ def firefly_clamp(
         >>> out[0, 0, 4, 4].item(), bool((out[:, :, :4] == 1).all())
         (1.0, True)
     """
-    check_blur_inputs(radiance, depth, normal)
     k_sigma, kernel_size = _check_params(k_sigma, kernel_size)
-    if firefly_path(strategy, radiance, kernel_size) == NATIVE:
-        return native_op("firefly_native")(radiance, depth, normal, k_sigma, kernel_size)
-    return firefly_torch(radiance, depth, normal, k_sigma, kernel_size)
+    return _clamp(radiance, depth, normal, k_sigma, kernel_size, strategy)[0]
+
+
+def _clamp(
+    radiance: Tensor, depth: Tensor, normal: Tensor, k_sigma: float, kernel_size: int, strategy: str
+) -> tuple[Tensor, str]:
+    """The clamp of checked parameters on the path ``strategy`` resolves to: ``(output, path)``."""
+    check_blur_inputs(radiance, depth, normal)
+    path = firefly_path(strategy, radiance, kernel_size)
+    if path == NATIVE:
+        return native_op("firefly_native")(radiance, depth, normal, k_sigma, kernel_size), path
+    return firefly_torch(radiance, depth, normal, k_sigma, kernel_size), path
 
 
 class FireflyClamp(nn.Module):
@@ -197,16 +205,8 @@ class FireflyClamp(nn.Module):
         self.last_path: str | None = None
 
     def forward(self, radiance: Tensor, depth: Tensor, normal: Tensor) -> Tensor:
-        check_blur_inputs(radiance, depth, normal)
-        self.last_path = firefly_path(self.strategy, radiance, self.kernel_size)
-        return firefly_clamp(
-            radiance,
-            depth,
-            normal,
-            k_sigma=self.k_sigma,
-            kernel_size=self.kernel_size,
-            strategy=self.last_path,
-        )
+        out, self.last_path = _clamp(radiance, depth, normal, self.k_sigma, self.kernel_size, self.strategy)
+        return out
 
     def extra_repr(self) -> str:
         return f"k_sigma={self.k_sigma}, kernel_size={self.kernel_size}, strategy={self.strategy!r}"
