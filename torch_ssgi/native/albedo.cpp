@@ -47,21 +47,22 @@ void chunks(int64_t n, int threads, const Fn& fn) {
 
 extern "C" {
 
-// out = x / f(albedo) over n values. Returns 0 on success, 1 for invalid sizes, 2 when threads could not be had.
+// out = x / f(albedo) over n values. Returns 0 on success, 1 for invalid sizes, 2 when threads could not be
+// had.
 int ssgi_albedo_divide_f32(const float* x, const float* albedo, float* out, int64_t n, float eps, int threads) {
     if (n < 0 || threads < 1) return 1;
     advise_huge_pages(out, static_cast<size_t>(n) * sizeof(float));  // a fresh tensor
-    return guarded([&] { chunks(n, threads, [&](int64_t lo, int64_t hi) {
-        divide(x + lo, albedo + lo, out + lo, hi - lo, eps);
-    }); });
+    return guarded([&] {
+        chunks(n, threads, [&](int64_t lo, int64_t hi) { divide(x + lo, albedo + lo, out + lo, hi - lo, eps); });
+    });
 }
 
 // out *= f(albedo) over n values, in place.
 int ssgi_albedo_restore_f32(float* out, const float* albedo, int64_t n, float eps, int threads) {
     if (n < 0 || threads < 1) return 1;
-    return guarded([&] { chunks(n, threads, [&](int64_t lo, int64_t hi) {
-        restore(out + lo, albedo + lo, hi - lo, eps);
-    }); });
+    return guarded([&] {
+        chunks(n, threads, [&](int64_t lo, int64_t hi) { restore(out + lo, albedo + lo, hi - lo, eps); });
+    });
 }
 
 }  // extern "C"

@@ -242,9 +242,9 @@ struct Stage {
     float depth_scale = 1.0f;
 };
 
-// Pair parts of (P, Q), depth already in units of sigma_depth / log2(e), for a float or a vf: a = -|d_Q - d_P| (times
-// the pass's depth scale ds where kScaled: a pass of depth_step_power > 0 after the first; else no multiply,
-// as before the option), h = spatial * max(n_P . n_Q, 0)^(2^sq), dl = |l_Q - l_P|.
+// Pair parts of (P, Q), depth already in units of sigma_depth / log2(e), for a float or a vf:
+// a = -|d_Q - d_P| (times the pass's depth scale ds where kScaled: a pass of depth_step_power > 0 after the
+// first; else no multiply, as before the option), h = spatial * max(n_P . n_Q, 0)^(2^sq), dl = |l_Q - l_P|.
 // -|v| and |v| as one bitwise operation on the sign (common.h abs_of is a compare and a select; the two differ
 // only in the sign of a zero, which no exp below tells apart).
 template <typename V>
