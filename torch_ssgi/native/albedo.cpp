@@ -5,9 +5,9 @@
 // operations, the bits of torch's x / f and out * f. Both are streaming sweeps over the B * C * H * W values
 // (x and albedo share their layout), split into one contiguous chunk per thread (common.h run_bands).
 //
-// Measured (benchmarks/bench_pipeline.py's quality frame with albedo, 1920x1080, 2 threads): the torch
-// glue it replaces made the factor frame (threshold, nan_to_num_: two sweeps and a fresh 24 MiB tensor),
-// divided by it and multiplied by it: ~240 MB of traffic; these two sweeps move ~144 MB.
+// Traffic at 1920x1080, C = 3: the torch ops make the factor frame (threshold, nan_to_num_: two sweeps and a
+// fresh 24 MiB tensor), divide by it and multiply by it, ~240 MB; these two sweeps move ~144 MB. The quality
+// frame with motion and albedo took 0.916 of its time with the torch ops (paired rounds in one process).
 //
 // float32 only (the caller takes the torch path for other dtypes). Built by build.py with the host compiler;
 // the C entry points at the end take contiguous arrays.
