@@ -43,7 +43,7 @@ from typing import Annotated
 import kornia
 import torch
 import typer
-from _common import RESULTS, machine_header
+from _common import RESULTS, machine_header, write_result
 from bench_blur import gbuffer
 
 from torch_ssgi import SSGIDenoiser, bilateral_blur
@@ -270,7 +270,6 @@ def main(
     print("\n".join(lines + [""] + scaling + [""] + targets))
     if quick:
         return
-    RESULTS.mkdir(exist_ok=True)
     text = (
         "# The quality preset's spatial filter on the CPU (native a-trous kernel)\n\n"
         + machine_header(
@@ -290,7 +289,7 @@ def main(
         + "\n".join(targets)
         + "\n"
     )
-    (RESULTS / "atrous_cpu.md").write_text(text)
+    write_result(RESULTS / "atrous_cpu.md", text)
     print(f"wrote {RESULTS / 'atrous_cpu.md'}")
 
 

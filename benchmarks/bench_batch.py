@@ -28,7 +28,7 @@ from typing import Annotated
 
 import numpy as np
 import typer
-from _common import RESULTS, machine_header
+from _common import RESULTS, machine_header, write_result
 
 from torch_ssgi.batch import BatchOptions, run_job
 from torch_ssgi.sequence import DenoiseSettings
@@ -201,7 +201,7 @@ def main(
         f"{statistics.median(warm_s.values()):.1f} s.",
         "",
     ]
-    out.write_text("\n".join(lines), encoding="utf-8")
+    write_result(out, "\n".join(lines))
     print("\n".join(lines))
 
 

@@ -24,7 +24,7 @@ from typing import Annotated
 import kornia
 import torch
 import typer
-from _common import RESULTS, machine_header, peak_extra_bytes
+from _common import RESULTS, machine_header, peak_extra_bytes, write_result
 from rich.console import Console
 from rich.table import Table
 
@@ -212,7 +212,6 @@ def main(
     for line in targets:
         console.print(line)
     if not quick:
-        RESULTS.mkdir(exist_ok=True)
         text = (
             "# Bilateral blur on the CPU\n\n"
             + machine_header(
@@ -235,7 +234,7 @@ def main(
             + "\n".join(targets)
             + "\n"
         )
-        (RESULTS / "blur_cpu.md").write_text(text)
+        write_result(RESULTS / "blur_cpu.md", text)
         console.print(f"wrote {RESULTS / 'blur_cpu.md'}")
 
 

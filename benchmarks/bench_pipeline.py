@@ -42,7 +42,7 @@ import time
 import kornia
 import torch
 import typer
-from _common import RESULTS, machine_header
+from _common import RESULTS, machine_header, write_result
 
 from torch_ssgi import (
     ATrousFilter,
@@ -326,11 +326,8 @@ def main(
             scaling[name].append((H_ * W_, res[name]))
         print((H_, W_), {k: round(v, 1) for k, v in res.items()}, flush=True)
     compiles = [] if quick else run_compiles(1080, 1920, compile_timeout)
-    RESULTS.mkdir(exist_ok=True)
-    out = RESULTS / "pipeline_cpu.md"
-    tmp = out.with_suffix(".md.tmp")
-    tmp.write_text(report(full, scaling, compiles, "--quick" if quick else ""))
-    tmp.replace(out)
+    text = report(full, scaling, compiles, "--quick" if quick else "")
+    out = write_result(RESULTS / "pipeline_cpu.md", text)
     print(out.read_text())
 
 

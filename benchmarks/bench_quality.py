@@ -30,7 +30,7 @@ import statistics
 import kornia
 import torch
 import typer
-from _common import RESULTS, machine_header
+from _common import RESULTS, machine_header, write_result
 
 from torch_ssgi import SSGIDenoiser
 from torch_ssgi.benchtools import interleaved_rounds, paired_ratio
@@ -224,8 +224,7 @@ def main(frames: int = 8, repeats: int = 7, height: int = 540, width: int = 960)
         + " (there the error left is the light smeared into its surroundings, not noise).",
         "",
     ]
-    RESULTS.mkdir(exist_ok=True)
-    (RESULTS / "quality.md").write_text("\n".join(lines))
+    write_result(RESULTS / "quality.md", "\n".join(lines))
     print("\n".join(lines))
 
 

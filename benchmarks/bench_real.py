@@ -39,7 +39,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 import typer
-from _common import RESULTS, machine_header
+from _common import RESULTS, machine_header, write_result
 from PIL import Image
 
 from torch_ssgi import SSGIDenoiser
@@ -375,10 +375,7 @@ def write_results(still, moving, t_small, t_1080, sim, f, ref_spp, mref_spp, rep
         f"{_verdict(t_1080['find_emitters'] <= 10)}.",
         "",
     ]
-    path = RESULTS / "real_renders.md"
-    tmp = path.with_suffix(".md.tmp")
-    tmp.write_text("\n".join(lines))
-    tmp.replace(path)
+    write_result(RESULTS / "real_renders.md", "\n".join(lines))
     print("\n".join(lines))
 
 

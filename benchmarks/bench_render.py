@@ -19,7 +19,7 @@ import time
 from pathlib import Path
 
 import typer
-from _common import RESULTS, machine_header
+from _common import RESULTS, machine_header, write_result
 
 from torch_ssgi.render import default_cache_folder, render_scene
 from torch_ssgi.render._mitsuba import versions
@@ -27,12 +27,6 @@ from torch_ssgi.scenes import builtin_scene
 
 app = typer.Typer(add_completion=False)
 ORDER = "emitter,cornell,moving-camera,textured,glossy,hard-cases"
-
-
-def _write(path: Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
 
 
 @app.command()
@@ -84,7 +78,7 @@ def main(
                     *rows,
                 ]
             )
-            _write(
+            write_result(
                 out,
                 "# Mitsuba 3 renders of the built-in scenes (torch_ssgi.render)\n\n"
                 f"{header}\n- cache folder: {folder}\n\n"

@@ -24,7 +24,7 @@ import tempfile
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import RESULTS, machine_header  # noqa: E402
+from _common import RESULTS, machine_header, write_result  # noqa: E402
 
 CHILD = r"""
 import json, os, resource, sys, torch
@@ -145,9 +145,7 @@ def main() -> None:
         "machine (load average in the header) and only show where a frame's time goes.",
         "",
     ]
-    RESULTS.mkdir(parents=True, exist_ok=True)
-    path = RESULTS / "sequence_streaming.md"
-    path.write_text("\n".join(lines), encoding="utf-8")
+    path = write_result(RESULTS / "sequence_streaming.md", "\n".join(lines))
     print("\n".join(lines))
     print(f"wrote {path}")
 

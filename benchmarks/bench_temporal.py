@@ -16,7 +16,7 @@ from __future__ import annotations
 import kornia
 import torch
 import typer
-from _common import RESULTS, interleaved_ms, machine_header
+from _common import RESULTS, interleaved_ms, machine_header, write_result
 from rich.console import Console
 from rich.table import Table
 
@@ -168,9 +168,9 @@ def main(
     ]
     for text, ok in checks:
         console.print(("[green]met[/green] " if ok else "[red]NOT met[/red] ") + text)
-    RESULTS.mkdir(exist_ok=True)
     out = RESULTS / ("temporal_moving_quick.md" if quick else "temporal_moving.md")
-    out.write_text(
+    write_result(
+        out,
         "# Temporal modes on the moving-camera scene\n\n"
         + machine_header()
         + "\n\nCommand: `.venv/bin/python benchmarks/bench_temporal.py"
@@ -186,7 +186,7 @@ def main(
         + "\n".join(md2)
         + "\n\n## Targets\n\n"
         + "\n".join(f"- {'met' if ok else 'NOT met'}: {text}" for text, ok in checks)
-        + "\n"
+        + "\n",
     )
     console.print(f"wrote {out}")
 

@@ -36,7 +36,7 @@ from pathlib import Path
 import torch
 import torch.nn.functional as F
 import typer
-from _common import RESULTS, machine_header
+from _common import RESULTS, machine_header, write_result
 
 app = typer.Typer(add_completion=False)
 ROOT = Path(__file__).resolve().parent.parent
@@ -168,8 +168,7 @@ def write_results(times, ref_full, head, rounds, calls):
         + " (glibc keeps freed frames instead of returning them to the system and faulting them in again).",
         "",
     ]
-    RESULTS.mkdir(exist_ok=True)
-    (RESULTS / "torch_path.md").write_text("\n".join(lines))
+    write_result(RESULTS / "torch_path.md", "\n".join(lines))
     print("\n".join(lines))
 
 

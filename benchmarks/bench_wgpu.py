@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 import torch
 import wgpu
-from _common import cpu_name
+from _common import cpu_name, write_result
 
 import torch_ssgi
 import torch_ssgi.wgpu as tw
@@ -313,8 +313,7 @@ def main() -> None:
         else "".join(c if c.isalnum() else "_" for c in info.get("device", "adapter").lower())[:40]
     )
     out = args.out or Path(__file__).parent / "results" / f"wgpu_{tag}.md"
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text("\n".join(lines) + "\n")
+    write_result(out, "\n".join(lines) + "\n")
     print(f"wrote {out}")
 
 
